@@ -1,0 +1,130 @@
+"""The project's own recording file: ``*.imurec.npz`` — documented in docs/recording_format.md.
+
+A numpy ``.npz`` archive (zip of ``.npy`` arrays; readable from any language with a zip and npy
+reader, no pickle) plus one JSON entry, ``header``, that makes the file self-describing: format
+name, schema version, recording metadata, and for every array its unit and description. numpy
+is the only dependency, so the runtime's logger (vehicle install) and the simulator write it.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imuedge.errors import DataError
+from imuedge.runtime.recording import ARRAY_FIELDS, FIELD_UNITS, OPTIONAL_FIELDS, Recording
+
+FORMAT_NAME = "imuedge-recording"
+SCHEMA_VERSION = 1
+SUFFIX = ".imurec.npz"
+_HEADER_KEY = "header"
+_EXTRA_PREFIX = "extra__"
+_REQUIRED_ARRAYS = tuple(f for f in ARRAY_FIELDS if f not in OPTIONAL_FIELDS)
+
+
+def write_recording(recording: Recording, path: str | Path) -> Path:
+    """Write ``recording`` (validated first) to ``path``; returns the path written.
+
+    The unit of each extra array is taken from ``recording.meta["extra_units"][name]``.
+    """
+    recording.validate()
+    path = Path(path)
+    if not path.name.endswith(SUFFIX):
+        path = path.with_name(path.name + SUFFIX)
+    arrays: dict[str, np.ndarray] = {}
+    fields: dict[str, Any] = {}
+    for name in ARRAY_FIELDS:
+        value = getattr(recording, name)
+        if value is None:
+            continue
+        arrays[name] = np.asarray(value)
+        unit, description = FIELD_UNITS[name]
+        fields[name] = {"unit": unit, "description": description, "shape": list(arrays[name].shape)}
+    extra_units = recording.meta.get("extra_units", {})
+    for name, value in recording.extras.items():
+        arrays[_EXTRA_PREFIX + name] = np.asarray(value)
+        fields[_EXTRA_PREFIX + name] = {
+            "unit": extra_units.get(name, ""),
+            "description": "extra array",
+            "shape": list(np.shape(value)),
+        }
+    header = {
+        "format": FORMAT_NAME,
+        "schema_version": SCHEMA_VERSION,
+        "name": recording.name,
+        "source": recording.source,
+        "rate_hz": float(recording.rate_hz),
+        "world_frame": recording.world_frame,
+        "quaternion_convention": "w, x, y, z; body to world",
+        "meta": recording.meta,
+        "fields": fields,
+    }
+    arrays[_HEADER_KEY] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    return path
+
+
+def read_header(path: str | Path) -> dict[str, Any]:
+    """The JSON header of a recording file, checked for format name and schema version."""
+    with _open_archive(path) as archive:
+        return _parse_header(archive, path)
+
+
+def read_recording(path: str | Path) -> Recording:
+    """Load and validate a recording file; DataError names the file and the field on any defect."""
+    path = Path(path)
+    with _open_archive(path) as archive:
+        header = _parse_header(archive, path)
+        listed = set(header.get("fields", {}))
+        present = set(archive.files) - {_HEADER_KEY}
+        for name in _REQUIRED_ARRAYS:
+            if name not in present:
+                raise DataError(f"{path}: required field {name!r} is missing")
+        if listed != present:
+            raise DataError(f"{path}: header lists fields {sorted(listed)} but the archive holds {sorted(present)}")
+        values = {name: archive[name] for name in present}
+    extras = {k[len(_EXTRA_PREFIX):]: v for k, v in values.items() if k.startswith(_EXTRA_PREFIX)}
+    try:
+        recording = Recording(
+            name=str(header["name"]),
+            source=str(header["source"]),
+            rate_hz=float(header["rate_hz"]),
+            world_frame=str(header.get("world_frame", "ENU")),
+            meta=dict(header.get("meta", {})),
+            extras=extras,
+            **{name: values.get(name) for name in ARRAY_FIELDS},
+        )
+    except KeyError as exc:
+        raise DataError(f"{path}: header key {exc.args[0]!r} is missing") from None
+    return recording.validate(origin=str(path))
+
+
+def _open_archive(path: str | Path):
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: no such recording file")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path}: not an imuedge recording (.npz archive): {exc}") from None
+
+
+def _parse_header(archive, path) -> dict[str, Any]:
+    if _HEADER_KEY not in archive.files:
+        raise DataError(f"{path}: field {_HEADER_KEY!r} is missing: not an imuedge recording")
+    try:
+        header = json.loads(archive[_HEADER_KEY].tobytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: header is not valid JSON: {exc}") from None
+    if header.get("format") != FORMAT_NAME:
+        raise DataError(f"{path}: header format is {header.get('format')!r}, expected {FORMAT_NAME!r}")
+    version = header.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise DataError(f"{path}: schema_version {version!r} is not supported (this imuedge reads {SCHEMA_VERSION})")
+    return header

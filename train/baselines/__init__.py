@@ -1,0 +1,1 @@
+"""Classical orientation and position baselines: integration, Mahony, VQF, strapdown INS."""

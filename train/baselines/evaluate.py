@@ -1,0 +1,118 @@
+"""Run every classical baseline on a recording and score it against the reference.
+
+Attitude: raw integration, rest-calibrated integration, Mahony 6D, VQF 6D.
+Position (DPI-LSTM's baselines): Direct INS (raw attitude, raw specific force), Bias INS
+(rest-calibrated gyro, specific force with its rest-norm error removed), Mahony INS (Mahony
+attitude, raw specific force). A method that cannot apply (no rest at the start, no reference
+position) is reported as not applicable with the reason, never as a number.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
+from imuedge.runtime.recording import Recording
+from imuedge.runtime.rotations import integrate_rates
+from imuedge.train.baselines.alignment import align_heading_at, start_from_reference
+from imuedge.train.baselines.mahony import level_from_accelerometer, mahony_6d
+from imuedge.train.baselines.rest_calibration import check_rest
+from imuedge.train.baselines.strapdown import strapdown_positions_m
+from imuedge.train.baselines.vqf_filter import vqf_6d
+from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
+
+ATTITUDE_METHODS = ("raw", "rest_calibrated", "mahony", "vqf_6d")
+POSITION_METHODS = ("direct_ins", "bias_ins", "mahony_ins")
+
+
+def integrate_from_reference(recording: Recording, gyr_rad_s: np.ndarray, k0: int) -> np.ndarray:
+    """Open-loop integration of ``gyr_rad_s`` from the reference orientation at k0 (NaN before k0)."""
+    q = integrate_rates(recording.quat_ref[k0], gyr_rad_s[k0:], np.diff(recording.t_s[k0:]))
+    return start_from_reference(q, recording.n_samples, k0)
+
+
+def attitude_estimates(recording: Recording) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
+    """({method: (N, 4) estimate or None}, {method: reason it is not applicable})."""
+    k0 = recording.first_valid_index()
+    rest = check_rest(recording)
+    estimates: dict[str, np.ndarray | None] = {}
+    notes: dict[str, str] = {}
+    estimates["raw"] = integrate_from_reference(recording, recording.gyr_rad_s, k0)
+    if rest.at_rest:
+        estimates["rest_calibrated"] = integrate_from_reference(recording, recording.gyr_rad_s - rest.gyro_bias_rad_s, k0)
+    else:
+        estimates["rest_calibrated"] = None
+        notes["rest_calibrated"] = (
+            f"not at rest over the first {rest.window_s:g} s (gyro std {rest.gyro_std_rad_s:.3f} rad/s)"
+        )
+    q_mahony = mahony_6d(recording.gyr_rad_s, recording.acc_m_s2, recording.dt_s,
+                         level_from_accelerometer(recording.acc_m_s2[0]))
+    estimates["mahony"] = align_heading_at(q_mahony, recording.quat_ref, k0)
+    estimates["vqf_6d"] = align_heading_at(vqf_6d(recording), recording.quat_ref, k0)
+    return estimates, notes
+
+
+def position_estimates(recording: Recording, attitudes: dict[str, np.ndarray | None]) -> tuple[dict, dict]:
+    """({method: (N, 3) positions or None}, {method: reason}) for the three INS baselines."""
+    notes: dict[str, str] = {}
+    if recording.pos_ref_m is None:
+        return {m: None for m in POSITION_METHODS}, {m: "no reference position" for m in POSITION_METHODS}
+    k0 = recording.first_valid_index()
+    rest = check_rest(recording)
+    out = {
+        "direct_ins": strapdown_positions_m(recording, attitudes["raw"], recording.acc_m_s2, k0),
+        "mahony_ins": strapdown_positions_m(recording, attitudes["mahony"], recording.acc_m_s2, k0),
+        "bias_ins": None,
+    }
+    if attitudes["rest_calibrated"] is not None:
+        # At rest only the norm of the specific-force error is observable without a reference.
+        norm = np.linalg.norm(rest.acc_mean_m_s2)
+        acc_bias = rest.acc_mean_m_s2 * (1.0 - STANDARD_GRAVITY_M_S2 / norm)
+        out["bias_ins"] = strapdown_positions_m(recording, attitudes["rest_calibrated"], recording.acc_m_s2 - acc_bias, k0)
+    else:
+        notes["bias_ins"] = "no rest at the start to calibrate from"
+    return out, notes
+
+
+def evaluate_baselines(recording: Recording) -> dict[str, Any]:
+    """Metrics of every baseline on one recording (JSON-ready)."""
+    attitudes, attitude_notes = attitude_estimates(recording)
+    positions, position_notes = position_estimates(recording, attitudes)
+    mask = recording.eval_mask & recording.ref_valid
+    attitude_rows = {
+        m: orientation_errors_deg(q, recording.quat_ref, mask) if q is not None else {"note": attitude_notes[m]}
+        for m, q in attitudes.items()
+    }
+    position_rows = {}
+    for m, p in positions.items():
+        if p is None:
+            position_rows[m] = {"note": position_notes[m]}
+            continue
+        ape = ape_translation_m(p, recording.pos_ref_m, mask)
+        position_rows[m] = {"ape_rmse_m": ape["rmse"], "ape_max_m": ape["max"], **position_metrics_m(p, recording.pos_ref_m, mask)}
+    return {
+        "recording": recording.name,
+        "source": recording.source,
+        "rate_hz": recording.rate_hz,
+        "duration_s": recording.duration_s,
+        "first_valid_index": recording.first_valid_index(),
+        "n_eval_samples": int(mask.sum()),
+        "attitude": attitude_rows,
+        "position": position_rows,
+    }
+
+
+def mean_over_recordings(results: list[dict[str, Any]], group: str) -> dict[str, dict[str, float]]:
+    """Per method, the mean of each metric over the recordings where the method applied."""
+    means: dict[str, dict[str, float]] = {}
+    for method in results[0][group]:
+        rows = [r[group][method] for r in results if "note" not in r[group][method]]
+        if not rows:
+            means[method] = {"note": "not applicable on any recording"}
+            continue
+        keys = [k for k in rows[0] if k != "n_samples"]
+        means[method] = {k: float(np.mean([row[k] for row in rows])) for k in keys}
+        means[method]["n_recordings"] = len(rows)
+    return means

@@ -1,0 +1,46 @@
+"""Start-up rest calibration: the gyro bias is the mean rate over the first seconds at rest.
+
+A vehicle at its dock (and every BROAD trial) starts at rest; a recording that does not (TUM-VI)
+gets no rest calibration rather than a wrong one — ``RestCheck.at_rest`` says which.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from imuedge.runtime.recording import Recording
+
+REST_WINDOW_S = 2.0
+# Stillness thresholds: BROAD's rests show a gyro std of about 0.002 rad/s and a specific-force
+# norm std of about 0.07 m/s²; a hand-held TUM-VI start shows 0.09–0.2 rad/s.
+MAX_GYRO_STD_RAD_S = 0.01
+MAX_ACC_NORM_STD_M_S2 = 0.2
+
+
+@dataclass(frozen=True)
+class RestCheck:
+    at_rest: bool
+    gyro_bias_rad_s: np.ndarray  # (3,) mean rate over the window
+    acc_mean_m_s2: np.ndarray  # (3,) mean specific force over the window
+    gyro_std_rad_s: float
+    acc_norm_std_m_s2: float
+    window_s: float
+
+
+def check_rest(recording: Recording, window_s: float = REST_WINDOW_S) -> RestCheck:
+    """Statistics of the first ``window_s`` seconds and whether the IMU was still over them."""
+    n = max(2, int(np.searchsorted(recording.t_s, recording.t_s[0] + window_s)))
+    gyr = recording.gyr_rad_s[:n]
+    acc = recording.acc_m_s2[:n]
+    gyro_std = float(np.max(np.std(gyr, axis=0)))
+    acc_norm_std = float(np.std(np.linalg.norm(acc, axis=1)))
+    return RestCheck(
+        at_rest=gyro_std <= MAX_GYRO_STD_RAD_S and acc_norm_std <= MAX_ACC_NORM_STD_M_S2,
+        gyro_bias_rad_s=gyr.mean(axis=0),
+        acc_mean_m_s2=acc.mean(axis=0),
+        gyro_std_rad_s=gyro_std,
+        acc_norm_std_m_s2=acc_norm_std,
+        window_s=window_s,
+    )

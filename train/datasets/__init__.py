@@ -1,0 +1,1 @@
+"""Readers for external datasets (BROAD, TUM-VI, EuRoC/ASL) and resampling."""

@@ -1,0 +1,38 @@
+"""Read a numeric CSV with a header row into named columns, with errors that name file and column."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from imuedge.errors import DataError
+
+
+def read_csv_columns(path: Path, columns: list[str], header_aliases: dict[str, str] | None = None) -> dict[str, np.ndarray]:
+    """Columns of ``path`` by name (float64). ``header_aliases`` maps a file's header text to our name."""
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    with open(path, encoding="utf-8") as fh:
+        header = [h.strip() for h in fh.readline().strip().split(",")]
+    if header_aliases:
+        header = [header_aliases.get(h, h) for h in header]
+    for name in columns:
+        if name not in header:
+            raise DataError(f"{path}: column {name!r} is missing (header has {header})")
+    try:
+        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
+    except ValueError as exc:
+        raise DataError(f"{path}: not a numeric CSV table: {exc}") from None
+    if table.shape[1] != len(header):
+        raise DataError(f"{path}: rows have {table.shape[1]} values but the header names {len(header)} columns")
+    if table.shape[0] < 2:
+        raise DataError(f"{path}: needs at least 2 data rows, found {table.shape[0]}")
+    return {name: table[:, header.index(name)] for name in columns}
+
+
+def check_increasing(path: Path, column: str, t: np.ndarray) -> None:
+    """Raise DataError naming the row where time ``t`` first fails to increase."""
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        raise DataError(f"{path}: column {column!r} is not strictly increasing at data row {int(bad[0]) + 2}")

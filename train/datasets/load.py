@@ -1,0 +1,56 @@
+"""Find and load every recording under a path, whatever its format.
+
+A path may be: a BROAD folder (``NN_*.hdf5``), a TUM-VI folder (``dataset-*.csv`` + ``*_gt.csv``),
+an EuRoC/ASL folder (holding ``mav0/``) or a folder of them, a folder of project recordings
+(``*.imurec.npz``), or one file of any of these.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Iterator
+
+from imuedge.errors import DataError
+from imuedge.runtime.recording import Recording
+from imuedge.runtime.recording_file import SUFFIX, read_recording
+
+
+def _readers_for_file(path: Path) -> Callable[[Path], Recording] | None:
+    if path.name.endswith(SUFFIX):
+        return read_recording
+    if path.suffix in (".hdf5", ".h5"):
+        from imuedge.train.datasets.broad import read_broad_trial
+
+        return read_broad_trial
+    if path.suffix == ".csv" and path.name.startswith("dataset-") and not path.stem.endswith("_gt"):
+        from imuedge.train.datasets.tumvi import read_tumvi_room
+
+        return read_tumvi_room
+    return None
+
+
+def find_recordings(path: str | Path) -> list[tuple[Path, Callable[[Path], Recording]]]:
+    """(path, reader) for every recording under ``path``, sorted by name."""
+    path = Path(path)
+    if not path.exists():
+        raise DataError(f"{path}: no such file or folder")
+    if path.is_file():
+        reader = _readers_for_file(path)
+        if reader is None:
+            raise DataError(f"{path}: not a recognised recording (BROAD .hdf5, TUM-VI .csv, {SUFFIX})")
+        return [(path, reader)]
+    if (path / "mav0").is_dir():
+        from imuedge.train.datasets.euroc import read_euroc_folder
+
+        return [(path, read_euroc_folder)]
+    found = [(p, r) for p in sorted(path.iterdir()) if p.is_file() and (r := _readers_for_file(p))]
+    found += [entry for p in sorted(path.iterdir()) if p.is_dir() and (p / "mav0").is_dir() for entry in find_recordings(p)]
+    if not found:
+        raise DataError(f"{path}: holds no recordings (BROAD .hdf5, TUM-VI .csv, EuRoC mav0/, {SUFFIX})")
+    return found
+
+
+def iter_recordings(path: str | Path) -> Iterator[Recording]:
+    """Load the recordings under ``path`` one at a time."""
+    for file_path, reader in find_recordings(path):
+        yield reader(file_path)
