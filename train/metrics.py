@@ -128,7 +128,8 @@ def rpe(
 
 def regression_metrics(estimate: np.ndarray, reference: np.ndarray, mask: np.ndarray | None = None,
                        residual_fn=None) -> dict[str, float]:
-    """MSE, RMSE, MAE and R² (DPI-LSTM Tables 4–6), pooled over all axes; R² averaged over axes.
+    """MSE, RMSE, MAE and R² (DPI-LSTM Tables 4–6), pooled over all axes; R² averaged over the axes whose
+    reference varies.
 
     ``residual_fn(estimate, reference)`` replaces the plain difference (for angles: wrapped).
     """
@@ -137,11 +138,14 @@ def regression_metrics(estimate: np.ndarray, reference: np.ndarray, mask: np.nda
     residual = (est - ref) if residual_fn is None else residual_fn(est, ref)
     ss_res = np.sum(residual**2, axis=0)
     ss_tot = np.sum((ref - ref.mean(axis=0)) ** 2, axis=0)
+    # R² is undefined on an axis whose reference does not vary; average over the others
+    varying = ss_tot > 0
+    r2 = float(np.mean(1.0 - ss_res[varying] / ss_tot[varying])) if varying.any() else float("nan")
     return {
         "mse": float(np.mean(residual**2)),
         "rmse": _rms(residual),
         "mae": float(np.mean(np.abs(residual))),
-        "r2": float(np.mean(1.0 - ss_res / ss_tot)),
+        "r2": r2,
         "n_samples": int(usable.sum()),
     }
 
