@@ -37,6 +37,30 @@ def _cmd_baselines(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sim_generate(args: argparse.Namespace) -> int:
+    from imuedge.firmware_sim.generate import generate_dataset
+    from imuedge.firmware_sim.scenarios import scenario
+
+    sc = scenario(args.preset)
+    sequences = args.sequences or sc.default_sequences
+    minutes = args.minutes or sc.default_minutes
+
+    def progress(done, total, name):
+        print(f"[{done}/{total}] {name}", file=sys.stderr, flush=True)
+
+    split = generate_dataset(args.preset, sequences, minutes, args.seed, args.out, args.test_sequences, progress)
+    print(f"wrote {sequences} x {minutes:g} min of {args.preset} to {args.out} "
+          f"({len(split['train'])} train, {len(split['test'])} test; split.json)")
+    return 0
+
+
+def _cmd_sim_allan(args: argparse.Namespace) -> int:
+    from imuedge.firmware_sim.allan_check import format_allan_check, static_allan_check
+
+    print(format_allan_check(static_allan_check(args.imu, args.hours, args.seed)))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imuedge", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -45,6 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate-hz", type=float, default=None, help="resample (anti-aliased) to this rate first")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=_cmd_baselines)
+
+    sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
+    p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")
+    p.add_argument("--preset", choices=["auv", "uav"], required=True)
+    p.add_argument("--sequences", type=int, default=None, help="default: 33 for auv (the UGDN-like set), 12 for uav")
+    p.add_argument("--test-sequences", type=int, default=None, help="held out for test (default: 9 auv, 3 uav)")
+    p.add_argument("--minutes", type=float, default=None, help="per sequence (default: 10 auv, 3 uav)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_sim_generate)
+    p = sim.add_parser("allan", help="static run of an IMU preset: Allan deviation measured against the model")
+    p.add_argument("--imu", default="mems_100hz", help="mems_100hz, mpu9250_500hz or fog_sins_100hz")
+    p.add_argument("--hours", type=float, default=6.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_sim_allan)
     return parser
 
 

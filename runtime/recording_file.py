@@ -23,6 +23,7 @@ SCHEMA_VERSION = 1
 SUFFIX = ".imurec.npz"
 _HEADER_KEY = "header"
 _EXTRA_PREFIX = "extra__"
+_FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _REQUIRED_ARRAYS = tuple(f for f in ARRAY_FIELDS if f not in OPTIONAL_FIELDS)
 
 
@@ -65,9 +66,18 @@ def write_recording(recording: Recording, path: str | Path) -> Path:
     }
     arrays[_HEADER_KEY] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
+    _write_npz_deterministic(path, arrays)
     return path
+
+
+def _write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Like ``np.savez_compressed`` but with fixed zip timestamps, so equal data gives equal bytes."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(name + ".npy", date_time=_FIXED_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with archive.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
 
 
 def read_header(path: str | Path) -> dict[str, Any]:
