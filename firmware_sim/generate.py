@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from imuedge.errors import ConfigError
 from imuedge.firmware_sim.dvl import simulate_dvl
 from imuedge.firmware_sim.imu_error_model import SensorUnit, draw_unit, measure
 from imuedge.firmware_sim.scenarios import Scenario, scenario
@@ -61,8 +62,6 @@ def generate_dataset(preset: str, n_sequences: int, minutes: float, seed: int, o
     sc = scenario(preset)
     n_test = sc.default_test_sequences if n_test is None else n_test
     if not 0 <= n_test < n_sequences:
-        from imuedge.errors import ConfigError
-
         raise ConfigError(f"--test-sequences must be in [0, {n_sequences}), got {n_test}")
     out_dir = Path(out_dir)
     root = np.random.SeedSequence(seed)

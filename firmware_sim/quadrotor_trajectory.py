@@ -12,27 +12,13 @@ from __future__ import annotations
 import numpy as np
 
 from imuedge.firmware_sim.trajectory import GRAVITY_WORLD_M_S2, Trajectory, smooth_random_signal, smootherstep, trajectory_from_samples
-from imuedge.runtime.rotations import quat_normalize
+from imuedge.runtime.rotations import matrix_to_quat
 
 # Keep the thrust direction well defined: never accelerate downward faster than this fraction of g,
 # and tilt at most this far (beyond it the yaw construction below nears its singularity at 90°;
 # the missing horizontal thrust reads as aerodynamic side force, and the truth stays consistent).
 _MIN_THRUST_UP_FRACTION = 0.3
 _MAX_TILT_RAD = np.deg2rad(65.0)
-
-
-def _rotation_to_quat(r: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices → (N, 4) quaternions (Shepperd's method, numerically safe)."""
-    trace = np.trace(r, axis1=1, axis2=2)
-    q = np.empty((r.shape[0], 4))
-    q[:, 0] = np.sqrt(np.maximum(0.0, 1 + trace)) / 2
-    q[:, 1] = np.sqrt(np.maximum(0.0, 1 + r[:, 0, 0] - r[:, 1, 1] - r[:, 2, 2])) / 2
-    q[:, 2] = np.sqrt(np.maximum(0.0, 1 - r[:, 0, 0] + r[:, 1, 1] - r[:, 2, 2])) / 2
-    q[:, 3] = np.sqrt(np.maximum(0.0, 1 - r[:, 0, 0] - r[:, 1, 1] + r[:, 2, 2])) / 2
-    q[:, 1] = np.copysign(q[:, 1], r[:, 2, 1] - r[:, 1, 2])
-    q[:, 2] = np.copysign(q[:, 2], r[:, 0, 2] - r[:, 2, 0])
-    q[:, 3] = np.copysign(q[:, 3], r[:, 1, 0] - r[:, 0, 1])
-    return quat_normalize(q)
 
 
 def _yaw_spins(rng: np.random.Generator, t: np.ndarray, start_s: float) -> np.ndarray:
@@ -79,5 +65,5 @@ def quadrotor_trajectory(rng: np.random.Generator, duration_s: float, rate_hz: f
     y_body = np.cross(z_body, x_course)
     y_body /= np.linalg.norm(y_body, axis=1, keepdims=True)
     x_body = np.cross(y_body, z_body)
-    quat = _rotation_to_quat(np.stack([x_body, y_body, z_body], axis=2))
+    quat = matrix_to_quat(np.stack([x_body, y_body, z_body], axis=2))
     return trajectory_from_samples(rate_hz, quat[:n_out], vel[:n_out], pos0_m=pos[0])

@@ -143,6 +143,31 @@ def integrate_rates(q0: np.ndarray, gyr_rad_s: np.ndarray, dt_s: np.ndarray | fl
     return out
 
 
+def matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices (columns: body axes in world) → (..., 4) unit quaternions.
+
+    Shepperd's method: of the four ways to build q (each = 4·q_i·q), use the one whose pivot q_i
+    is largest, so no component is recovered from a small number (accurate to rounding for every
+    rotation). The sign is arbitrary; apply ``quat_sign_continuity`` along a sequence.
+    """
+    r = np.asarray(r, dtype=float)
+    m = lambda i, j: r[..., i, j]  # noqa: E731 — keeps the four rows below readable
+    trace = m(0, 0) + m(1, 1) + m(2, 2)
+    candidates = np.stack(
+        (
+            np.stack((1 + trace, m(2, 1) - m(1, 2), m(0, 2) - m(2, 0), m(1, 0) - m(0, 1)), axis=-1),
+            np.stack((m(2, 1) - m(1, 2), 1 + m(0, 0) - m(1, 1) - m(2, 2), m(0, 1) + m(1, 0), m(0, 2) + m(2, 0)), axis=-1),
+            np.stack((m(0, 2) - m(2, 0), m(0, 1) + m(1, 0), 1 - m(0, 0) + m(1, 1) - m(2, 2), m(1, 2) + m(2, 1)), axis=-1),
+            np.stack((m(1, 0) - m(0, 1), m(0, 2) + m(2, 0), m(1, 2) + m(2, 1), 1 - m(0, 0) - m(1, 1) + m(2, 2)), axis=-1),
+        ),
+        axis=-2,
+    )
+    pivots = np.stack([candidates[..., i, i] for i in range(4)], axis=-1)
+    best = np.argmax(pivots, axis=-1)[..., None, None]
+    chosen = np.take_along_axis(candidates, np.broadcast_to(best, best.shape[:-1] + (4,)), axis=-2)[..., 0, :]
+    return quat_normalize(chosen)
+
+
 def quat_to_euler_rpy(q: np.ndarray) -> np.ndarray:
     """(roll, pitch, yaw) in rad of unit quaternion(s), intrinsic Z-Y-X; pitch clipped to ±π/2."""
     q = np.asarray(q, dtype=float)

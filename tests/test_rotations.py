@@ -28,6 +28,12 @@ def test_product_is_associative_and_matches_matrices(p, q, r):
 
 
 @given(quat)
+def test_matrix_to_quat_inverts_the_rotation_matrix(q):
+    back = R.matrix_to_quat(rotation_matrix(q)[None])[0]
+    assert min(np.abs(back - q).max(), np.abs(back + q).max()) < 1e-9
+
+
+@given(quat)
 def test_inverse_gives_identity(q):
     np.testing.assert_allclose(R.quat_multiply(q, R.quat_inverse(q)), [1, 0, 0, 0], atol=1e-12)
 
