@@ -36,3 +36,10 @@ def check_increasing(path: Path, column: str, t: np.ndarray) -> None:
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         raise DataError(f"{path}: column {column!r} is not strictly increasing at data row {int(bad[0]) + 2}")
+
+
+def check_finite_rows(path: Path, column_group: str, values: np.ndarray) -> None:
+    """Raise DataError naming the first data row where ``values`` (rows × columns) has NaN or Inf."""
+    bad = ~np.all(np.isfinite(values), axis=1)
+    if bad.any():
+        raise DataError(f"{path}: column {column_group} has NaN or Inf at data row {int(np.flatnonzero(bad)[0]) + 2}")

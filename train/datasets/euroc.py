@@ -14,7 +14,7 @@ import numpy as np
 
 from imuedge.errors import DataError
 from imuedge.runtime.recording import Recording
-from imuedge.train.datasets.csv_table import check_increasing, read_csv_columns
+from imuedge.train.datasets.csv_table import check_finite_rows, check_increasing, read_csv_columns
 from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
 
 _IMU_COLUMNS = ["timestamp", "w_x", "w_y", "w_z", "a_x", "a_y", "a_z"]
@@ -50,10 +50,8 @@ def read_euroc_folder(folder: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
     check_increasing(gt_path, "#timestamp [ns]", gt["timestamp"])
     gyr = np.stack([imu[f"w_{a}"] for a in "xyz"], axis=1)
     acc = np.stack([imu[f"a_{a}"] for a in "xyz"], axis=1)
-    for name, values in (("w_RS_S", gyr), ("a_RS_S", acc)):
-        bad = ~np.all(np.isfinite(values), axis=1)
-        if bad.any():
-            raise DataError(f"{imu_path}: column {name}_* has NaN or Inf at data row {int(np.flatnonzero(bad)[0]) + 2}")
+    check_finite_rows(imu_path, "w_RS_S_*", gyr)
+    check_finite_rows(imu_path, "a_RS_S_*", acc)
     t0_ns = imu["timestamp"][0]
     t_imu = (imu["timestamp"] - t0_ns) * _NS_TO_S
     t_gt = (gt["timestamp"] - t0_ns) * _NS_TO_S

@@ -14,9 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.errors import DataError
 from imuedge.runtime.recording import Recording
-from imuedge.train.datasets.csv_table import check_increasing, read_csv_columns
+from imuedge.train.datasets.csv_table import check_finite_rows, check_increasing, read_csv_columns
 from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
 
 _IMU_COLUMNS = ["Time"] + [f"angular_velocity.{a}" for a in "xyz"] + [f"linear_acceleration.{a}" for a in "xyz"]
@@ -36,10 +35,8 @@ def read_tumvi_room(imu_csv: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) -
     check_increasing(gt_path, "Time", gt["Time"])
     gyr = np.stack([imu[f"angular_velocity.{a}"] for a in "xyz"], axis=1)
     acc = np.stack([imu[f"linear_acceleration.{a}"] for a in "xyz"], axis=1)
-    for name, values in (("angular_velocity", gyr), ("linear_acceleration", acc)):
-        bad = ~np.all(np.isfinite(values), axis=1)
-        if bad.any():
-            raise DataError(f"{imu_path}: column {name}.* has NaN or Inf at data row {int(np.flatnonzero(bad)[0]) + 2}")
+    check_finite_rows(imu_path, "angular_velocity.*", gyr)
+    check_finite_rows(imu_path, "linear_acceleration.*", acc)
     quat_wxyz = np.stack([gt[f"transform.rotation.{a}"] for a in "wxyz"], axis=1)
     pos = np.stack([gt[f"transform.translation.{a}"] for a in "xyz"], axis=1)
     t0 = float(imu["Time"][0])
