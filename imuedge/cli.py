@@ -61,6 +61,28 @@ def _cmd_sim_allan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from imuedge.train.run import train_from_config
+
+    payload = train_from_config(args.config, args.set or [], args.out, progress=not args.no_progress)
+    test = payload["metrics"]["test"]
+    shown = {k: round(v, 4) for k, v in test.items() if isinstance(v, float)}
+    print(f"trained {payload['config']['name']} in {payload['train_time_s']:.0f} s -> {payload['config']['out']}; test: {shown}")
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from imuedge.train.evaluate_models import evaluate_models
+
+    report = evaluate_models(args.model, args.data, split=args.split, plots_dir=args.plots)
+    if args.json:
+        json.dump(report["data"], sys.stdout, indent=1, allow_nan=True)
+        print()
+    else:
+        print(report["text"])
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imuedge", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -69,6 +91,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate-hz", type=float, default=None, help="resample (anti-aliased) to this rate first")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=_cmd_baselines)
+
+    p = sub.add_parser("train", help="train a model from a YAML config (configs/*.yaml)")
+    p.add_argument("--config", required=True)
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a config value (repeatable), e.g. --set model.dual_branch=false")
+    p.add_argument("--out", default=None, help="model directory (default: the config's out)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("eval", help="the seed papers' tables: trained models beside the classical baselines")
+    p.add_argument("--model", action="append", required=True, help="model directory (repeatable)")
+    p.add_argument("--data", required=True, help="recordings folder (the models' test split is used)")
+    p.add_argument("--split", choices=["test", "train", "all"], default="test")
+    p.add_argument("--plots", default=None, help="write PNG plots into this folder")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_eval)
 
     sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
     p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")

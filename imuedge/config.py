@@ -37,6 +37,12 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
         return tuple(items) if origin is tuple else items
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if hint is float and isinstance(value, str):
+        # PyYAML (YAML 1.1) reads 1.0e6 and 1e-3 — without a sign or dot in the exponent form — as strings.
+        try:
+            return float(value)
+        except ValueError:
+            pass
     if hint in (int, float, str, bool) and not (type(value) is hint):
         raise ConfigError(f"{where}: expected {hint.__name__}, got {value!r}")
     return value
@@ -58,8 +64,8 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
     return cls(**kwargs)
 
 
-def load_config(path: str | Path, cls: type[T]) -> T:
-    """Read a YAML file onto dataclass ``cls``."""
+def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
+    """The top-level mapping of a YAML file (ConfigError if missing, invalid or not a mapping)."""
     import yaml
 
     path = Path(path)
@@ -71,6 +77,33 @@ def load_config(path: str | Path, cls: type[T]) -> T:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: top level must be a mapping")
+    return data
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``section.key=value`` overrides (value parsed as YAML) to a nested mapping, in place.
+
+    A misspelled key is still caught: the dataclass loader rejects keys it does not know.
+    """
+    import yaml
+
+    for item in overrides:
+        key_path, sep, raw = item.partition("=")
+        if not sep:
+            raise ConfigError(f"override {item!r}: expected section.key=value")
+        node = data
+        *parents, leaf = key_path.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {item!r}: {part!r} is not a section")
+        node[leaf] = yaml.safe_load(raw)
+    return data
+
+
+def load_config(path: str | Path, cls: type[T], overrides: list[str] | None = None) -> T:
+    """Read a YAML file onto dataclass ``cls``, after optional ``section.key=value`` overrides."""
+    data = apply_overrides(read_yaml_mapping(path), overrides or [])
     return from_dict(cls, data, where=str(path))
 
 

@@ -1,0 +1,113 @@
+"""Training configs (YAML → dataclasses; an unknown key is an error — see imuedge.config).
+
+Two tasks: ``gyro`` (UGDN, Gyros-Net: corrected rates under the rotation-increment loss) and
+``dpi`` (DPI-LSTM and its ablations: preintegrated pose under data + physics losses).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class DataConfig:
+    path: str  # folder of recordings (BROAD, TUM-VI, EuRoC, or .imurec.npz with split.json)
+    train: list[str] = field(default_factory=list)  # name prefixes; empty → split.json "train"
+    test: list[str] = field(default_factory=list)  # name prefixes; empty → split.json "test"
+    rate_hz: float | None = None  # resample first (anti-aliased)
+    rest_calibration: bool = True  # subtract the start-up rest bias from the gyro input
+
+
+@dataclass
+class AugmentConfig:
+    gyro_noise_std_rad_s: float = 0.0
+    acc_noise_std_m_s2: float = 0.0
+    gyro_bias_std_rad_s: float = 0.0  # constant per training crop
+    acc_bias_std_m_s2: float = 0.0
+
+
+@dataclass
+class GyroModelConfig:
+    kind: str  # "ugdn" | "gyros_net"
+    dropout: float = 0.1
+    correction_scale_rad_s: float = 0.05
+
+
+@dataclass
+class GyroLossConfig:
+    scales_frames: list[int] = field(default_factory=lambda: [16, 32])  # rotation increments (powers of 2)
+    huber_delta_rad: float = 0.005
+    loss_scale: float = 1.0e6  # Brossard's w: keeps the loss gradient above Adam's coupled weight decay
+
+
+@dataclass
+class OptimConfig:
+    steps: int = 600
+    lr: float = 0.01
+    weight_decay: float = 0.1
+    restart_period_steps: int = 100  # cosine warm restarts, period doubling
+    min_lr: float = 1.0e-3
+    batch_sequences: int = 16
+    sequence_frames: int = 8192  # training crop length
+    grad_clip_norm: float | None = None
+
+
+@dataclass
+class GyroTrainConfig:
+    task: str  # "gyro"
+    name: str
+    data: DataConfig
+    model: GyroModelConfig
+    seed: int = 0
+    threads: int = 2
+    out: str = "models/unnamed"
+    loss: GyroLossConfig = field(default_factory=GyroLossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+
+@dataclass
+class DpiModelConfig:
+    window_frames: int = 40
+    hidden: int = 128
+    layers: int = 2
+    branch_hidden: int = 64
+    dual_branch: bool = True  # False: one joint head (the LSTM / PI-LSTM ablations)
+    form: str = "window"  # "window" | "stateful"
+
+
+@dataclass
+class DpiLossConfig:
+    physics: bool = True  # False: data term only (the LSTM / D-LSTM ablations)
+    quat_weight: float = 0.1
+    vec_weight: float = 0.02
+    acc_weight: float = 5.0e-3
+    vel_weight: float = 0.1
+    pos_weight: float = 0.1
+
+
+@dataclass
+class DpiOptimConfig:
+    steps: int = 1500
+    lr: float = 1.0e-3
+    weight_decay: float = 0.0
+    batch_windows: int = 256  # window form: random windows per step
+    tbptt_frames: int = 200  # stateful form: frames per truncated-BPTT chunk (all sequences in a batch)
+    grad_clip_norm: float = 0.5
+
+
+@dataclass
+class DpiTrainConfig:
+    task: str  # "dpi"
+    name: str
+    data: DataConfig
+    seed: int = 0
+    threads: int = 2
+    out: str = "models/unnamed"
+    model: DpiModelConfig = field(default_factory=DpiModelConfig)
+    loss: DpiLossConfig = field(default_factory=DpiLossConfig)
+    optim: DpiOptimConfig = field(default_factory=DpiOptimConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+
+TASKS = {"gyro": GyroTrainConfig, "dpi": DpiTrainConfig}

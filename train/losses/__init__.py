@@ -1,0 +1,1 @@
+"""Training losses: rotation increments (gyro denoisers) and DPI-LSTM's data + physics terms."""

@@ -1,0 +1,22 @@
+"""The seed models: UGDN and Gyros-Net (gyro denoisers) and DPI-LSTM (pose increments).
+
+Every model here is causal and has a streaming ``step`` that carries explicit state (conv shift
+buffers, LSTM h/c), so export/ can trace it as the vehicle will run it. ``build_model`` rebuilds a
+model from the arguments stored in a checkpoint (nanoGPT style).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from imuedge.errors import ModelError
+
+
+def build_model(kind: str, args: dict[str, Any]):
+    from imuedge.train.models.dpi_lstm import DpiLstm
+    from imuedge.train.models.gyro_denoiser import GyrosNet, Ugdn
+
+    classes = {"ugdn": Ugdn, "gyros_net": GyrosNet, "dpi_lstm": DpiLstm}
+    if kind not in classes:
+        raise ModelError(f"unknown model kind {kind!r}; expected one of {sorted(classes)}")
+    return classes[kind](**args)

@@ -1,0 +1,30 @@
+"""``imuedge train``: read a config, pick the task's trainer, write the model directory."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from imuedge.config import apply_overrides, from_dict, read_yaml_mapping
+from imuedge.errors import ConfigError
+from imuedge.train.config_schema import TASKS
+
+
+def resolve_config(path: str, overrides: list[str], out: str | None = None):
+    data = apply_overrides(read_yaml_mapping(path), overrides)
+    if out:
+        data["out"] = out
+    task = data.get("task")
+    if task not in TASKS:
+        raise ConfigError(f"{path}: task must be one of {sorted(TASKS)}, got {task!r}")
+    return from_dict(TASKS[task], data, where=path)
+
+
+def train_from_config(path: str, overrides: list[str], out: str | None = None, progress: bool = True) -> dict[str, Any]:
+    cfg = resolve_config(path, overrides, out)
+    if cfg.task == "gyro":
+        from imuedge.train.train_gyro import train_gyro
+
+        return train_gyro(cfg, progress)
+    from imuedge.train.train_dpi import train_dpi
+
+    return train_dpi(cfg, progress)

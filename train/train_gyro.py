@@ -1,0 +1,106 @@
+"""Train a gyro denoiser (UGDN or Gyros-Net) — UGDN §3.4–3.5 and Brossard et al.'s recipe.
+
+Adam (lr 0.01, weight decay 0.1), cosine annealing with warm restarts, long crops of whole
+recordings, noise and bias augmentation, the multi-scale rotation-increment Huber loss. At the
+end the model is scored on the test recordings and written as a model directory.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from imuedge.errors import ConfigError
+from imuedge.config import config_to_dict
+from imuedge.train.baselines.evaluate import integrate_from_reference
+from imuedge.train.checkpoint import save_model_dir
+from imuedge.train.config_schema import GyroTrainConfig
+from imuedge.train.gyro_batches import GyroCropSampler, GyroTrainingSequence, step_times_s
+from imuedge.train.gyro_inference import corrected_rates_rad_s
+from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss
+from imuedge.train.metrics import orientation_errors_deg
+from imuedge.train.models import build_model
+from imuedge.train.training_data import input_statistics, load_split, model_input
+
+
+def seed_everything(seed: int, threads: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+
+
+def _model_args(cfg: GyroTrainConfig) -> dict[str, Any]:
+    if cfg.model.kind not in ("ugdn", "gyros_net"):
+        raise ConfigError(f"model.kind: {cfg.model.kind!r} is not a gyro model (ugdn, gyros_net)")
+    return {"dropout": cfg.model.dropout, "correction_scale_rad_s": cfg.model.correction_scale_rad_s}
+
+
+def _training_sequences(recordings, rest_calibration: bool) -> list[GyroTrainingSequence]:
+    return [GyroTrainingSequence(r.name, model_input(r, rest_calibration).imu, step_times_s(r.t_s), r.quat_ref, r.ref_valid)
+            for r in recordings]
+
+
+def score_on_recordings(model, recordings, rest_calibration: bool) -> dict[str, Any]:
+    """Per test recording and mean orientation errors of open-loop integration of the corrected rates."""
+    rows = {}
+    for r in recordings:
+        q = integrate_from_reference(r, corrected_rates_rad_s(model, r, rest_calibration), r.first_valid_index())
+        rows[r.name] = orientation_errors_deg(q, r.quat_ref, r.eval_mask & r.ref_valid)
+    keys = [k for k in next(iter(rows.values())) if k != "n_samples"] if rows else []
+    return {"recordings": rows, "mean": {k: float(np.mean([row[k] for row in rows.values()])) for k in keys}}
+
+
+def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
+    seed_everything(cfg.seed, cfg.threads)
+    started = time.perf_counter()
+    recordings, split = load_split(cfg.data)
+    rate_hz = float(np.median([r.rate_hz for r in recordings["train"]]))
+    sequences = _training_sequences(recordings["train"], cfg.data.rest_calibration)
+
+    model_args = _model_args(cfg)
+    model = build_model(cfg.model.kind, model_args)
+    model.set_normalization(*map(torch.from_numpy, input_statistics([s.imu for s in sequences])))
+    smallest_scale = cfg.loss.scales_frames[0]
+    skip_blocks = math.ceil(model.receptive_field_frames / smallest_scale)
+    sampler = GyroCropSampler(sequences, cfg.optim.sequence_frames, smallest_scale, cfg.augment, cfg.seed)
+
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
+        optimizer, T_0=cfg.optim.restart_period_steps, T_mult=2, eta_min=cfg.optim.min_lr)
+    losses = []
+    model.train()
+    bar = tqdm(range(cfg.optim.steps), desc=f"train {cfg.name}", disable=not progress, file=sys.stderr)
+    for _ in bar:
+        imu, dt, dq_ref, valid = sampler.batch(cfg.optim.batch_sequences)
+        loss = cfg.loss.loss_scale * rotation_increment_loss(
+            model(imu), dt, dq_ref, valid, cfg.loss.scales_frames, cfg.loss.huber_delta_rad, skip_blocks)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.optim.grad_clip_norm:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.optim.grad_clip_norm)
+        optimizer.step()
+        scheduler.step()
+        losses.append(loss.item())
+        bar.set_postfix(loss=f"{losses[-1]:.4g}", lr=f"{scheduler.get_last_lr()[0]:.2g}")
+    train_time_s = time.perf_counter() - started
+    model.eval()
+    metrics = score_on_recordings(model, recordings["test"], cfg.data.rest_calibration)
+    payload = {
+        "config": config_to_dict(cfg),
+        "split": split,
+        "inputs": {"rate_hz": rate_hz, "rest_calibration": cfg.data.rest_calibration, "channels": "gyr_rad_s(3), acc_m_s2(3)",
+                   "receptive_field_frames": model.receptive_field_frames},
+        "metrics": {"test": metrics["mean"], "test_recordings": metrics["recordings"]},
+        "loss_history": losses,
+        "train_time_s": train_time_s,
+        "parameters": sum(p.numel() for p in model.parameters()),
+    }
+    save_model_dir(cfg.out, model, model_args, payload)
+    return payload
