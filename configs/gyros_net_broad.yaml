@@ -9,6 +9,7 @@ out: models/gyros_net_broad
 data:
   path: ../shared/data/broad
   train: ["02_", "05_", "07_", "09_", "10_", "11_", "14_", "16_", "18_", "30_", "31_", "32_", "33_", "34_", "35_", "36_"]
+  validation: ["05_", "33_"]  # taken out of train: early stopping on their AOE
   test: ["03_", "12_", "15_", "24_", "25_", "27_"]
   rest_calibration: true
 model:
@@ -16,7 +17,7 @@ model:
   dropout: 0.1
   correction_scale_rad_s: 0.05
 loss:
-  scales_frames: [16, 32]
+  scales_frames: [256, 512, 1024]  # 0.9–3.6 s: at 16 frames the optical reference noise (≈0.3°) swamps the gyro error
   huber_delta_rad: 0.005
   loss_scale: 1.0e6
 optim:
@@ -24,7 +25,7 @@ optim:
   lr: 0.01
   weight_decay: 0.1
   restart_period_steps: 50
-  min_lr: 1.0e-3
+  min_lr: 1.0e-5
   batch_sequences: 8
   sequence_frames: 8192
 augment:

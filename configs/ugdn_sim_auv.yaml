@@ -7,6 +7,7 @@ threads: 2
 out: models/ugdn_sim_auv
 data:
   path: data/sim_auv
+  validation: ["auv_022", "auv_023"]  # taken out of split.json's train: early stopping on their AOE
   rest_calibration: true
 model:
   kind: ugdn
@@ -21,7 +22,7 @@ optim:
   lr: 0.01
   weight_decay: 0.1
   restart_period_steps: 50
-  min_lr: 1.0e-3
+  min_lr: 1.0e-5
   batch_sequences: 8
   sequence_frames: 8192
 augment:

@@ -15,7 +15,7 @@ model:
   dropout: 0.1
   correction_scale_rad_s: 0.05
 loss:
-  scales_frames: [16, 32]
+  scales_frames: [128, 256, 512]  # 0.64–2.6 s: at 16 frames the mocap noise (≈0.15°) swamps the gyro error
   huber_delta_rad: 0.005
   loss_scale: 1.0e6
 optim:
@@ -23,7 +23,7 @@ optim:
   lr: 0.01
   weight_decay: 0.1
   restart_period_steps: 50
-  min_lr: 1.0e-3
+  min_lr: 1.0e-5
   batch_sequences: 6
   sequence_frames: 8192
 augment:

@@ -66,7 +66,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     payload = train_from_config(args.config, args.set or [], args.out, progress=not args.no_progress)
     test = payload["metrics"]["test"]
-    shown = {k: round(v, 4) for k, v in test.items() if isinstance(v, float)}
+    if "position" in test:  # DPI-LSTM: pose metrics
+        shown = {"position_rmse_m": round(test["position"].get("rmse", float("nan")), 4),
+                 "attitude_rmse_deg": round(test["attitude"].get("rmse", float("nan")), 4)}
+    else:
+        shown = {k: round(v, 4) for k, v in test.items() if isinstance(v, float)}
     print(f"trained {payload['config']['name']} in {payload['train_time_s']:.0f} s -> {payload['config']['out']}; test: {shown}")
     return 0
 

@@ -14,6 +14,7 @@ class DataConfig:
     path: str  # folder of recordings (BROAD, TUM-VI, EuRoC, or .imurec.npz with split.json)
     train: list[str] = field(default_factory=list)  # name prefixes; empty → split.json "train"
     test: list[str] = field(default_factory=list)  # name prefixes; empty → split.json "test"
+    validation: list[str] = field(default_factory=list)  # taken out of train; picks the best step (early stopping)
     rate_hz: float | None = None  # resample first (anti-aliased)
     rest_calibration: bool = True  # subtract the start-up rest bias from the gyro input
 
@@ -50,6 +51,7 @@ class OptimConfig:
     batch_sequences: int = 16
     sequence_frames: int = 8192  # training crop length
     grad_clip_norm: float | None = None
+    validate_every_steps: int = 50  # with data.validation: score there and keep the best weights (step 0 included)
 
 
 @dataclass
@@ -91,7 +93,7 @@ class DpiOptimConfig:
     steps: int = 1500
     lr: float = 1.0e-3
     weight_decay: float = 0.0
-    batch_windows: int = 256  # window form: random windows per step
+    batch_windows: int = 64  # window form: random windows per step
     tbptt_frames: int = 200  # stateful form: frames per truncated-BPTT chunk (all sequences in a batch)
     grad_clip_norm: float = 0.5
 

@@ -7,6 +7,7 @@ end the model is scored on the test recordings and written as a model directory.
 
 from __future__ import annotations
 
+import copy
 import math
 import sys
 import time
@@ -57,6 +58,34 @@ def score_on_recordings(model, recordings, rest_calibration: bool) -> dict[str, 
     return {"recordings": rows, "mean": {k: float(np.mean([row[k] for row in rows.values()])) for k in keys}}
 
 
+class _Best:
+    """Early stopping on validation recordings: the weights with the lowest mean AOE seen so far.
+
+    Without validation recordings it keeps the last weights. Step 0 (the untrained model, i.e.
+    plain integration of the input) competes too, so training never ships something worse there.
+    """
+
+    def __init__(self, recordings, rest_calibration: bool):
+        self.recordings, self.rest_calibration = recordings, rest_calibration
+        self.history: list[tuple[int, float]] = []
+        self.step, self.aoe_deg, self.state = None, float("inf"), None
+
+    def consider(self, model, step: int) -> None:
+        if not self.recordings:
+            self.step = step
+            return
+        if self.history and self.history[-1][0] == step:
+            return
+        aoe = score_on_recordings(model.eval(), self.recordings, self.rest_calibration)["mean"]["aoe_deg"]
+        self.history.append((step, aoe))
+        if aoe < self.aoe_deg:
+            self.step, self.aoe_deg, self.state = step, aoe, copy.deepcopy(model.state_dict())
+
+    def restore(self, model) -> None:
+        if self.state is not None:
+            model.load_state_dict(self.state)
+
+
 def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     seed_everything(cfg.seed, cfg.threads)
     started = time.perf_counter()
@@ -75,9 +104,11 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
         optimizer, T_0=cfg.optim.restart_period_steps, T_mult=2, eta_min=cfg.optim.min_lr)
     losses = []
+    best = _Best(recordings["validation"], cfg.data.rest_calibration)
+    best.consider(model, 0)
     model.train()
     bar = tqdm(range(cfg.optim.steps), desc=f"train {cfg.name}", disable=not progress, file=sys.stderr)
-    for _ in bar:
+    for step in bar:
         imu, dt, dq_ref, valid = sampler.batch(cfg.optim.batch_sequences)
         loss = cfg.loss.loss_scale * rotation_increment_loss(
             model(imu), dt, dq_ref, valid, cfg.loss.scales_frames, cfg.loss.huber_delta_rad, skip_blocks)
@@ -89,6 +120,11 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
         scheduler.step()
         losses.append(loss.item())
         bar.set_postfix(loss=f"{losses[-1]:.4g}", lr=f"{scheduler.get_last_lr()[0]:.2g}")
+        if cfg.optim.validate_every_steps and (step + 1) % cfg.optim.validate_every_steps == 0:
+            best.consider(model, step + 1)
+            model.train()
+    best.consider(model, cfg.optim.steps)
+    best.restore(model)
     train_time_s = time.perf_counter() - started
     model.eval()
     metrics = score_on_recordings(model, recordings["test"], cfg.data.rest_calibration)
@@ -99,6 +135,7 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
                    "receptive_field_frames": model.receptive_field_frames},
         "metrics": {"test": metrics["mean"], "test_recordings": metrics["recordings"]},
         "loss_history": losses,
+        "validation": {"history": best.history, "best_step": best.step},
         "train_time_s": train_time_s,
         "parameters": sum(p.numel() for p in model.parameters()),
     }

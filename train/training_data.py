@@ -38,8 +38,14 @@ def resolve_split(data: DataConfig, names: list[str]) -> dict[str, list[str]]:
     for prefix in train + test:
         if not any(n.startswith(prefix) for n in names):
             raise ConfigError(f"split entry {prefix!r} matches no recording in {data.path}")
-    resolved = {"train": [n for n in names if _matches(n, train)], "test": [n for n in names if _matches(n, test)]}
-    both = sorted(set(resolved["train"]) & set(resolved["test"]))
+    validation = list(data.validation)
+    for prefix in validation:
+        if not any(n.startswith(prefix) for n in names):
+            raise ConfigError(f"validation entry {prefix!r} matches no recording in {data.path}")
+    resolved = {"train": [n for n in names if _matches(n, train) and not _matches(n, validation)],
+                "validation": [n for n in names if _matches(n, validation)],
+                "test": [n for n in names if _matches(n, test)]}
+    both = sorted(set(resolved["train"] + resolved["validation"]) & set(resolved["test"]))
     if both:
         raise ConfigError(f"recordings in both train and test: {both}")
     return resolved

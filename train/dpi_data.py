@@ -1,0 +1,70 @@
+"""DPI-LSTM training targets: for every frame k ≥ W, the truth and raw-IMU increments of the window
+s = k − W → k (``imuedge.train.preintegration``). The window's IMU frames are s … k−1 (ZOH), so a
+model that has just seen frame k−1 outputs the increment ending at k: causal by construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from imuedge.errors import DataError
+from imuedge.runtime.recording import Recording
+from imuedge.runtime.rotations import so3_log
+from imuedge.train.preintegration import imu_increments, truth_increments
+from imuedge.train.training_data import model_input
+
+
+@dataclass
+class DpiSequence:
+    """One recording's model input and per-end-frame targets (row i ↔ end frame k = i + W)."""
+
+    name: str
+    imu: np.ndarray  # (N, 6) model input
+    window_frames: int
+    targets: dict[str, np.ndarray]  # dq (M, 4), dv (M, 3), dp (M, 3), dt (M,), imu_dq/imu_dv/imu_dp, valid (M,)
+
+
+def prepare_dpi_sequence(recording: Recording, window_frames: int, rest_calibration: bool) -> DpiSequence:
+    if recording.pos_ref_m is None:
+        raise DataError(f"recording {recording.name!r}: DPI-LSTM needs reference positions")
+    vel = recording.vel_ref_m_s if recording.vel_ref_m_s is not None else reference_velocity_m_s(recording)
+    imu = model_input(recording, rest_calibration).imu
+    ends = np.arange(window_frames, recording.n_samples)
+    starts = ends - window_frames
+    truth = truth_increments(recording.t_s, recording.quat_ref, recording.pos_ref_m, vel, starts, ends)
+    raw = imu_increments(recording.t_s, imu[:, :3], imu[:, 3:], starts, ends)
+    valid = (recording.ref_valid[starts] & recording.ref_valid[ends]
+             & np.all(np.isfinite(np.hstack([truth.dq, truth.dv_m_s, truth.dp_m])), axis=1))
+    fill = lambda x, v: np.where(valid[:, None], x, v)  # noqa: E731 — invalid rows get harmless values, masked in the loss
+    targets = {
+        "dq": fill(truth.dq, np.array([1.0, 0, 0, 0])), "dv": fill(truth.dv_m_s, 0.0), "dp": fill(truth.dp_m, 0.0),
+        "dt": truth.dt_s, "imu_dq": raw.dq, "imu_dv": raw.dv_m_s, "imu_dp": raw.dp_m, "valid": valid,
+    }
+    return DpiSequence(recording.name, imu, window_frames, targets)
+
+
+def reference_velocity_m_s(recording: Recording) -> np.ndarray:
+    """World velocity from reference positions by central differences (BROAD has positions only)."""
+    return np.gradient(recording.pos_ref_m, recording.t_s, axis=0)
+
+
+def target_statistics(sequences: list[DpiSequence]) -> dict[str, np.ndarray]:
+    """Normalisation of the translation outputs and the rotation scale used in the loss."""
+    valid = np.concatenate([s.targets["valid"] for s in sequences])
+    dp = np.concatenate([s.targets["dp"] for s in sequences])[valid]
+    dv = np.concatenate([s.targets["dv"] for s in sequences])[valid]
+    rotvec = so3_log(np.concatenate([s.targets["dq"] for s in sequences])[valid])
+    translation = np.hstack([dp, dv])
+    return {"translation_mean": translation.mean(0), "translation_std": translation.std(0),
+            "rotation_std_rad": np.maximum(rotvec.std(0), 1e-4)}
+
+
+def targets_to_torch(targets: dict[str, np.ndarray], rows) -> dict[str, torch.Tensor]:
+    out = {}
+    for key, value in targets.items():
+        picked = value[rows]
+        out[key] = torch.from_numpy(picked) if picked.dtype == bool else torch.from_numpy(picked.astype(np.float32))
+    return out

@@ -1,0 +1,112 @@
+"""DPI-LSTM Tables 4–6: pose from composed window increments, against the INS baselines.
+
+Every method gives increments over the same W-frame windows; they are composed by the navigation
+equations in segments of ``segment_s`` seconds, each restarted from the reference pose and
+velocity (inertial dead reckoning of a consumer IMU diverges in seconds, so one open-loop pass
+over minutes would compare only how fast things explode). Errors are scored at every window end:
+position MSE/RMSE/MAE/R² (m) and attitude MSE/RMSE/MAE/R² of roll/pitch/yaw (deg).
+
+Baselines: Direct INS (raw gyro and specific force), Bias INS (rest-calibrated gyro, specific force
+with its rest-norm error removed), Mahony INS (Mahony attitude, raw specific force).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
+from imuedge.runtime.recording import Recording
+from imuedge.train.baselines.alignment import align_heading_at
+from imuedge.train.baselines.mahony import level_from_accelerometer, mahony_6d
+from imuedge.train.baselines.rest_calibration import check_rest
+from imuedge.train.dpi_data import reference_velocity_m_s
+from imuedge.train.dpi_inference import dpi_increments
+from imuedge.train.metrics import ape_translation_m, attitude_metrics_deg, position_metrics_m
+from imuedge.train.preintegration import Increments, compose_increments, imu_increments
+from imuedge.train.training_data import model_input
+
+DEFAULT_SEGMENT_S = 5.0
+BASELINES = ("direct_ins", "bias_ins", "mahony_ins")
+
+
+def _subset(inc: Increments, rows: slice) -> Increments:
+    return Increments(inc.starts[rows], inc.ends[rows], inc.dt_s[rows], inc.dq[rows], inc.dv_m_s[rows], inc.dp_m[rows])
+
+
+def compose_in_segments(recording: Recording, velocity: np.ndarray, inc: Increments, windows_per_segment: int):
+    """(quat, position) at every window end, each segment started from the reference at its first window start."""
+    m = len(inc.ends)
+    quats, positions = np.full((m, 4), np.nan), np.full((m, 3), np.nan)
+    for first in range(0, m, windows_per_segment):
+        rows = slice(first, min(first + windows_per_segment, m))
+        s = inc.starts[first]
+        if not (recording.ref_valid[s] and np.all(np.isfinite(recording.pos_ref_m[s])) and np.all(np.isfinite(velocity[s]))):
+            continue
+        q, _, p = compose_increments(recording.quat_ref[s], velocity[s], recording.pos_ref_m[s], _subset(inc, rows))
+        quats[rows], positions[rows] = q, p
+    return quats, positions
+
+
+def baseline_increments(recording: Recording, starts: np.ndarray, ends: np.ndarray) -> dict[str, Increments | None]:
+    t, gyr, acc = recording.t_s, recording.gyr_rad_s, recording.acc_m_s2
+    out: dict[str, Increments | None] = {"direct_ins": imu_increments(t, gyr, acc, starts, ends)}
+    rest = check_rest(recording)
+    if rest.at_rest:
+        norm = np.linalg.norm(rest.acc_mean_m_s2)
+        acc_bias = rest.acc_mean_m_s2 * (1.0 - STANDARD_GRAVITY_M_S2 / norm)
+        out["bias_ins"] = imu_increments(t, gyr - rest.gyro_bias_rad_s, acc - acc_bias, starts, ends)
+    else:
+        out["bias_ins"] = None
+    q_mahony = align_heading_at(mahony_6d(gyr, acc, recording.dt_s, level_from_accelerometer(acc[0])),
+                                recording.quat_ref, recording.first_valid_index())
+    out["mahony_ins"] = imu_increments(t, gyr, acc, starts, ends, attitude=q_mahony)
+    return out
+
+
+def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Recording, rest_calibration: bool,
+                           segment_s: float = DEFAULT_SEGMENT_S, plots_dir: str | None = None) -> dict[str, Any]:
+    """{"position": {method: metrics}, "attitude": {method: metrics}} for one recording."""
+    w = next(iter(models.values()))[0].window_frames if models else 40
+    k0 = max(recording.first_valid_index(), w)
+    ends = np.arange(k0 + w, recording.n_samples, w)
+    starts = ends - w
+    velocity = recording.vel_ref_m_s if recording.vel_ref_m_s is not None else reference_velocity_m_s(recording)
+    per_segment = max(1, int(round(segment_s * recording.rate_hz / w)))
+    increments = baseline_increments(recording, starts, ends)
+    imu = model_input(recording, rest_calibration).imu
+    for name, (model, form) in models.items():
+        increments[name] = dpi_increments(model, imu, recording.t_s, ends, form)
+    mask = recording.ref_valid[ends] & recording.eval_mask[ends]
+    result: dict[str, Any] = {"recording": recording.name, "position": {}, "attitude": {}, "segment_s": segment_s,
+                              "n_windows": int(mask.sum())}
+    tracks = {}
+    for name, inc in increments.items():
+        if inc is None:
+            result["position"][name] = result["attitude"][name] = {"note": "no rest at the start to calibrate from"}
+            continue
+        q, p = compose_in_segments(recording, velocity, inc, per_segment)
+        ape = ape_translation_m(p, recording.pos_ref_m[ends], mask)
+        result["position"][name] = {"ape_rmse_m": ape["rmse"], **position_metrics_m(p, recording.pos_ref_m[ends], mask)}
+        result["attitude"][name] = attitude_metrics_deg(q, recording.quat_ref[ends], mask)
+        tracks[name] = p
+    if plots_dir:
+        from pathlib import Path
+
+        from imuedge.train.plots import plot_trajectories
+
+        plot_trajectories(Path(plots_dir) / f"trajectory_{recording.name}.png", recording.pos_ref_m[ends], tracks,
+                          f"pose from window increments, {segment_s:g} s segments, {recording.name}")
+    return result
+
+
+def evaluate_dpi_on_recordings(models, recordings: list[Recording], rest_calibration: bool,
+                               segment_s: float = DEFAULT_SEGMENT_S, plots_dir: str | None = None) -> dict[str, Any]:
+    from imuedge.train.baselines.evaluate import mean_over_recordings
+
+    rows = [evaluate_dpi_recording(models, r, rest_calibration, segment_s, plots_dir) for r in recordings]
+    position = mean_over_recordings(rows, "position")
+    attitude = mean_over_recordings(rows, "attitude")
+    mean = {m: {"position": position[m], "attitude": attitude[m]} for m in position}
+    return {"recordings": rows, "mean": mean}
