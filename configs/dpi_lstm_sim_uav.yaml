@@ -26,7 +26,7 @@ loss:
   vel_weight: 0.1
   pos_weight: 0.1
 optim:
-  steps: 500
+  steps: 3000
   lr: 1.0e-3
   weight_decay: 0.0
   batch_windows: 64

@@ -9,7 +9,7 @@ CONFIG="$1"; PREFIX="$2"; FORMS="${3:-window stateful}"
 for form in $FORMS; do
   for variant in "lstm false false" "pi_lstm false true" "d_lstm true false" "dpi_lstm true true"; do
     set -- $variant
-    .venv/bin/imuedge train --config "$CONFIG" --no-progress --out "${PREFIX}_$1_${form}" \
+    .venv/bin/imuedge train --config "$CONFIG" --no-progress --out "${PREFIX}_$1_${form}" --set threads="${THREADS:-2}" \
       --set name="$1_${form}" --set model.form="$form" --set model.dual_branch="$2" --set loss.physics="$3"
   done
 done

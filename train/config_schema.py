@@ -17,6 +17,7 @@ class DataConfig:
     validation: list[str] = field(default_factory=list)  # taken out of train; picks the best step (early stopping)
     rate_hz: float | None = None  # resample first (anti-aliased)
     rest_calibration: bool = True  # subtract the start-up rest bias from the gyro input
+    rest_window_s: float = 2.0  # how much of the start-up rest to average (a docked AUV has 20 s)
 
 
 @dataclass

@@ -19,6 +19,7 @@ from imuedge.errors import ConfigError, ModelError
 from imuedge.runtime.dvl_dead_reckoning import dvl_dead_reckoning_m
 from imuedge.runtime.recording import Recording
 from imuedge.runtime.rotations import quat_angle_rad, quat_conjugate, quat_multiply
+from imuedge.train.baselines.rest_calibration import REST_WINDOW_S
 from imuedge.train.baselines.evaluate import attitude_estimates, integrate_from_reference, mean_over_recordings
 from imuedge.train.checkpoint import load_model
 from imuedge.train.datasets.load import iter_recordings
@@ -43,6 +44,10 @@ class LoadedModel:
     @property
     def rest_calibration(self) -> bool:
         return bool(self.checkpoint["inputs"]["rest_calibration"])
+
+    @property
+    def rest_window_s(self) -> float:
+        return float(self.checkpoint["inputs"].get("rest_window_s", REST_WINDOW_S))
 
 
 def load_models(paths: list[str]) -> list[LoadedModel]:
@@ -82,10 +87,12 @@ def _has_dvl(recording: Recording) -> bool:
 
 
 def gyro_attitudes(models: list[LoadedModel], recording: Recording) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
-    attitudes, notes = attitude_estimates(recording)
+    # the rest_calibrated baseline averages the same start-up rest as the (first) model's input
+    attitudes, notes = attitude_estimates(recording, models[0].rest_window_s)
     k0 = recording.first_valid_index()
     for m in models:
-        attitudes[m.name] = integrate_from_reference(recording, corrected_rates_rad_s(m.model, recording, m.rest_calibration), k0)
+        rates = corrected_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
+        attitudes[m.name] = integrate_from_reference(recording, rates, k0)
     if _has_dvl(recording):
         attitudes["sins_fog"] = integrate_from_reference(recording, recording.extras["ref_gyr_rad_s"], k0)
     return attitudes, notes

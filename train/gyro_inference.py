@@ -6,12 +6,14 @@ import numpy as np
 import torch
 
 from imuedge.runtime.recording import Recording
+from imuedge.train.baselines.rest_calibration import REST_WINDOW_S
 from imuedge.train.training_data import model_input
 
 
 @torch.no_grad()
-def corrected_rates_rad_s(model: torch.nn.Module, recording: Recording, rest_calibration: bool) -> np.ndarray:
+def corrected_rates_rad_s(model: torch.nn.Module, recording: Recording, rest_calibration: bool,
+                          rest_window_s: float = REST_WINDOW_S) -> np.ndarray:
     """(N, 3) corrected rates for ``recording`` with the model's input conventions."""
-    imu = model_input(recording, rest_calibration).imu
+    imu = model_input(recording, rest_calibration, rest_window_s).imu
     out = model.eval()(torch.from_numpy(imu.astype(np.float32)).unsqueeze(0))
     return out[0].double().numpy()

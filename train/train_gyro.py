@@ -43,16 +43,16 @@ def _model_args(cfg: GyroTrainConfig) -> dict[str, Any]:
     return {"dropout": cfg.model.dropout, "correction_scale_rad_s": cfg.model.correction_scale_rad_s}
 
 
-def _training_sequences(recordings, rest_calibration: bool) -> list[GyroTrainingSequence]:
-    return [GyroTrainingSequence(r.name, model_input(r, rest_calibration).imu, step_times_s(r.t_s), r.quat_ref, r.ref_valid)
-            for r in recordings]
+def _training_sequences(recordings, rest_calibration: bool, rest_window_s: float) -> list[GyroTrainingSequence]:
+    return [GyroTrainingSequence(r.name, model_input(r, rest_calibration, rest_window_s).imu, step_times_s(r.t_s),
+                                 r.quat_ref, r.ref_valid) for r in recordings]
 
 
-def score_on_recordings(model, recordings, rest_calibration: bool) -> dict[str, Any]:
+def score_on_recordings(model, recordings, rest_calibration: bool, rest_window_s: float) -> dict[str, Any]:
     """Per test recording and mean orientation errors of open-loop integration of the corrected rates."""
     rows = {}
     for r in recordings:
-        q = integrate_from_reference(r, corrected_rates_rad_s(model, r, rest_calibration), r.first_valid_index())
+        q = integrate_from_reference(r, corrected_rates_rad_s(model, r, rest_calibration, rest_window_s), r.first_valid_index())
         rows[r.name] = orientation_errors_deg(q, r.quat_ref, r.eval_mask & r.ref_valid)
     keys = [k for k in next(iter(rows.values())) if k != "n_samples"] if rows else []
     return {"recordings": rows, "mean": {k: float(np.mean([row[k] for row in rows.values()])) for k in keys}}
@@ -65,8 +65,8 @@ class _Best:
     plain integration of the input) competes too, so training never ships something worse there.
     """
 
-    def __init__(self, recordings, rest_calibration: bool):
-        self.recordings, self.rest_calibration = recordings, rest_calibration
+    def __init__(self, recordings, rest_calibration: bool, rest_window_s: float):
+        self.recordings, self.rest_calibration, self.rest_window_s = recordings, rest_calibration, rest_window_s
         self.history: list[tuple[int, float]] = []
         self.step, self.aoe_deg, self.state = None, float("inf"), None
 
@@ -76,7 +76,7 @@ class _Best:
             return
         if self.history and self.history[-1][0] == step:
             return
-        aoe = score_on_recordings(model.eval(), self.recordings, self.rest_calibration)["mean"]["aoe_deg"]
+        aoe = score_on_recordings(model.eval(), self.recordings, self.rest_calibration, self.rest_window_s)["mean"]["aoe_deg"]
         self.history.append((step, aoe))
         if aoe < self.aoe_deg:
             self.step, self.aoe_deg, self.state = step, aoe, copy.deepcopy(model.state_dict())
@@ -91,7 +91,7 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     started = time.perf_counter()
     recordings, split = load_split(cfg.data)
     rate_hz = float(np.median([r.rate_hz for r in recordings["train"]]))
-    sequences = _training_sequences(recordings["train"], cfg.data.rest_calibration)
+    sequences = _training_sequences(recordings["train"], cfg.data.rest_calibration, cfg.data.rest_window_s)
 
     model_args = _model_args(cfg)
     model = build_model(cfg.model.kind, model_args)
@@ -104,7 +104,7 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
         optimizer, T_0=cfg.optim.restart_period_steps, T_mult=2, eta_min=cfg.optim.min_lr)
     losses = []
-    best = _Best(recordings["validation"], cfg.data.rest_calibration)
+    best = _Best(recordings["validation"], cfg.data.rest_calibration, cfg.data.rest_window_s)
     best.consider(model, 0)
     model.train()
     bar = tqdm(range(cfg.optim.steps), desc=f"train {cfg.name}", disable=not progress, file=sys.stderr)
@@ -127,11 +127,12 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     best.restore(model)
     train_time_s = time.perf_counter() - started
     model.eval()
-    metrics = score_on_recordings(model, recordings["test"], cfg.data.rest_calibration)
+    metrics = score_on_recordings(model, recordings["test"], cfg.data.rest_calibration, cfg.data.rest_window_s)
     payload = {
         "config": config_to_dict(cfg),
         "split": split,
-        "inputs": {"rate_hz": rate_hz, "rest_calibration": cfg.data.rest_calibration, "channels": "gyr_rad_s(3), acc_m_s2(3)",
+        "inputs": {"rate_hz": rate_hz, "rest_calibration": cfg.data.rest_calibration,
+                   "rest_window_s": cfg.data.rest_window_s, "channels": "gyr_rad_s(3), acc_m_s2(3)",
                    "receptive_field_frames": model.receptive_field_frames},
         "metrics": {"test": metrics["mean"], "test_recordings": metrics["recordings"]},
         "loss_history": losses,

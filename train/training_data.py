@@ -16,7 +16,7 @@ import numpy as np
 
 from imuedge.errors import ConfigError
 from imuedge.runtime.recording import Recording
-from imuedge.train.baselines.rest_calibration import check_rest
+from imuedge.train.baselines.rest_calibration import REST_WINDOW_S, check_rest
 from imuedge.train.config_schema import DataConfig
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.datasets.resample import resample_recording
@@ -70,9 +70,9 @@ class ModelInput:
     rest_applied: bool
 
 
-def model_input(recording: Recording, rest_calibration: bool) -> ModelInput:
-    """The model's input for ``recording``; rest calibration only where the start is at rest."""
-    rest = check_rest(recording)
+def model_input(recording: Recording, rest_calibration: bool, rest_window_s: float = REST_WINDOW_S) -> ModelInput:
+    """The model's input for ``recording``; rest calibration only where the first ``rest_window_s`` are at rest."""
+    rest = check_rest(recording, rest_window_s)
     applied = bool(rest_calibration and rest.at_rest)
     bias = rest.gyro_bias_rad_s if applied else np.zeros(3)
     imu = np.concatenate([recording.gyr_rad_s - bias, recording.acc_m_s2], axis=1)

@@ -18,7 +18,7 @@ from imuedge.runtime.recording import Recording
 from imuedge.runtime.rotations import integrate_rates
 from imuedge.train.baselines.alignment import align_heading_at, start_from_reference
 from imuedge.train.baselines.mahony import level_from_accelerometer, mahony_6d
-from imuedge.train.baselines.rest_calibration import check_rest
+from imuedge.train.baselines.rest_calibration import REST_WINDOW_S, check_rest
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.baselines.vqf_filter import vqf_6d
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
@@ -33,10 +33,11 @@ def integrate_from_reference(recording: Recording, gyr_rad_s: np.ndarray, k0: in
     return start_from_reference(q, recording.n_samples, k0)
 
 
-def attitude_estimates(recording: Recording) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
+def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_S
+                       ) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
     """({method: (N, 4) estimate or None}, {method: reason it is not applicable})."""
     k0 = recording.first_valid_index()
-    rest = check_rest(recording)
+    rest = check_rest(recording, rest_window_s)
     estimates: dict[str, np.ndarray | None] = {}
     notes: dict[str, str] = {}
     estimates["raw"] = integrate_from_reference(recording, recording.gyr_rad_s, k0)

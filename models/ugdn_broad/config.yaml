@@ -1,0 +1,62 @@
+task: gyro
+name: ugdn_broad
+data:
+  path: ../shared/data/broad
+  train:
+  - '02_'
+  - '05_'
+  - '07_'
+  - 09_
+  - '10_'
+  - '11_'
+  - '14_'
+  - '16_'
+  - '18_'
+  - '30_'
+  - '31_'
+  - '32_'
+  - '33_'
+  - '34_'
+  - '35_'
+  - '36_'
+  test:
+  - '03_'
+  - '12_'
+  - '15_'
+  - '24_'
+  - '25_'
+  - '27_'
+  validation:
+  - '05_'
+  - '33_'
+  rate_hz: null
+  rest_calibration: true
+model:
+  kind: ugdn
+  dropout: 0.1
+  correction_scale_rad_s: 0.05
+seed: 0
+threads: 2
+out: models/ugdn_broad
+loss:
+  scales_frames:
+  - 256
+  - 512
+  - 1024
+  huber_delta_rad: 0.005
+  loss_scale: 1000000.0
+optim:
+  steps: 750
+  lr: 0.01
+  weight_decay: 0.1
+  restart_period_steps: 50
+  min_lr: 1.0e-05
+  batch_sequences: 8
+  sequence_frames: 8192
+  grad_clip_norm: null
+  validate_every_steps: 50
+augment:
+  gyro_noise_std_rad_s: 0.001
+  acc_noise_std_m_s2: 0.01
+  gyro_bias_std_rad_s: 0.0003
+  acc_bias_std_m_s2: 0.0
