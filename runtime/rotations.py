@@ -237,7 +237,8 @@ def heading_inclination_rad(q_err_world: np.ndarray) -> tuple[np.ndarray, np.nda
     q = np.asarray(q_err_world, dtype=float)
     w = q[..., 0]
     z = q[..., 3]
-    total = 2.0 * np.arccos(np.clip(np.abs(w), 0.0, 1.0))
+    # atan2 rather than arccos(|w|): arccos loses all precision near the identity (w rounds to 1)
+    total = 2.0 * np.arctan2(np.linalg.norm(q[..., 1:], axis=-1), np.abs(w))
     heading = 2.0 * np.arctan2(np.abs(z), np.abs(w))
-    inclination = 2.0 * np.arccos(np.clip(np.sqrt(w**2 + z**2), 0.0, 1.0))
+    inclination = 2.0 * np.arctan2(np.hypot(q[..., 1], q[..., 2]), np.hypot(w, z))
     return total, heading, inclination

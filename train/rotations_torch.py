@@ -132,7 +132,7 @@ def error_quat_world(q_est: torch.Tensor, q_ref: torch.Tensor) -> torch.Tensor:
 def heading_inclination_rad(q_err_world: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     w = q_err_world[..., 0]
     z = q_err_world[..., 3]
-    total = 2.0 * torch.acos(torch.clamp(torch.abs(w), 0.0, 1.0))
+    total = 2.0 * torch.atan2(torch.linalg.norm(q_err_world[..., 1:], dim=-1), torch.abs(w))
     heading = 2.0 * torch.atan2(torch.abs(z), torch.abs(w))
-    inclination = 2.0 * torch.acos(torch.clamp(torch.sqrt(w**2 + z**2), 0.0, 1.0))
+    inclination = 2.0 * torch.atan2(torch.hypot(q_err_world[..., 1], q_err_world[..., 2]), torch.hypot(w, z))
     return total, heading, inclination
