@@ -34,9 +34,13 @@ def plot_error_over_time(path: Path, t_s: np.ndarray, errors_deg: dict[str, np.n
 def plot_trajectories(path: Path, pos_ref_m: np.ndarray, tracks_m: dict[str, np.ndarray], title: str) -> None:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 6))
-    ax.plot(pos_ref_m[:, 0], pos_ref_m[:, 1], "k-", lw=2, label="truth")
     for name, p in tracks_m.items():
-        ax.plot(p[:, 0], p[:, 1], lw=1, label=name)
+        ax.plot(p[:, 0], p[:, 1], lw=0.8, alpha=0.8, label=name)
+    ax.plot(pos_ref_m[:, 0], pos_ref_m[:, 1], "k-", lw=1.5, label="truth", zorder=10)
+    # frame the truth (with margin): a diverging estimate should not shrink the picture to a dot
+    lo, hi = np.nanmin(pos_ref_m[:, :2], axis=0), np.nanmax(pos_ref_m[:, :2], axis=0)
+    margin = 0.25 * np.max(hi - lo) + 1.0
+    ax.set(xlim=(lo[0] - margin, hi[0] + margin), ylim=(lo[1] - margin, hi[1] + margin))
     ax.set(xlabel="x (m)", ylabel="y (m)", title=title, aspect="equal")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
