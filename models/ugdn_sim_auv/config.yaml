@@ -9,12 +9,13 @@ data:
   - auv_023
   rate_hz: null
   rest_calibration: true
+  rest_window_s: 15.0
 model:
   kind: ugdn
   dropout: 0.1
   correction_scale_rad_s: 0.05
 seed: 0
-threads: 2
+threads: 1
 out: models/ugdn_sim_auv
 loss:
   scales_frames:
