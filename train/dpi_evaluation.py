@@ -16,11 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
 from imuedge.runtime.recording import Recording
 from imuedge.train.baselines.alignment import align_heading_at
 from imuedge.train.baselines.mahony import level_from_accelerometer, mahony_6d
-from imuedge.train.baselines.rest_calibration import check_rest
+from imuedge.train.baselines.rest_calibration import check_rest, specific_force_bias_m_s2
 from imuedge.train.dpi_data import reference_velocity_m_s
 from imuedge.train.dpi_inference import dpi_increments
 from imuedge.train.metrics import ape_translation_m, attitude_metrics_deg, position_metrics_m
@@ -54,8 +53,7 @@ def baseline_increments(recording: Recording, starts: np.ndarray, ends: np.ndarr
     out: dict[str, Increments | None] = {"direct_ins": imu_increments(t, gyr, acc, starts, ends)}
     rest = check_rest(recording)
     if rest.at_rest:
-        norm = np.linalg.norm(rest.acc_mean_m_s2)
-        acc_bias = rest.acc_mean_m_s2 * (1.0 - STANDARD_GRAVITY_M_S2 / norm)
+        acc_bias = specific_force_bias_m_s2(rest)
         out["bias_ins"] = imu_increments(t, gyr - rest.gyro_bias_rad_s, acc - acc_bias, starts, ends)
     else:
         out["bias_ins"] = None

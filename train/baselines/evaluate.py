@@ -13,12 +13,11 @@ from typing import Any
 
 import numpy as np
 
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
 from imuedge.runtime.recording import Recording
 from imuedge.runtime.rotations import integrate_rates
 from imuedge.train.baselines.alignment import align_heading_at, start_from_reference
 from imuedge.train.baselines.mahony import level_from_accelerometer, mahony_6d
-from imuedge.train.baselines.rest_calibration import REST_WINDOW_S, check_rest
+from imuedge.train.baselines.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.baselines.vqf_filter import vqf_6d
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
@@ -68,9 +67,7 @@ def position_estimates(recording: Recording, attitudes: dict[str, np.ndarray | N
         "bias_ins": None,
     }
     if attitudes["rest_calibrated"] is not None:
-        # At rest only the norm of the specific-force error is observable without a reference.
-        norm = np.linalg.norm(rest.acc_mean_m_s2)
-        acc_bias = rest.acc_mean_m_s2 * (1.0 - STANDARD_GRAVITY_M_S2 / norm)
+        acc_bias = specific_force_bias_m_s2(rest)
         out["bias_ins"] = strapdown_positions_m(recording, attitudes["rest_calibrated"], recording.acc_m_s2 - acc_bias, k0)
     else:
         notes["bias_ins"] = "no rest at the start to calibrate from"

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
 from imuedge.runtime.recording import Recording
 
 REST_WINDOW_S = 2.0
@@ -27,6 +28,13 @@ class RestCheck:
     gyro_std_rad_s: float
     acc_norm_std_m_s2: float
     window_s: float
+
+
+def specific_force_bias_m_s2(rest: RestCheck) -> np.ndarray:
+    """Accelerometer bias estimate from a rest: at rest only the error of the specific-force
+    *norm* is observable without a reference, so the mean is scaled back onto |g|."""
+    norm = np.linalg.norm(rest.acc_mean_m_s2)
+    return rest.acc_mean_m_s2 * (1.0 - STANDARD_GRAVITY_M_S2 / norm)
 
 
 def check_rest(recording: Recording, window_s: float = REST_WINDOW_S) -> RestCheck:
