@@ -1,0 +1,64 @@
+"""The exported streaming step, run frame by frame and chunk by chunk through onnxruntime with the
+state carried, gives what the PyTorch model gives offline over the whole sequence."""
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("onnx")
+ort = pytest.importorskip("onnxruntime")
+
+from imuedge.export.streaming_onnx import export_gyro_step, fold_batchnorm  # noqa: E402
+from imuedge.train.models import build_model  # noqa: E402
+
+
+def _model_with_trained_looking_weights(kind):
+    model = build_model(kind, {})
+    g = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.copy_(0.2 * torch.randn(p.shape, generator=g))
+        for block in model.blocks:  # realistic BatchNorm statistics, so folding is exercised
+            if isinstance(block.norm, torch.nn.BatchNorm1d):
+                block.norm.running_mean.normal_(0, 0.5, generator=g)
+                block.norm.running_var.uniform_(0.5, 2.0, generator=g)
+        model.set_normalization(torch.tensor([0.0, 0, 0, 0, 0, 9.8]), torch.tensor([0.5, 0.5, 0.5, 1, 1, 1]))
+    return model.eval()
+
+
+def _imu(frames):
+    rng = np.random.default_rng(5)
+    return np.concatenate([0.5 * rng.normal(size=(frames, 3)), [0, 0, 9.8] + rng.normal(size=(frames, 3))], axis=1)
+
+
+def _stream(path, imu, chunk, state_shapes):
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    state = {f"{n}_in": np.zeros(s, np.float32) for n, s in state_shapes.items()}
+    out = []
+    for start in range(0, len(imu), chunk):
+        result = session.run(None, {"imu": imu[None, start:start + chunk].astype(np.float32), **state})
+        out.append(result[0][0])
+        state = {f"{n}_in": v for n, v in zip(state_shapes, result[1:])}
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("kind", ["ugdn", "gyros_net"])
+def test_batchnorm_folding_changes_nothing(kind):
+    model = _model_with_trained_looking_weights(kind)
+    imu = torch.from_numpy(_imu(600)).float().unsqueeze(0)
+    with torch.no_grad():
+        assert torch.allclose(fold_batchnorm(model)(imu), model(imu), atol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["ugdn", "gyros_net"])
+@pytest.mark.parametrize("chunk", [1, 10])
+def test_onnx_streaming_matches_pytorch_offline(kind, chunk, tmp_path):
+    model = _model_with_trained_looking_weights(kind)
+    io = export_gyro_step(model, tmp_path / "step.onnx", chunk)
+    imu = _imu(2000)
+    with torch.no_grad():
+        offline = model(torch.from_numpy(imu).float().unsqueeze(0))[0].numpy()
+    streamed = _stream(tmp_path / "step.onnx", imu, chunk, io["state_shapes"])
+    assert np.max(np.abs(streamed - offline)) <= 1e-5
