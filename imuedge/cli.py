@@ -87,6 +87,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from imuedge.export.export_model_dir import export_model_dir
+
+    body = export_model_dir(args.model, args.out, tuple(args.chunks))
+    print(f"exported {body['model_kind']} -> {args.out}: {', '.join(body['files'])} + manifest.json")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imuedge", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -111,6 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", default=None, help="write PNG plots into this folder")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval)
+
+    p = sub.add_parser("export", help="checkpoint -> streaming ONNX model directory with manifest.json (gyro models)")
+    p.add_argument("--model", required=True, help="model directory written by `imuedge train`")
+    p.add_argument("--out", required=True)
+    p.add_argument("--chunks", type=int, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
+    p.set_defaults(func=_cmd_export)
 
     sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
     p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")

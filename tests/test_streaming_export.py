@@ -62,3 +62,26 @@ def test_onnx_streaming_matches_pytorch_offline(kind, chunk, tmp_path):
         offline = model(torch.from_numpy(imu).float().unsqueeze(0))[0].numpy()
     streamed = _stream(tmp_path / "step.onnx", imu, chunk, io["state_shapes"])
     assert np.max(np.abs(streamed - offline)) <= 1e-5
+
+
+def test_export_command_writes_checked_onnx_and_a_manifest_with_hashes(miscalibrated_gyro_dir, tmp_path):
+    import json
+
+    import onnx
+
+    from imuedge.cli import main
+    from imuedge.export.manifest import sha256_file
+    from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
+    from imuedge.train.train_gyro import train_gyro
+
+    train_gyro(GyroTrainConfig(task="gyro", name="t", data=DataConfig(path=str(miscalibrated_gyro_dir)),
+                               model=GyroModelConfig(kind="ugdn"), out=str(tmp_path / "m"),
+                               optim=OptimConfig(steps=2, batch_sequences=2, sequence_frames=1024)), progress=False)
+    assert main(["export", "--model", str(tmp_path / "m"), "--out", str(tmp_path / "dir"), "--chunks", "1", "10"]) == 0
+    manifest = json.loads((tmp_path / "dir" / "manifest.json").read_text())
+    assert manifest["schema_version"] == 1 and manifest["model_kind"] == "ugdn"
+    assert manifest["chunk_sizes"] == [1, 10] and manifest["receptive_field_frames"] == 133
+    assert [s["shape"] for s in manifest["state"]] == [[1, 6, 6], [1, 16, 24], [1, 64, 96], [1, 128, 6], [2, 1, 3], [2, 1, 3]]
+    for name, entry in manifest["files"].items():
+        assert entry["sha256"] == sha256_file(tmp_path / "dir" / name)
+        onnx.checker.check_model(str(tmp_path / "dir" / name), full_check=True)
