@@ -7,21 +7,15 @@ field, the source checkpoint with its metrics, and the versions of the tools tha
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
 
-MANIFEST_SCHEMA_VERSION = 1
+# The runtime's reader defines the schema version and the hash; the writer uses the same ones.
+from imuedge.runtime.model_directory import SUPPORTED_SCHEMA_VERSION as MANIFEST_SCHEMA_VERSION
+from imuedge.runtime.model_directory import sha256_file
+
 MANIFEST_FILE = "manifest.json"
-
-
-def sha256_file(path: str | Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def write_manifest(out_dir: Path, body: dict[str, Any]) -> Path:

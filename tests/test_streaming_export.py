@@ -85,3 +85,40 @@ def test_export_command_writes_checked_onnx_and_a_manifest_with_hashes(miscalibr
     for name, entry in manifest["files"].items():
         assert entry["sha256"] == sha256_file(tmp_path / "dir" / name)
         onnx.checker.check_model(str(tmp_path / "dir" / name), full_check=True)
+
+
+def _exported_dir(tmp_path):
+    from imuedge.export.export_model_dir import export_model_dir
+    from imuedge.train.checkpoint import save_model_dir
+
+    model = _model_with_trained_looking_weights("ugdn")
+    save_model_dir(tmp_path / "m", model, {}, {"config": {"data": {}}, "split": {},
+                   "inputs": {"rate_hz": 100.0, "rest_calibration": True, "receptive_field_frames": 133},
+                   "metrics": {"test": {}}})
+    export_model_dir(tmp_path / "m", tmp_path / "dir", (1,))
+    return tmp_path / "dir"
+
+
+def test_runtime_loader_refuses_a_file_whose_sha256_no_longer_matches(tmp_path):
+    from imuedge.errors import ModelError
+    from imuedge.runtime.model_directory import open_model_directory
+
+    directory = _exported_dir(tmp_path)
+    opened = open_model_directory(directory, expected_rate_hz=100.0)
+    out = opened.session(1).run(None, {"imu": np.zeros((1, 1, 6), np.float32), **opened.initial_state()})
+    assert out[0].shape == (1, 1, 3)
+    with open(directory / "model.onnx", "r+b") as f:  # flip one byte
+        f.seek(100)
+        byte = f.read(1)
+        f.seek(100)
+        f.write(bytes([byte[0] ^ 0xFF]))
+    with pytest.raises(ModelError, match="sha256 .* does not match the manifest"):
+        open_model_directory(directory)
+
+
+def test_runtime_loader_refuses_a_model_for_another_rate(tmp_path):
+    from imuedge.errors import ModelError
+    from imuedge.runtime.model_directory import open_model_directory
+
+    with pytest.raises(ModelError, match="runs at 100.0 Hz"):
+        open_model_directory(_exported_dir(tmp_path), expected_rate_hz=500.0)
