@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Retrain everything shipped in models/ (and the DPI-LSTM ablations into out/). About an hour on 2 cores.
+# Retrain everything shipped in models/ (and the DPI-LSTM ablations into out/). About 1.5 h on 2 cores.
 # Needs ../shared/data (BROAD, TUM-VI); makes the simulated sets if they are missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
