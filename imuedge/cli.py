@@ -95,6 +95,16 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_quantize(args: argparse.Namespace) -> int:
+    from imuedge.export.quantize import quantize_model_dir
+
+    entry = quantize_model_dir(args.model, args.calibration_data, args.test_data or args.calibration_data)
+    p = entry["parity_vs_float"]
+    print(f"wrote model.int8.onnx ({entry['size_ratio_vs_float']:.0%} of float); rate error vs float over {p['frames']} "
+          f"frames: max {p['max_abs_rate_error_rad_s']:.2e} rad/s, rms {p['rms_rate_error_rad_s']:.2e} rad/s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imuedge", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -125,6 +135,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--chunks", type=int, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
     p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("quantize", help="add model.int8.onnx to a model directory (static QDQ Conv + dynamic LSTM)")
+    p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
+    p.add_argument("--calibration-data", required=True, help="recordings streamed through the float model to calibrate")
+    p.add_argument("--test-data", default=None, help="recordings for the parity figures (default: the calibration data)")
+    p.set_defaults(func=_cmd_quantize)
 
     sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
     p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")

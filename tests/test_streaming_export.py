@@ -122,3 +122,20 @@ def test_runtime_loader_refuses_a_model_for_another_rate(tmp_path):
 
     with pytest.raises(ModelError, match="runs at 100.0 Hz"):
         open_model_directory(_exported_dir(tmp_path), expected_rate_hz=500.0)
+
+
+def test_quantize_adds_an_int8_step_that_the_loader_accepts_with_parity_figures(miscalibrated_gyro_dir, tmp_path):
+    import onnx
+
+    from imuedge.export.quantize import quantize_model_dir
+    from imuedge.runtime.model_directory import open_model_directory
+
+    directory = _exported_dir(tmp_path)
+    entry = quantize_model_dir(directory, miscalibrated_gyro_dir, miscalibrated_gyro_dir, 3000, 3000)
+    ops = {n.op_type for n in onnx.load(str(directory / "model.int8.onnx")).graph.node}
+    assert {"DynamicQuantizeLSTM", "QuantizeLinear", "DequantizeLinear"} <= ops and "LSTM" not in ops
+    assert entry["parity_vs_float"]["frames"] == 3000
+    assert entry["parity_vs_float"]["max_abs_rate_error_rad_s"] < 0.01  # int8 noise, far below a gyro's rate
+    assert entry["size_ratio_vs_float"] < 0.5
+    opened = open_model_directory(directory)  # hashes rewritten for every file
+    assert "model.int8.onnx" in opened.manifest["files"]
