@@ -139,3 +139,23 @@ def test_quantize_adds_an_int8_step_that_the_loader_accepts_with_parity_figures(
     assert entry["size_ratio_vs_float"] < 0.5
     opened = open_model_directory(directory)  # hashes rewritten for every file
     assert "model.int8.onnx" in opened.manifest["files"]
+
+
+def test_split_run_state_handed_to_a_fresh_session_gives_the_same_outputs(tmp_path):
+    from imuedge.runtime.model_directory import open_model_directory
+
+    opened = open_model_directory(_exported_dir(tmp_path))
+    imu = _imu(400).astype(np.float32)
+
+    def run(session, frames, state):
+        names, outs = list(state), []
+        for k in range(len(frames)):
+            res = session.run(None, {"imu": frames[None, k:k + 1], **state})
+            outs.append(res[0][0, 0])
+            state = dict(zip(names, res[1:]))
+        return np.array(outs), state
+
+    whole, _ = run(opened.session(1), imu, opened.initial_state())
+    first, handed = run(opened.session(1), imu[:200], opened.initial_state())
+    second, _ = run(opened.session(1), imu[200:], {k: v.copy() for k, v in handed.items()})
+    np.testing.assert_array_equal(np.concatenate([first, second]), whole)
