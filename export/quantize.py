@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from imuedge.export.manifest import MANIFEST_FILE, write_manifest
-from imuedge.runtime.model_directory import ModelDirectory, open_model_directory
+from imuedge.runtime.model_directory import ModelDirectory, open_model_directory, open_session
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.training_data import model_input
 
@@ -78,11 +78,7 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
     quantize_dynamic(str(static_path), str(out / INT8_FILE), op_types_to_quantize=["LSTM"], weight_type=QuantType.QInt8)
     static_path.unlink()
 
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = 1
-    int8_session = ort.InferenceSession(str(out / INT8_FILE), options, providers=["CPUExecutionProvider"])
+    int8_session = open_session(out / INT8_FILE)
     errors = []
     for x in _model_inputs(directory, test_data, test_frames):
         errors.append(stream_rates(int8_session, directory, x)[0] - stream_rates(float_session, directory, x)[0])

@@ -48,12 +48,17 @@ class ModelDirectory:
         raise ModelError(f"{self.path}: no streaming step for T = {chunk_frames} (manifest has {self.manifest['chunk_sizes']})")
 
     def session(self, chunk_frames: int = 1):
-        import onnxruntime as ort
+        return open_session(self.step_file(chunk_frames))
 
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = 1
-        options.inter_op_num_threads = 1
-        return ort.InferenceSession(str(self.step_file(chunk_frames)), options, providers=["CPUExecutionProvider"])
+
+def open_session(onnx_path: str | Path):
+    """An onnxruntime CPU session with one intra-op and one inter-op thread."""
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
 
 
 def open_model_directory(path: str | Path, expected_rate_hz: float | None = None) -> ModelDirectory:
