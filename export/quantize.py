@@ -1,11 +1,12 @@
-"""``imuedge quantize``: add ``model.int8.onnx`` to a model directory, with its parity figures.
+"""``imuedge quantize``: add an int8 twin of every streaming step to a model directory, with parity figures.
 
 Per operator, what really runs as int8 (DESIGN.md): static QDQ with uint8 activations and int8
-per-channel weights for Conv (the form onnxruntime fuses into QLinearConv on x86), calibrated by
-streaming real recordings through the float step with the state carried, so the buffers the
-convolutions see are realistic; then dynamic quantization of the LSTM (DynamicQuantizeLSTM).
-State tensors stay float: only Conv and LSTM are quantized, so the Concat/Slice that carry the
-shift buffers never round-trip through int8.
+per-channel weights for Conv (the form onnxruntime fuses into QLinearConv on x86 and ARM; MatMul and
+Gemm are kept float where measured to hurt, see STATIC_OPS_BY_KIND), calibrated by streaming real recordings through the float step with
+the state carried, so the buffers and hidden states the layers see are realistic; then dynamic
+quantization of the LSTM (DynamicQuantizeLSTM, int8 weights). State tensors stay float: the
+Concat/Slice that carry shift buffers and the LSTM's h/c are not quantized, so no state
+round-trips through int8 on every frame.
 """
 
 from __future__ import annotations
@@ -16,19 +17,42 @@ from typing import Any
 
 import numpy as np
 
+from imuedge.errors import ModelError
 from imuedge.export.manifest import MANIFEST_FILE, write_manifest
+from imuedge.export.streaming_run import stream_outputs
 from imuedge.runtime.model_directory import ModelDirectory, open_model_directory, open_session
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.training_data import model_input
 
-INT8_FILE = "model.int8.onnx"
-_CALIBRATION_STRIDE = 10  # keep every 10th streamed frame as a calibration sample
+# Measured on the shipped models (15 s runs of `imuedge quantize`, max error vs float over 5,000 frames):
+# - gyro models: the MatMul is the calibration Ĉω acting on the raw rate itself; uint8 activations
+#   put a 1/256-of-range step on the output (0.06 rad/s max error on the AUV model) → kept float.
+#   Conv static: no measurable change (< 1e-7 rad/s).
+# - DPI-LSTM: static QDQ on the heads' MatMuls raised the Δv error from 0.014 to 0.77 m/s (the
+#   output layer carries the gravity term) → heads kept float; the LSTM holds 92 % of the weights.
+STATIC_OPS_BY_KIND = {"ugdn": ["Conv"], "gyros_net": ["Conv"], "dpi_lstm": []}
+DYNAMIC_OPS = ["LSTM"]
+_CALIBRATION_EVERY_FRAMES = 10  # keep one streamed feed in ten frames as a calibration sample
 
 
-def _model_inputs(directory: ModelDirectory, data: str | Path, max_frames: int) -> list[np.ndarray]:
+def int8_file_name(float_name: str) -> str:
+    return float_name.replace(".onnx", ".int8.onnx")
+
+
+def model_inputs(directory: ModelDirectory, data: str | Path, max_frames: int, split: str | None = None) -> list[np.ndarray]:
+    """Recordings under ``data`` prepared as the model expects (its input conventions), up to ``max_frames``.
+
+    With ``split`` ("train"/"test"), only the source checkpoint's recordings of that split are used
+    where ``data`` holds any of them (a single file is used as it is)."""
     conv = directory.manifest["input_conventions"]
+    recordings = list(iter_recordings(data))
+    names = set(directory.manifest["source_checkpoint"].get("split", {}).get(split, [])) if split else set()
+    if names & {r.name for r in recordings}:
+        recordings = [r for r in recordings if r.name in names]
     inputs, total = [], 0
-    for r in iter_recordings(data):
+    for r in recordings:
+        if abs(r.rate_hz - directory.sample_rate_hz) > 0.01 * directory.sample_rate_hz:
+            raise ModelError(f"{r.name}: {r.rate_hz:g} Hz, the model runs at {directory.sample_rate_hz:g} Hz")
         x = model_input(r, conv["rest_calibration"], conv["rest_window_s"]).imu.astype(np.float32)
         inputs.append(x[: max_frames - total])
         total += len(inputs[-1])
@@ -37,31 +61,8 @@ def _model_inputs(directory: ModelDirectory, data: str | Path, max_frames: int) 
     return inputs
 
 
-def stream_rates(session, directory: ModelDirectory, imu: np.ndarray, keep_feeds: bool = False):
-    """Stream (N, 6) frames one at a time with carried state → ((N, 3) rates, feeds kept for calibration)."""
-    state = directory.initial_state()
-    names = list(state)
-    rates = np.empty((len(imu), 3), np.float32)
-    feeds = []
-    for k in range(len(imu)):
-        feed = {"imu": imu[None, k:k + 1], **state}
-        if keep_feeds and k % _CALIBRATION_STRIDE == 0:
-            feeds.append(feed)
-        out = session.run(None, feed)
-        rates[k] = out[0][0, 0]
-        state = dict(zip(names, out[1:]))
-    return rates, feeds
-
-
-def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test_data: str | Path,
-                       calibration_frames: int = 20_000, test_frames: int = 20_000) -> dict[str, Any]:
+def _quantize_step(float_path: Path, int8_path: Path, feeds: list[dict], static_ops: list[str]) -> None:
     from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_dynamic, quantize_static
-
-    directory = open_model_directory(model_dir)
-    float_session = directory.session(1)
-    feeds = []
-    for x in _model_inputs(directory, calibration_data, calibration_frames):
-        feeds += stream_rates(float_session, directory, x, keep_feeds=True)[1]
 
     class _Reader(CalibrationDataReader):
         def __init__(self):
@@ -70,27 +71,62 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
         def get_next(self):
             return next(self._it, None)
 
-    out = Path(model_dir)
-    static_path = out / "model.int8.static.tmp.onnx"
-    quantize_static(str(directory.step_file(1)), str(static_path), _Reader(), quant_format=QuantFormat.QDQ,
-                    activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
-                    op_types_to_quantize=["Conv"])
-    quantize_dynamic(str(static_path), str(out / INT8_FILE), op_types_to_quantize=["LSTM"], weight_type=QuantType.QInt8)
-    static_path.unlink()
+    static_path = int8_path.with_suffix(".static.tmp")
+    source = float_path
+    try:
+        if static_ops:  # an empty list would make quantize_static quantize every operator it knows
+            quantize_static(str(float_path), str(static_path), _Reader(), quant_format=QuantFormat.QDQ,
+                            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
+                            op_types_to_quantize=static_ops)
+            source = static_path
+        quantize_dynamic(str(source), str(int8_path), op_types_to_quantize=DYNAMIC_OPS, weight_type=QuantType.QInt8)
+    finally:
+        static_path.unlink(missing_ok=True)
 
-    int8_session = open_session(out / INT8_FILE)
-    errors = []
-    for x in _model_inputs(directory, test_data, test_frames):
-        errors.append(stream_rates(int8_session, directory, x)[0] - stream_rates(float_session, directory, x)[0])
-    error = np.concatenate(errors)
-    parity = {"frames": int(len(error)), "max_abs_rate_error_rad_s": float(np.max(np.abs(error))),
-              "rms_rate_error_rad_s": float(np.sqrt(np.mean(error**2))), "calibration_frames": calibration_frames,
-              "calibration_data": str(calibration_data), "test_data": str(test_data)}
+
+def output_errors(test: dict[str, np.ndarray], reference: dict[str, np.ndarray], first_frame: int) -> dict[str, dict]:
+    """{output: {max_abs, rms}} over frames from ``first_frame`` on."""
+    errors = {}
+    for name, ref in reference.items():
+        diff = test[name][first_frame:].astype(np.float64) - ref[first_frame:len(test[name])]
+        errors[name] = {"max_abs": float(np.max(np.abs(diff))), "rms": float(np.sqrt(np.mean(diff**2)))}
+    return errors
+
+
+def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    return {n: np.concatenate([p[n] for p in parts]) for n in parts[0]}
+
+
+def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test_data: str | Path,
+                       calibration_frames: int = 20_000, test_frames: int = 20_000) -> dict[str, Any]:
+    directory = open_model_directory(model_dir)
+    out = Path(model_dir)
+    calibration = model_inputs(directory, calibration_data, calibration_frames, "train")
+    tests = model_inputs(directory, test_data, test_frames, "test")
+    warmup = directory.manifest.get("warmup_frames", 0)
     manifest = json.loads((out / MANIFEST_FILE).read_text())
+    added = {}
+    for chunk in directory.manifest["chunk_sizes"]:
+        float_path = directory.step_file(chunk)
+        int8_path = out / int8_file_name(float_path.name)
+        float_session = open_session(float_path)
+        feeds = [f for x in calibration for f in stream_outputs(float_session, directory, x, chunk, _CALIBRATION_EVERY_FRAMES)[1]]
+        static_ops = STATIC_OPS_BY_KIND[directory.manifest["model_kind"]]
+        _quantize_step(float_path, int8_path, feeds, static_ops)
+        int8_session = open_session(int8_path)
+        reference = _concat([stream_outputs(float_session, directory, x, chunk)[0] for x in tests])
+        quantized = _concat([stream_outputs(int8_session, directory, x, chunk)[0] for x in tests])
+        added[int8_path.name] = {
+            "role": "streaming_step_int8", "chunk_frames": chunk, "quantized_from": float_path.name,
+            "static_qdq_ops": static_ops, "dynamic_ops": DYNAMIC_OPS,
+            "size_ratio_vs_float": int8_path.stat().st_size / float_path.stat().st_size,
+            "parity_vs_float": {"frames": int(len(next(iter(reference.values()))) - warmup),
+                                "outputs": output_errors(quantized, reference, warmup),
+                                "calibration_data": str(calibration_data), "calibration_frames": calibration_frames,
+                                "test_data": str(test_data)}}
     manifest.pop("schema_version")
-    manifest["files"][INT8_FILE] = {"role": "streaming_step_int8", "chunk_frames": 1, "parity_vs_float": parity,
-                                    "size_ratio_vs_float": (out / INT8_FILE).stat().st_size / directory.step_file(1).stat().st_size}
+    manifest["files"].update(added)
     for entry in manifest["files"].values():
         entry.pop("sha256", None)
     write_manifest(out, manifest)
-    return manifest["files"][INT8_FILE]
+    return added

@@ -1,18 +1,20 @@
-"""Trace a gyro denoiser's streaming step to ONNX with every state tensor explicit.
+"""Trace a model's streaming step (and its full-sequence form) to ONNX with every state tensor explicit.
 
-Graph inputs: ``imu`` [1, T, 6] (SI units; normalisation is inside the graph) and the state
-(each causal conv's shift buffer, then the LSTM's h and c for UGDN); outputs: ``gyr_corrected_rad_s``
-[1, T, 3] and the new state. BatchNorm is folded into the preceding convolution and dropout is
-gone (eval mode) before tracing. Exported with torch's legacy exporter (``dynamo=False``, opset
-17, fixed shapes): it keeps LSTM weights as initializers, which onnxruntime's dynamic LSTM
-quantization needs (see ../shared/DESIGN.md).
+Graph inputs: ``imu`` [1, T, 6] in SI units (normalisation is inside the graph) and each state
+tensor ``X`` as ``X_in``; outputs: the model's outputs [1, T, …] and each new state as ``X_out``.
+BatchNorm is folded into the preceding convolution and dropout is gone (eval mode) before tracing.
+Exported with torch's legacy exporter (``dynamo=False``, opset 17, fixed shapes for the steps): it
+keeps LSTM weights as initializers, which onnxruntime's dynamic LSTM quantization needs
+(../shared/DESIGN.md). The full-sequence graph has no state and a dynamic frame axis.
 
-First part of issue 5: the manifest, DPI-LSTM, quantization and ``imuedge export`` come next.
+This file holds the gyro denoisers' graphs (UGDN, Gyros-Net); DPI-LSTM's are in ``dpi_onnx``.
 """
 
 from __future__ import annotations
 
 import copy
+import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -20,12 +22,24 @@ from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 ONNX_OPSET = 17
+IMU_INPUT = "imu"
+GYRO_OUTPUTS = {"gyr_corrected_rad_s": 3}
+
+
+@dataclass
+class Graph:
+    """One traceable graph: the module, example state, and the names and widths of its outputs."""
+
+    module: nn.Module
+    outputs: dict[str, int]  # output name → last-axis width (shape [1, T, width])
+    state: dict[str, torch.Tensor] = field(default_factory=dict)  # state name → initial value (the trace example)
+    warmup_frames: int = 0  # outputs before this frame are not valid (window DPI-LSTM fills its buffer)
 
 
 def fold_batchnorm(model: nn.Module) -> nn.Module:
     """A copy of ``model`` in eval mode with each block's BatchNorm folded into its Conv1d."""
     folded = copy.deepcopy(model).eval()
-    for block in folded.blocks:
+    for block in getattr(folded, "blocks", []):
         if isinstance(block.norm, nn.BatchNorm1d):
             block.conv = fuse_conv_bn_eval(block.conv, block.norm)
             block.norm = nn.Identity()
@@ -49,15 +63,31 @@ def state_names(model: nn.Module) -> list[str]:
     return names
 
 
-def export_gyro_step(model: nn.Module, path: str | Path, chunk_frames: int) -> dict:
-    """Write the T = ``chunk_frames`` streaming step; returns its I/O description."""
+def gyro_graph(model: nn.Module, role: str) -> Graph:
+    """``role`` = "step" (explicit state) or "sequence" (whole recording from the initial state)."""
     folded = fold_batchnorm(model)
-    state = folded.initial_state(1)
-    names = state_names(folded)
-    inputs = ["imu", *[f"{n}_in" for n in names]]
-    outputs = ["gyr_corrected_rad_s", *[f"{n}_out" for n in names]]
-    with torch.no_grad():
-        torch.onnx.export(_GyroStep(folded), (torch.zeros(1, chunk_frames, 6), *state), str(path),
-                          input_names=inputs, output_names=outputs, opset_version=ONNX_OPSET, dynamo=False)
-    return {"inputs": inputs, "outputs": outputs, "state_shapes": {n: list(s.shape) for n, s in zip(names, state)},
-            "chunk_frames": chunk_frames}
+    if role == "sequence":
+        return Graph(folded, GYRO_OUTPUTS)
+    return Graph(_GyroStep(folded), GYRO_OUTPUTS, dict(zip(state_names(folded), folded.initial_state(1))))
+
+
+def trace_to_onnx(graph: Graph, path: str | Path, frames: int, dynamic_frames: bool = False) -> dict:
+    """Write ``graph`` for inputs of ``frames`` frames; returns its I/O description."""
+    inputs = [IMU_INPUT, *[f"{n}_in" for n in graph.state]]
+    outputs = [*graph.outputs, *[f"{n}_out" for n in graph.state]]
+    axes = {n: {1: "frames"} for n in [IMU_INPUT, *graph.outputs]} if dynamic_frames else None
+    with torch.no_grad(), warnings.catch_warnings():
+        # known and harmless here: Slice with steps ≠ 1 is not constant-folded; LSTM batch ≠ 1 (window
+        # DPI-LSTM) with a dynamic length — the parity tests check both graphs at other lengths
+        warnings.filterwarnings("ignore", message="Constant folding - Only steps=1", category=UserWarning)
+        warnings.filterwarnings("ignore", message="Exporting a model to ONNX with a batch_size other than 1", category=UserWarning)
+        torch.onnx.export(graph.module.eval(), (torch.zeros(1, frames, 6), *graph.state.values()), str(path),
+                          input_names=inputs, output_names=outputs, opset_version=ONNX_OPSET, dynamo=False,
+                          dynamic_axes=axes)
+    return {"inputs": inputs, "outputs": outputs, "state_shapes": {n: list(s.shape) for n, s in graph.state.items()},
+            "chunk_frames": frames}
+
+
+def export_gyro_step(model: nn.Module, path: str | Path, chunk_frames: int) -> dict:
+    """Write the T = ``chunk_frames`` streaming step of a gyro denoiser; returns its I/O description."""
+    return trace_to_onnx(gyro_graph(model, "step"), path, chunk_frames)

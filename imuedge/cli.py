@@ -98,10 +98,26 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_quantize(args: argparse.Namespace) -> int:
     from imuedge.export.quantize import quantize_model_dir
 
-    entry = quantize_model_dir(args.model, args.calibration_data, args.test_data or args.calibration_data)
-    p = entry["parity_vs_float"]
-    print(f"wrote model.int8.onnx ({entry['size_ratio_vs_float']:.0%} of float); rate error vs float over {p['frames']} "
-          f"frames: max {p['max_abs_rate_error_rad_s']:.2e} rad/s, rms {p['rms_rate_error_rad_s']:.2e} rad/s")
+    added = quantize_model_dir(args.model, args.calibration_data, args.test_data or args.calibration_data,
+                               args.calibration_frames, args.test_frames)
+    for name, entry in added.items():
+        p = entry["parity_vs_float"]
+        errors = ", ".join(f"{n} max {e['max_abs']:.2e} rms {e['rms']:.2e}" for n, e in p["outputs"].items())
+        print(f"wrote {name} ({entry['size_ratio_vs_float']:.0%} of {entry['quantized_from']}); "
+              f"vs float over {p['frames']:,} frames: {errors}")
+    return 0
+
+
+def _cmd_parity(args: argparse.Namespace) -> int:
+    import json
+
+    from imuedge.export.parity import format_parity_report, parity_report
+
+    def progress(name, frames):
+        print(f"  {name}: {frames:,} frames", file=sys.stderr, flush=True)
+
+    result = parity_report(args.model, args.data, args.split, args.max_frames, progress)
+    print(json.dumps(result, indent=1) if args.json else format_parity_report(result))
     return 0
 
 
@@ -130,17 +146,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval)
 
-    p = sub.add_parser("export", help="checkpoint -> streaming ONNX model directory with manifest.json (gyro models)")
+    p = sub.add_parser("export", help="checkpoint -> streaming ONNX model directory with manifest.json")
     p.add_argument("--model", required=True, help="model directory written by `imuedge train`")
     p.add_argument("--out", required=True)
     p.add_argument("--chunks", type=int, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
     p.set_defaults(func=_cmd_export)
 
-    p = sub.add_parser("quantize", help="add model.int8.onnx to a model directory (static QDQ Conv + dynamic LSTM)")
+    p = sub.add_parser("quantize", help="add an int8 twin of every streaming step (static QDQ Conv, dynamic LSTM)")
     p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
     p.add_argument("--calibration-data", required=True, help="recordings streamed through the float model to calibrate")
     p.add_argument("--test-data", default=None, help="recordings for the parity figures (default: the calibration data)")
+    p.add_argument("--calibration-frames", type=int, default=20_000)
+    p.add_argument("--test-frames", type=int, default=20_000)
     p.set_defaults(func=_cmd_quantize)
+
+    p = sub.add_parser("parity", help="exported ONNX (float, int8, streaming, sequence) against the PyTorch model")
+    p.add_argument("--model", required=True, help="model directory written by `imuedge export` (and quantize)")
+    p.add_argument("--data", required=True, help="recordings folder (the source checkpoint's test split is used)")
+    p.add_argument("--split", choices=["test", "train", "all"], default="test")
+    p.add_argument("--max-frames", type=int, default=None, help="per recording (default: whole recordings)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_parity)
 
     sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
     p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")

@@ -7,7 +7,7 @@ so every reader reports a malformed file the same way.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -62,6 +62,13 @@ class Recording:
             )
         if self.eval_mask is None:
             self.eval_mask = np.asarray(self.ref_valid, bool).copy()
+
+    def head(self, frames: int) -> "Recording":
+        """The first ``frames`` samples (every per-sample array cut alike)."""
+        cut = slice(0, frames)
+        arrays = {f: getattr(self, f)[cut] for f in ("t_s", "gyr_rad_s", "acc_m_s2", "mag_uT", "quat_ref", "pos_ref_m",
+                                                     "vel_ref_m_s", "ref_valid", "eval_mask") if getattr(self, f) is not None}
+        return replace(self, **arrays, extras={k: v[cut] for k, v in self.extras.items()})
 
     @property
     def n_samples(self) -> int:

@@ -131,11 +131,14 @@ def test_quantize_adds_an_int8_step_that_the_loader_accepts_with_parity_figures(
     from imuedge.runtime.model_directory import open_model_directory
 
     directory = _exported_dir(tmp_path)
-    entry = quantize_model_dir(directory, miscalibrated_gyro_dir, miscalibrated_gyro_dir, 3000, 3000)
-    ops = {n.op_type for n in onnx.load(str(directory / "model.int8.onnx")).graph.node}
+    entry = quantize_model_dir(directory, miscalibrated_gyro_dir, miscalibrated_gyro_dir, 3000, 3000)["model.int8.onnx"]
+    graph = onnx.load(str(directory / "model.int8.onnx")).graph
+    ops = {n.op_type for n in graph.node}
     assert {"DynamicQuantizeLSTM", "QuantizeLinear", "DequantizeLinear"} <= ops and "LSTM" not in ops
+    quantized_inputs = {i for n in graph.node if n.op_type == "QuantizeLinear" for i in n.input}
+    assert not any(i.endswith("_in") for i in quantized_inputs)  # state tensors stay float
     assert entry["parity_vs_float"]["frames"] == 3000
-    assert entry["parity_vs_float"]["max_abs_rate_error_rad_s"] < 0.01  # int8 noise, far below a gyro's rate
+    assert entry["parity_vs_float"]["outputs"]["gyr_corrected_rad_s"]["max_abs"] < 0.01  # int8 noise, far below a gyro's rate
     assert entry["size_ratio_vs_float"] < 0.5
     opened = open_model_directory(directory)  # hashes rewritten for every file
     assert "model.int8.onnx" in opened.manifest["files"]

@@ -1,0 +1,89 @@
+"""DPI-LSTM's graphs, in both inference forms, so the two can be compared on the vehicle.
+
+Outputs per frame k: the preintegrated increments over the last W frames (k−W+1 … k), body frame
+at the window start — ``delta_p_m`` [1, T, 3], ``delta_v_m_s`` [1, T, 3], ``delta_quat_wxyz``
+[1, T, 4] (unit) — which the runtime composes into a pose with the navigation equations.
+
+- **stateful**: the encoder's h and c (each [layers, 1, hidden]) are the state; one LSTM step a frame.
+- **window**: the last W−1 raw frames are the state (``window_buffer`` [1, W−1, 6]); every frame
+  the W-frame window ending there is run from zero LSTM state (W LSTM steps a frame). The buffer
+  starts as zeros, so the first W−1 outputs are warm-up (``warmup_frames``), not estimates.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from imuedge.export.streaming_onnx import Graph
+
+DPI_OUTPUTS = {"delta_p_m": 3, "delta_v_m_s": 3, "delta_quat_wxyz": 4}
+
+
+def _split(translation: torch.Tensor, quat: torch.Tensor):
+    return translation[..., :3], translation[..., 3:], quat
+
+
+class _StatefulStep(nn.Module):
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, imu, h, c):
+        translation, quat, _, (h, c) = self.model.forward_sequence(imu, (h, c))
+        return (*_split(translation, quat), h, c)
+
+
+class _StatefulSequence(nn.Module):
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, imu):
+        translation, quat, _, _ = self.model.forward_sequence(imu)
+        return _split(translation, quat)
+
+
+def _windows_ending_at_each_frame(frames: torch.Tensor, window: int) -> torch.Tensor:
+    """frames [1, W−1+T, 6] → [T, W, 6], row t the window ending at frame W−1+t."""
+    # gather with a traced index (not Tensor.unfold, which the exporter cannot take with a dynamic length)
+    count = frames.shape[1] - window + 1
+    index = torch.arange(count).unsqueeze(1) + torch.arange(window).unsqueeze(0)
+    return frames[0][index]
+
+
+class _WindowStep(nn.Module):
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, imu, window_buffer):
+        frames = torch.cat([window_buffer, imu], dim=1)
+        translation, quat, _ = self.model.forward_window(_windows_ending_at_each_frame(frames, self.model.window_frames))
+        return (*_split(translation.unsqueeze(0), quat.unsqueeze(0)), frames[:, imu.shape[1]:])
+
+
+class _WindowSequence(nn.Module):
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, imu):
+        w = self.model.window_frames
+        frames = torch.cat([torch.zeros(1, w - 1, 6, dtype=imu.dtype), imu], dim=1)
+        translation, quat, _ = self.model.forward_window(_windows_ending_at_each_frame(frames, w))
+        return _split(translation.unsqueeze(0), quat.unsqueeze(0))
+
+
+def dpi_graph(model, form: str, role: str) -> Graph:
+    """``form`` = "stateful" | "window"; ``role`` = "step" | "sequence"."""
+    model = model.eval()
+    if form == "stateful":
+        if role == "sequence":
+            return Graph(_StatefulSequence(model), DPI_OUTPUTS)
+        h, c = model.initial_state(1)
+        return Graph(_StatefulStep(model), DPI_OUTPUTS, {"lstm_h": h, "lstm_c": c})
+    warmup = model.window_frames - 1
+    if role == "sequence":
+        return Graph(_WindowSequence(model), DPI_OUTPUTS, warmup_frames=warmup)
+    return Graph(_WindowStep(model), DPI_OUTPUTS, {"window_buffer": torch.zeros(1, warmup, 6)}, warmup)
