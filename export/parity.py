@@ -33,7 +33,7 @@ from imuedge.train.checkpoint import load_model
 from imuedge.train.dpi_data import reference_velocity_m_s
 from imuedge.train.dpi_evaluation import DEFAULT_SEGMENT_S, compose_in_segments
 from imuedge.train.evaluate_models import LoadedModel, select_recordings
-from imuedge.train.metrics import ape_translation_m, orientation_errors_deg
+from imuedge.train.metrics import orientation_errors_deg, position_metrics_m
 from imuedge.train.preintegration import Increments
 from imuedge.train.training_data import model_input
 
@@ -109,7 +109,8 @@ def gyro_aoe_deg(recording: Recording, rates_rad_s: np.ndarray) -> float:
 
 
 def dpi_position_rmse_m(recording: Recording, outputs: dict[str, np.ndarray], window_frames: int) -> float:
-    """Position RMSE of the increments composed in 5-s segments at window ends (as ``imuedge eval``)."""
+    """Position RMSE (per axis, the DPI-LSTM tables' figure) of the increments composed in 5-s segments at
+    window ends, exactly as ``imuedge eval`` scores it."""
     k0 = max(recording.first_valid_index(), window_frames)
     ends = np.arange(k0 + window_frames, recording.n_samples, window_frames)
     rows = ends - 1  # the output at frame k − 1 covers frames k − W … k − 1
@@ -121,7 +122,7 @@ def dpi_position_rmse_m(recording: Recording, outputs: dict[str, np.ndarray], wi
     per_segment = max(1, int(round(DEFAULT_SEGMENT_S * recording.rate_hz / window_frames)))
     _, p = compose_in_segments(recording, velocity, inc, per_segment)
     mask = recording.ref_valid[ends] & recording.eval_mask[ends]
-    return ape_translation_m(p, recording.pos_ref_m[ends], mask)["rmse"]
+    return position_metrics_m(p, recording.pos_ref_m[ends], mask)["rmse"]
 
 
 def _recording_parity(model, checkpoint, directory, sessions, recording: Recording) -> dict[str, Any]:
