@@ -242,3 +242,12 @@ def heading_inclination_rad(q_err_world: np.ndarray) -> tuple[np.ndarray, np.nda
     heading = 2.0 * np.arctan2(np.abs(z), np.abs(w))
     inclination = 2.0 * np.arctan2(np.hypot(q[..., 1], q[..., 2]), np.hypot(w, z))
     return total, heading, inclination
+
+
+def level_from_accelerometer(acc_m_s2: np.ndarray) -> np.ndarray:
+    """Quaternion (heading zero) that maps the measured specific force onto world +z."""
+    a = np.asarray(acc_m_s2, float) / np.linalg.norm(acc_m_s2)
+    # rotation taking body vector a onto world z: axis a × z, angle acos(a·z)
+    w = 1.0 + a[2]
+    q = np.array([w, a[1], -a[0], 0.0]) if w > 1e-9 else np.array([0.0, 1.0, 0.0, 0.0])
+    return q / np.linalg.norm(q)

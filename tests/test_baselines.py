@@ -22,8 +22,9 @@ from imuedge.runtime.rotations import (
 )
 from imuedge.train.baselines.alignment import align_heading_at
 from imuedge.train.baselines.evaluate import attitude_estimates, evaluate_baselines
-from imuedge.train.baselines.mahony import level_from_accelerometer, mahony_6d
-from imuedge.train.baselines.rest_calibration import check_rest
+from imuedge.runtime.rotations import level_from_accelerometer
+from imuedge.train.baselines.mahony import mahony_6d
+from imuedge.runtime.rest_calibration import check_rest
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.metrics import orientation_errors_deg
 

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from imuedge.runtime.recording import Recording
-from imuedge.train.baselines.rest_calibration import REST_WINDOW_S
+from imuedge.runtime.rest_calibration import REST_WINDOW_S
 from imuedge.train.training_data import model_input
 
 

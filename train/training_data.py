@@ -16,7 +16,7 @@ import numpy as np
 
 from imuedge.errors import ConfigError
 from imuedge.runtime.recording import Recording
-from imuedge.train.baselines.rest_calibration import REST_WINDOW_S, check_rest
+from imuedge.runtime.rest_calibration import REST_WINDOW_S, check_rest
 from imuedge.train.config_schema import DataConfig
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.datasets.resample import resample_recording

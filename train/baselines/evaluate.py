@@ -16,8 +16,9 @@ import numpy as np
 from imuedge.runtime.recording import Recording
 from imuedge.runtime.rotations import integrate_rates
 from imuedge.train.baselines.alignment import align_heading_at, start_from_reference
-from imuedge.train.baselines.mahony import level_from_accelerometer, mahony_6d
-from imuedge.train.baselines.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
+from imuedge.runtime.rotations import level_from_accelerometer
+from imuedge.train.baselines.mahony import mahony_6d
+from imuedge.runtime.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.baselines.vqf_filter import vqf_6d
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
 DEFAULT_KP_PER_S = 0.5
 DEFAULT_KI_PER_S2 = 0.0
 
@@ -25,15 +26,6 @@ DEFAULT_KI_PER_S2 = 0.0
 class MahonyParams:
     kp_per_s: float = DEFAULT_KP_PER_S
     ki_per_s2: float = DEFAULT_KI_PER_S2
-
-
-def level_from_accelerometer(acc_m_s2: np.ndarray) -> np.ndarray:
-    """Quaternion (heading zero) that maps the measured specific force onto world +z."""
-    a = np.asarray(acc_m_s2, float) / np.linalg.norm(acc_m_s2)
-    # rotation taking body vector a onto world z: axis a × z, angle acos(a·z)
-    w = 1.0 + a[2]
-    q = np.array([w, a[1], -a[0], 0.0]) if w > 1e-9 else np.array([0.0, 1.0, 0.0, 0.0])
-    return q / np.linalg.norm(q)
 
 
 def mahony_6d(gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, dt_s: np.ndarray, q0: np.ndarray,
