@@ -121,6 +121,83 @@ def _cmd_parity(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    import json
+    import logging
+
+    from imuedge.runtime.runtime_config import load_runtime_config
+    from imuedge.runtime.vehicle_loop import run_vehicle_loop
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    summary = run_vehicle_loop(load_runtime_config(args.config, args.set))
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+def _stream_recording_for(args: argparse.Namespace):
+    from imuedge.runtime.recording_file import read_recording
+
+    if args.replay:
+        return read_recording(args.replay)
+    import numpy as np
+
+    from imuedge.firmware_sim.generate import simulate_sequence
+    from imuedge.firmware_sim.imu_error_model import draw_unit
+    from imuedge.firmware_sim.scenarios import scenario
+
+    sc = scenario(args.preset)
+    root = np.random.SeedSequence(args.seed)
+    unit_seed, ref_seed, seq_seed = root.spawn(3)
+    unit = draw_unit(sc.imu(), np.random.default_rng(unit_seed))
+    reference = draw_unit(sc.reference_imu(), np.random.default_rng(ref_seed)) if sc.reference_imu else None
+    return simulate_sequence(sc, args.minutes, seq_seed, unit, reference, f"{args.preset}_stream")
+
+
+def _cmd_sim_stream(args: argparse.Namespace) -> int:
+    import json
+
+    from imuedge.firmware_sim.faults import FaultConfig
+    from imuedge.firmware_sim.stream import CanSink, MavlinkSink, stream_recording
+
+    recording = _stream_recording_for(args)
+    faults = FaultConfig.parse(args.faults)
+    port = None
+    if args.transport == "serial":
+        if args.device:
+            import serial
+
+            port = serial.serial_for_url(args.device, baudrate=args.baud)
+        else:
+            from imuedge.firmware_sim.pty_link import PtyLink
+
+            port = PtyLink(args.link)
+            print(f"MAVLink node on {port.slave_name} (link {args.link})", file=sys.stderr, flush=True)
+        sink = MavlinkSink(port)
+    elif args.interface == "slcan-pty":
+        from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
+
+        port = SlcanAdapter(args.link)
+        print(f"slcan adapter on {port.link.slave_name} (link {args.link}); waiting for the host to open it",
+              file=sys.stderr, flush=True)
+        if not port.wait_open(args.wait_s):
+            print(f"imuedge sim stream: error: nobody opened {args.link} within {args.wait_s} s", file=sys.stderr)
+            return 2
+        sink = CanSink(port, args.protocol)
+    else:
+        import can
+
+        port = can.Bus(interface=args.interface, channel=args.channel)
+        sink = CanSink(port, args.protocol)
+    try:
+        stats = stream_recording(recording, sink, args.speed, faults)
+    finally:
+        time.sleep(args.linger_s)  # let the runtime drain what is in flight before the link goes away
+        (port.shutdown if hasattr(port, "shutdown") else port.close)()
+    print(json.dumps({"recording": recording.name, "samples": stats.samples, "frames_sent": stats.frames_sent,
+                      "wall_s": round(stats.wall_s, 3), "injected": stats.injected}))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imuedge", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -168,7 +245,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_parity)
 
+    p = sub.add_parser("run", help="the vehicle runtime: read IMU frames from CAN or serial, emit corrected rates and poses")
+    p.add_argument("--config", required=True, help="configs/runtime_*.yaml")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
+    p.set_defaults(func=_cmd_run)
+
     sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
+    p = sim.add_parser("stream", help="play the IMU (and DVL) node over CAN or serial, with optional faults")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--preset", choices=["auv", "uav"], help="simulate a fresh sequence")
+    source.add_argument("--replay", help="an .imurec.npz recording to play")
+    p.add_argument("--minutes", type=float, default=2.0, help="length of a --preset sequence")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--transport", choices=["can", "serial"], default="can")
+    p.add_argument("--interface", default="slcan-pty",
+                   help="slcan-pty (this node is the USB-CAN adapter on a pty) or a python-can interface (socketcan …)")
+    p.add_argument("--channel", default="vcan0", help="python-can channel (not for slcan-pty)")
+    p.add_argument("--link", default="/tmp/imuedge-link", help="path of the pty's symlink (slcan-pty, serial)")
+    p.add_argument("--device", default=None, help="serial: a real port instead of a pty")
+    p.add_argument("--baud", type=int, default=921600)
+    p.add_argument("--protocol", choices=["imuedge", "j1939"], default="imuedge")
+    p.add_argument("--speed", type=float, default=1.0, help="1 = real time, 2 = twice as fast, 0 = as fast as the link takes")
+    p.add_argument("--faults", default=None, help="e.g. drop=0.01,duplicate=0.005,silence_at_s=30,silence_s=1")
+    p.add_argument("--wait-s", type=float, default=60.0, help="slcan-pty: how long to wait for the host to open the link")
+    p.add_argument("--linger-s", type=float, default=0.5)
+    p.set_defaults(func=_cmd_sim_stream)
     p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")
     p.add_argument("--preset", choices=["auv", "uav"], required=True)
     p.add_argument("--sequences", type=int, default=None, help="default: 33 for auv (the UGDN-like set), 12 for uav")

@@ -37,18 +37,26 @@ def specific_force_bias_m_s2(rest: RestCheck) -> np.ndarray:
     return rest.acc_mean_m_s2 * (1.0 - STANDARD_GRAVITY_M_S2 / norm)
 
 
-def check_rest(recording: Recording, window_s: float = REST_WINDOW_S) -> RestCheck:
-    """Statistics of the first ``window_s`` seconds and whether the IMU was still over them."""
-    n = max(2, int(np.searchsorted(recording.t_s, recording.t_s[0] + window_s)))
-    gyr = recording.gyr_rad_s[:n]
-    acc = recording.acc_m_s2[:n]
-    gyro_std = float(np.max(np.std(gyr, axis=0)))
-    acc_norm_std = float(np.std(np.linalg.norm(acc, axis=1)))
+def rest_window_frames(window_s: float, rate_hz: float) -> int:
+    """Samples in the start-up window: the first round(window · rate) (the runtime counts the same)."""
+    return max(2, int(round(window_s * rate_hz)))
+
+
+def rest_statistics(gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, window_s: float) -> RestCheck:
+    """Statistics of the given start-up samples and whether the IMU was still over them."""
+    gyro_std = float(np.max(np.std(gyr_rad_s, axis=0)))
+    acc_norm_std = float(np.std(np.linalg.norm(acc_m_s2, axis=1)))
     return RestCheck(
         at_rest=gyro_std <= MAX_GYRO_STD_RAD_S and acc_norm_std <= MAX_ACC_NORM_STD_M_S2,
-        gyro_bias_rad_s=gyr.mean(axis=0),
-        acc_mean_m_s2=acc.mean(axis=0),
+        gyro_bias_rad_s=gyr_rad_s.mean(axis=0),
+        acc_mean_m_s2=acc_m_s2.mean(axis=0),
         gyro_std_rad_s=gyro_std,
         acc_norm_std_m_s2=acc_norm_std,
         window_s=window_s,
     )
+
+
+def check_rest(recording: Recording, window_s: float = REST_WINDOW_S) -> RestCheck:
+    """Statistics of the first ``window_s`` seconds and whether the IMU was still over them."""
+    n = rest_window_frames(window_s, recording.rate_hz)
+    return rest_statistics(recording.gyr_rad_s[:n], recording.acc_m_s2[:n], window_s)

@@ -1,0 +1,105 @@
+"""Fault injection for the simulated IMU/DVL node: what a real bus and a real sensor do to frames.
+
+Each fault is drawn per sample (or per frame) with its own probability from one seeded generator,
+so a run is reproducible. ``--faults drop=0.01,duplicate=0.005,silence_at_s=30,silence_s=1``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from imuedge.errors import ConfigError
+
+
+@dataclass
+class FaultConfig:
+    drop: float = 0.0  # probability a frame is not sent
+    corrupt: float = 0.0  # probability a frame goes out with a wrong length (CAN) or garbage bytes (serial)
+    duplicate: float = 0.0  # probability a sample's frames are sent twice
+    reorder: float = 0.0  # probability a sample is sent after the next one
+    jitter_ms: float = 0.0  # uniform extra delay before a sample, up to this
+    burst: float = 0.0  # probability a burst of lost samples starts
+    burst_samples: int = 20
+    stuck: float = 0.0  # probability the sensor repeats its last value for stuck_samples samples
+    stuck_samples: int = 50
+    nan: float = 0.0  # probability a sample carries NaN (serial) / J1939-style "not available"
+    missing_accel: float = 0.0  # probability only the gyro half of a sample is sent
+    unknown_id: float = 0.0  # probability a stray frame with an unknown id is sent before a sample
+    time_jump_at_s: float = -1.0  # the sensor clock jumps forward by time_jump_ms here (once)
+    time_jump_ms: float = 0.0
+    silence_at_s: float = -1.0  # the node goes silent here (once) for silence_s
+    silence_s: float = 0.0
+    seed: int = 0
+
+    @classmethod
+    def parse(cls, text: str | None) -> "FaultConfig":
+        """``key=value,key=value`` (the CLI's --faults)."""
+        if not text:
+            return cls()
+        fields = {f.name: f.type for f in dataclasses.fields(cls)}
+        values = {}
+        for item in text.split(","):
+            key, _, value = item.partition("=")
+            key = key.strip()
+            if key not in fields:
+                raise ConfigError(f"--faults: unknown fault {key!r}; known: {sorted(fields)}")
+            try:
+                values[key] = int(value) if fields[key] in (int, "int") else float(value)
+            except ValueError:
+                raise ConfigError(f"--faults: {key}={value!r} is not a number") from None
+        return cls(**values)
+
+
+class FaultInjector:
+    def __init__(self, cfg: FaultConfig):
+        self.cfg = cfg
+        self.rng = np.random.default_rng(cfg.seed)
+        self.burst_left = 0
+        self.stuck_left = 0
+        self.injected = {name: 0 for name in ("drop", "corrupt", "duplicate", "reorder", "burst", "stuck", "nan",
+                                              "missing_accel", "unknown_id", "time_jump", "silence")}
+        self._jumped = self._silenced = False
+
+    def chance(self, probability: float, name: str) -> bool:
+        if probability > 0 and self.rng.random() < probability:
+            self.injected[name] += 1
+            return True
+        return False
+
+    def lose_sample(self) -> bool:
+        """True while a burst of lost samples runs (and when one starts)."""
+        if self.burst_left > 0:
+            self.burst_left -= 1
+            return True
+        if self.chance(self.cfg.burst, "burst"):
+            self.burst_left = self.cfg.burst_samples - 1
+            return True
+        return False
+
+    def stuck_now(self) -> bool:
+        if self.stuck_left > 0:
+            self.stuck_left -= 1
+            return True
+        if self.chance(self.cfg.stuck, "stuck"):
+            self.stuck_left = self.cfg.stuck_samples - 1
+            return True
+        return False
+
+    def clock_offset_s(self, t_s: float) -> float:
+        if self.cfg.time_jump_at_s >= 0 and t_s >= self.cfg.time_jump_at_s:
+            if not self._jumped:
+                self._jumped = True
+                self.injected["time_jump"] += 1
+            return self.cfg.time_jump_ms / 1000.0
+        return 0.0
+
+    def silence_now(self, t_s: float) -> float:
+        """Seconds to stay silent before this sample (once, at silence_at_s)."""
+        if not self._silenced and self.cfg.silence_at_s >= 0 and t_s >= self.cfg.silence_at_s:
+            self._silenced = True
+            self.injected["silence"] += 1
+            return self.cfg.silence_s
+        return 0.0

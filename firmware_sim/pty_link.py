@@ -1,0 +1,46 @@
+"""A pseudo-terminal pair whose slave end is reachable at a fixed path (a symlink), so the runtime opens
+``/tmp/imuedge-slcan`` as it would open ``/dev/ttyACM0``. The node keeps the slave open too, so the
+master never sees a hang-up while the runtime reconnects."""
+
+from __future__ import annotations
+
+import os
+import tty
+from pathlib import Path
+
+
+class PtyLink:
+    def __init__(self, link_path: str | Path):
+        self.master_fd, self._slave_fd = os.openpty()
+        tty.setraw(self._slave_fd)  # no echo, no line editing: bytes pass as they are
+        self.slave_name = os.ttyname(self._slave_fd)
+        self.link_path = Path(link_path)
+        if self.link_path.is_symlink() or self.link_path.exists():
+            self.link_path.unlink()
+        self.link_path.symlink_to(self.slave_name)
+        os.set_blocking(self.master_fd, False)
+
+    def write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            try:
+                written = os.write(self.master_fd, view)
+            except BlockingIOError:  # the runtime is not reading fast enough: wait for it, as a UART would
+                os.sched_yield()
+                continue
+            view = view[written:]
+
+    def read_available(self) -> bytes:
+        try:
+            return os.read(self.master_fd, 65536)
+        except (BlockingIOError, OSError):
+            return b""
+
+    def close(self) -> None:
+        for fd in (self.master_fd, self._slave_fd):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if self.link_path.is_symlink():
+            self.link_path.unlink()

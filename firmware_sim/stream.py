@@ -1,0 +1,168 @@
+"""``imuedge sim stream``: the IMU (and DVL) node on the other end of the runtime's bus.
+
+Plays a recording — a simulated preset or ``--replay FILE`` — frame by frame at its sample rate, in
+real time (``--speed 1``), faster, or as fast as the link takes (``--speed 0``), over
+- CAN: the project's frames (protocol/imuedge.dbc) or J1939 ARI/ACCS, on any python-can interface
+  (``virtual`` in one process, ``socketcan`` on a vehicle), or as the USB-CAN adapter itself: an
+  slcan link on a pseudo-terminal (``--interface slcan-pty --link /tmp/imuedge-slcan``);
+- serial: MAVLink 2 HIGHRES_IMU on a pseudo-terminal (``--link``) or a real port (``--device``);
+with optional fault injection (``faults.FaultConfig``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from imuedge.firmware_sim.faults import FaultConfig, FaultInjector
+from imuedge.runtime.protocol.can_frames import CanCodec
+from imuedge.runtime.protocol.mavlink_frames import new_mavlink, send_imu
+from imuedge.runtime.recording import Recording
+
+_CORRUPT_BYTES = b"\xfe\x09\x00\x00\x00\x00\x00\xff\xff\x00\x00\x00"  # a MAVLink 2 start byte with a bad body
+
+
+@dataclass
+class StreamStats:
+    samples: int = 0
+    frames_sent: int = 0
+    injected: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def wire_values(recording: Recording, transport: str, codec: CanCodec | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(gyr, acc) as the runtime decodes them off the wire: CAN resolution, or MAVLink's float32."""
+    if transport == "serial":
+        return recording.gyr_rad_s.astype(np.float32).astype(float), recording.acc_m_s2.astype(np.float32).astype(float)
+    codec = codec or CanCodec()
+    gyr, acc = np.empty_like(recording.gyr_rad_s), np.empty_like(recording.acc_m_s2)
+    for k in range(recording.n_samples):
+        g, a = codec.encode_imu(k, recording.gyr_rad_s[k], recording.acc_m_s2[k], recording.t_s[k])
+        sg, sa = codec.gyro.decode(bytes(g.data)), codec.accel.decode(bytes(a.data))
+        gyr[k] = (sg["gyr_x"], sg["gyr_y"], sg["gyr_z"])
+        acc[k] = (sa["acc_x"], sa["acc_y"], sa["acc_z"])
+    return gyr, acc
+
+
+class CanSink:
+    """CAN frames to a python-can bus or an slcan adapter (anything with ``send(can.Message)``)."""
+
+    def __init__(self, port, protocol: str = "imuedge"):
+        self.port, self.protocol, self.codec = port, protocol, CanCodec()
+
+    def sample_frames(self, k: int, t_s: float, gyr, acc) -> list:
+        if self.protocol == "j1939":
+            g = np.rad2deg(gyr)
+            return list(self.codec.encode_j1939({"roll_rate": g[0], "pitch_rate": g[1], "yaw_rate": g[2]},
+                                                {"longitudinal_acc": acc[0], "lateral_acc": acc[1], "vertical_acc": acc[2]}))
+        return list(self.codec.encode_imu(k, gyr, acc, t_s))
+
+    def dvl_frame(self, k: int, valid: bool, vel, altitude):
+        return self.codec.encode_dvl(k, valid, vel, altitude)
+
+    def corrupt(self, frame):
+        import can
+
+        return can.Message(arbitration_id=frame.arbitration_id, data=bytes(frame.data)[:6], is_extended_id=frame.is_extended_id)
+
+    def stray(self):
+        import can
+
+        return can.Message(arbitration_id=0x7E5, data=b"\x00" * 8, is_extended_id=False)
+
+    def send(self, frame) -> None:
+        self.port.send(frame)
+
+
+class MavlinkSink:
+    """MAVLink 2 HIGHRES_IMU (FRD body) to a serial link (anything with ``write(bytes)``)."""
+
+    def __init__(self, port, system_id: int = 1, component_id: int = 1):  # MAV_COMP_ID_AUTOPILOT1 plays the IMU
+        self.port = port
+        self.mav = new_mavlink(port, system_id, component_id)
+
+    def sample_frames(self, k: int, t_s: float, gyr, acc) -> list:
+        return [(int(round(t_s * 1e6)), np.asarray(gyr, float), np.asarray(acc, float))]
+
+    def dvl_frame(self, k, valid, vel, altitude):
+        return None  # DVL over MAVLink is not part of this protocol
+
+    def corrupt(self, frame):
+        return _CORRUPT_BYTES
+
+    def stray(self):
+        return None
+
+    def send(self, frame) -> None:
+        if isinstance(frame, bytes):
+            self.port.write(frame)
+        else:
+            send_imu(self.mav, *frame)
+
+
+def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: FaultConfig | None = None,
+                     progress=None) -> StreamStats:
+    """Send every sample of ``recording`` (gyro, accel, DVL where it reported) with ``faults`` applied."""
+    inject = FaultInjector(faults or FaultConfig())
+    stats = StreamStats()
+    t0 = float(recording.t_s[0])
+    dvl = recording.extras.get("dvl_valid")
+    started = time.perf_counter()
+    held: list = []  # a sample held back to be sent after the next (reordering)
+    last_gyr, last_acc = recording.gyr_rad_s[0], recording.acc_m_s2[0]
+    silence_until = -1.0
+    for k in range(recording.n_samples):
+        t_s = float(recording.t_s[k]) - t0
+        pause = inject.silence_now(t_s)
+        if pause:
+            silence_until = t_s + pause
+            time.sleep(pause if speed == 0 else 0)
+        if t_s < silence_until or inject.lose_sample():
+            continue
+        if speed > 0:
+            _sleep_until(started + t_s / speed)
+        if inject.stuck_now():
+            gyr, acc = last_gyr, last_acc
+        else:
+            gyr, acc = recording.gyr_rad_s[k], recording.acc_m_s2[k]
+            last_gyr, last_acc = gyr, acc
+        if inject.chance(inject.cfg.nan, "nan"):
+            gyr = np.full(3, np.nan)
+        frames = sink.sample_frames(k, t_s + inject.clock_offset_s(t_s), gyr, acc)
+        if len(frames) == 2 and inject.chance(inject.cfg.missing_accel, "missing_accel"):
+            frames = frames[:1]
+        if dvl is not None and dvl[k]:
+            frame = sink.dvl_frame(k // 20, True, recording.extras["dvl_vel_body_m_s"][k], recording.extras["dvl_altitude_m"][k])
+            if frame is not None:
+                frames.append(frame)
+        if inject.chance(inject.cfg.unknown_id, "unknown_id") and sink.stray() is not None:
+            frames.insert(0, sink.stray())
+        if inject.chance(inject.cfg.duplicate, "duplicate"):
+            frames = frames + frames
+        frames = [sink.corrupt(f) if inject.chance(inject.cfg.corrupt, "corrupt") else f for f in frames]
+        frames = [f for f in frames if not inject.chance(inject.cfg.drop, "drop")]
+        if inject.cfg.jitter_ms > 0:
+            time.sleep(inject.rng.uniform(0, inject.cfg.jitter_ms) / 1000.0)
+        if not held and inject.chance(inject.cfg.reorder, "reorder"):
+            held = frames
+            continue
+        for f in frames + held:
+            sink.send(f)
+            stats.frames_sent += 1
+        held = []
+        stats.samples += 1
+        if progress and k % 1000 == 0:
+            progress(k, recording.n_samples)
+    for f in held:
+        sink.send(f)
+    stats.injected = inject.injected
+    stats.wall_s = time.perf_counter() - started
+    return stats
+
+
+def _sleep_until(target: float) -> None:
+    remaining = target - time.perf_counter()
+    if remaining > 0:
+        time.sleep(remaining)

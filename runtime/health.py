@@ -1,0 +1,54 @@
+"""What the runtime counts: every fault kind, the mode, and a log line that does not flood.
+
+Fault codes match ``VAL_ 528 last_fault`` in protocol/imuedge.dbc, so the health frame's
+``last_fault`` reads the same on the bus, in the log and here.
+"""
+
+from __future__ import annotations
+
+import logging
+
+FAULT_CODES = {"unknown_id": 1, "bad_dlc": 2, "lost_samples": 3, "duplicate": 4, "out_of_order": 5, "time_jump": 6,
+               "non_finite": 7, "saturated": 8, "missing_half": 9, "bus_error": 10, "stale": 11, "step_failed": 12,
+               "deadline_miss": 13, "state_reset": 14}
+# Events that are counted but are not faults of the input
+EVENTS = ("frames_in", "samples_ok", "samples_filled", "outputs_sent", "reconnects", "fallback_steps", "dvl_frames",
+          "ignored_output_frames")
+
+log = logging.getLogger("imuedge.runtime")
+
+
+class Health:
+    """Counters by name, the mode, the last fault; logs the 1st, 10th, 100th … occurrence of each fault."""
+
+    def __init__(self):
+        self.counts = {name: 0 for name in (*FAULT_CODES, *EVENTS)}
+        self.mode = "init"
+        self.last_fault = 0
+        self.last_latency_us = 0.0
+
+    def fault(self, kind: str, amount: int = 1, detail: str = "") -> None:
+        before = self.counts[kind]
+        self.counts[kind] = before + amount
+        self.last_fault = FAULT_CODES[kind]
+        if _crosses_power_of_ten(before, before + amount):
+            log.warning("%s: %d so far%s", kind, before + amount, f" ({detail})" if detail else "")
+
+    def event(self, kind: str, amount: int = 1) -> None:
+        self.counts[kind] += amount
+
+    @property
+    def total_faults(self) -> int:
+        return sum(self.counts[k] for k in FAULT_CODES)
+
+    def summary(self) -> dict:
+        return {"mode": self.mode, **self.counts, "total_faults": self.total_faults}
+
+
+def _crosses_power_of_ten(before: int, after: int) -> bool:
+    threshold = 1
+    while threshold <= after:
+        if before < threshold <= after:
+            return True
+        threshold *= 10
+    return False

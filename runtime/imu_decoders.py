@@ -1,0 +1,182 @@
+"""Frames in, whole IMU samples out: pair the halves, place the sample in the sequence, check its values.
+
+One decoder per wire protocol; each fills the same preallocated ``ImuSample`` and answers what the
+frame completed (nothing, an IMU sample, a DVL measurement). Faults are counted in ``Health``;
+rejected frames never reach the model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from imuedge.errors import ProtocolError
+from imuedge.runtime.protocol import can_frames as cf
+from imuedge.runtime.protocol.mavlink_frames import CORRECTED_IMU_ID, frd_to_flu
+from imuedge.runtime.sample_sequence import DUPLICATE, SampleSequence
+
+NOTHING, SAMPLE, DVL_MEASUREMENT = range(3)
+J1939_NOT_AVAILABLE_DEG_S = 255.0  # raw 0xFE00 and above: error / not available indicators
+J1939_NOT_AVAILABLE_M_S2 = 320.0
+
+
+class ImuSample:
+    """The sample just completed (overwritten in place: no allocation per frame)."""
+
+    def __init__(self):
+        self.gyr_rad_s = np.zeros(3)
+        self.acc_m_s2 = np.zeros(3)
+        self.steps = 1  # periods since the previous accepted sample (> 1: samples were lost)
+        self.counter = 0
+        self.arrival_s = 0.0
+
+
+class DvlMeasurement:
+    def __init__(self):
+        self.vel_body_m_s = np.zeros(3)
+        self.valid = False
+
+
+def _accept(sample: ImuSample, sequence: SampleSequence, health, counter, clock_s, arrival_s) -> int:
+    steps = sequence.step(counter, clock_s, arrival_s)
+    if steps <= 0:
+        health.fault("duplicate" if steps == DUPLICATE else "out_of_order")
+        return NOTHING
+    if steps > 1:
+        health.fault("lost_samples", steps - 1)
+    sample.steps, sample.counter, sample.arrival_s = steps, counter if counter is not None else 0, arrival_s
+    health.event("samples_ok")
+    return SAMPLE
+
+
+class CanImuDecoder:
+    """The project's IMU_GYRO/IMU_ACCEL/DVL_VELOCITY frames, or J1939 ARI + ACCS."""
+
+    def __init__(self, codec: cf.CanCodec, period_s: float, health, protocol: str = "imuedge",
+                 j1939_gyro_axes=("roll_rate", "pitch_rate", "yaw_rate"), j1939_gyro_signs=(1, 1, 1),
+                 j1939_accel_axes=("longitudinal_acc", "lateral_acc", "vertical_acc"), j1939_accel_signs=(1, 1, 1)):
+        self.codec, self.health, self.protocol = codec, health, protocol
+        self.sample, self.dvl = ImuSample(), DvlMeasurement()
+        j1939 = protocol == "j1939"
+        self.sequence = SampleSequence(period_s, None if j1939 else cf.COUNTER_MODULO,
+                                       None if j1939 else cf.SAMPLE_TIME_MODULO_MS / 1000.0, health)
+        self._pending_gyro = None  # counter of a gyro half waiting for its accel half (imuedge), True (J1939)
+        self._pending = np.zeros(3)
+        self._gyro_saturation = codec.gyro_limit_rad_s - 1e-4
+        self._accel_saturation = codec.accel_limit_m_s2 - 0.005
+        self._j1939 = (list(j1939_gyro_axes), np.asarray(j1939_gyro_signs, float), list(j1939_accel_axes),
+                       np.asarray(j1939_accel_signs, float))
+
+    def on_frame(self, msg, arrival_s: float) -> int:
+        self.health.event("frames_in")
+        kind = self.codec.kind(msg)
+        if kind is None:
+            self.health.fault("unknown_id", detail=f"0x{msg.arbitration_id:X}")
+            return NOTHING
+        if kind == cf.OUTPUT:  # our own outputs on a shared bus
+            self.health.event("ignored_output_frames")
+            return NOTHING
+        try:
+            signals = self.codec.decode(kind, msg)
+        except ProtocolError as exc:
+            self.health.fault("bad_dlc", detail=str(exc))
+            return NOTHING
+        if kind == cf.GYRO:
+            return self._on_gyro(signals)
+        if kind == cf.ACCEL:
+            return self._on_accel(signals, arrival_s)
+        if kind == cf.DVL:
+            return self._on_dvl(signals)
+        if self.protocol != "j1939":
+            self.health.fault("unknown_id", detail="J1939 frame while protocol is imuedge")
+            return NOTHING
+        return self._on_j1939(kind, signals, arrival_s)
+
+    def _on_gyro(self, s) -> int:
+        if self._pending_gyro is not None:
+            self.health.fault("missing_half", detail=f"no IMU_ACCEL for counter {self._pending_gyro}")
+        self._pending_gyro = int(s["counter"])
+        self._pending[:] = (s["gyr_x"], s["gyr_y"], s["gyr_z"])
+        return NOTHING
+
+    def _on_accel(self, s, arrival_s: float) -> int:
+        counter = int(s["counter"])
+        if self._pending_gyro != counter:
+            self.health.fault("missing_half", detail=f"no IMU_GYRO for counter {counter}")
+            self._pending_gyro = None
+            return NOTHING
+        self._pending_gyro = None
+        result = _accept(self.sample, self.sequence, self.health, counter, s["sample_time"] / 1000.0, arrival_s)
+        if result == SAMPLE:
+            self.sample.gyr_rad_s[:] = self._pending
+            self.sample.acc_m_s2[:] = (s["acc_x"], s["acc_y"], s["acc_z"])
+            self._check_saturation()
+        return result
+
+    def _check_saturation(self) -> None:
+        if (np.max(np.abs(self.sample.gyr_rad_s)) >= self._gyro_saturation
+                or np.max(np.abs(self.sample.acc_m_s2)) >= self._accel_saturation):
+            self.health.fault("saturated")
+
+    def _on_dvl(self, s) -> int:
+        self.health.event("dvl_frames")
+        self.dvl.valid = bool(s["valid"])
+        self.dvl.vel_body_m_s[:] = (s["vel_x"], s["vel_y"], s["vel_z"])
+        return DVL_MEASUREMENT
+
+    def _on_j1939(self, kind: int, s, arrival_s: float) -> int:
+        gyro_axes, gyro_signs, accel_axes, accel_signs = self._j1939
+        if kind == cf.J1939_RATE:
+            values = np.array([s[a] for a in gyro_axes])
+            if np.any(values >= J1939_NOT_AVAILABLE_DEG_S):
+                self.health.fault("non_finite", detail="J1939 ARI reports not available")
+                self._pending_gyro = None
+                return NOTHING
+            if self._pending_gyro is not None:
+                self.health.fault("missing_half", detail="ARI without ACCS")
+            self._pending[:] = np.deg2rad(values) * gyro_signs
+            self._pending_gyro = True
+            return NOTHING
+        values = np.array([s[a] for a in accel_axes])
+        if self._pending_gyro is None or np.any(values >= J1939_NOT_AVAILABLE_M_S2):
+            self.health.fault("missing_half" if self._pending_gyro is None else "non_finite", detail="ACCS")
+            self._pending_gyro = None
+            return NOTHING
+        self._pending_gyro = None
+        result = _accept(self.sample, self.sequence, self.health, None, None, arrival_s)
+        if result == SAMPLE:
+            self.sample.gyr_rad_s[:] = self._pending
+            self.sample.acc_m_s2[:] = values * accel_signs
+        return result
+
+
+class MavlinkImuDecoder:
+    """HIGHRES_IMU (id 0, FRD body) → FLU samples, sequenced by time_usec."""
+
+    def __init__(self, period_s: float, health, gyro_range_rad_s: float = 35.0, accel_range_m_s2: float = 160.0):
+        self.health = health
+        self.sample, self.dvl = ImuSample(), DvlMeasurement()
+        self.sequence = SampleSequence(period_s, None, None, health)
+        self._gyro_range, self._accel_range = gyro_range_rad_s, accel_range_m_s2
+        self._values = np.zeros(6)
+
+    def on_message(self, msg, arrival_s: float) -> int:
+        self.health.event("frames_in")
+        if msg.get_type() != "HIGHRES_IMU":
+            if msg.get_type() == "BAD_DATA":
+                self.health.fault("bad_dlc", detail="unparseable MAVLink bytes")
+            return NOTHING
+        if msg.id == CORRECTED_IMU_ID:
+            self.health.event("ignored_output_frames")
+            return NOTHING
+        v = self._values
+        v[:] = (msg.xgyro, msg.ygyro, msg.zgyro, msg.xacc, msg.yacc, msg.zacc)
+        if not np.all(np.isfinite(v)):
+            self.health.fault("non_finite", detail=f"HIGHRES_IMU at {msg.time_usec} us")
+            return NOTHING
+        result = _accept(self.sample, self.sequence, self.health, None, msg.time_usec * 1e-6, arrival_s)
+        if result == SAMPLE:
+            self.sample.gyr_rad_s[:] = frd_to_flu(v[:3])
+            self.sample.acc_m_s2[:] = frd_to_flu(v[3:])
+            if np.max(np.abs(v[:3])) >= self._gyro_range or np.max(np.abs(v[3:])) >= self._accel_range:
+                self.health.fault("saturated")
+        return result

@@ -1,0 +1,72 @@
+"""Where a new IMU sample sits in the sequence: the next one, after lost ones, a duplicate, or late.
+
+From a rolling counter and/or the sensor clock (CAN: 4-bit counter + clock modulo 1024 ms;
+MAVLink: time_usec), or from arrival times where the sensor sends neither (J1939). The step is the
+number of sample periods since the last accepted sample: 1 is the next sample, k > 1 means k − 1
+were lost, 0 a duplicate, −1 an older sample arriving late.
+"""
+
+from __future__ import annotations
+
+DUPLICATE, OUT_OF_ORDER = 0, -1
+_JITTER_FRACTION = 0.3  # a sensor clock off its grid by more than this share of a period is a jump
+
+
+class SampleSequence:
+    def __init__(self, period_s: float, counter_modulo: int | None, clock_modulo_s: float | None, health):
+        self.period_s = period_s
+        self.counter_modulo = counter_modulo
+        self.clock_modulo_s = clock_modulo_s
+        self.health = health
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_counter = None
+        self.last_clock_s = None
+        self.last_arrival_s = None
+
+    def step(self, counter: int | None, clock_s: float | None, arrival_s: float) -> int:
+        """Periods since the last accepted sample (≥ 1 accepted; DUPLICATE or OUT_OF_ORDER rejected)."""
+        if self.last_arrival_s is None:
+            self._accept(counter, clock_s, arrival_s)
+            return 1
+        if clock_s is not None:
+            steps = self._steps_from_clock(clock_s, arrival_s)
+        else:
+            steps = max(1, round((arrival_s - self.last_arrival_s) / self.period_s))
+        if counter is not None and self.counter_modulo and steps > 0:
+            steps = self._agree_with_counter(steps, counter)
+        if steps <= 0:
+            return steps
+        self._accept(counter, clock_s, arrival_s)
+        return steps
+
+    def _steps_from_clock(self, clock_s: float, arrival_s: float) -> int:
+        elapsed_s = clock_s - self.last_clock_s
+        if self.clock_modulo_s:
+            elapsed_s %= self.clock_modulo_s
+            if elapsed_s > self.clock_modulo_s / 2:  # the clock went backwards
+                elapsed_s -= self.clock_modulo_s
+            wraps = round(((arrival_s - self.last_arrival_s) - elapsed_s) / self.clock_modulo_s)
+            if wraps > 0:  # silent for longer than the clock's rollover: trust the arrival time
+                elapsed_s += wraps * self.clock_modulo_s
+        if abs(elapsed_s) < _JITTER_FRACTION * self.period_s:
+            return DUPLICATE
+        if elapsed_s < 0:
+            return OUT_OF_ORDER
+        steps = round(elapsed_s / self.period_s)
+        if abs(elapsed_s - steps * self.period_s) > _JITTER_FRACTION * self.period_s:
+            self.health.fault("time_jump", detail=f"sensor clock moved {elapsed_s * 1e3:.2f} ms")
+        return max(1, steps)
+
+    def _agree_with_counter(self, steps: int, counter: int) -> int:
+        advance = (counter - self.last_counter) % self.counter_modulo
+        if steps % self.counter_modulo == advance:
+            return steps
+        if advance == 0:
+            return DUPLICATE
+        self.health.fault("time_jump", detail=f"counter advanced {advance}, clock {steps} periods")
+        return advance  # the counter is the stronger evidence for a short step
+
+    def _accept(self, counter, clock_s, arrival_s) -> None:
+        self.last_counter, self.last_clock_s, self.last_arrival_s = counter, clock_s, arrival_s
