@@ -32,6 +32,8 @@ class FaultConfig:
     time_jump_ms: float = 0.0
     silence_at_s: float = -1.0  # the node goes silent here (once) for silence_s
     silence_s: float = 0.0
+    saturate: float = 0.0  # probability a sample's gyro reads beyond the wire's range
+    start_s: float = 0.0  # no fault before this time (keeps the start-up rest clean)
     seed: int = 0
 
     @classmethod
@@ -60,11 +62,12 @@ class FaultInjector:
         self.burst_left = 0
         self.stuck_left = 0
         self.injected = {name: 0 for name in ("drop", "corrupt", "duplicate", "reorder", "burst", "stuck", "nan",
-                                              "missing_accel", "unknown_id", "time_jump", "silence")}
+                                              "missing_accel", "unknown_id", "time_jump", "silence", "saturate")}
+        self.active = False  # set per sample: t ≥ start_s
         self._jumped = self._silenced = False
 
     def chance(self, probability: float, name: str) -> bool:
-        if probability > 0 and self.rng.random() < probability:
+        if self.active and probability > 0 and self.rng.random() < probability:
             self.injected[name] += 1
             return True
         return False

@@ -20,15 +20,19 @@ class PtyLink:
         self.link_path.symlink_to(self.slave_name)
         os.set_blocking(self.master_fd, False)
 
-    def write(self, data: bytes) -> None:
+    def write(self, data: bytes, block: bool = True) -> bool:
+        """Write all of ``data``; with ``block=False`` give up (False) when the reader's buffer is full."""
         view = memoryview(data)
         while view:
             try:
                 written = os.write(self.master_fd, view)
-            except BlockingIOError:  # the runtime is not reading fast enough: wait for it, as a UART would
+            except BlockingIOError:  # the reader is not keeping up: wait for it, as a UART with flow control would
+                if not block and len(view) == len(data):
+                    return False
                 os.sched_yield()
                 continue
             view = view[written:]
+        return True
 
     def read_available(self) -> bytes:
         try:

@@ -63,8 +63,9 @@ class SlcanAdapter:
             time.sleep(0.005)
         return False
 
-    def send(self, msg: can.Message) -> None:
-        self.link.write(slcan_line(msg))
+    def send(self, msg: can.Message, block: bool = True) -> bool:
+        """Forward a bus frame to the host; ``block=False`` drops it when the host is not reading (overflow)."""
+        return self.link.write(slcan_line(msg), block)
 
     def send_raw(self, data: bytes) -> None:
         self.link.write(data)

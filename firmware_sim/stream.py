@@ -75,6 +75,12 @@ class CanSink:
     def send(self, frame) -> None:
         self.port.send(frame)
 
+    def service(self) -> None:
+        """Take what the host sent (an slcan adapter must read the host's frames, or both ends stall)."""
+        if hasattr(self.port, "poll"):
+            self.port.poll()
+            self.port.received.clear()
+
 
 class MavlinkSink:
     """MAVLink 2 HIGHRES_IMU (FRD body) to a serial link (anything with ``write(bytes)``)."""
@@ -94,6 +100,10 @@ class MavlinkSink:
 
     def stray(self):
         return None
+
+    def service(self) -> None:
+        if hasattr(self.port, "read_available"):
+            self.port.read_available()  # the runtime's outputs and heartbeats: read so the link never fills
 
     def send(self, frame) -> None:
         if isinstance(frame, bytes):
@@ -115,12 +125,14 @@ def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: Fau
     silence_until = -1.0
     for k in range(recording.n_samples):
         t_s = float(recording.t_s[k]) - t0
+        inject.active = t_s >= inject.cfg.start_s
         pause = inject.silence_now(t_s)
         if pause:
             silence_until = t_s + pause
             time.sleep(pause if speed == 0 else 0)
         if t_s < silence_until or inject.lose_sample():
             continue
+        sink.service()
         if speed > 0:
             _sleep_until(started + t_s / speed)
         if inject.stuck_now():
@@ -130,6 +142,8 @@ def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: Fau
             last_gyr, last_acc = gyr, acc
         if inject.chance(inject.cfg.nan, "nan"):
             gyr = np.full(3, np.nan)
+        if inject.chance(inject.cfg.saturate, "saturate"):
+            gyr = np.full(3, 1e3)
         frames = sink.sample_frames(k, t_s + inject.clock_offset_s(t_s), gyr, acc)
         if len(frames) == 2 and inject.chance(inject.cfg.missing_accel, "missing_accel"):
             frames = frames[:1]

@@ -153,6 +153,15 @@ def _stream_recording_for(args: argparse.Namespace):
     return simulate_sequence(sc, args.minutes, seq_seed, unit, reference, f"{args.preset}_stream")
 
 
+def _wait_for_bytes(link, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if link.read_available():
+            return True
+        time.sleep(0.01)
+    return False
+
+
 def _cmd_sim_stream(args: argparse.Namespace) -> int:
     import json
 
@@ -171,7 +180,11 @@ def _cmd_sim_stream(args: argparse.Namespace) -> int:
             from imuedge.firmware_sim.pty_link import PtyLink
 
             port = PtyLink(args.link)
-            print(f"MAVLink node on {port.slave_name} (link {args.link})", file=sys.stderr, flush=True)
+            print(f"MAVLink node on {port.slave_name} (link {args.link}); waiting for the runtime's HEARTBEAT",
+                  file=sys.stderr, flush=True)
+            if not _wait_for_bytes(port, args.wait_s):
+                print(f"imuedge sim stream: error: nothing heard on {args.link} within {args.wait_s} s", file=sys.stderr)
+                return 2
         sink = MavlinkSink(port)
     elif args.interface == "slcan-pty":
         from imuedge.firmware_sim.slcan_adapter import SlcanAdapter

@@ -54,6 +54,7 @@ class Estimator:
         self.dvl_seen = False
         self.dpi_pose = None
         self.samples = 0  # samples handed to the model (filled ones included)
+        self.sample_index = -1  # sample periods since the first sample, lost ones included
         self._failures = 0
         self.rate_rad_s = np.zeros(3)
         self.fallback = False
@@ -96,6 +97,7 @@ class Estimator:
             return
         self.health.fault("state_reset", detail=f"gap of {lost} samples > {self.max_fill_frames}")
         self.stepper.reset()
+        self.sample_index += lost
         self._advance_navigation(self.rate_rad_s, lost * self.period_s)  # best available over the gap
 
     def _process(self, gyr, acc, catching_up: bool = False) -> None:
@@ -104,6 +106,7 @@ class Estimator:
         self._model_in[:] = gyr
         self._model_in -= self.gyro_bias_rad_s
         self._last_gyr, self._last_acc = np.array(gyr, float), np.array(acc, float)
+        self.sample_index += 1
         outputs = self._step(self._model_in, acc)
         if self.is_dpi:
             self.rate_rad_s[:] = self._model_in  # DPI-LSTM gives pose, not a rate: attitude from the calibrated gyro

@@ -34,6 +34,7 @@ class ModelStepper:
         self._frame = np.zeros((1, 1, 6), np.float32)
         self._feed = {IMU_INPUT: self._frame}
         self.reset()
+        self.session.run(None, self._feed)  # the first run allocates and plans: keep it off the first real frame
 
     def reset(self) -> None:
         """Back to the initial state (after a gap longer than the receptive field)."""

@@ -13,9 +13,9 @@ import numpy as np
 from imuedge.runtime.recording import Recording
 from imuedge.runtime.recording_file import write_recording
 
-_FIELDS = {"gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
+_FIELDS = {"sample_index": 1, "gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
            "latency_s": 1, "sent": 1, "filled_or_catch_up": 1, "fallback": 1}
-_UNITS = {"rate_out_rad_s": "rad/s", "quat_out": "wxyz body->world", "position_out_m": "m", "latency_s": "s",
+_UNITS = {"sample_index": "sample periods since the first sample (lost samples included)", "rate_out_rad_s": "rad/s", "quat_out": "wxyz body->world", "position_out_m": "m", "latency_s": "s",
           "sent": "bool", "filled_or_catch_up": "bool", "fallback": "bool", "gyr_in_rad_s": "rad/s", "acc_in_m_s2": "m/s^2"}
 
 
@@ -36,6 +36,7 @@ class RunRecorder:
         if self.n == len(self._arrays["sent"]):
             self._grow()
         a, k = self._arrays, self.n
+        a["sample_index"][k, 0] = estimator.sample_index
         a["gyr_in_rad_s"][k], a["acc_in_m_s2"][k] = gyr, acc
         a["rate_out_rad_s"][k] = estimator.rate_rad_s
         a["quat_out"][k] = estimator.quat

@@ -13,6 +13,8 @@ import time
 from imuedge.runtime.protocol.mavlink_frames import new_mavlink
 from imuedge.runtime.runtime_config import CanSourceConfig, MavlinkSourceConfig
 
+SEND_TIMEOUT_S = 0.002
+
 
 class _Reconnecting:
     def __init__(self, health, min_s: float, max_s: float, what: str):
@@ -82,13 +84,16 @@ class CanTransport(_Reconnecting):
         return msg
 
     def send(self, messages) -> None:
+        """Send without ever blocking the loop for long: a frame that cannot go out within the timeout is
+        counted and dropped (a failed link shows up in ``recv``, which reconnects)."""
         if not self.connected:
             return
-        try:
-            for m in messages:
-                self.bus.send(m)
-        except Exception as exc:  # noqa: BLE001
-            self._failed(f"send: {exc}")
+        for m in messages:
+            try:
+                self.bus.send(m, timeout=SEND_TIMEOUT_S)
+            except Exception as exc:  # noqa: BLE001 — python-can raises CanOperationError / CanTimeoutError
+                self.health.fault("bus_error", detail=f"send: {exc}")
+                return
 
     def close(self) -> None:
         self._close_quietly()
@@ -135,9 +140,11 @@ class MavlinkTransport(_Reconnecting):
         if not self.connected:
             return
         try:
+            if self.port.write_timeout != SEND_TIMEOUT_S:
+                self.port.write_timeout = SEND_TIMEOUT_S
             self.port.write(data)
-        except Exception as exc:  # noqa: BLE001
-            self._failed(f"write: {exc}")
+        except Exception as exc:  # noqa: BLE001 — a full or vanished port: counted; recv reconnects
+            self.health.fault("bus_error", detail=f"write: {exc}")
 
     def close(self) -> None:
         self._close_quietly()

@@ -28,6 +28,7 @@ from imuedge.runtime.runtime_config import RuntimeConfig
 from imuedge.runtime.transports import CanTransport, MavlinkTransport
 
 log = logging.getLogger("imuedge.runtime")
+MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 18, 8, 4, 5
 
 
 class VehicleLoop:
@@ -56,6 +57,7 @@ class VehicleLoop:
             Path(cfg.log.can_log).parent.mkdir(parents=True, exist_ok=True)
             self.can_logger = can.Logger(cfg.log.can_log)
         self._stop = False
+        self._last_heartbeat = -1e9
         self._latency_s = np.empty(1 << 16)
         self.n_latency = 0
 
@@ -94,6 +96,13 @@ class VehicleLoop:
 
     def _send_health(self) -> None:
         h = self.health
+        if not self.is_can:
+            now = time.monotonic()
+            if now - self._last_heartbeat >= 1.0:  # MAVLink's 1 Hz HEARTBEAT: the node and GCS see us alive
+                self._last_heartbeat = now
+                self.transport.mav.heartbeat_send(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0,
+                                                  MAV_STATE_ACTIVE if h.mode in ("running", "calibrating") else MAV_STATE_CRITICAL)
+            return
         if self.is_can:
             frame = self.codec.encode_health(h.mode, h.last_fault, h.counts["samples_ok"], h.total_faults,
                                              h.last_latency_us, h.counts["state_reset"])

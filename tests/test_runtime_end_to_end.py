@@ -1,0 +1,136 @@
+"""The firmware node streams a recording to the runtime — over virtual CAN, slcan on a pty (another
+process) and MAVLink on a pty (another process) — and the runtime's corrected rates equal the offline
+PyTorch model's on the same wire-quantised inputs, with no sample lost at 500 Hz."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("onnx")
+
+from runtime_harness import (SHIPPED_AUV_MODEL, LoopThread, auv_recording, offline_rates, runtime_config, save,  # noqa: E402
+                             start_node, wired)
+
+RATE_TOLERANCE_RAD_S = 1e-5
+
+
+@pytest.fixture(scope="module")
+def uav_model_500hz(tiny_uav_dir, tmp_path_factory):
+    """A UGDN trained here for a few steps on 500 Hz quadrotor data, exported."""
+    from imuedge.export.export_model_dir import export_model_dir
+    from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
+    from imuedge.train.train_gyro import train_gyro
+
+    root = tmp_path_factory.mktemp("uav_model")
+    train_gyro(GyroTrainConfig(task="gyro", name="t", data=DataConfig(path=str(tiny_uav_dir)), model=GyroModelConfig(kind="ugdn"),
+                               out=str(root / "m"), optim=OptimConfig(steps=3, batch_sequences=2, sequence_frames=1024)),
+               progress=False)
+    export_model_dir(root / "m", root / "onnx", (1,))
+    return root / "onnx"
+
+
+@pytest.fixture(scope="module")
+def uav_recording_10s(tiny_uav_dir):
+    from imuedge.train.datasets.load import iter_recordings
+
+    return next(iter(iter_recordings(tiny_uav_dir))).head(5000)
+
+
+def _assert_matches_offline(rec_runtime, reference_rates, expected_samples):
+    """Every sample is there, in order; every model output equals the offline one. A step that missed its
+    deadline (a loaded 2-core machine) carries the flagged fallback instead: at most 0.2 % of samples."""
+    rates = rec_runtime.extras["rate_out_rad_s"]
+    index = rec_runtime.extras["sample_index"].astype(int)
+    assert len(rates) == expected_samples and np.array_equal(index, np.arange(expected_samples))
+    model_rows = ~rec_runtime.extras["fallback"]
+    assert model_rows.mean() >= 0.998, f"{(~model_rows).sum()} fallback samples"
+    error = np.max(np.abs(rates[model_rows] - reference_rates[model_rows]))
+    assert error <= RATE_TOLERANCE_RAD_S, error
+
+
+def test_virtual_can_runtime_equals_offline_model_with_dvl_position(tmp_path):
+    import can
+
+    from imuedge.firmware_sim.stream import CanSink, stream_recording
+
+    recording = auv_recording(40.0)
+    # node and runtime share this process (virtual CAN): the GIL, not the model, sets step times here
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel="e2e-virtual", deadline_s=1.0)).start()
+    bus = can.Bus(interface="virtual", channel="e2e-virtual")
+    stats = stream_recording(recording, CanSink(bus), speed=0)
+    summary = loop.join()
+    bus.shutdown()
+    assert stats.samples == recording.n_samples
+    health = summary["health"]
+    assert health["samples_ok"] == recording.n_samples and health["total_faults"] == health["stale"] == 1  # stale: the end
+    assert summary["rest_applied"] and health["dvl_frames"] > 0
+    out = loop.recording()
+    _assert_matches_offline(out, offline_rates(SHIPPED_AUV_MODEL, wired(recording, "can")), recording.n_samples)
+    sent = out.extras["sent"]
+    assert sent.sum() == health["outputs_sent"] == recording.n_samples - loop.loop.estimator.calibration_frames
+    assert np.all(np.isfinite(out.extras["position_out_m"][-1])) and np.any(out.extras["position_out_m"][-1] != 0)
+
+
+def test_slcan_on_a_pty_across_processes_at_500_hz_loses_nothing(uav_model_500hz, uav_recording_10s, tmp_path):
+    link = tmp_path / "slcan"
+    replay = save(uav_recording_10s, tmp_path / "uav.imurec.npz")
+    node = start_node(["--replay", str(replay), "--transport", "can", "--interface", "slcan-pty", "--link", str(link),
+                       "--speed", "1", "--linger-s", "1.5"], link)
+    loop = LoopThread(runtime_config(uav_model_500hz, tmp_path, interface="slcan", channel=link)).start()
+    summary = loop.join()
+    out, err = node.communicate(timeout=30)
+    assert node.returncode == 0, err
+    health = summary["health"]
+    assert health["samples_ok"] == uav_recording_10s.n_samples
+    assert health["lost_samples"] == health["missing_half"] == health["bad_dlc"] == 0
+    _assert_matches_offline(loop.recording(), offline_rates(uav_model_500hz, wired(uav_recording_10s, "can")),
+                            uav_recording_10s.n_samples)
+    print("500 Hz slcan latency (µs):", summary["latency_us"])
+
+
+def test_mavlink_on_a_pty_across_processes(uav_model_500hz, uav_recording_10s, tmp_path):
+    link = tmp_path / "mavlink"
+    replay = save(uav_recording_10s, tmp_path / "uav.imurec.npz")
+    node = start_node(["--replay", str(replay), "--transport", "serial", "--link", str(link), "--speed", "1",
+                       "--linger-s", "1.5"], link)
+    loop = LoopThread(runtime_config(uav_model_500hz, tmp_path, transport="mavlink", channel=link)).start()
+    summary = loop.join()
+    out, err = node.communicate(timeout=30)
+    assert node.returncode == 0, err
+    health = summary["health"]
+    assert health["samples_ok"] == uav_recording_10s.n_samples and health["lost_samples"] == 0
+    _assert_matches_offline(loop.recording(), offline_rates(uav_model_500hz, wired(uav_recording_10s, "serial")),
+                            uav_recording_10s.n_samples)
+
+
+def test_python_can_log_replayed_by_can_player_into_slcan_is_processed(tmp_path):
+    """A log written by python-can's writer, replayed with ``python -m can.player`` into slcan on a pty."""
+    import subprocess
+    import sys
+
+    import can
+
+    from imuedge.firmware_sim.slcan_bridge import SlcanBridge
+    from imuedge.runtime.protocol.can_frames import CanCodec
+
+    recording = auv_recording(25.0, seed=5)
+    codec = CanCodec()
+    log_file = tmp_path / "imu.asc"
+    with can.Logger(str(log_file)) as writer:
+        for k in range(recording.n_samples):
+            for frame in codec.encode_imu(k, recording.gyr_rad_s[k], recording.acc_m_s2[k], recording.t_s[k]):
+                frame.timestamp = float(recording.t_s[k])
+                writer(frame)
+    bridge = SlcanBridge(tmp_path / "player", tmp_path / "runtime").start()
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, interface="slcan", channel=tmp_path / "runtime",
+                                     idle_exit_s=2.0)).start()
+    player = subprocess.run([sys.executable, "-m", "can.player", "-i", "slcan", "-c", str(tmp_path / "player"),
+                             "--bus-kwargs", "sleep_after_open=0", "--ignore-timestamps", "-g", "0.001", str(log_file)],
+                            capture_output=True, text=True, timeout=120)
+    summary = loop.join()
+    bridge.stop()
+    assert player.returncode == 0, player.stderr
+    assert bridge.overflowed["b"] == 0  # nothing meant for the runtime was dropped (the player never reads its side)
+    health = summary["health"]
+    assert health["samples_ok"] == recording.n_samples and health["lost_samples"] == 0
+    _assert_matches_offline(loop.recording(), offline_rates(SHIPPED_AUV_MODEL, wired(recording, "can")), recording.n_samples)
