@@ -34,6 +34,7 @@ class FaultConfig:
     silence_s: float = 0.0
     saturate: float = 0.0  # probability a sample's gyro reads beyond the wire's range
     start_s: float = 0.0  # no fault before this time (keeps the start-up rest clean)
+    end_s: float = float("inf")  # no drawn fault after this time
     seed: int = 0
 
     @classmethod

@@ -125,7 +125,7 @@ def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: Fau
     silence_until = -1.0
     for k in range(recording.n_samples):
         t_s = float(recording.t_s[k]) - t0
-        inject.active = t_s >= inject.cfg.start_s
+        inject.active = inject.cfg.start_s <= t_s < inject.cfg.end_s
         pause = inject.silence_now(t_s)
         if pause:
             silence_until = t_s + pause

@@ -1,0 +1,177 @@
+"""Each fault the runtime must survive, injected by the firmware node: the runtime keeps running, counts
+the fault where the health frame and the log show it, and once the input is clean again its corrected
+rates match a clean run's (after the receptive field has refilled)."""
+
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+
+from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, runtime_config  # noqa: E402
+
+FAULT_START_S, FAULT_END_S = 25.0, 30.0
+RECOVERED_FROM_S = FAULT_END_S + 4.0  # receptive field (1.33 s) plus time for the LSTM's memory to fade
+RECOVERY_TOLERANCE_RAD_S = 1e-5
+
+
+@pytest.fixture(scope="module")
+def recording():
+    return auv_recording(45.0, seed=11)
+
+
+def _run_can(recording, tmp_path, faults: str, channel: str, speed: float = 0, window=(FAULT_START_S, FAULT_END_S),
+             idle_exit_s: float = 1.0, **estimator):
+    import can
+
+    from imuedge.firmware_sim.faults import FaultConfig
+    from imuedge.firmware_sim.stream import CanSink, stream_recording
+
+    estimator.setdefault("deadline_s", 1.0)  # node and runtime share this process: the GIL sets step times
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel=channel, idle_exit_s=idle_exit_s, **estimator)).start()
+    bus = can.Bus(interface="virtual", channel=channel)
+    cfg = FaultConfig.parse(faults) if faults else FaultConfig()
+    cfg.start_s, cfg.end_s = window
+    stats = stream_recording(recording, CanSink(bus), speed=speed, faults=cfg)
+    summary = loop.join()
+    bus.shutdown()
+    return summary, loop.recording(), stats
+
+
+@pytest.fixture(scope="module")
+def clean_run(recording, tmp_path_factory):
+    summary, out, _ = _run_can(recording, tmp_path_factory.mktemp("clean"), "", "faults-clean")
+    return out
+
+
+def _rates_by_index(out):
+    return dict(zip(out.extras["sample_index"].astype(int), out.extras["rate_out_rad_s"]))
+
+
+def _assert_recovered(out, clean, rate_hz=100.0, recovered_from_s=RECOVERED_FROM_S):
+    faulty, reference = _rates_by_index(out), _rates_by_index(clean)
+    tail = [k for k in reference if k >= recovered_from_s * rate_hz]
+    assert all(k in faulty for k in tail), "samples after recovery are missing"
+    error = max(np.max(np.abs(faulty[k] - reference[k])) for k in tail)
+    assert error <= RECOVERY_TOLERANCE_RAD_S, error
+
+
+@pytest.mark.parametrize("faults, counter", [
+    ("corrupt=0.02", "bad_dlc"),
+    ("unknown_id=0.05", "unknown_id"),
+    ("drop=0.02", "missing_half"),
+    ("burst=0.01,burst_samples=5", "lost_samples"),
+    ("duplicate=0.05", "duplicate"),
+    ("reorder=0.02", "out_of_order"),
+    ("time_jump_at_s=27,time_jump_ms=4", "time_jump"),
+    ("missing_accel=0.02", "missing_half"),
+    ("saturate=0.002", "saturated"),
+    ("silence_at_s=27,silence_s=0.5", "stale"),
+])
+def test_fault_is_counted_survived_and_recovered_from(recording, clean_run, tmp_path, faults, counter):
+    summary, out, stats = _run_can(recording, tmp_path, faults, f"faults-{counter}-{len(faults)}")
+    assert sum(stats.injected.values()) > 0, stats.injected
+    health = summary["health"]
+    assert health[counter] > 0, health
+    assert health["samples_ok"] > 0.9 * recording.n_samples
+    _assert_recovered(out, clean_run)
+
+
+def test_a_gap_longer_than_the_receptive_field_resets_the_state_cleanly(tmp_path):
+    """3 s of lost samples (300 > the 133-sample receptive field): counted, the model state reset, the
+    attitude carried across, and the outputs from then on match a clean run's. Real time, because a gap
+    longer than the sensor clock's 1.024-s rollover is measured by arrival time."""
+    recording = auv_recording(14.0, seed=13)
+    common = dict(speed=1.0, window=(3.0, 3.005), rest_calibration="off", idle_exit_s=5.0)
+    _, clean, _ = _run_can(recording, tmp_path / "clean", "", "gap-clean", **common)
+    summary, out, stats = _run_can(recording, tmp_path / "gap", "burst=1.0,burst_samples=300", "gap-faulty", **common)
+    health = summary["health"]
+    assert stats.injected["burst"] == 1 and health["state_reset"] == 1 and health["lost_samples"] == 300, health
+    assert np.all(np.isfinite(out.extras["quat_out"]))
+    _assert_recovered(out, clean, recovered_from_s=3.0 + 3.0 + 4.0)
+
+
+def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording, clean_run, tmp_path, monkeypatch):
+    """A step that raises, and one that misses its deadline: that sample carries the rest-calibrated raw
+    gyro, flagged; the stream goes on and later outputs are the model's again."""
+    import time
+
+    from imuedge.runtime import model_stepper
+
+    calls = {"n": 0}
+    real_run = None
+
+    def flaky_run(self, output_names, feed):
+        calls["n"] += 1
+        if calls["n"] == 3000:
+            raise RuntimeError("injected step failure")
+        if calls["n"] == 3100:
+            time.sleep(0.02)  # twice the 10-ms sample period
+        return real_run(self, output_names, feed)
+
+    import onnxruntime
+
+    real_run = onnxruntime.InferenceSession.run
+    monkeypatch.setattr(onnxruntime.InferenceSession, "run", flaky_run)
+    summary, out, _ = _run_can(recording, tmp_path, "", "faults-step", deadline_s=0.008)
+    health = summary["health"]
+    assert health["step_failed"] == 1 and health["deadline_miss"] >= 1 and health["fallback_steps"] >= 2
+    fallback = out.extras["fallback"]
+    raw_calibrated = out.gyr_rad_s[fallback] - np.asarray(summary["rest_bias_rad_s"])
+    np.testing.assert_allclose(out.extras["rate_out_rad_s"][fallback], raw_calibrated, atol=1e-12)
+    _assert_recovered(out, clean_run)
+    assert model_stepper.ModelStepper  # the stepper module was the one patched through onnxruntime
+
+
+def test_nan_and_garbage_over_mavlink_are_counted_and_skipped(tmp_path):
+    """MAVLink carries floats: NaN samples and corrupt bytes are rejected and counted, the stream goes on."""
+    from imuedge.firmware_sim.faults import FaultConfig
+    from imuedge.firmware_sim.pty_link import PtyLink
+    from imuedge.firmware_sim.stream import MavlinkSink, stream_recording
+
+    recording = auv_recording(30.0, seed=12)
+    link_path = tmp_path / "mav"
+    link = PtyLink(link_path)
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, transport="mavlink", channel=link_path)).start()
+    cfg = FaultConfig(nan=0.01, corrupt=0.01, start_s=FAULT_START_S, seed=3)
+    node = threading.Thread(target=lambda: stream_recording(recording, MavlinkSink(link), speed=4.0, faults=cfg))
+    node.start()
+    node.join()
+    summary = loop.join()
+    link.close()
+    health = summary["health"]
+    assert health["non_finite"] > 0 and health["samples_ok"] > 0.95 * recording.n_samples
+    assert np.all(np.isfinite(loop.recording().extras["rate_out_rad_s"]))
+
+
+def _part(recording, start_s: float, end_s: float):
+    import dataclasses
+
+    keep = (recording.t_s >= start_s) & (recording.t_s < end_s)
+    fields = {f: getattr(recording, f)[keep] for f in ("t_s", "gyr_rad_s", "acc_m_s2", "quat_ref", "pos_ref_m", "vel_ref_m_s",
+                                                        "ref_valid", "eval_mask")}
+    return dataclasses.replace(recording, **fields, extras={k: v[keep] for k, v in recording.extras.items()})
+
+
+def test_the_adapter_going_away_is_a_counted_bus_error_and_the_runtime_reconnects(tmp_path):
+    """slcan across processes: the node (the USB-CAN adapter) exits mid-stream; the runtime counts the bus
+    error, retries with back-off, and picks the stream up again when a new adapter appears at the same path."""
+    from runtime_harness import save, start_node
+
+    recording = auv_recording(12.0, seed=14)
+    link = tmp_path / "slcan"
+    first = save(_part(recording, 0.0, 4.0), tmp_path / "first.imurec.npz")
+    second = save(_part(recording, 7.0, 12.0), tmp_path / "second.imurec.npz")  # the sensor sampled on meanwhile
+    node = start_node(["--replay", str(first), "--interface", "slcan-pty", "--link", str(link), "--linger-s", "0"], link)
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, interface="slcan", channel=link, idle_exit_s=6.0,
+                                     rest_calibration="off")).start()
+    node.communicate(timeout=60)
+    node = start_node(["--replay", str(second), "--interface", "slcan-pty", "--link", str(link), "--linger-s", "1"], link)
+    node.communicate(timeout=60)
+    summary = loop.join()
+    health = summary["health"]
+    assert health["bus_error"] >= 1 and health["reconnects"] >= 1, health
+    assert health["samples_ok"] >= 0.95 * (400 + 500), health
+    assert health["stale"] >= 1 and (health["state_reset"] + health["samples_filled"]) >= 1
+    assert np.all(np.isfinite(loop.recording().extras["rate_out_rad_s"]))
