@@ -1,0 +1,20 @@
+# AUV profile: UGDN at 100 Hz, IMU + DVL frames (protocol/imuedge.dbc) through a USB-CAN adapter speaking slcan.
+# Try it without hardware: `imuedge sim stream --preset auv --interface slcan-pty --link /tmp/imuedge-slcan` in one
+# shell, `imuedge run --config configs/runtime_auv_slcan.yaml` in another.
+model: models/ugdn_sim_auv/onnx
+source:
+  transport: can
+  can:
+    interface: slcan            # on the vehicle: the adapter's port, e.g. /dev/ttyACM0
+    channel: /tmp/imuedge-slcan
+    bitrate: 1000000
+    protocol: imuedge
+    options: {sleep_after_open: 0, tty_baudrate: 3000000}
+estimator:
+  precision: float              # or int8 (model.int8.onnx; see README parity table)
+  rest_calibration: model       # as the model was trained: 15 s at the dock
+outputs: {send: true, health_rate_hz: 10}
+log:
+  can_log: out/runtime_auv.blf  # replay with `python -m can.player out/runtime_auv.blf`
+  recording: out/runtime_auv.imurec.npz
+stale_after_s: 0.1

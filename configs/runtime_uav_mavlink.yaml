@@ -1,0 +1,14 @@
+# Quadrotor profile: MAVLink 2 HIGHRES_IMU at 500 Hz in, corrected HIGHRES_IMU + ATTITUDE_QUATERNION (+ LOCAL_POSITION_NED
+# with a DPI-LSTM model) out. Without hardware: `imuedge sim stream --preset uav --transport serial --link /tmp/imuedge-mavlink`.
+model: models/dpi_lstm_stateful_sim_uav/onnx
+source:
+  transport: mavlink
+  mavlink:
+    device: /tmp/imuedge-mavlink  # on the vehicle: the flight controller's TELEM port, e.g. /dev/ttyAMA0
+    baud: 921600
+estimator:
+  precision: float
+  rest_calibration: model
+log:
+  recording: out/runtime_uav.imurec.npz
+stale_after_s: 0.02

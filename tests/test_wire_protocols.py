@@ -1,0 +1,63 @@
+"""The wire protocols as specified: resolution finer than sensor noise, enough range, a counter that
+pairs the halves, J1939 identifiers, MAVLink frame conventions."""
+
+import numpy as np
+import pytest
+
+from imuedge.runtime.protocol.can_frames import ACCEL, GYRO, OUTPUT, CanCodec, j1939_pgn
+from imuedge.runtime.protocol.mavlink_frames import attitude_ned_frd, enu_to_ned, frd_to_flu
+
+
+@pytest.fixture(scope="module")
+def codec():
+    return CanCodec()
+
+
+def test_imu_frames_resolve_finer_than_noise_over_the_required_range(codec):
+    gyro = codec.gyro.get_signal_by_name("gyr_x")
+    accel = codec.accel.get_signal_by_name("acc_x")
+    assert np.rad2deg(gyro.scale) <= 0.01 and codec.gyro_limit_rad_s >= np.deg2rad(2000)
+    assert accel.scale <= 9.80665e-3 and codec.accel_limit_m_s2 >= 16 * 9.80665
+    assert codec.gyro.length == codec.accel.length == 8
+
+
+def test_round_trip_within_half_a_step_and_counter_pairs_the_halves(codec):
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        gyr, acc = rng.uniform(-30, 30, 3), rng.uniform(-150, 150, 3)
+        g, a = codec.encode_imu(k, gyr, acc, 0.002 * k)
+        sg, sa = codec.decode(GYRO, g), codec.decode(ACCEL, a)
+        assert sg["counter"] == sa["counter"] == k % 16
+        np.testing.assert_allclose([sg["gyr_x"], sg["gyr_y"], sg["gyr_z"]], gyr, atol=0.5e-4 + 1e-12)
+        np.testing.assert_allclose([sa["acc_x"], sa["acc_y"], sa["acc_z"]], acc, atol=0.0025 + 1e-12)
+        assert abs(sa["sample_time"] - (2.0 * k) % 1024) <= 0.125
+
+
+def test_values_beyond_range_are_sent_at_the_limit(codec):
+    g, _ = codec.encode_imu(0, [1e3, -1e3, 0], [0, 0, 0], 0.0)
+    s = codec.decode(GYRO, g)
+    assert s["gyr_x"] == pytest.approx(codec.gyro_limit_rad_s, abs=1e-4) and s["gyr_y"] == pytest.approx(-codec.gyro_limit_rad_s, abs=1e-4)
+
+
+def test_j1939_identifiers_carry_the_inertial_pgns_from_any_source_address(codec):
+    ari, accs = codec.encode_j1939({"roll_rate": 0, "pitch_rate": 0, "yaw_rate": 0},
+                                   {"lateral_acc": 0, "longitudinal_acc": 0, "vertical_acc": 0}, source_address=0x33)
+    assert ari.is_extended_id and j1939_pgn(ari.arbitration_id) == 61482 and ari.arbitration_id & 0xFF == 0x33
+    assert j1939_pgn(accs.arbitration_id) == 61485
+
+
+def test_output_frames_are_recognised_and_decode(codec):
+    frames = codec.encode_outputs(5, [0.1, -0.2, 0.3], [1.0, 0.0, 0.0, 0.0], [12.34, -5.0, 1.0])
+    assert [codec.kind(f) for f in frames] == [OUTPUT] * 3
+    name, signals = codec.decode_output(frames[2])
+    assert name == "IMUEDGE_POSITION" and signals["pos_e"] == pytest.approx(12.34, abs=0.005)
+
+
+def test_mavlink_frames_are_ned_frd():
+    np.testing.assert_array_equal(frd_to_flu([1.0, 2.0, 3.0]), [1.0, -2.0, -3.0])
+    np.testing.assert_array_equal(enu_to_ned([1.0, 2.0, 3.0]), [2.0, 1.0, -3.0])
+    q = attitude_ned_frd([1.0, 0.0, 0.0, 0.0])  # body x (forward) pointing east = yaw +90° in NED
+    yaw = np.arctan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+    assert yaw == pytest.approx(np.pi / 2)
+    roll = np.arctan2(2 * (q[0] * q[1] + q[2] * q[3]), 1 - 2 * (q[1] ** 2 + q[2] ** 2))
+    assert abs(roll) == pytest.approx(0.0, abs=1e-12)
