@@ -79,3 +79,20 @@ def generate_dataset(preset: str, n_sequences: int, minutes: float, seed: int, o
              "test": names[n_sequences - n_test :]}
     (out_dir / "split.json").write_text(json.dumps(split, indent=1) + "\n")
     return split
+
+
+def simulate_held_out(preset: str, n_sequences: int, minutes: float, dataset_seed: int, first_index: int,
+                      name_prefix: str = "held_out") -> list[Recording]:
+    """New sequences from the *same* simulated IMU unit as ``generate_dataset(seed=dataset_seed)`` — the unit a
+    model trained on that set has learnt — with sequence indices from ``first_index`` on (beyond the set's)."""
+    sc = scenario(preset)
+    children = np.random.SeedSequence(dataset_seed).spawn(2 + first_index + n_sequences)
+    unit = draw_unit(sc.imu(), np.random.default_rng(children[0]))
+    reference_unit = draw_unit(sc.reference_imu(), np.random.default_rng(children[1])) if sc.reference_imu else None
+    out = []
+    for i in range(n_sequences):
+        index = first_index + i
+        rec = simulate_sequence(sc, minutes, children[2 + index], unit, reference_unit, f"{name_prefix}_{index:03d}")
+        rec.meta.update({"seed": dataset_seed, "sequence_index": index})
+        out.append(rec)
+    return out

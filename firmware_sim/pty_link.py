@@ -5,8 +5,13 @@ master never sees a hang-up while the runtime reconnects."""
 from __future__ import annotations
 
 import os
+import time
 import tty
 from pathlib import Path
+
+from imuedge.errors import TransportError
+
+STALLED_AFTER_S = 5.0  # a reader that takes nothing for this long has gone away
 
 
 class PtyLink:
@@ -23,15 +28,20 @@ class PtyLink:
     def write(self, data: bytes, block: bool = True) -> bool:
         """Write all of ``data``; with ``block=False`` give up (False) when the reader's buffer is full."""
         view = memoryview(data)
+        stalled_since = None
         while view:
             try:
                 written = os.write(self.master_fd, view)
             except BlockingIOError:  # the reader is not keeping up: wait for it, as a UART with flow control would
                 if not block and len(view) == len(data):
                     return False
-                os.sched_yield()
+                stalled_since = stalled_since or time.monotonic()
+                if time.monotonic() - stalled_since > STALLED_AFTER_S:
+                    raise TransportError(f"{self.link_path}: nobody has read for {STALLED_AFTER_S} s") from None
+                time.sleep(0.0002)
                 continue
             view = view[written:]
+            stalled_since = None
         return True
 
     def read_available(self) -> bytes:

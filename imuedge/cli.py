@@ -211,9 +211,36 @@ def _cmd_sim_stream(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from imuedge.demo import run_demo
+
+    run_demo(args.out, args.minutes)
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from imuedge.export.bench import format_bench, run_bench
+
+    result = run_bench(args.models, args.calls, args.runtime_minutes, progress=lambda t: print(t, file=sys.stderr, flush=True))
+    print(json.dumps(result, indent=1) if args.json else format_bench(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imuedge", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("demo", help="the whole pipeline in ~4 minutes: simulate, export, quantize, parity, stream over CAN, run, report")
+    p.add_argument("--out", default="out/demo", help="report folder (report.md, plots, logs)")
+    p.add_argument("--minutes", type=float, default=3.0, help="length of each simulated dive (one is streamed in real time)")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("bench", help="step latency of every shipped model (eager, ONNX float/int8, floor) and the runtime end to end")
+    p.add_argument("--models", default="models")
+    p.add_argument("--calls", type=int, default=5000, help="timed steps per variant")
+    p.add_argument("--runtime-minutes", type=float, default=10.0, help="minutes of frames per runtime run (real time); 0 skips")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_bench)
+
     p = sub.add_parser("baselines", help="classical orientation/position baselines on recordings")
     p.add_argument("--data", required=True, help="BROAD / TUM-VI / EuRoC folder, folder of .imurec.npz, or one file")
     p.add_argument("--rate-hz", type=float, default=None, help="resample (anti-aliased) to this rate first")

@@ -84,16 +84,13 @@ class Estimator:
         if self.quat is None:
             self.quat = level_from_accelerometer(rest.acc_mean_m_s2)
         self.calibrated, self.samples = True, 0
-        for row in self._calibration:  # catch up: the model sees the rest window as offline
-            self._process(row[:3], row[3:], catching_up=True)
+        self._process_block(self._calibration)  # catch up: the model sees the rest window as offline
         return False
 
     def _bridge_gap(self, lost: int) -> None:
         if lost <= self.max_fill_frames:
             self.health.event("samples_filled", lost)
-            held_gyr, held_acc = self._last_gyr.copy(), self._last_acc.copy()
-            for _ in range(lost):
-                self._process(held_gyr, held_acc, catching_up=True)
+            self._process_block(np.tile(np.concatenate([self._last_gyr, self._last_acc]), (lost, 1)))
             return
         self.health.fault("state_reset", detail=f"gap of {lost} samples > {self.max_fill_frames}")
         self.stepper.reset()
@@ -101,19 +98,47 @@ class Estimator:
         self._advance_navigation(self.rate_rad_s, lost * self.period_s)  # best available over the gap
 
     def _process(self, gyr, acc, catching_up: bool = False) -> None:
+        self._begin(gyr, acc)
+        outputs = self._step(self._model_in, acc)
+        self._finish(None if outputs is None else [o[0, 0] for o in outputs], catching_up)
+
+    def _process_block(self, rows: np.ndarray) -> None:
+        """Samples that are not live (the rest window, held-filled gaps): chunked steps where the model
+        directory has them (T = 10 makes a 1,500-sample catch-up ~8× faster), the same state throughout."""
+        chunk = self.stepper.chunk_frames
+        whole = len(rows) - len(rows) % chunk if chunk > 1 else 0
+        for start in range(0, whole, chunk):
+            block = rows[start:start + chunk].astype(np.float32)
+            block[:, :3] -= self.gyro_bias_rad_s
+            try:
+                outputs = self.stepper.step_chunk(block)
+            except Exception as exc:  # noqa: BLE001 — counted; these samples go through the T = 1 path instead
+                self.health.fault("step_failed", detail=f"chunked step: {exc!r}")
+                for row in rows[start:start + chunk]:
+                    self._process(row[:3], row[3:], catching_up=True)
+                continue
+            for i, row in enumerate(rows[start:start + chunk]):
+                self._begin(row[:3], row[3:])
+                self._finish([o[0, i] for o in outputs], catching_up=True)
+        for row in rows[whole:]:
+            self._process(row[:3], row[3:], catching_up=True)
+
+    def _begin(self, gyr, acc) -> None:
         if self.quat is None:
             self.quat = level_from_accelerometer(acc)
         self._model_in[:] = gyr
         self._model_in -= self.gyro_bias_rad_s
         self._last_gyr, self._last_acc = np.array(gyr, float), np.array(acc, float)
         self.sample_index += 1
-        outputs = self._step(self._model_in, acc)
+
+    def _finish(self, frame_outputs, catching_up: bool) -> None:
+        """``frame_outputs``: this sample's row of each model output, or None (fallback)."""
         if self.is_dpi:
             self.rate_rad_s[:] = self._model_in  # DPI-LSTM gives pose, not a rate: attitude from the calibrated gyro
-            if outputs is not None:
-                self._on_dpi_outputs(outputs)
-        elif outputs is not None:
-            self.rate_rad_s[:] = outputs[0][0, 0]
+            if frame_outputs is not None:
+                self._on_dpi_outputs(frame_outputs)
+        elif frame_outputs is not None:
+            self.rate_rad_s[:] = frame_outputs[0]
         else:
             self.rate_rad_s[:] = self._model_in
         self.samples += 1
@@ -148,7 +173,7 @@ class Estimator:
         if self.dpi_pose is None:
             self.dpi_pose = DpiPose(self.quat, position_m=self.cfg.initial_position_m)
         if (self.samples + 1) % self.window_frames == 0 and self.samples + 1 >= self.window_frames:
-            dp, dv, dq = (o[0, 0].astype(float) for o in outputs[:3])
+            dp, dv, dq = (np.asarray(o, float) for o in outputs[:3])
             self.dpi_pose.compose(dq, dv, dp, self.window_frames * self.period_s)
             self.position_m = self.dpi_pose.position_m
 

@@ -10,7 +10,7 @@ import logging
 
 FAULT_CODES = {"unknown_id": 1, "bad_dlc": 2, "lost_samples": 3, "duplicate": 4, "out_of_order": 5, "time_jump": 6,
                "non_finite": 7, "saturated": 8, "missing_half": 9, "bus_error": 10, "stale": 11, "step_failed": 12,
-               "deadline_miss": 13, "state_reset": 14}
+               "deadline_miss": 13, "state_reset": 14, "tx_overflow": 15}
 # Events that are counted but are not faults of the input
 EVENTS = ("frames_in", "samples_ok", "samples_filled", "outputs_sent", "reconnects", "fallback_steps", "dvl_frames",
           "ignored_output_frames")

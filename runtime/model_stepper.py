@@ -25,9 +25,17 @@ def step_file(directory: ModelDirectory, precision: str, chunk_frames: int = 1):
     raise ModelError(f"{directory.path}: no {precision} step for T = {chunk_frames} (run `imuedge quantize` for int8)")
 
 
+def _largest_chunk(directory: ModelDirectory, precision: str) -> int:
+    role = "streaming_step" if precision == "float" else "streaming_step_int8"
+    chunks = [e["chunk_frames"] for e in directory.manifest["files"].values() if e.get("role") == role]
+    return max(chunks, default=1)
+
+
 class ModelStepper:
     def __init__(self, directory: ModelDirectory, precision: str = "float"):
         self.session = open_session(step_file(directory, precision))
+        self.chunk_frames = _largest_chunk(directory, precision)
+        self._chunk_session = open_session(step_file(directory, precision, self.chunk_frames)) if self.chunk_frames > 1 else None
         self.output_names = list(directory.manifest["outputs"])
         self._initial = directory.initial_state()
         self._state_names = list(self._initial)
@@ -35,6 +43,8 @@ class ModelStepper:
         self._feed = {IMU_INPUT: self._frame}
         self.reset()
         self.session.run(None, self._feed)  # the first run allocates and plans: keep it off the first real frame
+        if self._chunk_session is not None:
+            self._chunk_session.run(None, {**self._feed, IMU_INPUT: np.zeros((1, self.chunk_frames, 6), np.float32)})
 
     def reset(self) -> None:
         """Back to the initial state (after a gap longer than the receptive field)."""
@@ -45,8 +55,20 @@ class ModelStepper:
         """Outputs for one frame, each [1, 1, width]; the state moves on only if the step succeeds."""
         self._frame[0, 0, :3] = gyr_rad_s
         self._frame[0, 0, 3:] = acc_m_s2
-        result = self.session.run(None, self._feed)
+        return self._run(self.session, self._feed)
+
+    def step_chunk(self, frames: np.ndarray) -> list[np.ndarray]:
+        """``chunk_frames`` frames (T, 6) at once through the chunked graph (same state as ``step``)."""
+        feed = dict(self._feed)
+        feed[IMU_INPUT] = frames.reshape(1, self.chunk_frames, 6)
+        outputs = self._run(self._chunk_session, feed)
+        for name in self._state_names:
+            self._feed[name] = feed[name]
+        return outputs
+
+    def _run(self, session, feed) -> list[np.ndarray]:
+        result = session.run(None, feed)
         n = len(self.output_names)
         for name, value in zip(self._state_names, result[n:]):
-            self._feed[name] = value
+            feed[name] = value
         return result[:n]

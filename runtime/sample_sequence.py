@@ -47,8 +47,10 @@ class SampleSequence:
             elapsed_s %= self.clock_modulo_s
             if elapsed_s > self.clock_modulo_s / 2:  # the clock went backwards
                 elapsed_s -= self.clock_modulo_s
-            wraps = round(((arrival_s - self.last_arrival_s) - elapsed_s) / self.clock_modulo_s)
-            if wraps > 0:  # silent for longer than the clock's rollover: trust the arrival time
+            # silent for longer than the clock's rollover: count the rollovers from the arrival time, but only
+            # where the arrival gap exceeds the clock's by 3/4 of a rollover (a stalled link delays frames)
+            wraps = int(((arrival_s - self.last_arrival_s) - elapsed_s) / self.clock_modulo_s + 0.25)
+            if wraps > 0:
                 elapsed_s += wraps * self.clock_modulo_s
         if abs(elapsed_s) < _JITTER_FRACTION * self.period_s:
             return DUPLICATE

@@ -92,7 +92,7 @@ class CanTransport(_Reconnecting):
             try:
                 self.bus.send(m, timeout=SEND_TIMEOUT_S)
             except Exception as exc:  # noqa: BLE001 — python-can raises CanOperationError / CanTimeoutError
-                self.health.fault("bus_error", detail=f"send: {exc}")
+                self.health.fault("tx_overflow", detail=f"send: {exc}")
                 return
 
     def close(self) -> None:
@@ -144,7 +144,7 @@ class MavlinkTransport(_Reconnecting):
                 self.port.write_timeout = SEND_TIMEOUT_S
             self.port.write(data)
         except Exception as exc:  # noqa: BLE001 — a full or vanished port: counted; recv reconnects
-            self.health.fault("bus_error", detail=f"write: {exc}")
+            self.health.fault("tx_overflow", detail=f"write: {exc}")
 
     def close(self) -> None:
         self._close_quietly()

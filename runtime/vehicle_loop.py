@@ -9,8 +9,10 @@ to the moment its outputs were handed to the bus or port.
 
 from __future__ import annotations
 
+import gc
 import logging
 import signal
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -113,6 +115,10 @@ class VehicleLoop:
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         cfg = self.cfg
+        # Everything allocated so far (modules, model, buffers) lives for the whole run: move it out of the
+        # collector's sight, so a collection during a step scans only what the loop itself allocates.
+        gc.collect()
+        gc.freeze()
         started = time.monotonic()
         last_frame = started
         next_health = started
@@ -167,6 +173,7 @@ class VehicleLoop:
                                 {"model": str(self.cfg.model), "health": self.health.summary()})
         latency = self._latency_s[: self.n_latency]
         summary = {"health": self.health.summary(), "samples_recorded": self.recorder.n,
+                   "torch_loaded": "torch" in sys.modules,
                    "rest_bias_rad_s": self.estimator.gyro_bias_rad_s.tolist(), "rest_applied": self.estimator.rest_applied}
         if len(latency):
             summary["latency_us"] = {"p50": float(np.percentile(latency, 50) * 1e6), "p99": float(np.percentile(latency, 99) * 1e6),
