@@ -40,11 +40,15 @@ def _stats_us(seconds: np.ndarray, frames_per_call: int) -> dict[str, float]:
             "frames_per_call": frames_per_call}
 
 
-def _time_calls(call, n: int, warmup: int = 50) -> np.ndarray:
+def _time_calls(call, n: int, warmup: int = 50, idle_s: float = 0.0) -> np.ndarray:
+    """Seconds per call; with ``idle_s`` the thread sleeps that long before each call, as the runtime does
+    between frames (caches and the core go cold: on this VM a step after 2 ms idle costs 3–6× more)."""
     for _ in range(warmup):
         call()
     out = np.empty(n)
     for i in range(n):
+        if idle_s:
+            time.sleep(idle_s)
         t = time.perf_counter()
         call()
         out[i] = time.perf_counter() - t
@@ -111,6 +115,10 @@ def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
             label = f"{role}_T{chunk}"
             variants[label] = _stats_us(_time_calls(_onnx_stepper(directory.path / name, directory, chunk), calls), chunk)
             variants[label].update({"file_bytes": (directory.path / name).stat().st_size})
+            if chunk == 1:
+                idle = 1.0 / directory.sample_rate_hz
+                variants[f"{label}_after_idle"] = _stats_us(
+                    _time_calls(_onnx_stepper(directory.path / name, directory, 1), max(200, calls // 5), idle_s=idle), 1)
             if role == "onnx_float":
                 floor = Path(tmp) / f"floor_T{chunk}.onnx"
                 write_floor_model(directory.manifest, chunk, floor)
@@ -129,12 +137,11 @@ def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
 def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path) -> dict[str, Any]:
     """Node → slcan pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime process."""
     link = work / f"slcan_{preset}"
-    recording_path = work / f"runtime_{preset}.imurec.npz"
     config = work / f"runtime_{preset}.yaml"
     config.write_text(json.dumps({
         "model": str(model_dir), "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link),
                                                                            "options": {"sleep_after_open": 0, "tty_baudrate": 3000000}}},
-        "log": {"recording": str(recording_path)}, "stop": {"idle_exit_s": 3.0}}))
+        "stop": {"idle_exit_s": 3.0}}))  # no recording: the latency figures come from the runtime's own summary
     node = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", "--preset", preset, "--minutes", str(minutes),
                              "--interface", "slcan-pty", "--link", str(link), "--speed", "1", "--linger-s", "1"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=lambda: pin_to_core(NODE_CORE))
@@ -149,14 +156,9 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path) -> d
     wall_s = time.monotonic() - started
     node.communicate(timeout=60)
     summary = json.loads(output)
-    from imuedge.runtime.recording_file import read_recording
-
-    rec = read_recording(recording_path)
-    latency_us = rec.extras["latency_s"][rec.extras["sent"]] * 1e6
     health = summary["health"]
     return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": health["samples_ok"],
-            "latency_us": {"p50": float(np.percentile(latency_us, 50)), "p99": float(np.percentile(latency_us, 99)),
-                           "max": float(latency_us.max())},
+            "latency_us": summary["latency_us"],
             "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
             "total_faults_excluding_end_stale": health["total_faults"] - health["stale"],
             "cpu_percent_of_one_core": 100.0 * (usage.ru_utime + usage.ru_stime) / wall_s,
@@ -173,7 +175,7 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
     import onnxruntime
 
     result["machine"]["onnxruntime"] = onnxruntime.__version__
-    for root in sorted(p.parent for p in models_dir.glob("*/onnx/manifest.json")):
+    for root in sorted(p.parent.parent for p in models_dir.glob("*/onnx/manifest.json")):
         progress(f"bench step: {root.name}")
         result["models"][root.name] = bench_model(root, calls)
     window, stateful = result["models"].get("dpi_lstm_window_sim_uav"), result["models"].get("dpi_lstm_stateful_sim_uav")

@@ -22,7 +22,8 @@ from imuedge.runtime.dpi_pose import DpiPose
 from imuedge.runtime.model_directory import ModelDirectory
 from imuedge.runtime.model_stepper import ModelStepper
 from imuedge.runtime.rest_calibration import rest_statistics, rest_window_frames
-from imuedge.runtime.rotations import level_from_accelerometer, quat_multiply, quat_rotate, so3_exp
+from imuedge.runtime.attitude_step import integrate_attitude, rotate
+from imuedge.runtime.rotations import level_from_accelerometer
 from imuedge.runtime.runtime_config import EstimatorConfig
 
 _FAILURES_BEFORE_RESET = 10
@@ -57,6 +58,7 @@ class Estimator:
         self.sample_index = -1  # sample periods since the first sample, lost ones included
         self._failures = 0
         self.rate_rad_s = np.zeros(3)
+        self._quat_floats = [1.0, 0.0, 0.0, 0.0]
         self.fallback = False
         self._model_in = np.zeros(3)
         self.record = None  # set by the loop: called with (estimator, sample index, sent) after each sample
@@ -186,7 +188,14 @@ class Estimator:
                 self.position_m = np.asarray(self.cfg.initial_position_m, float).copy()
 
     def _advance_navigation(self, rate_rad_s: np.ndarray, dt_s: float) -> None:
+        q = self._quat_floats
+        q[:] = self.quat  # the attitude at this sample stays in self.quat until it is recorded and sent
         if self.dvl_seen and not self.is_dpi:
-            self.position_m = self.position_m + quat_rotate(self.quat, self.dvl_velocity_m_s) * dt_s
-        q = quat_multiply(self.quat, so3_exp(rate_rad_s * dt_s))
-        self.quat = q / np.linalg.norm(q)
+            v = self.dvl_velocity_m_s
+            dx, dy, dz = rotate(q, float(v[0]), float(v[1]), float(v[2]))
+            p = self.position_m
+            p[0] += dx * dt_s
+            p[1] += dy * dt_s
+            p[2] += dz * dt_s
+        integrate_attitude(q, float(rate_rad_s[0]), float(rate_rad_s[1]), float(rate_rad_s[2]), dt_s)
+        self.quat[:] = q

@@ -113,8 +113,9 @@ class CanImuDecoder:
         return result
 
     def _check_saturation(self) -> None:
-        if (np.max(np.abs(self.sample.gyr_rad_s)) >= self._gyro_saturation
-                or np.max(np.abs(self.sample.acc_m_s2)) >= self._accel_saturation):
+        g, a = self._pending, self.sample.acc_m_s2
+        if (max(abs(g[0]), abs(g[1]), abs(g[2])) >= self._gyro_saturation
+                or max(abs(a[0]), abs(a[1]), abs(a[2])) >= self._accel_saturation):
             self.health.fault("saturated")
 
     def _on_dvl(self, s) -> int:

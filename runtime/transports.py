@@ -61,9 +61,15 @@ class CanTransport(_Reconnecting):
         import can
 
         kwargs = dict(self.cfg.options)
+        fast = kwargs.pop("fast", True)
         if self.cfg.bitrate is not None:
             kwargs["bitrate"] = self.cfg.bitrate
-        self.bus = can.Bus(interface=self.cfg.interface, channel=self.cfg.channel, **kwargs)
+        if self.cfg.interface == "slcan" and fast:
+            from imuedge.runtime.fast_slcan import FastSlcanBus
+
+            self.bus = FastSlcanBus(channel=self.cfg.channel, **kwargs)
+        else:
+            self.bus = can.Bus(interface=self.cfg.interface, channel=self.cfg.channel, **kwargs)
 
     def _close(self) -> None:
         if self.bus is not None:

@@ -40,8 +40,9 @@ class VehicleLoop:
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()
         self.estimator = Estimator(self.directory, cfg.estimator, self.health)
-        self.recorder = RunRecorder(self.period_s)
-        self.estimator.record = lambda est, catching_up: self.recorder.add(est, est._last_gyr, est._last_acc, catching_up)
+        self.recorder = RunRecorder(self.period_s) if cfg.log.recording else None
+        if self.recorder is not None:
+            self.estimator.record = lambda est, catching_up: self.recorder.add(est, est._last_gyr, est._last_acc, catching_up)
         self.is_can = cfg.source.transport == "can"
         if self.is_can:
             self.codec = CanCodec()
@@ -76,7 +77,8 @@ class VehicleLoop:
         if self.cfg.outputs.send:
             self._send_outputs(s)
         latency_s = time.perf_counter() - arrival_s
-        self.recorder.mark_sent(self.recorder.n - 1, latency_s)
+        if self.recorder is not None:
+            self.recorder.mark_sent(self.recorder.n - 1, latency_s)
         self.health.last_latency_us = latency_s * 1e6
         self.health.event("outputs_sent")
         if self.n_latency == len(self._latency_s):
@@ -168,11 +170,11 @@ class VehicleLoop:
         self.transport.close()
         if self.can_logger is not None:
             self.can_logger.stop()
-        if self.cfg.log.recording:
+        if self.recorder is not None:
             self.recorder.write(self.cfg.log.recording, "runtime", self.directory.sample_rate_hz,
                                 {"model": str(self.cfg.model), "health": self.health.summary()})
         latency = self._latency_s[: self.n_latency]
-        summary = {"health": self.health.summary(), "samples_recorded": self.recorder.n,
+        summary = {"health": self.health.summary(), "samples_recorded": self.recorder.n if self.recorder else 0,
                    "torch_loaded": "torch" in sys.modules,
                    "rest_bias_rad_s": self.estimator.gyro_bias_rad_s.tolist(), "rest_applied": self.estimator.rest_applied}
         if len(latency):

@@ -173,5 +173,7 @@ def test_the_adapter_going_away_is_a_counted_bus_error_and_the_runtime_reconnect
     health = summary["health"]
     assert health["bus_error"] >= 1 and health["reconnects"] >= 1, health
     assert health["samples_ok"] >= 0.95 * (400 + 500), health
-    assert health["stale"] >= 1 and (health["state_reset"] + health["samples_filled"]) >= 1
+    # the 3 s of samples the sensor took meanwhile are noticed (how they are counted depends on how long the
+    # restart took in wall time, which this test does not control: lost, a reset, or a clock jump)
+    assert health["stale"] >= 1 and (health["lost_samples"] + health["state_reset"] + health["time_jump"]) >= 1
     assert np.all(np.isfinite(loop.recording().extras["rate_out_rad_s"]))

@@ -88,14 +88,17 @@ class CanCodec:
 
     # --- runtime outputs ------------------------------------------------------------------
     def encode_outputs(self, counter: int, rate_rad_s, quat_wxyz, position_m) -> list[can.Message]:
-        r = np.clip(rate_rad_s, -self.gyro_limit_rad_s, self.gyro_limit_rad_s)
+        limit = self.gyro_limit_rad_s
+        r = [min(max(float(x), -limit), limit) for x in rate_rad_s]
         c = counter % COUNTER_MODULO
+        q = [min(max(float(x), -1.0), 1.0) for x in quat_wxyz]
         frames = [(self.rate, {"counter": c, "gyr_x": r[0], "gyr_y": r[1], "gyr_z": r[2]}),
-                  (self.attitude, {"q_w": quat_wxyz[0], "q_x": quat_wxyz[1], "q_y": quat_wxyz[2], "q_z": quat_wxyz[3]})]
+                  (self.attitude, {"q_w": q[0], "q_x": q[1], "q_y": q[2], "q_z": q[3]})]
         if position_m is not None:
-            p = np.clip(position_m, -5242.88, 5242.87)
+            p = [min(max(float(x), -5242.88), 5242.87) for x in position_m]
             frames.append((self.position, {"counter": c, "pos_e": p[0], "pos_n": p[1], "pos_u": p[2]}))
-        return [can.Message(arbitration_id=m.frame_id, data=m.encode(v), is_extended_id=False) for m, v in frames]
+        # values are clipped above, so cantools' per-signal range check (a third of the encode time) is skipped
+        return [can.Message(arbitration_id=m.frame_id, data=m.encode(v, strict=False), is_extended_id=False) for m, v in frames]
 
     def encode_health(self, mode: str, last_fault: int, frames_ok: int, faults: int, latency_us: float,
                       state_resets: int) -> can.Message:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink2
 
 from imuedge.runtime.rotations import quat_multiply
 
@@ -39,6 +38,8 @@ def attitude_ned_frd(quat_enu_flu) -> np.ndarray:
 
 def new_mavlink(file, system_id: int, component_id: int):
     """A pymavlink MAVLink 2 encoder/parser writing to ``file`` (anything with ``write``)."""
+    from pymavlink.dialects.v20 import common as mavlink2  # imported here: a CAN-only runtime never loads it
+
     mav = mavlink2.MAVLink(file, srcSystem=system_id, srcComponent=component_id)
     mav.robust_parsing = True  # resynchronise on garbage instead of raising
     return mav
