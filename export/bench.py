@@ -161,9 +161,11 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path) -> d
             "latency_us": summary["latency_us"],
             "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
             "total_faults_excluding_end_stale": health["total_faults"] - health["stale"],
-            "cpu_percent_of_one_core": 100.0 * (usage.ru_utime + usage.ru_stime) / wall_s,
-            "peak_rss_mb": usage.ru_maxrss / 1024.0, "torch_loaded": summary.get("torch_loaded"),
-            "note": "CPU % includes start-up (imports, model load) and the catch-up after the rest calibration"}
+            "cpu_percent_of_one_core": summary["loop_cpu_percent_of_one_core"],
+            "cpu_percent_including_startup": 100.0 * (usage.ru_utime + usage.ru_stime) / wall_s,
+            "peak_rss_mb": summary["peak_rss_mb"], "torch_loaded": summary.get("torch_loaded"),
+            "note": "CPU % over the loop (from the first read to the last, the rest-calibration catch-up included); "
+                    "peak RSS is the runtime process's VmHWM"}
 
 
 def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minutes: float = 10.0,

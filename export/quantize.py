@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import onnx
 
 from imuedge.errors import ModelError
 from imuedge.export.manifest import MANIFEST_FILE, write_manifest
@@ -113,6 +114,7 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
         feeds = [f for x in calibration for f in stream_outputs(float_session, directory, x, chunk, _CALIBRATION_EVERY_FRAMES)[1]]
         static_ops = STATIC_OPS_BY_KIND[directory.manifest["model_kind"]]
         _quantize_step(float_path, int8_path, feeds, static_ops)
+        onnx.checker.check_model(str(int8_path), full_check=True)
         int8_session = open_session(int8_path)
         reference = _concat([stream_outputs(float_session, directory, x, chunk)[0] for x in tests])
         quantized = _concat([stream_outputs(int8_session, directory, x, chunk)[0] for x in tests])

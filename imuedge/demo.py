@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-SHIPPED_MODEL = Path("models/ugdn_sim_auv")
+_REPO = Path(__file__).resolve().parents[1]  # models/ ships with the repository (the editable install)
+SHIPPED_MODEL = _REPO / "models" / "ugdn_sim_auv" if (_REPO / "models").is_dir() else Path("models/ugdn_sim_auv")
 AUV_DATASET_SEED = 0  # the seed of data/sim_auv, the set the shipped model was trained on
 HELD_OUT_FIRST_INDEX = 100  # beyond the 33 sequences of that set
 
@@ -122,7 +123,8 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     missing = int(np.isnan(runtime_rates[:, 0]).sum())
     runtime_rates = np.where(np.isnan(runtime_rates), imu[:, :3], runtime_rates)
     scores = _score(dive, runtime_rates, int8.astype(float), conventions["rest_window_s"], plots)
-    report = {"model": str(SHIPPED_MODEL), "dives": [d.name for d in dives], "parity": parity, "scores": scores,
+    model_name = str(SHIPPED_MODEL.relative_to(_REPO)) if SHIPPED_MODEL.is_relative_to(_REPO) else str(SHIPPED_MODEL)
+    report = {"model": model_name, "dives": [d.name for d in dives], "parity": parity, "scores": scores,
               "runtime": run["runtime"], "node": run["node"], "samples_missing_from_runtime": missing}
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float))
     (out / "report.md").write_text(format_demo_report(report, format_parity_report(parity)))

@@ -121,6 +121,7 @@ class VehicleLoop:
         # collector's sight, so a collection during a step scans only what the loop itself allocates.
         gc.collect()
         gc.freeze()
+        self._loop_started = (time.monotonic(), time.process_time())
         started = time.monotonic()
         last_frame = started
         next_health = started
@@ -165,6 +166,14 @@ class VehicleLoop:
                 or (stop.duration_s is not None and now - started >= stop.duration_s)
                 or (stop.idle_exit_s is not None and now - last_frame >= stop.idle_exit_s))
 
+    def _resource_use(self) -> dict[str, Any]:
+        started = getattr(self, "_loop_started", None)
+        out: dict[str, Any] = {"peak_rss_mb": _peak_rss_mb()}
+        if started:
+            wall_s, cpu_s = time.monotonic() - started[0], time.process_time() - started[1]
+            out.update({"loop_wall_s": wall_s, "loop_cpu_s": cpu_s, "loop_cpu_percent_of_one_core": 100.0 * cpu_s / wall_s})
+        return out
+
     def finish(self) -> dict[str, Any]:
         self._send_health()
         self.transport.close()
@@ -175,12 +184,23 @@ class VehicleLoop:
                                 {"model": str(self.cfg.model), "health": self.health.summary()})
         latency = self._latency_s[: self.n_latency]
         summary = {"health": self.health.summary(), "samples_recorded": self.recorder.n if self.recorder else 0,
-                   "torch_loaded": "torch" in sys.modules,
+                   "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.gyro_bias_rad_s.tolist(), "rest_applied": self.estimator.rest_applied}
         if len(latency):
             summary["latency_us"] = {"p50": float(np.percentile(latency, 50) * 1e6), "p99": float(np.percentile(latency, 99) * 1e6),
                                      "max": float(latency.max() * 1e6), "n": int(len(latency))}
         return summary
+
+
+def _peak_rss_mb() -> float | None:
+    """This process's peak resident set since exec (Linux VmHWM; ru_maxrss would include the pre-exec fork)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
 
 
 def run_vehicle_loop(cfg: RuntimeConfig) -> dict[str, Any]:

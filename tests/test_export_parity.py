@@ -105,6 +105,10 @@ def _check_parity(result, out):
     for label in ("onnx_int8_T1", "onnx_int8_T10"):
         assert abs(variants[label]["relative_change_vs_pytorch"]) <= 0.05, (label, variants[label])
     manifest = json.loads((out / "manifest.json").read_text())
+    import onnx
+
+    for name in manifest["files"]:  # float steps, sequence model and int8 twins alike
+        onnx.checker.check_model(str(out / name), full_check=True)
     return manifest
 
 

@@ -46,6 +46,7 @@ def _assert_matches_offline(rec_runtime, reference_rates, expected_samples):
     model_rows = ~rec_runtime.extras["fallback"]
     assert model_rows.mean() >= 0.99, f"{(~model_rows).sum()} fallback samples"
     error = np.max(np.abs(rates[model_rows] - reference_rates[model_rows]))
+    print(f"runtime vs offline: max {error:.2e} rad/s over {model_rows.sum()} samples, {(~model_rows).sum()} fallback")
     assert error <= RATE_TOLERANCE_RAD_S, error
 
 

@@ -1,0 +1,24 @@
+"""``imuedge demo`` end to end on short dives: every stage runs, the report has every figure it promises."""
+
+import json
+
+import pytest
+
+pytest.importorskip("torch")
+
+
+def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
+    from imuedge.cli import main
+
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--minutes", "0.5"]) == 0
+    report = json.loads((tmp_path / "demo" / "report.json").read_text())
+    text = (tmp_path / "demo" / "report.md").read_text()
+    aoe = report["scores"]["aoe_deg"]
+    assert set(aoe) == {"raw", "rest_calibrated", "ugdn_float_runtime", "ugdn_int8", "sins_fog"}
+    assert aoe["ugdn_float_runtime"] < aoe["raw"]
+    assert report["runtime"]["health"]["lost_samples"] == 0 and report["samples_missing_from_runtime"] == 0
+    assert report["parity"]["variants"]["onnx_float_T1"]["errors"]["gyr_corrected_rad_s"]["max_abs"] <= 1e-5
+    assert "latency p50" in text and "DVL dead-reckoning APE" in text
+    for plot in ("orientation_error.png", "dvl_dead_reckoning.png"):
+        assert (tmp_path / "demo" / "plots" / plot).stat().st_size > 1000
+    assert (tmp_path / "demo" / "runtime.blf").stat().st_size > 0
