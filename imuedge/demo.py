@@ -165,7 +165,7 @@ the same wire-quantised frames; `sins_fog` is the fibre-optic reference IMU the 
   missing from the runtime's recording {report['samples_missing_from_runtime']}
 - frame-to-output latency p50 {lat.get('p50', float('nan')):.0f} µs, p99 {lat.get('p99', float('nan')):.0f} µs,
   max {lat.get('max', float('nan')):.0f} µs; deadline misses {h['deadline_miss']}; faults {h['total_faults']}
-  (a `stale` at the end is the node stopping); torch loaded in the runtime: {rt.get('torch_loaded')}
+  (the `stale` and `bus_error`s at the end are the node stopping and its pty going away); torch loaded in the runtime: {rt.get('torch_loaded')}
 - node: {report['node']['samples']:,} samples, {report['node']['frames_sent']:,} frames in {report['node']['wall_s']:.1f} s
 
 Plots: `plots/orientation_error.png`, `plots/dvl_dead_reckoning.png`. Logs: `runtime.blf` (replay with

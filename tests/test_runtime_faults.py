@@ -103,11 +103,12 @@ def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording
     real_run = None
 
     def flaky_run(self, output_names, feed):
-        calls["n"] += 1
-        if calls["n"] == 3000:
-            raise RuntimeError("injected step failure")
-        if calls["n"] == 3100:
-            time.sleep(0.02)  # twice the 10-ms sample period
+        if feed["imu"].shape[1] == 1:  # live T = 1 steps only (the rest window is caught up in T = 10 chunks)
+            calls["n"] += 1
+            if calls["n"] == 1100:  # 1 warm-up step at load, then live samples from 15 s: this is t ≈ 26 s
+                raise RuntimeError("injected step failure")
+            if calls["n"] == 1200:
+                time.sleep(0.02)  # twice the 10-ms sample period
         return real_run(self, output_names, feed)
 
     import onnxruntime
@@ -118,6 +119,8 @@ def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording
     health = summary["health"]
     assert health["step_failed"] == 1 and health["deadline_miss"] >= 1 and health["fallback_steps"] >= 2
     fallback = out.extras["fallback"]
+    index = out.extras["sample_index"][fallback]
+    assert np.all((index >= FAULT_START_S * 100) & (index < FAULT_END_S * 100)), index
     raw_calibrated = out.gyr_rad_s[fallback] - np.asarray(summary["rest_bias_rad_s"])
     np.testing.assert_allclose(out.extras["rate_out_rad_s"][fallback], raw_calibrated, atol=1e-12)
     _assert_recovered(out, clean_run)
