@@ -82,6 +82,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
         "state": [{"name": n, "shape": list(s.shape), "dtype": "float32", "initial_value": 0.0} for n, s in step.state.items()],
         "state_io": "each state tensor X is fed as X_in and returned as X_out",
         "warmup_frames": step.warmup_frames,
+        **({"increment_window_frames": model.window_frames} if checkpoint["kind"] == "dpi_lstm" else {}),
         "chunk_sizes": sorted(chunks),
         "receptive_field_frames": _receptive_field_frames(model, checkpoint),
         "input_conventions": {"rest_calibration": checkpoint["inputs"]["rest_calibration"],

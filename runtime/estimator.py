@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from imuedge.errors import ModelError
 from imuedge.runtime.dpi_pose import DpiPose
 from imuedge.runtime.model_directory import ModelDirectory
 from imuedge.runtime.model_stepper import ModelStepper
@@ -36,7 +37,7 @@ class Estimator:
         self.period_s = 1.0 / directory.sample_rate_hz
         self.deadline_s = cfg.deadline_s if cfg.deadline_s is not None else 0.8 * self.period_s
         self.is_dpi = m["model_kind"] == "dpi_lstm"
-        self.window_frames = m["receptive_field_frames"] if self.is_dpi and m["form"] == "window" else 40
+        self.window_frames = self._increment_window_frames(m) if self.is_dpi else None
         self.stepper = ModelStepper(directory, cfg.precision)
         rf = m["receptive_field_frames"]
         limit = rf if rf else int(round(cfg.reset_after_gap_s / self.period_s))
@@ -62,6 +63,15 @@ class Estimator:
         self.fallback = False
         self._model_in = np.zeros(3)
         self.record = None  # set by the loop: called with (estimator, sample index, sent) after each sample
+
+    @staticmethod
+    def _increment_window_frames(manifest) -> int:
+        """Frames each DPI-LSTM increment spans (the manifest's; composing with another span would be wrong)."""
+        frames = manifest.get("increment_window_frames")
+        if not frames:
+            raise ModelError("manifest.json of a DPI-LSTM model has no increment_window_frames; re-export it with "
+                             "`imuedge export` (this runtime composes increments over exactly that many frames)")
+        return int(frames)
 
     # --- the pipeline ---------------------------------------------------------------------
     def on_sample(self, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, steps: int) -> bool:

@@ -107,12 +107,11 @@ class VehicleLoop:
                 self.transport.mav.heartbeat_send(MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0,
                                                   MAV_STATE_ACTIVE if h.mode in ("running", "calibrating") else MAV_STATE_CRITICAL)
             return
-        if self.is_can:
-            frame = self.codec.encode_health(h.mode, h.last_fault, h.counts["samples_ok"], h.total_faults,
-                                             h.last_latency_us, h.counts["state_reset"])
-            self.transport.send([frame])
-            if self.can_logger is not None:
-                self.can_logger(frame)
+        frame = self.codec.encode_health(h.mode, h.last_fault, h.counts["samples_ok"], h.total_faults,
+                                         h.last_latency_us, h.counts["state_reset"])
+        self.transport.send([frame])
+        if self.can_logger is not None:
+            self.can_logger(frame)
 
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:

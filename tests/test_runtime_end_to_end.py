@@ -136,3 +136,26 @@ def test_python_can_log_replayed_by_can_player_into_slcan_is_processed(tmp_path)
     health = summary["health"]
     assert health["samples_ok"] == recording.n_samples and health["lost_samples"] == 0
     _assert_matches_offline(loop.recording(), offline_rates(SHIPPED_AUV_MODEL, wired(recording, "can")), recording.n_samples)
+
+
+def test_dpi_lstm_runtime_composes_a_pose_from_its_increments(uav_recording_10s, tmp_path):
+    """The shipped stateful DPI-LSTM at 500 Hz over virtual CAN: a position comes out, finite, composed every
+    40 frames from the model's increments, and follows the flight (not the origin)."""
+    import can
+
+    from runtime_harness import REPO
+
+    from imuedge.firmware_sim.stream import CanSink, stream_recording
+
+    model = REPO / "models" / "dpi_lstm_stateful_sim_uav" / "onnx"
+    loop = LoopThread(runtime_config(model, tmp_path, channel="e2e-dpi", deadline_s=1.0)).start()
+    bus = can.Bus(interface="virtual", channel="e2e-dpi")
+    stream_recording(uav_recording_10s, CanSink(bus), speed=0)
+    summary = loop.join()
+    bus.shutdown()
+    assert summary["health"]["samples_ok"] == uav_recording_10s.n_samples
+    out = loop.recording()
+    position = out.extras["position_out_m"][out.extras["sent"]]
+    assert np.all(np.isfinite(position)) and np.linalg.norm(position[-1]) > 1.0
+    steps = np.linalg.norm(np.diff(position, axis=0), axis=1) > 0
+    assert 0.02 <= steps.mean() <= 0.03  # the pose moves once per 40-frame increment (1/40 = 0.025 of samples)
