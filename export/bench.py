@@ -10,11 +10,8 @@ RSS come from its own recording and ``wait4``.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -136,33 +133,18 @@ def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
 
 def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path) -> dict[str, Any]:
     """Node → slcan pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime process."""
-    link = work / f"slcan_{preset}"
-    config = work / f"runtime_{preset}.yaml"
-    config.write_text(json.dumps({
-        "model": str(model_dir), "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link),
-                                                                           "options": {"sleep_after_open": 0, "tty_baudrate": 3000000}}},
-        "stop": {"idle_exit_s": 3.0}}))  # no recording: the latency figures come from the runtime's own summary
-    node = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", "--preset", preset, "--minutes", str(minutes),
-                             "--interface", "slcan-pty", "--link", str(link), "--speed", "1", "--linger-s", "1"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=lambda: pin_to_core(NODE_CORE))
-    deadline = time.monotonic() + 120
-    while not link.exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    started = time.monotonic()
-    runtime = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "run", "--config", str(config)], stdout=subprocess.PIPE,
-                               stderr=subprocess.DEVNULL, text=True, preexec_fn=lambda: pin_to_core(STEP_CORE))
-    output = runtime.stdout.read()
-    _, status, usage = os.wait4(runtime.pid, 0)
-    wall_s = time.monotonic() - started
-    node.communicate(timeout=60)
-    summary = json.loads(output)
+    from imuedge.live_session import stream_into_runtime
+
+    run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, preset,
+                              node_core=NODE_CORE, runtime_core=STEP_CORE)  # no recording: figures from the summary
+    summary = run["runtime"]
     health = summary["health"]
     return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": health["samples_ok"],
             "latency_us": summary["latency_us"],
             "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
             "total_faults_excluding_end_stale": health["total_faults"] - health["stale"],
             "cpu_percent_of_one_core": summary["loop_cpu_percent_of_one_core"],
-            "cpu_percent_including_startup": 100.0 * (usage.ru_utime + usage.ru_stime) / wall_s,
+            "cpu_percent_including_startup": run["cpu_percent_including_startup"],
             "peak_rss_mb": summary["peak_rss_mb"], "torch_loaded": summary.get("torch_loaded"),
             "note": "CPU % over the loop (from the first read to the last, the rest-calibration catch-up included); "
                     "peak RSS is the runtime process's VmHWM"}

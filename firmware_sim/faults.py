@@ -60,8 +60,7 @@ class FaultInjector:
     def __init__(self, cfg: FaultConfig):
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)
-        self.burst_left = 0
-        self.stuck_left = 0
+        self.runs_left = {"burst": 0, "stuck": 0}
         self.injected = {name: 0 for name in ("drop", "corrupt", "duplicate", "reorder", "burst", "stuck", "nan",
                                               "missing_accel", "unknown_id", "time_jump", "silence", "saturate")}
         self.active = False  # set per sample: t ≥ start_s
@@ -75,20 +74,19 @@ class FaultInjector:
 
     def lose_sample(self) -> bool:
         """True while a burst of lost samples runs (and when one starts)."""
-        if self.burst_left > 0:
-            self.burst_left -= 1
-            return True
-        if self.chance(self.cfg.burst, "burst"):
-            self.burst_left = self.cfg.burst_samples - 1
-            return True
-        return False
+        return self._run_of("burst", self.cfg.burst, self.cfg.burst_samples)
 
     def stuck_now(self) -> bool:
-        if self.stuck_left > 0:
-            self.stuck_left -= 1
+        """True while the sensor repeats its last value (and when that starts)."""
+        return self._run_of("stuck", self.cfg.stuck, self.cfg.stuck_samples)
+
+    def _run_of(self, name: str, probability: float, samples: int) -> bool:
+        """A fault that, once drawn, lasts ``samples`` samples."""
+        if self.runs_left[name] > 0:
+            self.runs_left[name] -= 1
             return True
-        if self.chance(self.cfg.stuck, "stuck"):
-            self.stuck_left = self.cfg.stuck_samples - 1
+        if self.chance(probability, name):
+            self.runs_left[name] = samples - 1
             return True
         return False
 

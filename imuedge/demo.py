@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -35,30 +33,6 @@ class _Progress:
 
     def __call__(self, text: str) -> None:
         print(f"[{time.monotonic() - self.started:6.1f} s] {text}", flush=True)
-
-
-def _stream_and_run(model_dir: Path, replay: Path, out: Path) -> dict[str, Any]:
-    link = out / "slcan"
-    config = out / "runtime.yaml"
-    config.write_text(json.dumps({
-        "model": str(model_dir),
-        "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link), "bitrate": 1000000,
-                                               "options": {"sleep_after_open": 0, "tty_baudrate": 3000000}}},
-        "log": {"recording": str(out / "runtime.imurec.npz"), "can_log": str(out / "runtime.blf")},
-        "stop": {"idle_exit_s": 3.0}}, indent=1))
-    node = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", "--replay", str(replay), "--interface",
-                             "slcan-pty", "--link", str(link), "--speed", "1", "--linger-s", "1"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while not link.exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    runtime = subprocess.run([sys.executable, "-m", "imuedge.cli", "run", "--config", str(config)], capture_output=True,
-                             text=True)
-    node_out, node_err = node.communicate(timeout=60)
-    if runtime.returncode != 0:
-        raise RuntimeError(f"imuedge run failed:\n{runtime.stderr[-2000:]}")
-    (out / "runtime.log").write_text(runtime.stderr)
-    return {"runtime": json.loads(runtime.stdout), "node": json.loads(node_out.strip().splitlines()[-1])}
 
 
 def _score(dive, runtime_rates: np.ndarray, int8_rates: np.ndarray, rest_window_s: float, plots: Path) -> dict[str, Any]:
@@ -90,6 +64,7 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     from imuedge.export.streaming_run import stream_outputs
     from imuedge.firmware_sim.generate import simulate_held_out
     from imuedge.firmware_sim.stream import wire_values
+    from imuedge.live_session import stream_into_runtime
     from imuedge.runtime.model_directory import open_model_directory, open_session
     from imuedge.runtime.recording_file import read_recording, write_recording
     from imuedge.train.training_data import model_input
@@ -110,9 +85,11 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     say("parity: PyTorch offline vs ONNX float/int8, frame by frame and chunked, both dives")
     parity = parity_report(model_dir, data, split="all")
     say(f"streaming dive B over CAN (slcan on a pty) at 100 Hz in real time — {minutes * 60:.0f} s — into `imuedge run`")
-    run = _stream_and_run(model_dir, data / f"{dives[1].name}.imurec.npz", out)
+    run = stream_into_runtime(model_dir, ["--replay", str(data / f"{dives[1].name}.imurec.npz")], out, "demo",
+                              log={"recording": str(out / "runtime.imurec.npz"), "can_log": str(out / "runtime.blf")})
+    (out / "runtime.log").write_text(run["runtime_log"])
     say("scoring the runtime's outputs")
-    runtime_rec = read_recording(out / "runtime.imurec.npz")
+    runtime_rec = read_recording(out / "runtime.imurec.npz")  # the runtime's own recording of what it sent
     directory = open_model_directory(model_dir)
     dive = dataclasses.replace(dives[1], **dict(zip(("gyr_rad_s", "acc_m_s2"), wire_values(dives[1], "can"))))
     conventions = directory.manifest["input_conventions"]

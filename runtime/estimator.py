@@ -62,6 +62,7 @@ class Estimator:
         self._quat_floats = [1.0, 0.0, 0.0, 0.0]
         self.fallback = False
         self._model_in = np.zeros(3)
+        self._last_gyr, self._last_acc = np.zeros(3), np.zeros(3)  # the sample in hand (held-fill repeats it)
         self.record = None  # set by the loop: called with (estimator, sample index, sent) after each sample
 
     @staticmethod
@@ -140,7 +141,8 @@ class Estimator:
             self.quat = level_from_accelerometer(acc)
         self._model_in[:] = gyr
         self._model_in -= self.gyro_bias_rad_s
-        self._last_gyr, self._last_acc = np.array(gyr, float), np.array(acc, float)
+        self._last_gyr[:] = gyr
+        self._last_acc[:] = acc
         self.sample_index += 1
 
     def _finish(self, frame_outputs, catching_up: bool) -> None:

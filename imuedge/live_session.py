@@ -1,0 +1,51 @@
+"""A live session as on the vehicle, on one machine: the firmware node in its own process plays the USB-CAN
+adapter on a pseudo-terminal (slcan), ``imuedge run`` in another process reads it in real time. Shared by
+``imuedge demo`` and ``imuedge bench``."""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+SLCAN_OPTIONS = {"sleep_after_open": 0, "tty_baudrate": 3000000}
+
+
+def _pinned(core: int | None):
+    if core is None or not hasattr(os, "sched_setaffinity") or core >= os.cpu_count():
+        return None
+    return lambda: os.sched_setaffinity(0, {core})
+
+
+def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, name: str, log: dict | None = None,
+                        node_core: int | None = None, runtime_core: int | None = None) -> dict[str, Any]:
+    """``node_source``: ``["--replay", FILE]`` or ``["--preset", "auv", "--minutes", "10"]``. Returns the runtime's
+    summary, the node's stats, the runtime's log lines and its CPU from start-up on."""
+    link = work / f"slcan_{name}"
+    config = work / f"runtime_{name}.yaml"
+    config.write_text(json.dumps({
+        "model": str(model_dir),
+        "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS}},
+        "log": log or {}, "stop": {"idle_exit_s": 3.0}}, indent=1))
+    node = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", *node_source, "--interface", "slcan-pty",
+                             "--link", str(link), "--speed", "1", "--linger-s", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(node_core))
+    deadline = time.monotonic() + 120
+    while not link.exists() and time.monotonic() < deadline and node.poll() is None:
+        time.sleep(0.05)
+    before, started = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
+    runtime = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "run", "--config", str(config)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(runtime_core))
+    output, log_lines = runtime.communicate()  # reaps the runtime only: the node is still running or unreaped
+    after, wall_s = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic() - started
+    node_out, node_err = node.communicate(timeout=60)
+    if runtime.returncode != 0:
+        raise RuntimeError(f"imuedge run failed:\n{log_lines[-2000:]}")
+    cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"runtime": json.loads(output), "node": json.loads(node_out.strip().splitlines()[-1]), "runtime_log": log_lines,
+            "cpu_percent_including_startup": 100.0 * cpu_s / wall_s}
