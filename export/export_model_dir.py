@@ -17,13 +17,13 @@ import onnx
 import onnxruntime
 import torch
 
-from imuedge.errors import ModelError
+from imuedge.core.errors import ModelError
+from imuedge.core.manifest import (FileEntry, FileRole, InputConventions, Manifest, ModelForm, ModelKind, SourceCheckpoint,
+                                   StateSpec, TensorSpec)
 from imuedge.export.dpi_onnx import dpi_graph
-from imuedge.export.manifest import write_manifest
-from imuedge.export.streaming_onnx import IMU_INPUT, ONNX_OPSET, Graph, gyro_graph, trace_to_onnx
+from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, trace_to_onnx
 from imuedge.train.checkpoint import load_model
 
-GYRO_KINDS = ("ugdn", "gyros_net")
 DEFAULT_CHUNKS = (1, 10)
 SEQUENCE_FILE = "model.sequence.onnx"
 _SEQUENCE_TRACE_FRAMES = 64
@@ -34,11 +34,13 @@ def step_file_name(chunk: int) -> str:
 
 
 def _graph(model, checkpoint: dict, role: str) -> Graph:
-    if checkpoint["kind"] in GYRO_KINDS:
+    try:
+        kind = ModelKind(checkpoint["kind"])
+    except ValueError:
+        raise ModelError(f"exporting {checkpoint['kind']!r} is not supported (kinds: {[k.value for k in ModelKind]})") from None
+    if kind.corrects_gyro:
         return gyro_graph(model, role)
-    if checkpoint["kind"] == "dpi_lstm":
-        return dpi_graph(model, checkpoint["form"], role)
-    raise ModelError(f"exporting {checkpoint['kind']!r} is not supported")
+    return dpi_graph(model, checkpoint["form"], role)
 
 
 def _write_checked(graph: Graph, path: Path, frames: int, dynamic: bool = False) -> None:
@@ -48,19 +50,19 @@ def _write_checked(graph: Graph, path: Path, frames: int, dynamic: bool = False)
 
 def _receptive_field_frames(model, checkpoint: dict) -> int | None:
     """Frames an output depends on; None where it is unbounded (an LSTM carrying state)."""
-    if checkpoint["kind"] == "dpi_lstm":
-        return model.window_frames if checkpoint["form"] == "window" else None
+    if checkpoint["kind"] == ModelKind.DPI_LSTM:
+        return model.window_frames if checkpoint["form"] == ModelForm.WINDOW else None
     return checkpoint["inputs"]["receptive_field_frames"]
 
 
-def _source(model_path: Path, out: Path, checkpoint: dict) -> dict:
-    return {"path": str(model_path), "path_from_this_directory": os.path.relpath(model_path.resolve(), out.resolve()),
-            "git_commit": checkpoint["git_commit"], "command": checkpoint["command"],
-            "metrics": checkpoint["metrics"]["test"], "parameters": checkpoint.get("parameters"),
-            "split": {k: list(v) for k, v in checkpoint["split"].items()}}
+def _source(model_path: Path, out: Path, checkpoint: dict) -> SourceCheckpoint:
+    return SourceCheckpoint(path=str(model_path), path_from_this_directory=os.path.relpath(model_path.resolve(), out.resolve()),
+                            git_commit=checkpoint["git_commit"], command=checkpoint["command"],
+                            metrics=checkpoint["metrics"]["test"], parameters=checkpoint.get("parameters"),
+                            split={k: list(v) for k, v in checkpoint["split"].items()})
 
 
-def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[int, ...] = DEFAULT_CHUNKS) -> dict[str, Any]:
+def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[int, ...] = DEFAULT_CHUNKS) -> Manifest:
     model, checkpoint = load_model(model_path)
     if 1 not in chunks:
         raise ModelError("chunk sizes must include 1 (model.onnx, the step the runtime loads by default)")
@@ -70,27 +72,26 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
     files = {}
     for chunk in chunks:
         _write_checked(step, out / step_file_name(chunk), chunk)
-        files[step_file_name(chunk)] = {"role": "streaming_step", "chunk_frames": chunk}
+        files[step_file_name(chunk)] = FileEntry(FileRole.STREAMING_STEP, chunk_frames=chunk)
     _write_checked(_graph(model, checkpoint, "sequence"), out / SEQUENCE_FILE, _SEQUENCE_TRACE_FRAMES, dynamic=True)
-    files[SEQUENCE_FILE] = {"role": "sequence", "note": "whole recording in one call, no state inputs (initial state)"}
-    body = {
-        "model_kind": checkpoint["kind"],
-        "form": checkpoint.get("form", "streaming"),
-        "sample_rate_hz": checkpoint["inputs"]["rate_hz"],
-        "inputs": {IMU_INPUT: {"shape": [1, "T", 6], "dtype": "float32", "units": "gyr rad/s (3), acc m/s^2 (3), body frame"}},
-        "outputs": {n: {"shape": [1, "T", w], "dtype": "float32"} for n, w in step.outputs.items()},
-        "state": [{"name": n, "shape": list(s.shape), "dtype": "float32", "initial_value": 0.0} for n, s in step.state.items()],
-        "state_io": "each state tensor X is fed as X_in and returned as X_out",
-        "warmup_frames": step.warmup_frames,
-        **({"increment_window_frames": model.window_frames} if checkpoint["kind"] == "dpi_lstm" else {}),
-        "chunk_sizes": sorted(chunks),
-        "receptive_field_frames": _receptive_field_frames(model, checkpoint),
-        "input_conventions": {"rest_calibration": checkpoint["inputs"]["rest_calibration"],
-                              "rest_window_s": checkpoint["inputs"].get("rest_window_s", 2.0)},
-        "source_checkpoint": _source(Path(model_path), out, checkpoint),
-        "exported_with": {"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
-                          "opset": ONNX_OPSET, "python": platform.python_version()},
-        "files": files,
-    }
-    write_manifest(out, body)
-    return body
+    files[SEQUENCE_FILE] = FileEntry(FileRole.SEQUENCE, note="whole recording in one call, no state inputs (initial state)")
+    kind = ModelKind(checkpoint["kind"])
+    manifest = Manifest(
+        model_kind=kind,
+        form=ModelForm(checkpoint.get("form", ModelForm.STREAMING)),
+        sample_rate_hz=float(checkpoint["inputs"]["rate_hz"]),
+        outputs={n: TensorSpec((1, "T", w)) for n, w in step.outputs.items()},
+        state=tuple(StateSpec(n, tuple(s.shape)) for n, s in step.state.items()),
+        warmup_frames=step.warmup_frames,
+        increment_window_frames=model.window_frames if kind is ModelKind.DPI_LSTM else None,
+        chunk_sizes=tuple(sorted(chunks)),
+        receptive_field_frames=_receptive_field_frames(model, checkpoint),
+        input_conventions=InputConventions(bool(checkpoint["inputs"]["rest_calibration"]),
+                                           float(checkpoint["inputs"].get("rest_window_s", 2.0))),
+        source_checkpoint=_source(Path(model_path), out, checkpoint),
+        exported_with={"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
+                       "opset": ONNX_OPSET, "python": platform.python_version()},
+        files=files,
+    )
+    manifest.write(out)
+    return manifest

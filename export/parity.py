@@ -21,13 +21,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from imuedge.errors import ModelError
+from imuedge.core.errors import ModelError
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.quantize import output_errors
-from imuedge.export.streaming_onnx import IMU_INPUT
+from imuedge.core.manifest import IMU_INPUT, FileRole, ModelForm, ModelKind
+from imuedge.core.model_directory import ModelDirectory, open_model_directory
+from imuedge.core.onnx_session import open_session
 from imuedge.export.streaming_run import stream_outputs
-from imuedge.runtime.model_directory import ModelDirectory, open_model_directory, open_session
-from imuedge.runtime.recording import Recording
+from imuedge.core.recording import Recording
 from imuedge.train.baselines.evaluate import integrate_from_reference
 from imuedge.train.checkpoint import load_model
 from imuedge.train.dpi_data import reference_velocity_m_s
@@ -44,8 +45,8 @@ _WINDOW_BLOCK_FRAMES = 8192  # window-form DPI offline: windows computed in bloc
 
 def source_checkpoint(directory: ModelDirectory) -> Path:
     """The checkpoint the directory was exported from (relative to the directory first, then as recorded)."""
-    source = directory.manifest["source_checkpoint"]
-    candidates = [directory.path / source.get("path_from_this_directory", ""), Path(source["path"])]
+    source = directory.manifest.source_checkpoint
+    candidates = [directory.path / source.path_from_this_directory, Path(source.path)]
     for path in candidates:
         if (path / "checkpoint.pt").is_file():
             return path.resolve()
@@ -60,9 +61,9 @@ def _split_dpi(translation: torch.Tensor, quat: torch.Tensor) -> dict[str, np.nd
 @torch.no_grad()
 def pytorch_outputs(model, checkpoint: dict, imu: np.ndarray) -> dict[str, np.ndarray]:
     x = torch.from_numpy(imu.astype(np.float32)).unsqueeze(0)
-    if checkpoint["kind"] != "dpi_lstm":
+    if checkpoint["kind"] != ModelKind.DPI_LSTM:
         return {"gyr_corrected_rad_s": model(x)[0].double().numpy()}
-    if checkpoint["form"] == "stateful":
+    if checkpoint["form"] == ModelForm.STATEFUL:
         translation, quat, _, _ = model.forward_sequence(x)
         return _split_dpi(translation, quat)
     return _in_overlapping_blocks(lambda block: {k: v[0].double().numpy() for k, v in zip(
@@ -81,24 +82,24 @@ def _in_overlapping_blocks(run, x, overlap: int) -> dict[str, np.ndarray]:
 
 
 def _onnx_sequence_outputs(session, directory: ModelDirectory, imu: np.ndarray) -> dict[str, np.ndarray]:
-    names = list(directory.manifest["outputs"])
+    names = directory.manifest.output_names
 
     def run(block):
         return dict(zip(names, [v[0] for v in session.run(None, {IMU_INPUT: np.ascontiguousarray(block, np.float32)})]))
 
-    if directory.manifest["form"] == "window":
-        return _in_overlapping_blocks(run, imu[None], directory.manifest["warmup_frames"])
+    if directory.manifest.form is ModelForm.WINDOW:
+        return _in_overlapping_blocks(run, imu[None], directory.manifest.warmup_frames)
     return run(imu[None])
 
 
 def onnx_variants(directory: ModelDirectory) -> dict[str, tuple[str, int | None]]:
     """{label: (file, chunk frames or None for the sequence model)} for every ONNX file of the directory."""
-    labels = {"streaming_step": "onnx_float_T{}", "streaming_step_int8": "onnx_int8_T{}"}
+    labels = {FileRole.STREAMING_STEP: "onnx_float_T{}", FileRole.STREAMING_STEP_INT8: "onnx_int8_T{}"}
     variants = {}
-    for name, entry in directory.manifest["files"].items():
-        if entry["role"] in labels:
-            variants[labels[entry["role"]].format(entry["chunk_frames"])] = (name, entry["chunk_frames"])
-        elif entry["role"] == "sequence":
+    for name, entry in directory.manifest.files.items():
+        if entry.role in labels:
+            variants[labels[entry.role].format(entry.chunk_frames)] = (name, entry.chunk_frames)
+        elif entry.role is FileRole.SEQUENCE:
             variants["onnx_float_sequence"] = (name, None)
     return variants
 
@@ -126,15 +127,15 @@ def dpi_position_rmse_m(recording: Recording, outputs: dict[str, np.ndarray], wi
 
 
 def _recording_parity(model, checkpoint, directory, sessions, recording: Recording) -> dict[str, Any]:
-    conventions = directory.manifest["input_conventions"]
-    imu = model_input(recording, conventions["rest_calibration"], conventions["rest_window_s"]).imu.astype(np.float32)
+    conventions = directory.manifest.input_conventions
+    imu = model_input(recording, conventions.rest_calibration, conventions.rest_window_s).imu.astype(np.float32)
     outputs = {REFERENCE: pytorch_outputs(model, checkpoint, imu)}
     for label, (session, chunk) in sessions.items():
         outputs[label] = (_onnx_sequence_outputs(session, directory, imu) if chunk is None
-                          else stream_outputs(session, directory, imu, chunk)[0])
-    warmup = directory.manifest.get("warmup_frames", 0)
+                          else stream_outputs(session, directory.manifest, imu, chunk)[0])
+    warmup = directory.manifest.warmup_frames
     errors = {label: output_errors(out, outputs[REFERENCE], warmup) for label, out in outputs.items() if label != REFERENCE}
-    if checkpoint["kind"] == "dpi_lstm":
+    if checkpoint["kind"] == ModelKind.DPI_LSTM:
         metric = {label: dpi_position_rmse_m(recording, out, model.window_frames) for label, out in outputs.items()}
     else:
         metric = {label: gyro_aoe_deg(recording, out["gyr_corrected_rad_s"]) for label, out in outputs.items()}
@@ -176,11 +177,11 @@ def parity_report(model_dir: str | Path, data: str | Path, split: str = "test", 
         if progress:
             progress(r.name, n)
         rows.append(_recording_parity(model, checkpoint, directory, sessions, r.head(n - n % whole)))
-    metric_name = "position_rmse_m" if checkpoint["kind"] == "dpi_lstm" else "aoe_deg"
+    metric_name = "position_rmse_m" if checkpoint["kind"] == ModelKind.DPI_LSTM else "aoe_deg"
     result = _aggregate(rows, list(variants), metric_name)
     result.update({"model_dir": str(model_dir), "source_checkpoint": str(checkpoint_path), "data": str(data),
                    "split": split, "metric": metric_name, "recordings": rows,
-                   "model_kind": directory.manifest["model_kind"], "form": directory.manifest["form"],
+                   "model_kind": directory.manifest.model_kind.value, "form": directory.manifest.form.value,
                    "files": {label: file for label, (file, _) in variants.items()},
                    "enough_frames": int(sum(r["frames"] for r in rows)) >= MIN_FRAMES})
     return result

@@ -11,17 +11,17 @@ round-trips through int8 on every frame.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import onnx
 
-from imuedge.errors import ModelError
-from imuedge.export.manifest import MANIFEST_FILE, write_manifest
+from imuedge.core.errors import ModelError
+from imuedge.core.manifest import FileEntry, FileRole, ModelKind
+from imuedge.core.model_directory import ModelDirectory, open_model_directory
+from imuedge.core.onnx_session import open_session
 from imuedge.export.streaming_run import stream_outputs
-from imuedge.runtime.model_directory import ModelDirectory, open_model_directory, open_session
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.training_data import model_input
 
@@ -31,7 +31,7 @@ from imuedge.train.training_data import model_input
 #   Conv static: no measurable change (< 1e-7 rad/s).
 # - DPI-LSTM: static QDQ on the heads' MatMuls raised the Δv error from 0.014 to 0.77 m/s (the
 #   output layer carries the gravity term) → heads kept float; the LSTM holds 92 % of the weights.
-STATIC_OPS_BY_KIND = {"ugdn": ["Conv"], "gyros_net": ["Conv"], "dpi_lstm": []}
+STATIC_OPS_BY_KIND = {ModelKind.UGDN: ["Conv"], ModelKind.GYROS_NET: ["Conv"], ModelKind.DPI_LSTM: []}
 DYNAMIC_OPS = ["LSTM"]
 _CALIBRATION_EVERY_FRAMES = 10  # keep one streamed feed in ten frames as a calibration sample
 
@@ -45,16 +45,16 @@ def model_inputs(directory: ModelDirectory, data: str | Path, max_frames: int, s
 
     With ``split`` ("train"/"test"), only the source checkpoint's recordings of that split are used
     where ``data`` holds any of them (a single file is used as it is)."""
-    conv = directory.manifest["input_conventions"]
+    conv = directory.manifest.input_conventions
     recordings = list(iter_recordings(data))
-    names = set(directory.manifest["source_checkpoint"].get("split", {}).get(split, [])) if split else set()
+    names = set(directory.manifest.source_checkpoint.split.get(split, [])) if split else set()
     if names & {r.name for r in recordings}:
         recordings = [r for r in recordings if r.name in names]
     inputs, total = [], 0
     for r in recordings:
         if abs(r.rate_hz - directory.sample_rate_hz) > 0.01 * directory.sample_rate_hz:
             raise ModelError(f"{r.name}: {r.rate_hz:g} Hz, the model runs at {directory.sample_rate_hz:g} Hz")
-        x = model_input(r, conv["rest_calibration"], conv["rest_window_s"]).imu.astype(np.float32)
+        x = model_input(r, conv.rest_calibration, conv.rest_window_s).imu.astype(np.float32)
         inputs.append(x[: max_frames - total])
         total += len(inputs[-1])
         if total >= max_frames:
@@ -99,36 +99,30 @@ def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
 
 
 def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test_data: str | Path,
-                       calibration_frames: int = 20_000, test_frames: int = 20_000) -> dict[str, Any]:
+                       calibration_frames: int = 20_000, test_frames: int = 20_000) -> dict[str, FileEntry]:
     directory = open_model_directory(model_dir)
-    out = Path(model_dir)
+    manifest = directory.manifest
     calibration = model_inputs(directory, calibration_data, calibration_frames, "train")
     tests = model_inputs(directory, test_data, test_frames, "test")
-    warmup = directory.manifest.get("warmup_frames", 0)
-    manifest = json.loads((out / MANIFEST_FILE).read_text())
+    static_ops = STATIC_OPS_BY_KIND[manifest.model_kind]
     added = {}
-    for chunk in directory.manifest["chunk_sizes"]:
+    for chunk in manifest.chunk_sizes:
         float_path = directory.step_file(chunk)
-        int8_path = out / int8_file_name(float_path.name)
+        int8_path = directory.path / int8_file_name(float_path.name)
         float_session = open_session(float_path)
-        feeds = [f for x in calibration for f in stream_outputs(float_session, directory, x, chunk, _CALIBRATION_EVERY_FRAMES)[1]]
-        static_ops = STATIC_OPS_BY_KIND[directory.manifest["model_kind"]]
+        feeds = [f for x in calibration for f in stream_outputs(float_session, manifest, x, chunk, _CALIBRATION_EVERY_FRAMES)[1]]
         _quantize_step(float_path, int8_path, feeds, static_ops)
         onnx.checker.check_model(str(int8_path), full_check=True)
         int8_session = open_session(int8_path)
-        reference = _concat([stream_outputs(float_session, directory, x, chunk)[0] for x in tests])
-        quantized = _concat([stream_outputs(int8_session, directory, x, chunk)[0] for x in tests])
-        added[int8_path.name] = {
-            "role": "streaming_step_int8", "chunk_frames": chunk, "quantized_from": float_path.name,
-            "static_qdq_ops": static_ops, "dynamic_ops": DYNAMIC_OPS,
-            "size_ratio_vs_float": int8_path.stat().st_size / float_path.stat().st_size,
-            "parity_vs_float": {"frames": int(len(next(iter(reference.values()))) - warmup),
-                                "outputs": output_errors(quantized, reference, warmup),
-                                "calibration_data": str(calibration_data), "calibration_frames": calibration_frames,
-                                "test_data": str(test_data)}}
-    manifest.pop("schema_version")
-    manifest["files"].update(added)
-    for entry in manifest["files"].values():
-        entry.pop("sha256", None)
-    write_manifest(out, manifest)
+        reference = _concat([stream_outputs(float_session, manifest, x, chunk)[0] for x in tests])
+        quantized = _concat([stream_outputs(int8_session, manifest, x, chunk)[0] for x in tests])
+        added[int8_path.name] = FileEntry(
+            FileRole.STREAMING_STEP_INT8, chunk_frames=chunk, quantized_from=float_path.name,
+            static_qdq_ops=tuple(static_ops), dynamic_ops=tuple(DYNAMIC_OPS),
+            size_ratio_vs_float=int8_path.stat().st_size / float_path.stat().st_size,
+            parity_vs_float={"frames": int(len(next(iter(reference.values()))) - manifest.warmup_frames),
+                             "outputs": output_errors(quantized, reference, manifest.warmup_frames),
+                             "calibration_data": str(calibration_data), "calibration_frames": calibration_frames,
+                             "test_data": str(test_data)})
+    manifest.with_files(added).write(directory.path)
     return added

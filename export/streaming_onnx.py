@@ -21,8 +21,9 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from imuedge.core.manifest import IMU_CHANNELS, IMU_INPUT, state_input_name, state_output_name
+
 ONNX_OPSET = 17
-IMU_INPUT = "imu"
 GYRO_OUTPUTS = {"gyr_corrected_rad_s": 3}
 
 
@@ -73,15 +74,15 @@ def gyro_graph(model: nn.Module, role: str) -> Graph:
 
 def trace_to_onnx(graph: Graph, path: str | Path, frames: int, dynamic_frames: bool = False) -> dict:
     """Write ``graph`` for inputs of ``frames`` frames; returns its I/O description."""
-    inputs = [IMU_INPUT, *[f"{n}_in" for n in graph.state]]
-    outputs = [*graph.outputs, *[f"{n}_out" for n in graph.state]]
+    inputs = [IMU_INPUT, *[state_input_name(n) for n in graph.state]]
+    outputs = [*graph.outputs, *[state_output_name(n) for n in graph.state]]
     axes = {n: {1: "frames"} for n in [IMU_INPUT, *graph.outputs]} if dynamic_frames else None
     with torch.no_grad(), warnings.catch_warnings():
         # known and harmless here: Slice with steps ≠ 1 is not constant-folded; LSTM batch ≠ 1 (window
         # DPI-LSTM) with a dynamic length — the parity tests check both graphs at other lengths
         warnings.filterwarnings("ignore", message="Constant folding - Only steps=1", category=UserWarning)
         warnings.filterwarnings("ignore", message="Exporting a model to ONNX with a batch_size other than 1", category=UserWarning)
-        torch.onnx.export(graph.module.eval(), (torch.zeros(1, frames, 6), *graph.state.values()), str(path),
+        torch.onnx.export(graph.module.eval(), (torch.zeros(1, frames, IMU_CHANNELS), *graph.state.values()), str(path),
                           input_names=inputs, output_names=outputs, opset_version=ONNX_OPSET, dynamo=False,
                           dynamic_axes=axes)
     return {"inputs": inputs, "outputs": outputs, "state_shapes": {n: list(s.shape) for n, s in graph.state.items()},

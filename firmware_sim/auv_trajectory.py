@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from imuedge.firmware_sim.trajectory import Trajectory, smooth_random_signal, smoothstep, trajectory_from_samples
-from imuedge.runtime.rotations import euler_rpy_to_quat
+from imuedge.core.rotations import euler_rpy_to_quat
 
 KNOT_M_S = 0.514444
 DEG = np.pi / 180.0

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from imuedge.firmware_sim.trajectory import Trajectory, smooth_random_signal
-from imuedge.runtime.rotations import quat_conjugate, quat_rotate
+from imuedge.core.rotations import quat_conjugate, quat_rotate
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuedge.errors import ConfigError
+from imuedge.core.errors import ConfigError
 
 
 @dataclass

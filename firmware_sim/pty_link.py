@@ -9,7 +9,7 @@ import time
 import tty
 from pathlib import Path
 
-from imuedge.errors import TransportError
+from imuedge.core.errors import TransportError
 
 STALLED_AFTER_S = 5.0  # a reader that takes nothing for this long has gone away
 

@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-from imuedge.errors import ConfigError
+from imuedge.core.errors import ConfigError
 from imuedge.firmware_sim.auv_trajectory import auv_trajectory
 from imuedge.firmware_sim.imu_error_model import ImuSpec
 from imuedge.firmware_sim.imu_presets import fog_sins_100hz, mems_100hz, mpu9250_500hz

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imuedge.firmware_sim.faults import FaultConfig, FaultInjector
-from imuedge.runtime.protocol.can_frames import CanCodec
-from imuedge.runtime.protocol.mavlink_frames import new_mavlink, send_imu
-from imuedge.runtime.recording import Recording
+from imuedge.core.protocol.can_frames import CanCodec
+from imuedge.core.protocol.mavlink_frames import new_mavlink, send_imu
+from imuedge.core.recording import Recording
 
 _CORRUPT_BYTES = b"\xfe\x09\x00\x00\x00\x00\x00\xff\xff\x00\x00\x00"  # a MAVLink 2 start byte with a bad body
 

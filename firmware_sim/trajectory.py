@@ -3,7 +3,7 @@
 The truth is a zero-order-hold model over each sample interval [t_k, t_k+1]: the body rate ω_k
 and the world acceleration a_k are constant over it. Then, exactly (to rounding),
 
-    q_k+1 = q_k ⊗ exp(ω_k·dt)              (what ``imuedge.runtime.rotations.integrate_rates`` does)
+    q_k+1 = q_k ⊗ exp(ω_k·dt)              (what ``imuedge.core.rotations.integrate_rates`` does)
     v_k+1 = v_k + a_k·dt,   a_k = R(q_k)·f_k + g
     p_k+1 = p_k + v_k·dt + ½·a_k·dt²
 
@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
-from imuedge.runtime.rotations import quat_conjugate, quat_multiply, quat_rotate, quat_sign_continuity, so3_log
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.rotations import quat_conjugate, quat_multiply, quat_rotate, quat_sign_continuity, so3_log
 
 GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
 

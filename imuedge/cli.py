@@ -8,7 +8,7 @@ import json
 import sys
 import time
 
-from imuedge.errors import ImuedgeError
+from imuedge.core.errors import ImuedgeError
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
@@ -90,8 +90,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from imuedge.export.export_model_dir import export_model_dir
 
-    body = export_model_dir(args.model, args.out, tuple(args.chunks))
-    print(f"exported {body['model_kind']} -> {args.out}: {', '.join(body['files'])} + manifest.json")
+    manifest = export_model_dir(args.model, args.out, tuple(args.chunks))
+    print(f"exported {manifest.model_kind.value} -> {args.out}: {', '.join(manifest.files)} + manifest.json")
     return 0
 
 
@@ -101,9 +101,9 @@ def _cmd_quantize(args: argparse.Namespace) -> int:
     added = quantize_model_dir(args.model, args.calibration_data, args.test_data or args.calibration_data,
                                args.calibration_frames, args.test_frames)
     for name, entry in added.items():
-        p = entry["parity_vs_float"]
+        p = entry.parity_vs_float
         errors = ", ".join(f"{n} max {e['max_abs']:.2e} rms {e['rms']:.2e}" for n, e in p["outputs"].items())
-        print(f"wrote {name} ({entry['size_ratio_vs_float']:.0%} of {entry['quantized_from']}); "
+        print(f"wrote {name} ({entry.size_ratio_vs_float:.0%} of {entry.quantized_from}); "
               f"vs float over {p['frames']:,} frames: {errors}")
     return 0
 
@@ -135,7 +135,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _stream_recording_for(args: argparse.Namespace):
-    from imuedge.runtime.recording_file import read_recording
+    from imuedge.core.recording_file import read_recording
 
     if args.replay:
         return read_recording(args.replay)
@@ -219,7 +219,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from imuedge.export.bench import format_bench, run_bench
+    from imuedge.live_bench import format_bench, run_bench
 
     result = run_bench(args.models, args.calls, args.runtime_minutes, progress=lambda t: print(t, file=sys.stderr, flush=True))
     print(json.dumps(result, indent=1) if args.json else format_bench(result))

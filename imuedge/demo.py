@@ -36,12 +36,12 @@ class _Progress:
 
 
 def _score(dive, runtime_rates: np.ndarray, int8_rates: np.ndarray, rest_window_s: float, plots: Path) -> dict[str, Any]:
-    from imuedge.runtime.rest_calibration import check_rest
+    from imuedge.core.rest_calibration import check_rest
     from imuedge.train.baselines.evaluate import integrate_from_reference
     from imuedge.train.evaluate_models import dvl_rows
     from imuedge.train.metrics import orientation_errors_deg
     from imuedge.train.plots import plot_error_over_time, plot_trajectories
-    from imuedge.runtime.rotations import quat_angle_rad, quat_conjugate, quat_multiply
+    from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
 
     k0 = dive.first_valid_index()
     rest = check_rest(dive, rest_window_s)
@@ -65,8 +65,9 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     from imuedge.firmware_sim.generate import simulate_held_out
     from imuedge.firmware_sim.stream import wire_values
     from imuedge.live_session import stream_into_runtime
-    from imuedge.runtime.model_directory import open_model_directory, open_session
-    from imuedge.runtime.recording_file import read_recording, write_recording
+    from imuedge.core.model_directory import open_model_directory
+    from imuedge.core.onnx_session import open_session
+    from imuedge.core.recording_file import read_recording, write_recording
     from imuedge.train.training_data import model_input
 
     say = _Progress()
@@ -92,14 +93,15 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     runtime_rec = read_recording(out / "runtime.imurec.npz")  # the runtime's own recording of what it sent
     directory = open_model_directory(model_dir)
     dive = dataclasses.replace(dives[1], **dict(zip(("gyr_rad_s", "acc_m_s2"), wire_values(dives[1], "can"))))
-    conventions = directory.manifest["input_conventions"]
-    imu = model_input(dive, conventions["rest_calibration"], conventions["rest_window_s"]).imu
-    int8 = stream_outputs(open_session(model_dir / "model.int8.onnx"), directory, imu, 1)[0]["gyr_corrected_rad_s"]
+    conventions = directory.manifest.input_conventions
+    imu = model_input(dive, conventions.rest_calibration, conventions.rest_window_s).imu
+    int8_step = open_session(directory.step_file(1, "int8"))
+    int8 = stream_outputs(int8_step, directory.manifest, imu, 1)[0]["gyr_corrected_rad_s"]
     by_index = dict(zip(runtime_rec.extras["sample_index"].astype(int), runtime_rec.extras["rate_out_rad_s"]))
     runtime_rates = np.array([by_index.get(k, np.full(3, np.nan)) for k in range(dive.n_samples)])
     missing = int(np.isnan(runtime_rates[:, 0]).sum())
     runtime_rates = np.where(np.isnan(runtime_rates), imu[:, :3], runtime_rates)
-    scores = _score(dive, runtime_rates, int8.astype(float), conventions["rest_window_s"], plots)
+    scores = _score(dive, runtime_rates, int8.astype(float), conventions.rest_window_s, plots)
     model_name = str(SHIPPED_MODEL.relative_to(_REPO)) if SHIPPED_MODEL.is_relative_to(_REPO) else str(SHIPPED_MODEL)
     report = {"model": model_name, "dives": [d.name for d in dives], "parity": parity, "scores": scores,
               "runtime": run["runtime"], "node": run["node"], "samples_missing_from_runtime": missing}

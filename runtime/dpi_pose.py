@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
-from imuedge.runtime.rotations import quat_multiply, quat_rotate
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.rotations import quat_multiply, quat_rotate
 
 GRAVITY_ENU_M_S2 = np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
 

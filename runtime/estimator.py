@@ -1,114 +1,157 @@
 """Per IMU sample: model step with carried state → corrected rate → attitude → position.
 
-The steps, in order (``on_sample``):
+In named parts (VQF / Fusion style): ``EstimatorCoefficients`` are derived once from the manifest and
+the config; ``EstimatorState`` is what moves from sample to sample (readable, resettable); the parts
+are a ``RestCalibrator``, a ``GapPolicy``, the ``ModelStepper`` and a ``Navigator`` for the model's
+kind. ``on_sample`` reads as its steps:
+
 1. start-up rest calibration (if the model was trained with it): buffer the first rest window, take
    the gyro bias where the IMU was still, level the attitude from the mean specific force, then run
    the buffered samples through the model so its state is exactly what the offline model has;
-2. lost samples: up to ``max_fill_frames`` are held-filled (the last sample repeated, counted) so the
-   conv buffers keep their time base; a longer gap resets the model state (counted);
+2. lost samples: the gap policy hold-fills a short gap (the last sample repeated, counted) so the conv
+   buffers keep their time base, and resets the model state after a longer one (counted);
 3. the model step; if it raises or misses its deadline, the rest-calibrated raw gyro is used for
-   this sample and the health says "fallback";
+   this sample and ``state.fallback`` says so;
 4. attitude q ← q ⊗ exp(ω·Δt) (the output carries the attitude at this sample, as the offline
-   integration does), DVL dead reckoning p ← p + R(q)·v_DVL·Δt, or DPI-LSTM's pose every W samples.
+   integration does) and the navigator's position.
+
+The estimator counts faults and events in ``Health`` but never sets its mode (the loop owns it).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from imuedge.errors import ModelError
-from imuedge.runtime.dpi_pose import DpiPose
-from imuedge.runtime.model_directory import ModelDirectory
+from imuedge.core.model_directory import ModelDirectory
+from imuedge.core.rotations import level_from_accelerometer
+from imuedge.runtime.attitude_step import integrate_attitude
+from imuedge.runtime.gap_policy import FILL, GapPolicy
 from imuedge.runtime.model_stepper import ModelStepper
-from imuedge.runtime.rest_calibration import rest_statistics, rest_window_frames
-from imuedge.runtime.attitude_step import integrate_attitude, rotate
-from imuedge.runtime.rotations import level_from_accelerometer
+from imuedge.runtime.navigators import DpiNavigator, DvlNavigator, Navigator
+from imuedge.runtime.rest_calibrator import RestCalibrator
 from imuedge.runtime.runtime_config import EstimatorConfig
 
-_FAILURES_BEFORE_RESET = 10
+FAILURES_BEFORE_RESET = 10
+DEFAULT_DEADLINE_PERIODS = 0.8
+
+
+@dataclass(frozen=True)
+class EstimatorCoefficients:
+    """Derived once from the manifest and the config."""
+
+    period_s: float
+    deadline_s: float
+    rest_calibration: bool
+    rest_window_s: float
+    max_fill_frames: int
+    corrects_gyro: bool  # gyro denoisers output the rate; DPI-LSTM outputs pose increments
+
+    @staticmethod
+    def derive(directory: ModelDirectory, cfg: EstimatorConfig) -> EstimatorCoefficients:
+        m = directory.manifest
+        period_s = 1.0 / m.sample_rate_hz
+        calibrate = {"model": m.input_conventions.rest_calibration, "on": True, "off": False}[cfg.rest_calibration]
+        default_fill = GapPolicy.default_max_fill_frames(m.receptive_field_frames, cfg.reset_after_gap_s, period_s)
+        return EstimatorCoefficients(
+            period_s=period_s,
+            deadline_s=cfg.deadline_s if cfg.deadline_s is not None else DEFAULT_DEADLINE_PERIODS * period_s,
+            rest_calibration=calibrate, rest_window_s=m.input_conventions.rest_window_s,
+            max_fill_frames=cfg.max_fill_frames if cfg.max_fill_frames is not None else default_fill,
+            corrects_gyro=m.model_kind.corrects_gyro)
+
+
+@dataclass
+class EstimatorState:
+    quat: np.ndarray | None  # attitude at the current sample, wxyz body → world (None until levelled)
+    rate_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))  # this sample's rate out
+    gyro_bias_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rest_applied: bool = False
+    samples: int = 0  # samples handed to the model since calibration (filled ones included)
+    sample_index: int = -1  # sample periods since the first sample, lost ones included
+    fallback: bool = False  # this sample's rate is the calibrated raw gyro, not the model's
+    consecutive_failures: int = 0
 
 
 class Estimator:
-    def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health):
-        self.health, self.cfg = health, cfg
-        m = directory.manifest
-        self.period_s = 1.0 / directory.sample_rate_hz
-        self.deadline_s = cfg.deadline_s if cfg.deadline_s is not None else 0.8 * self.period_s
-        self.is_dpi = m["model_kind"] == "dpi_lstm"
-        self.window_frames = self._increment_window_frames(m) if self.is_dpi else None
+    def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health, recorder=None):
+        self.cfg, self.health, self.recorder = cfg, health, recorder
+        self.coefficients = c = EstimatorCoefficients.derive(directory, cfg)
         self.stepper = ModelStepper(directory, cfg.precision)
-        rf = m["receptive_field_frames"]
-        limit = rf if rf else int(round(cfg.reset_after_gap_s / self.period_s))
-        self.max_fill_frames = cfg.max_fill_frames if cfg.max_fill_frames is not None else limit
-        calibrate = {"model": bool(m["input_conventions"]["rest_calibration"]), "on": True, "off": False}[cfg.rest_calibration]
-        window_s = float(m["input_conventions"]["rest_window_s"])
-        self.rest_window_s = window_s
-        self.calibration_frames = rest_window_frames(window_s, directory.sample_rate_hz) if calibrate else 0
-        self._calibration = np.zeros((self.calibration_frames, 6))
-        self.calibrated = self.calibration_frames == 0
-        self.gyro_bias_rad_s = np.zeros(3)
-        self.rest_applied = False
-        self.quat = None if cfg.initial_quat_wxyz is None else np.asarray(cfg.initial_quat_wxyz, float)
-        self.position_m = None
-        self.dvl_velocity_m_s = np.zeros(3)
-        self.dvl_seen = False
-        self.dpi_pose = None
-        self.samples = 0  # samples handed to the model (filled ones included)
-        self.sample_index = -1  # sample periods since the first sample, lost ones included
-        self._failures = 0
-        self.rate_rad_s = np.zeros(3)
-        self._quat_floats = [1.0, 0.0, 0.0, 0.0]
-        self.fallback = False
+        self.rest = RestCalibrator(c.rest_window_s, directory.sample_rate_hz, c.rest_calibration)
+        self.gaps = GapPolicy(c.max_fill_frames)
+        manifest = directory.manifest
+        self.navigator: Navigator = (DpiNavigator(cfg.initial_position_m, manifest.increment_window_frames, c.period_s)
+                                     if manifest.is_dpi else DvlNavigator(cfg.initial_position_m))
+        # the sample in hand, public: the recorder reads it, held-fill repeats it
+        self.last_gyr_rad_s, self.last_acc_m_s2 = np.zeros(3), np.zeros(3)
         self._model_in = np.zeros(3)
-        self._last_gyr, self._last_acc = np.zeros(3), np.zeros(3)  # the sample in hand (held-fill repeats it)
-        self.record = None  # set by the loop: called with (estimator, sample index, sent) after each sample
+        self._quat_floats = [1.0, 0.0, 0.0, 0.0]
+        self.reset()
 
-    @staticmethod
-    def _increment_window_frames(manifest) -> int:
-        """Frames each DPI-LSTM increment spans (the manifest's; composing with another span would be wrong)."""
-        frames = manifest.get("increment_window_frames")
-        if not frames:
-            raise ModelError("manifest.json of a DPI-LSTM model has no increment_window_frames; re-export it with "
-                             "`imuedge export` (this runtime composes increments over exactly that many frames)")
-        return int(frames)
+    def reset(self) -> None:
+        """Back to the start: calibration (if any) again, fresh model state, no attitude or position."""
+        initial = self.cfg.initial_quat_wxyz
+        self.state = EstimatorState(quat=None if initial is None else np.asarray(initial, float).copy())
+        self.rest.reset()
+        self.stepper.reset()
+        self.navigator.reset()
+
+    # --- read-outs (the loop, the recorder and the output encoders use these) --------------------
+    @property
+    def calibrated(self) -> bool:
+        return self.rest.done
+
+    @property
+    def quat(self) -> np.ndarray | None:
+        return self.state.quat
+
+    @property
+    def rate_rad_s(self) -> np.ndarray:
+        return self.state.rate_rad_s
+
+    @property
+    def position_m(self) -> np.ndarray | None:
+        return self.navigator.position_m
+
+    @property
+    def fallback(self) -> bool:
+        return self.state.fallback
 
     # --- the pipeline ---------------------------------------------------------------------
     def on_sample(self, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, steps: int) -> bool:
         """Process one accepted sample; True when an output for it is ready (False while calibrating)."""
-        if not self.calibrated:
-            return self._collect_calibration(gyr_rad_s, acc_m_s2)
+        if not self.rest.done:
+            if self.rest.add(gyr_rad_s, acc_m_s2):
+                self._finish_calibration()
+            return False
         if steps > 1:
             self._bridge_gap(steps - 1)
         self._process(gyr_rad_s, acc_m_s2)
         return True
 
-    def _collect_calibration(self, gyr, acc) -> bool:
-        self.health.mode = "calibrating"
-        k = self.samples
-        self._calibration[k, :3], self._calibration[k, 3:] = gyr, acc
-        self.samples += 1
-        if self.samples < self.calibration_frames:
-            return False
-        rest = rest_statistics(self._calibration[:, :3], self._calibration[:, 3:], self.rest_window_s)
-        self.rest_applied = rest.at_rest
-        self.gyro_bias_rad_s = rest.gyro_bias_rad_s if rest.at_rest else np.zeros(3)
-        if self.quat is None:
-            self.quat = level_from_accelerometer(rest.acc_mean_m_s2)
-        self.calibrated, self.samples = True, 0
-        self._process_block(self._calibration)  # catch up: the model sees the rest window as offline
-        return False
+    def on_dvl(self, vel_body_m_s: np.ndarray, valid: bool) -> None:
+        self.navigator.on_dvl(vel_body_m_s, valid)
+
+    def _finish_calibration(self) -> None:
+        s, rest = self.state, self.rest.result
+        s.rest_applied = rest.at_rest
+        s.gyro_bias_rad_s = self.rest.gyro_bias_rad_s
+        if s.quat is None:
+            s.quat = level_from_accelerometer(rest.acc_mean_m_s2)
+        self._process_block(self.rest.rows)  # catch up: the model sees the rest window as offline
 
     def _bridge_gap(self, lost: int) -> None:
-        if lost <= self.max_fill_frames:
+        if self.gaps.decide(lost) == FILL:
             self.health.event("samples_filled", lost)
-            self._process_block(np.tile(np.concatenate([self._last_gyr, self._last_acc]), (lost, 1)))
+            self._process_block(np.tile(np.concatenate([self.last_gyr_rad_s, self.last_acc_m_s2]), (lost, 1)))
             return
-        self.health.fault("state_reset", detail=f"gap of {lost} samples > {self.max_fill_frames}")
+        self.health.fault("state_reset", detail=f"gap of {lost} samples > {self.gaps.max_fill_frames}")
         self.stepper.reset()
-        self.sample_index += lost
-        self._advance_navigation(self.rate_rad_s, lost * self.period_s)  # best available over the gap
+        self.state.sample_index += lost
+        self._advance_attitude_and_position(lost * self.coefficients.period_s)  # best available over the gap
 
     def _process(self, gyr, acc, catching_up: bool = False) -> None:
         self._begin(gyr, acc)
@@ -122,7 +165,7 @@ class Estimator:
         whole = len(rows) - len(rows) % chunk if chunk > 1 else 0
         for start in range(0, whole, chunk):
             block = rows[start:start + chunk].astype(np.float32)
-            block[:, :3] -= self.gyro_bias_rad_s
+            block[:, :3] -= self.state.gyro_bias_rad_s
             try:
                 outputs = self.stepper.step_chunk(block)
             except Exception as exc:  # noqa: BLE001 — counted; these samples go through the T = 1 path instead
@@ -137,77 +180,58 @@ class Estimator:
             self._process(row[:3], row[3:], catching_up=True)
 
     def _begin(self, gyr, acc) -> None:
-        if self.quat is None:
-            self.quat = level_from_accelerometer(acc)
+        s = self.state
+        if s.quat is None:
+            s.quat = level_from_accelerometer(acc)
         self._model_in[:] = gyr
-        self._model_in -= self.gyro_bias_rad_s
-        self._last_gyr[:] = gyr
-        self._last_acc[:] = acc
-        self.sample_index += 1
+        self._model_in -= s.gyro_bias_rad_s
+        self.last_gyr_rad_s[:] = gyr
+        self.last_acc_m_s2[:] = acc
+        s.sample_index += 1
 
     def _finish(self, frame_outputs, catching_up: bool) -> None:
         """``frame_outputs``: this sample's row of each model output, or None (fallback)."""
-        if self.is_dpi:
-            self.rate_rad_s[:] = self._model_in  # DPI-LSTM gives pose, not a rate: attitude from the calibrated gyro
-            if frame_outputs is not None:
-                self._on_dpi_outputs(frame_outputs)
-        elif frame_outputs is not None:
-            self.rate_rad_s[:] = frame_outputs[0]
-        else:
-            self.rate_rad_s[:] = self._model_in
-        self.samples += 1
-        if self.record is not None:
-            self.record(self, catching_up)
-        self._advance_navigation(self.rate_rad_s, self.period_s)
+        s = self.state
+        if self.coefficients.corrects_gyro and frame_outputs is not None:
+            s.rate_rad_s[:] = frame_outputs[0]
+        else:  # the fallback, and DPI-LSTM (pose, not a rate): attitude from the calibrated gyro
+            s.rate_rad_s[:] = self._model_in
+        if frame_outputs is not None:
+            self.navigator.on_model_outputs(frame_outputs, s.quat, s.samples)
+        s.samples += 1
+        if self.recorder is not None:
+            self.recorder.add(self, catching_up)
+        self._advance_attitude_and_position(self.coefficients.period_s)
 
     def _step(self, gyr, acc):
+        s = self.state
         started = time.perf_counter()
         try:
             outputs = self.stepper.step(gyr, acc)
         except Exception as exc:  # noqa: BLE001 — any failure of the step falls back, counted and logged
-            self._failures += 1
-            self.fallback = True
+            s.consecutive_failures += 1
+            s.fallback = True
             self.health.fault("step_failed", detail=repr(exc))
             self.health.event("fallback_steps")
-            if self._failures >= _FAILURES_BEFORE_RESET:
+            if s.consecutive_failures >= FAILURES_BEFORE_RESET:
                 self.stepper.reset()
                 self.health.fault("state_reset", detail="repeated step failures")
-                self._failures = 0
+                s.consecutive_failures = 0
             return None
-        self._failures = 0
-        if time.perf_counter() - started > self.deadline_s:
-            self.fallback = True
+        s.consecutive_failures = 0
+        if time.perf_counter() - started > self.coefficients.deadline_s:
+            s.fallback = True
             self.health.fault("deadline_miss")
             self.health.event("fallback_steps")
             return None
-        self.fallback = False
+        s.fallback = False
         return outputs
 
-    def _on_dpi_outputs(self, outputs) -> None:
-        if self.dpi_pose is None:
-            self.dpi_pose = DpiPose(self.quat, position_m=self.cfg.initial_position_m)
-        if (self.samples + 1) % self.window_frames == 0 and self.samples + 1 >= self.window_frames:
-            dp, dv, dq = (np.asarray(o, float) for o in outputs[:3])
-            self.dpi_pose.compose(dq, dv, dp, self.window_frames * self.period_s)
-            self.position_m = self.dpi_pose.position_m
-
-    # --- navigation -----------------------------------------------------------------------
-    def on_dvl(self, vel_body_m_s: np.ndarray, valid: bool) -> None:
-        if valid:
-            self.dvl_velocity_m_s[:] = vel_body_m_s
-            if not self.dvl_seen:
-                self.dvl_seen = True
-                self.position_m = np.asarray(self.cfg.initial_position_m, float).copy()
-
-    def _advance_navigation(self, rate_rad_s: np.ndarray, dt_s: float) -> None:
+    def _advance_attitude_and_position(self, dt_s: float) -> None:
+        s = self.state
         q = self._quat_floats
-        q[:] = self.quat  # the attitude at this sample stays in self.quat until it is recorded and sent
-        if self.dvl_seen and not self.is_dpi:
-            v = self.dvl_velocity_m_s
-            dx, dy, dz = rotate(q, float(v[0]), float(v[1]), float(v[2]))
-            p = self.position_m
-            p[0] += dx * dt_s
-            p[1] += dy * dt_s
-            p[2] += dz * dt_s
-        integrate_attitude(q, float(rate_rad_s[0]), float(rate_rad_s[1]), float(rate_rad_s[2]), dt_s)
-        self.quat[:] = q
+        q[:] = s.quat  # the attitude at this sample stays in state.quat until it is recorded and sent
+        self.navigator.advance(q, dt_s)
+        r = s.rate_rad_s
+        integrate_attitude(q, float(r[0]), float(r[1]), float(r[2]), dt_s)
+        s.quat[:] = q

@@ -13,9 +13,30 @@ from __future__ import annotations
 
 from typing import Optional
 
+import can
 from can.interfaces.slcan import slcanBus
 
+from imuedge.core.errors import TransportError
+
 _TERMINATORS = (b"\r", b"\x07")
+# The private members overridden or used below exist in these python-can releases (checked against 4.3–4.6's
+# slcan.py); pyproject pins the same range. Outside it the speed-up refuses to load rather than misbehave.
+TESTED_PYTHON_CAN = ((4, 3), (4, 7))  # [from, to)
+
+
+def _check_python_can() -> None:
+    version = tuple(int(x) for x in can.__version__.split(".")[:2] if x.isdigit())
+    missing = [name for name in ("_read", "_write") if not hasattr(slcanBus, name)]
+    if not (TESTED_PYTHON_CAN[0] <= version < TESTED_PYTHON_CAN[1]) or missing:
+        raise TransportError(
+            f"the slcan speed-up (runtime/fast_slcan.py) relies on python-can's private slcanBus._read/_write, tested "
+            f"on python-can {TESTED_PYTHON_CAN[0][0]}.{TESTED_PYTHON_CAN[0][1]} to before "
+            f"{TESTED_PYTHON_CAN[1][0]}.{TESTED_PYTHON_CAN[1][1]}; this is {can.__version__}"
+            + (f" (missing {missing})" if missing else "")
+            + ". Install a tested python-can, or set `options: {fast: false}` in the CAN source to use python-can's own class")
+
+
+_check_python_can()
 
 
 class FastSlcanBus(slcanBus):

@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.errors import ProtocolError
-from imuedge.runtime.protocol import can_frames as cf
-from imuedge.runtime.protocol.mavlink_frames import CORRECTED_IMU_ID, frd_to_flu
+from imuedge.core.errors import ProtocolError
+from imuedge.core.protocol import can_frames as cf
+from imuedge.core.protocol.mavlink_frames import CORRECTED_IMU_ID, frd_to_flu
 from imuedge.runtime.sample_sequence import DUPLICATE, SampleSequence
 
 NOTHING, SAMPLE, DVL_MEASUREMENT = range(3)
-J1939_NOT_AVAILABLE_DEG_S = 255.0  # raw 0xFE00 and above: error / not available indicators
-J1939_NOT_AVAILABLE_M_S2 = 320.0
 
 
 class ImuSample:
@@ -57,12 +55,16 @@ class CanImuDecoder:
         self.codec, self.health, self.protocol = codec, health, protocol
         self.sample, self.dvl = ImuSample(), DvlMeasurement()
         j1939 = protocol == "j1939"
-        self.sequence = SampleSequence(period_s, None if j1939 else cf.COUNTER_MODULO,
-                                       None if j1939 else cf.SAMPLE_TIME_MODULO_MS / 1000.0, health)
+        self.sequence = SampleSequence(period_s, None if j1939 else codec.counter_modulo,
+                                       None if j1939 else codec.sample_time_modulo_ms / 1000.0, health)
         self._pending_gyro = None  # counter of a gyro half waiting for its accel half (imuedge), True (J1939)
         self._pending = np.zeros(3)
-        self._gyro_saturation = codec.gyro_limit_rad_s - 1e-4
-        self._accel_saturation = codec.accel_limit_m_s2 - 0.005
+        # a value within one bit of the DBC's range limit is the sensor (or the encoder) clipping
+        self._gyro_saturation = codec.gyro_limit_rad_s - codec.gyro_step_rad_s
+        self._accel_saturation = codec.accel_limit_m_s2 - codec.accel_step_m_s2
+        # J1939 raw values from 0xFB00 up are reserved / error / not available, never a measurement
+        self._j1939_rate_invalid_deg_s = codec.j1939_rate_invalid_from_deg_s
+        self._j1939_accel_invalid_m_s2 = codec.j1939_accel_invalid_from_m_s2
         self._j1939 = (list(j1939_gyro_axes), np.asarray(j1939_gyro_signs, float), list(j1939_accel_axes),
                        np.asarray(j1939_accel_signs, float))
 
@@ -128,7 +130,7 @@ class CanImuDecoder:
         gyro_axes, gyro_signs, accel_axes, accel_signs = self._j1939
         if kind == cf.J1939_RATE:
             values = np.array([s[a] for a in gyro_axes])
-            if np.any(values >= J1939_NOT_AVAILABLE_DEG_S):
+            if np.any(values >= self._j1939_rate_invalid_deg_s):
                 self.health.fault("non_finite", detail="J1939 ARI reports not available")
                 self._pending_gyro = None
                 return NOTHING
@@ -138,7 +140,7 @@ class CanImuDecoder:
             self._pending_gyro = True
             return NOTHING
         values = np.array([s[a] for a in accel_axes])
-        if self._pending_gyro is None or np.any(values >= J1939_NOT_AVAILABLE_M_S2):
+        if self._pending_gyro is None or np.any(values >= self._j1939_accel_invalid_m_s2):
             self.health.fault("missing_half" if self._pending_gyro is None else "non_finite", detail="ACCS")
             self._pending_gyro = None
             return NOTHING

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.recording_file import write_recording
+from imuedge.core.recording import Recording
+from imuedge.core.recording_file import write_recording
 
 _FIELDS = {"sample_index": 1, "gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
            "latency_s": 1, "sent": 1, "filled_or_catch_up": 1, "fallback": 1}
@@ -31,13 +31,14 @@ class RunRecorder:
             bigger[: len(a)] = a
             self._arrays[k] = bigger
 
-    def add(self, estimator, gyr, acc, catching_up: bool) -> int:
-        """Store the sample just processed; returns its row (the loop fills latency and sent later)."""
+    def add(self, estimator, catching_up: bool) -> int:
+        """Store the sample the estimator just processed (its public last input and its outputs); returns
+        its row (the loop fills latency and sent later)."""
         if self.n == len(self._arrays["sent"]):
             self._grow()
         a, k = self._arrays, self.n
-        a["sample_index"][k, 0] = estimator.sample_index
-        a["gyr_in_rad_s"][k], a["acc_in_m_s2"][k] = gyr, acc
+        a["sample_index"][k, 0] = estimator.state.sample_index
+        a["gyr_in_rad_s"][k], a["acc_in_m_s2"][k] = estimator.last_gyr_rad_s, estimator.last_acc_m_s2
         a["rate_out_rad_s"][k] = estimator.rate_rad_s
         a["quat_out"][k] = estimator.quat
         if estimator.position_m is not None:

@@ -1,12 +1,32 @@
-"""``configs/runtime_*.yaml`` → dataclasses (unknown keys are errors, as every imuedge config)."""
+"""``configs/runtime_*.yaml`` → dataclasses. As every imuedge config, an unknown key is an error; here
+also every field with a fixed set of values (``Literal``) and every value that would only fail at the
+first frame (J1939 axis names, vector lengths, a zero or non-finite quaternion) is checked at load,
+with a message naming the key, its value and what is allowed."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Literal, Optional
 
-from imuedge.config import load_config
+from imuedge.core.config import load_config
+from imuedge.core.errors import ConfigError
+
+
+def _check_vector(key: str, value, length: int) -> None:
+    if len(value) != length or not all(math.isfinite(v) for v in value):
+        raise ConfigError(f"{key}: {list(value)!r}, expected {length} finite numbers")
+
+
+def _check_axes(key: str, axes: list[str], allowed: list[str]) -> None:
+    if sorted(axes) != sorted(allowed):
+        raise ConfigError(f"{key}: {axes!r}, expected the three signals {allowed} (imuedge.dbc) in the IMU's body order")
+
+
+def _check_signs(key: str, signs: list[float]) -> None:
+    if len(signs) != 3 or any(v not in (1.0, -1.0) for v in signs):
+        raise ConfigError(f"{key}: {signs!r}, expected three of 1 or -1")
 
 
 @dataclass
@@ -14,12 +34,29 @@ class CanSourceConfig:
     interface: str = "socketcan"  # any python-can interface: socketcan, slcan, pcan, kvaser, virtual …
     channel: str = "can0"
     bitrate: Optional[int] = None  # None: leave the adapter's setting alone (socketcan sets it with `ip link`)
-    protocol: str = "imuedge"  # imuedge (protocol/imuedge.dbc) | j1939 (ARI + ACCS)
+    protocol: Literal["imuedge", "j1939"] = "imuedge"  # imuedge (protocol/imuedge.dbc) | j1939 (ARI + ACCS)
     j1939_gyro_axes: list[str] = field(default_factory=lambda: ["roll_rate", "pitch_rate", "yaw_rate"])
     j1939_gyro_signs: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
     j1939_accel_axes: list[str] = field(default_factory=lambda: ["longitudinal_acc", "lateral_acc", "vertical_acc"])
     j1939_accel_signs: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
     options: dict[str, Any] = field(default_factory=dict)  # passed to can.Bus (e.g. sleep_after_open: 0 for slcan)
+
+    def __post_init__(self):
+        import can
+
+        if self.interface not in can.interfaces.VALID_INTERFACES:
+            raise ConfigError(f"interface: {self.interface!r} is not a python-can interface; allowed: "
+                              f"{sorted(can.interfaces.VALID_INTERFACES)}")
+        if self.interface == "udp_multicast":
+            raise ConfigError("interface: 'udp_multicast' sends the vehicle's frames off the host; use socketcan or a "
+                              "USB-CAN adapter (slcan, gs_usb, pcan …)")
+        from imuedge.core.protocol.can_frames import j1939_axis_names
+
+        rate_axes, accel_axes = j1939_axis_names()
+        _check_axes("j1939_gyro_axes", self.j1939_gyro_axes, rate_axes)
+        _check_axes("j1939_accel_axes", self.j1939_accel_axes, accel_axes)
+        _check_signs("j1939_gyro_signs", self.j1939_gyro_signs)
+        _check_signs("j1939_accel_signs", self.j1939_accel_signs)
 
 
 @dataclass
@@ -32,26 +69,42 @@ class MavlinkSourceConfig:
 
 @dataclass
 class SourceConfig:
-    transport: str = "can"  # can | mavlink
+    transport: Literal["can", "mavlink"] = "can"
     can: CanSourceConfig = field(default_factory=CanSourceConfig)
     mavlink: MavlinkSourceConfig = field(default_factory=MavlinkSourceConfig)
 
 
 @dataclass
 class EstimatorConfig:
-    precision: str = "float"  # float | int8
-    rest_calibration: str = "model"  # model (as the model was trained) | on | off
+    precision: Literal["float", "int8"] = "float"
+    rest_calibration: Literal["model", "on", "off"] = "model"  # model: as the model was trained
     initial_quat_wxyz: Optional[list[float]] = None  # None: level from the accelerometer, heading 0
     max_fill_frames: Optional[int] = None  # lost samples held-filled up to this; default the receptive field
     reset_after_gap_s: float = 0.5  # where the receptive field is unbounded (a stateful LSTM)
     deadline_s: Optional[float] = None  # a step slower than this falls back; default 0.8 sample periods
     initial_position_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
+    def __post_init__(self):
+        _check_vector("initial_position_m", self.initial_position_m, 3)
+        if self.initial_quat_wxyz is not None:
+            _check_vector("initial_quat_wxyz", self.initial_quat_wxyz, 4)
+            norm = math.sqrt(sum(v * v for v in self.initial_quat_wxyz))
+            if abs(norm - 1.0) > 1e-3:
+                raise ConfigError(f"initial_quat_wxyz: {self.initial_quat_wxyz!r} has norm {norm:.6g}, expected a unit quaternion")
+        for key in ("deadline_s", "reset_after_gap_s"):
+            value = getattr(self, key)
+            if value is not None and not value > 0:
+                raise ConfigError(f"{key}: {value!r}, expected a positive number of seconds")
+
 
 @dataclass
 class OutputConfig:
     send: bool = True
     health_rate_hz: float = 10.0
+
+    def __post_init__(self):
+        if not self.health_rate_hz > 0:
+            raise ConfigError(f"health_rate_hz: {self.health_rate_hz!r}, expected a positive rate")
 
 
 @dataclass

@@ -57,7 +57,7 @@ def miscalibrated_gyro_dir(tmp_path_factory) -> Path:
     import numpy as np
     from synthetic import rotating_recording
 
-    from imuedge.runtime.recording_file import write_recording
+    from imuedge.core.recording_file import write_recording
 
     out = tmp_path_factory.mktemp("miscalibrated")
     error = 1.05 * np.eye(3) + np.deg2rad(1.0) * np.array([[0, 1, 0], [-1, 0, 1], [0, -1, 0]])

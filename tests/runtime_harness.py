@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.runtime.recording_file import read_recording, write_recording
+from imuedge.core.recording_file import read_recording, write_recording
 from imuedge.runtime.runtime_config import (CanSourceConfig, EstimatorConfig, LogConfig, MavlinkSourceConfig, RuntimeConfig,
                                             SourceConfig, StopConfig)
 
@@ -63,9 +63,9 @@ class LoopThread:
     def start(self, wait_connected_s: float = 10.0) -> "LoopThread":
         self.thread.start()
         deadline = time.monotonic() + wait_connected_s
-        while not self.loop.transport.connected and time.monotonic() < deadline:
+        while not self.loop.link.connected and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert self.loop.transport.connected, "runtime did not connect"
+        assert self.loop.link.connected, "runtime did not connect"
         return self
 
     def join(self, timeout_s: float = 120.0) -> dict:
@@ -102,7 +102,7 @@ def wired(recording, transport: str):
 def offline_rates(model_dir: Path, recording) -> np.ndarray:
     """The source checkpoint's corrected rates over the whole recording, as ``imuedge eval`` computes them."""
     from imuedge.export.parity import source_checkpoint
-    from imuedge.runtime.model_directory import open_model_directory
+    from imuedge.core.model_directory import open_model_directory
     from imuedge.train.checkpoint import load_model
     from imuedge.train.gyro_inference import corrected_rates_rad_s
 

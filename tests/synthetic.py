@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.rotations import integrate_rates, quat_conjugate, quat_rotate
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.recording import Recording
+from imuedge.core.rotations import integrate_rates, quat_conjugate, quat_rotate
 
 
 def rotating_recording(

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from synthetic import rotating_recording
 
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.recording_file import write_recording
-from imuedge.runtime.rotations import (
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.recording import Recording
+from imuedge.core.recording_file import write_recording
+from imuedge.core.rotations import (
     error_quat_world,
     heading_inclination_rad,
     quat_about_z,
@@ -22,9 +22,9 @@ from imuedge.runtime.rotations import (
 )
 from imuedge.train.baselines.alignment import align_heading_at
 from imuedge.train.baselines.evaluate import attitude_estimates, evaluate_baselines
-from imuedge.runtime.rotations import level_from_accelerometer
+from imuedge.core.rotations import level_from_accelerometer
 from imuedge.train.baselines.mahony import mahony_6d
-from imuedge.runtime.rest_calibration import check_rest
+from imuedge.core.rest_calibration import check_rest
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.metrics import orientation_errors_deg
 

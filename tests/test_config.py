@@ -4,8 +4,8 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from imuedge.config import config_to_dict, load_config
-from imuedge.errors import ConfigError
+from imuedge.core.config import config_to_dict, load_config
+from imuedge.core.errors import ConfigError
 
 
 @dataclass

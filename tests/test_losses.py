@@ -7,7 +7,7 @@ torch = pytest.importorskip("torch")
 
 from synthetic import rotating_recording  # noqa: E402
 
-from imuedge.runtime.rotations import quat_conjugate, quat_multiply  # noqa: E402
+from imuedge.core.rotations import quat_conjugate, quat_multiply  # noqa: E402
 from imuedge.train.config_schema import DpiLossConfig  # noqa: E402
 from imuedge.train.losses.dpi_loss import dpi_loss  # noqa: E402
 from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss  # noqa: E402

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from imuedge.runtime.rotations import integrate_rates, quat_about_z, quat_multiply, so3_exp
+from imuedge.core.rotations import integrate_rates, quat_about_z, quat_multiply, so3_exp
 from imuedge.train.metrics import (
     ape_translation_m,
     attitude_metrics_deg,

@@ -11,7 +11,7 @@ def _run(code: str) -> subprocess.CompletedProcess:
 def test_runtime_and_firmware_sim_import_no_torch():
     code = (
         "import sys\n"
-        "import imuedge.runtime, imuedge.runtime.rotations, imuedge.runtime.recording, imuedge.runtime.recording_file\n"
+        "import imuedge.runtime, imuedge.core.rotations, imuedge.core.recording, imuedge.core.recording_file\n"
         "import imuedge.firmware_sim\n"
         "import pkgutil, importlib\n"
         "for pkg in (imuedge.runtime, imuedge.firmware_sim):\n"

@@ -3,8 +3,8 @@ by the navigation equations gives the trajectory back (what DPI-LSTM's outputs r
 
 import numpy as np
 
-from imuedge.runtime.dvl_dead_reckoning import dvl_dead_reckoning_m, hold_last_valid
-from imuedge.runtime.recording_file import read_recording
+from imuedge.core.dvl_dead_reckoning import dvl_dead_reckoning_m, hold_last_valid
+from imuedge.core.recording_file import read_recording
 from imuedge.train.preintegration import compose_increments, imu_increments, truth_increments
 
 
@@ -34,7 +34,7 @@ def test_composing_truth_increments_reproduces_the_trajectory(tiny_uav_dir):
 
 def test_dvl_dead_reckoning_with_true_attitude_and_velocity_follows_the_truth(tiny_auv_dir):
     r = read_recording(sorted(tiny_auv_dir.glob("*.imurec.npz"))[0])
-    from imuedge.runtime.rotations import quat_conjugate, quat_rotate
+    from imuedge.core.rotations import quat_conjugate, quat_rotate
 
     v_body = quat_rotate(quat_conjugate(r.quat_ref), r.vel_ref_m_s)
     p = dvl_dead_reckoning_m(r.t_s, r.quat_ref, v_body, np.ones(r.n_samples, bool), r.pos_ref_m[0])

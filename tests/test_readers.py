@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from synthetic import rotating_recording
 
-from imuedge.errors import DataError
-from imuedge.runtime.recording_file import write_recording
+from imuedge.core.errors import DataError
+from imuedge.core.recording_file import write_recording
 from imuedge.train.datasets.broad import read_broad_trial
 from imuedge.train.datasets.euroc import read_euroc_folder
 from imuedge.train.datasets.load import find_recordings, iter_recordings

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from synthetic import rotating_recording
 
-from imuedge.errors import DataError
-from imuedge.runtime.recording_file import SCHEMA_VERSION, read_header, read_recording, write_recording
+from imuedge.core.errors import DataError
+from imuedge.core.recording_file import SCHEMA_VERSION, read_header, read_recording, write_recording
 
 
 def test_round_trip_preserves_every_field(tmp_path):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from synthetic import rotating_recording
 
-from imuedge.runtime.recording import Recording
+from imuedge.core.recording import Recording
 from imuedge.train.datasets.resample import resample_factors, resample_recording
 
 BROAD_RATE_HZ = 2000.0 / 7.0

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from imuedge.runtime import rotations as R
+from imuedge.core import rotations as R
 from imuedge.train import rotations_torch as T
 
 finite = st.floats(-1.0, 1.0, allow_nan=False, width=64)

@@ -3,7 +3,7 @@
 import numpy as np
 
 from imuedge.runtime.attitude_step import integrate_attitude, rotate
-from imuedge.runtime.rotations import integrate_rates, quat_rotate
+from imuedge.core.rotations import integrate_rates, quat_rotate
 
 
 def test_integrate_attitude_matches_integrate_rates_over_a_long_run():

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from imuedge.errors import ConfigError
-from imuedge.runtime.model_directory import open_model_directory
+from imuedge.core.errors import ConfigError
+from imuedge.core.model_directory import open_model_directory
 from imuedge.runtime.runtime_config import load_runtime_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -33,7 +33,7 @@ def test_j1939_config_decodes_ari_and_accs_with_its_axis_order():
 
     from imuedge.runtime.health import Health
     from imuedge.runtime.imu_decoders import SAMPLE, CanImuDecoder
-    from imuedge.runtime.protocol.can_frames import CanCodec
+    from imuedge.core.protocol.can_frames import CanCodec
 
     cfg = load_runtime_config(REPO / "configs" / "runtime_j1939_socketcan.yaml").source.can
     codec, health = CanCodec(), Health()

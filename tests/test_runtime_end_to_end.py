@@ -69,7 +69,7 @@ def test_virtual_can_runtime_equals_offline_model_with_dvl_position(tmp_path):
     out = loop.recording()
     _assert_matches_offline(out, offline_rates(SHIPPED_AUV_MODEL, wired(recording, "can")), recording.n_samples)
     sent = out.extras["sent"]
-    assert sent.sum() == health["outputs_sent"] == recording.n_samples - loop.loop.estimator.calibration_frames
+    assert sent.sum() == health["outputs_sent"] == recording.n_samples - loop.loop.estimator.rest.window_frames
     assert np.all(np.isfinite(out.extras["position_out_m"][-1])) and np.any(out.extras["position_out_m"][-1] != 0)
 
 
@@ -113,7 +113,7 @@ def test_python_can_log_replayed_by_can_player_into_slcan_is_processed(tmp_path)
     import can
 
     from imuedge.firmware_sim.slcan_bridge import SlcanBridge
-    from imuedge.runtime.protocol.can_frames import CanCodec
+    from imuedge.core.protocol.can_frames import CanCodec
 
     recording = auv_recording(25.0, seed=5)
     codec = CanCodec()

@@ -70,7 +70,7 @@ def test_export_command_writes_checked_onnx_and_a_manifest_with_hashes(miscalibr
     import onnx
 
     from imuedge.cli import main
-    from imuedge.export.manifest import sha256_file
+    from imuedge.core.manifest import sha256_file
     from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
     from imuedge.train.train_gyro import train_gyro
 
@@ -100,12 +100,13 @@ def _exported_dir(tmp_path):
 
 
 def test_runtime_loader_refuses_a_file_whose_sha256_no_longer_matches(tmp_path):
-    from imuedge.errors import ModelError
-    from imuedge.runtime.model_directory import open_model_directory
+    from imuedge.core.errors import ModelError
+    from imuedge.core.model_directory import open_model_directory
+    from imuedge.core.onnx_session import open_session
 
     directory = _exported_dir(tmp_path)
     opened = open_model_directory(directory, expected_rate_hz=100.0)
-    out = opened.session(1).run(None, {"imu": np.zeros((1, 1, 6), np.float32), **opened.initial_state()})
+    out = open_session(opened.step_file(1)).run(None, {"imu": np.zeros((1, 1, 6), np.float32), **opened.initial_state()})
     assert out[0].shape == (1, 1, 3)
     with open(directory / "model.onnx", "r+b") as f:  # flip one byte
         f.seek(100)
@@ -117,8 +118,9 @@ def test_runtime_loader_refuses_a_file_whose_sha256_no_longer_matches(tmp_path):
 
 
 def test_runtime_loader_refuses_a_model_for_another_rate(tmp_path):
-    from imuedge.errors import ModelError
-    from imuedge.runtime.model_directory import open_model_directory
+    from imuedge.core.errors import ModelError
+    from imuedge.core.model_directory import open_model_directory
+    from imuedge.core.onnx_session import open_session
 
     with pytest.raises(ModelError, match="runs at 100.0 Hz"):
         open_model_directory(_exported_dir(tmp_path), expected_rate_hz=500.0)
@@ -128,7 +130,8 @@ def test_quantize_adds_an_int8_step_that_the_loader_accepts_with_parity_figures(
     import onnx
 
     from imuedge.export.quantize import quantize_model_dir
-    from imuedge.runtime.model_directory import open_model_directory
+    from imuedge.core.model_directory import open_model_directory
+    from imuedge.core.onnx_session import open_session
 
     directory = _exported_dir(tmp_path)
     entry = quantize_model_dir(directory, miscalibrated_gyro_dir, miscalibrated_gyro_dir, 3000, 3000)["model.int8.onnx"]
@@ -137,15 +140,16 @@ def test_quantize_adds_an_int8_step_that_the_loader_accepts_with_parity_figures(
     assert {"DynamicQuantizeLSTM", "QuantizeLinear", "DequantizeLinear"} <= ops and "LSTM" not in ops
     quantized_inputs = {i for n in graph.node if n.op_type == "QuantizeLinear" for i in n.input}
     assert not any(i.endswith("_in") for i in quantized_inputs)  # state tensors stay float
-    assert entry["parity_vs_float"]["frames"] == 3000
-    assert entry["parity_vs_float"]["outputs"]["gyr_corrected_rad_s"]["max_abs"] < 0.01  # int8 noise, far below a gyro's rate
-    assert entry["size_ratio_vs_float"] < 0.5
+    assert entry.parity_vs_float["frames"] == 3000
+    assert entry.parity_vs_float["outputs"]["gyr_corrected_rad_s"]["max_abs"] < 0.01  # int8 noise, far below a gyro's rate
+    assert entry.size_ratio_vs_float < 0.5
     opened = open_model_directory(directory)  # hashes rewritten for every file
-    assert "model.int8.onnx" in opened.manifest["files"]
+    assert "model.int8.onnx" in opened.manifest.files
 
 
 def test_split_run_state_handed_to_a_fresh_session_gives_the_same_outputs(tmp_path):
-    from imuedge.runtime.model_directory import open_model_directory
+    from imuedge.core.model_directory import open_model_directory
+    from imuedge.core.onnx_session import open_session
 
     opened = open_model_directory(_exported_dir(tmp_path))
     imu = _imu(400).astype(np.float32)
@@ -158,7 +162,7 @@ def test_split_run_state_handed_to_a_fresh_session_gives_the_same_outputs(tmp_pa
             state = dict(zip(names, res[1:]))
         return np.array(outs), state
 
-    whole, _ = run(opened.session(1), imu, opened.initial_state())
-    first, handed = run(opened.session(1), imu[:200], opened.initial_state())
-    second, _ = run(opened.session(1), imu[200:], {k: v.copy() for k, v in handed.items()})
+    whole, _ = run(open_session(opened.step_file(1)), imu, opened.initial_state())
+    first, handed = run(open_session(opened.step_file(1)), imu[:200], opened.initial_state())
+    second, _ = run(open_session(opened.step_file(1)), imu[200:], {k: v.copy() for k, v in handed.items()})
     np.testing.assert_array_equal(np.concatenate([first, second]), whole)

@@ -8,7 +8,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from imuedge.errors import ConfigError  # noqa: E402
+from imuedge.core.errors import ConfigError  # noqa: E402
 from imuedge.train.checkpoint import load_model  # noqa: E402
 from imuedge.train.config_schema import (  # noqa: E402
     AugmentConfig, DataConfig, DpiModelConfig, DpiOptimConfig, DpiTrainConfig, GyroModelConfig, GyroTrainConfig, OptimConfig,

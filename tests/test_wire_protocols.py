@@ -4,8 +4,8 @@ pairs the halves, J1939 identifiers, MAVLink frame conventions."""
 import numpy as np
 import pytest
 
-from imuedge.runtime.protocol.can_frames import ACCEL, GYRO, OUTPUT, CanCodec, j1939_pgn
-from imuedge.runtime.protocol.mavlink_frames import attitude_ned_frd, enu_to_ned, frd_to_flu
+from imuedge.core.protocol.can_frames import ACCEL, GYRO, OUTPUT, CanCodec, j1939_pgn
+from imuedge.core.protocol.mavlink_frames import attitude_ned_frd, enu_to_ned, frd_to_flu
 
 
 @pytest.fixture(scope="module")

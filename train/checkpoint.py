@@ -18,7 +18,7 @@ from typing import Any
 import torch
 import yaml
 
-from imuedge.errors import ModelError
+from imuedge.core.errors import ModelError
 
 CHECKPOINT_FORMAT = 1
 CHECKPOINT_FILE = "checkpoint.pt"

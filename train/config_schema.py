@@ -1,4 +1,4 @@
-"""Training configs (YAML → dataclasses; an unknown key is an error — see imuedge.config).
+"""Training configs (YAML → dataclasses; an unknown key is an error — see imuedge.core.config).
 
 Two tasks: ``gyro`` (UGDN, Gyros-Net: corrected rates under the rotation-increment loss) and
 ``dpi`` (DPI-LSTM and its ablations: preintegrated pose under data + physics losses).

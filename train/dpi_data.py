@@ -10,9 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from imuedge.errors import DataError
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.rotations import so3_log
+from imuedge.core.errors import DataError
+from imuedge.core.recording import Recording
+from imuedge.core.rotations import so3_log
 from imuedge.train.preintegration import imu_increments, truth_increments
 from imuedge.train.training_data import model_input
 

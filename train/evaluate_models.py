@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from imuedge.errors import ConfigError, ModelError
-from imuedge.runtime.dvl_dead_reckoning import dvl_dead_reckoning_m
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.rotations import quat_angle_rad, quat_conjugate, quat_multiply
-from imuedge.runtime.rest_calibration import REST_WINDOW_S
+from imuedge.core.errors import ConfigError, ModelError
+from imuedge.core.dvl_dead_reckoning import dvl_dead_reckoning_m
+from imuedge.core.recording import Recording
+from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
+from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.train.baselines.evaluate import attitude_estimates, integrate_from_reference, mean_over_recordings
 from imuedge.train.checkpoint import load_model
 from imuedge.train.datasets.load import iter_recordings

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from imuedge.errors import ConfigError
-from imuedge.runtime.rotations import quat_conjugate, quat_multiply
+from imuedge.core.errors import ConfigError
+from imuedge.core.rotations import quat_conjugate, quat_multiply
 from imuedge.train.config_schema import AugmentConfig
 
 

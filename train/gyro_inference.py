@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.rest_calibration import REST_WINDOW_S
+from imuedge.core.recording import Recording
+from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.train.training_data import model_input
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.runtime.rotations import (
+from imuedge.core.rotations import (
     error_quat_world,
     heading_inclination_rad,
     quat_angle_rad,

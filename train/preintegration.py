@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
-from imuedge.runtime.rotations import integrate_rates, quat_conjugate, quat_multiply, quat_rotate
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.rotations import integrate_rates, quat_conjugate, quat_multiply, quat_rotate
 
 GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
 

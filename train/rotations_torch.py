@@ -1,5 +1,5 @@
 """Rotation maths in torch for training losses — the same functions and conventions as
-``imuedge.runtime.rotations`` (numpy), which tests compare against this module.
+``imuedge.core.rotations`` (numpy), which tests compare against this module.
 
 Quaternions (w, x, y, z), body → world; everything broadcasts over leading dimensions and is
 differentiable (the small-angle branches use series, so gradients stay finite at zero rotation).

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from imuedge.config import apply_overrides, from_dict, read_yaml_mapping
-from imuedge.errors import ConfigError
+from imuedge.core.config import apply_overrides, from_dict, read_yaml_mapping
+from imuedge.core.errors import ConfigError
 from imuedge.train.config_schema import TASKS
 
 

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from imuedge.config import config_to_dict
-from imuedge.errors import ConfigError
+from imuedge.core.config import config_to_dict
+from imuedge.core.errors import ConfigError
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import DpiTrainConfig
 from imuedge.train.dpi_data import DpiSequence, prepare_dpi_sequence, target_statistics, targets_to_torch

@@ -17,8 +17,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from imuedge.errors import ConfigError
-from imuedge.config import config_to_dict
+from imuedge.core.errors import ConfigError
+from imuedge.core.config import config_to_dict
 from imuedge.train.baselines.evaluate import integrate_from_reference
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import GyroTrainConfig

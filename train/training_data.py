@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.errors import ConfigError
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.rest_calibration import REST_WINDOW_S, check_rest
+from imuedge.core.errors import ConfigError
+from imuedge.core.recording import Recording
+from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest
 from imuedge.train.config_schema import DataConfig
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.datasets.resample import resample_recording

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.runtime.rotations import quat_about_z, quat_conjugate, quat_heading_rad, quat_multiply
+from imuedge.core.rotations import quat_about_z, quat_conjugate, quat_heading_rad, quat_multiply
 
 
 def align_heading_at(q_est: np.ndarray, q_ref: np.ndarray, index: int) -> np.ndarray:

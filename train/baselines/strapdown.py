@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.errors import DataError
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.rotations import quat_rotate
+from imuedge.core.errors import DataError
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.recording import Recording
+from imuedge.core.rotations import quat_rotate
 
 _VELOCITY_HALF_WINDOW_S = 0.1
 

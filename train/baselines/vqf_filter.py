@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.runtime.recording import Recording
+from imuedge.core.recording import Recording
 
 
 def vqf_6d(recording: Recording) -> np.ndarray:

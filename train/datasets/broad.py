@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.errors import DataError
-from imuedge.runtime.recording import Recording
+from imuedge.core.errors import DataError
+from imuedge.core.recording import Recording
 
 _REQUIRED = ("imu_gyr", "imu_acc", "opt_quat", "movement")
 

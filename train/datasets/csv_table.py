@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.errors import DataError
+from imuedge.core.errors import DataError
 
 
 def read_csv_columns(path: Path, columns: list[str], header_aliases: dict[str, str] | None = None) -> dict[str, np.ndarray]:

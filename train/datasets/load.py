@@ -10,9 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable, Iterator
 
-from imuedge.errors import DataError
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.recording_file import SUFFIX, read_recording
+from imuedge.core.errors import DataError
+from imuedge.core.recording import Recording
+from imuedge.core.recording_file import SUFFIX, read_recording
 
 
 def _readers_for_file(path: Path) -> Callable[[Path], Recording] | None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.runtime.rotations import quat_normalize, quat_sign_continuity, quat_slerp
+from imuedge.core.rotations import quat_normalize, quat_sign_continuity, quat_slerp
 
 DEFAULT_MAX_GAP_S = 0.010
 

@@ -14,9 +14,9 @@ from fractions import Fraction
 
 import numpy as np
 
-from imuedge.errors import DataError
-from imuedge.runtime.recording import Recording
-from imuedge.runtime.rotations import quat_sign_continuity, quat_slerp
+from imuedge.core.errors import DataError
+from imuedge.core.recording import Recording
+from imuedge.core.rotations import quat_sign_continuity, quat_slerp
 
 _MAX_DENOMINATOR = 1000
 

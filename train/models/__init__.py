@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from imuedge.errors import ModelError
+from imuedge.core.errors import ModelError
 
 
 def build_model(kind: str, args: dict[str, Any]):

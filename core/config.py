@@ -1,5 +1,7 @@
 """YAML configs mapped onto dataclasses: an unknown or misspelled key is an error, a missing
-required key is an error, and values are checked against the field's type.
+required key is an error, values are checked against the field's type, and a field typed
+``Literal[...]`` accepts only its listed values. A dataclass may check more in ``__post_init__``,
+raising ConfigError("key: what is wrong").
 
     cfg = load_config(path, TrainConfig)      # TrainConfig is a (nested) dataclass
     config_to_dict(cfg)                       # the resolved config, for checkpoints and manifests
@@ -12,14 +14,26 @@ import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
-from imuedge.errors import ConfigError
+from imuedge.core.errors import ConfigError
 
 T = TypeVar("T")
+
+
+def _choice(value: Any, allowed: tuple, where: str) -> Any:
+    """A field with a fixed set of values (``typing.Literal``). YAML 1.1 reads unquoted on/off as
+    booleans, so True/False are taken as "on"/"off" where those are the allowed values."""
+    if isinstance(value, bool) and {"on", "off"} <= set(allowed):
+        value = "on" if value else "off"
+    if isinstance(value, bool) or value not in allowed:
+        raise ConfigError(f"{where}: {value!r} is not one of the allowed values {list(allowed)}")
+    return value
 
 
 def _coerce(value: Any, hint: Any, where: str) -> Any:
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
+    if origin is typing.Literal:
+        return _choice(value, args, where)
     if dataclasses.is_dataclass(hint):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping for {hint.__name__}, got {type(value).__name__}")
@@ -61,7 +75,10 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
             kwargs[name] = _coerce(data[name], hints[name], f"{where}.{name}")
         elif field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
             raise ConfigError(f"{where}: required key {name!r} is missing")
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:  # a dataclass's own checks (__post_init__) name the key; add where it sits
+        raise ConfigError(f"{where}.{exc}") from None
 
 
 def read_yaml_mapping(path: str | Path) -> dict[str, Any]:

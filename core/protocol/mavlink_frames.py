@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from imuedge.runtime.rotations import quat_multiply
+from imuedge.core.rotations import quat_multiply
 
 HIGHRES_IMU_ACC_GYRO_FIELDS = 0x3F  # fields_updated bits: x/y/z acc, x/y/z gyro
 CORRECTED_IMU_ID = 1  # HIGHRES_IMU.id of the corrected rate (the sensor's own is 0)

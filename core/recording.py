@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from imuedge.errors import DataError
+from imuedge.core.errors import DataError
 
 # field name → (unit, description); also the schema written into the project's file format.
 FIELD_UNITS: dict[str, tuple[str, str]] = {

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuedge.runtime.constants import STANDARD_GRAVITY_M_S2
-from imuedge.runtime.recording import Recording
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.recording import Recording
 
 REST_WINDOW_S = 2.0
 # Stillness thresholds: BROAD's rests show a gyro std of about 0.002 rad/s and a specific-force

@@ -13,76 +13,119 @@ Also SAE J1939 ARI (PGN 61482) and ACCS (PGN 61485) from an off-the-shelf IMU, a
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import can
 import cantools
+import cantools.j1939
 import numpy as np
 
-from imuedge.errors import ProtocolError
+from imuedge.core.errors import ProtocolError
 
 DBC_PATH = Path(__file__).with_name("imuedge.dbc")
-COUNTER_MODULO = 16
-SAMPLE_TIME_MODULO_MS = 1024.0
-J1939_PGN_ARI = 61482
-J1939_PGN_ACCS = 61485
-HEALTH_MODES = {"init": 0, "calibrating": 1, "running": 2, "fallback": 3, "stale": 4}
 
 # Decoded frame kinds (small ints: compared on every frame)
 GYRO, ACCEL, DVL, J1939_RATE, J1939_ACCEL, OUTPUT = range(6)
+J1939_FIRST_INVALID_RAW = 0xFB00  # SAE J1939-71: 0xFB00… reserved, 0xFE00… error, 0xFF00… not available
+_MAX_REMEMBERED_IDS = 4096  # extended ids whose PGN has been looked up (bounded: a noisy bus must not grow it)
+
+
+@lru_cache(maxsize=None)
+def load_database(dbc_path: str = str(DBC_PATH)) -> cantools.database.can.Database:
+    """``imuedge.dbc``, parsed once per process."""
+    return cantools.database.load_file(dbc_path)
+
+
+def signal_range(message, signal: str) -> tuple[float, float]:
+    """[minimum, maximum] of a signal as the DBC states it."""
+    s = message.get_signal_by_name(signal)
+    return float(s.minimum), float(s.maximum)
+
+
+def signal_step(message, signal: str) -> float:
+    """One bit of a signal (its DBC scale)."""
+    return float(message.get_signal_by_name(signal).conversion.scale)
 
 
 def j1939_pgn(arbitration_id: int) -> int:
-    """PGN of a 29-bit J1939 identifier (PDU2 format: PF ≥ 240 keeps the group extension)."""
-    pf = (arbitration_id >> 16) & 0xFF
-    pgn = (arbitration_id >> 8) & 0x3FF00
-    return pgn | ((arbitration_id >> 8) & 0xFF) if pf >= 240 else pgn
+    """PGN of a 29-bit J1939 identifier (cantools' own extraction: PDU1 drops the destination, PDU2 keeps it)."""
+    return cantools.j1939.pgn_from_frame_id(arbitration_id & 0x1FFFFFFF)
+
+
+def j1939_axis_names() -> tuple[list[str], list[str]]:
+    """(ARI rate signals, ACCS acceleration signals) as ``imuedge.dbc`` names them."""
+    db = load_database()
+    return ([s.name for s in db.get_message_by_name("J1939_ARI").signals],
+            [s.name for s in db.get_message_by_name("J1939_ACCS").signals])
 
 
 class CanCodec:
-    """Encode and decode every frame of ``imuedge.dbc``."""
+    """Encode and decode every frame of ``imuedge.dbc``; every limit, resolution and PGN comes from it."""
 
     def __init__(self, dbc_path: str | Path = DBC_PATH):
-        self.db = cantools.database.load_file(str(dbc_path))
+        self.db = load_database(str(dbc_path))
         m = self.db.get_message_by_name
         self.gyro, self.accel, self.dvl = m("IMU_GYRO"), m("IMU_ACCEL"), m("DVL_VELOCITY")
         self.rate, self.attitude, self.position, self.health = (
             m("IMUEDGE_RATE"), m("IMUEDGE_ATTITUDE"), m("IMUEDGE_POSITION"), m("IMUEDGE_HEALTH"))
         self.ari, self.accs = m("J1939_ARI"), m("J1939_ACCS")
+        self.counter_modulo = int(signal_range(self.gyro, "counter")[1]) + 1
+        sample_time_max_ms = signal_range(self.accel, "sample_time")[1]
+        self.sample_time_step_ms = signal_step(self.accel, "sample_time")
+        self.sample_time_modulo_ms = sample_time_max_ms + self.sample_time_step_ms
+        self.gyro_limit_rad_s = self._symmetric_limit(self.gyro, "gyr_x")
+        self.accel_limit_m_s2 = self._symmetric_limit(self.accel, "acc_x")
+        self.gyro_step_rad_s, self.accel_step_m_s2 = signal_step(self.gyro, "gyr_x"), signal_step(self.accel, "acc_x")
+        self.dvl_velocity_range_m_s, self.dvl_altitude_range_m = signal_range(self.dvl, "vel_x"), signal_range(self.dvl, "altitude")
+        self.position_range_m = signal_range(self.position, "pos_e")
+        self.quat_range = signal_range(self.attitude, "q_w")
+        self.j1939_rate_range_deg_s = signal_range(self.ari, "roll_rate")
+        self.j1939_accel_range_m_s2 = signal_range(self.accs, "vertical_acc")
+        self.j1939_rate_invalid_from_deg_s = self._raw_to_value(self.ari, "roll_rate", J1939_FIRST_INVALID_RAW)
+        self.j1939_accel_invalid_from_m_s2 = self._raw_to_value(self.accs, "vertical_acc", J1939_FIRST_INVALID_RAW)
+        self.pgn_ari, self.pgn_accs = j1939_pgn(self.ari.frame_id), j1939_pgn(self.accs.frame_id)
+        mode = self.health.get_signal_by_name("mode")
+        self.health_modes = {str(name): int(code) for code, name in mode.choices.items()}
         self._kind_by_id = {self.gyro.frame_id: GYRO, self.accel.frame_id: ACCEL, self.dvl.frame_id: DVL}
         self._output_ids = {x.frame_id for x in (self.rate, self.attitude, self.position, self.health)}
-        self.gyro_limit_rad_s = self._limit(self.gyro, "gyr_x")
-        self.accel_limit_m_s2 = self._limit(self.accel, "acc_x")
+        self._kind_by_extended_id: dict[int, int | None] = {}
 
     @staticmethod
-    def _limit(message, signal: str) -> float:
+    def _symmetric_limit(message, signal: str) -> float:
+        low, high = signal_range(message, signal)
+        return min(abs(low), abs(high))
+
+    @staticmethod
+    def _raw_to_value(message, signal: str, raw: int) -> float:
         s = message.get_signal_by_name(signal)
-        return float(min(abs(s.minimum), abs(s.maximum)))
+        return raw * float(s.conversion.scale) + float(s.offset)
 
     # --- IMU / DVL node -------------------------------------------------------------------
     def encode_imu(self, counter: int, gyr_rad_s, acc_m_s2, sample_time_s: float) -> tuple[can.Message, can.Message]:
         g = np.clip(gyr_rad_s, -self.gyro_limit_rad_s, self.gyro_limit_rad_s)
         a = np.clip(acc_m_s2, -self.accel_limit_m_s2, self.accel_limit_m_s2)
-        c = counter % COUNTER_MODULO
-        t_ms = (sample_time_s * 1000.0) % SAMPLE_TIME_MODULO_MS
-        t_ms = 0.0 if t_ms > SAMPLE_TIME_MODULO_MS - 0.125 else t_ms  # would round to 1024 → wraps to 0
+        c = counter % self.counter_modulo
+        t_ms = (sample_time_s * 1000.0) % self.sample_time_modulo_ms
+        if t_ms > self.sample_time_modulo_ms - self.sample_time_step_ms / 2:  # would round to the modulo → wraps to 0
+            t_ms = 0.0
         gyro = self.gyro.encode({"counter": c, "gyr_x": g[0], "gyr_y": g[1], "gyr_z": g[2]})
         accel = self.accel.encode({"counter": c, "acc_x": a[0], "acc_y": a[1], "acc_z": a[2], "sample_time": t_ms})
         return (can.Message(arbitration_id=self.gyro.frame_id, data=gyro, is_extended_id=False),
                 can.Message(arbitration_id=self.accel.frame_id, data=accel, is_extended_id=False))
 
     def encode_dvl(self, counter: int, valid: bool, vel_body_m_s, altitude_m: float) -> can.Message:
-        v = np.nan_to_num(np.clip(vel_body_m_s, -32.768, 32.767)) if valid else np.zeros(3)
-        alt = float(np.clip(np.nan_to_num(altitude_m), 0.0, 63.75))
-        data = self.dvl.encode({"counter": counter % COUNTER_MODULO, "valid": int(valid), "vel_x": v[0], "vel_y": v[1],
+        v = np.nan_to_num(np.clip(vel_body_m_s, *self.dvl_velocity_range_m_s)) if valid else np.zeros(3)
+        alt = float(np.clip(np.nan_to_num(altitude_m), *self.dvl_altitude_range_m))
+        data = self.dvl.encode({"counter": counter % self.counter_modulo, "valid": int(valid), "vel_x": v[0], "vel_y": v[1],
                                 "vel_z": v[2], "altitude": alt})
         return can.Message(arbitration_id=self.dvl.frame_id, data=data, is_extended_id=False)
 
     def encode_j1939(self, gyr_deg_s: dict[str, float], acc_m_s2: dict[str, float], source_address: int = 0x80
                      ) -> tuple[can.Message, can.Message]:
         """ARI and ACCS from {pitch_rate, roll_rate, yaw_rate} deg/s and {lateral_acc, longitudinal_acc, vertical_acc}."""
-        ari = self.ari.encode({k: float(np.clip(v, -250.0, 261.99)) for k, v in gyr_deg_s.items()}, padding=True)
-        accs = self.accs.encode({k: float(np.clip(v, -320.0, 335.35)) for k, v in acc_m_s2.items()}, padding=True)
+        ari = self.ari.encode({k: float(np.clip(v, *self.j1939_rate_range_deg_s)) for k, v in gyr_deg_s.items()}, padding=True)
+        accs = self.accs.encode({k: float(np.clip(v, *self.j1939_accel_range_m_s2)) for k, v in acc_m_s2.items()}, padding=True)
         return (can.Message(arbitration_id=(self.ari.frame_id & ~0xFF) | source_address, data=ari, is_extended_id=True),
                 can.Message(arbitration_id=(self.accs.frame_id & ~0xFF) | source_address, data=accs, is_extended_id=True))
 
@@ -90,19 +133,21 @@ class CanCodec:
     def encode_outputs(self, counter: int, rate_rad_s, quat_wxyz, position_m) -> list[can.Message]:
         limit = self.gyro_limit_rad_s
         r = [min(max(float(x), -limit), limit) for x in rate_rad_s]
-        c = counter % COUNTER_MODULO
-        q = [min(max(float(x), -1.0), 1.0) for x in quat_wxyz]
+        c = counter % self.counter_modulo
+        q_low, q_high = self.quat_range
+        q = [min(max(float(x), q_low), q_high) for x in quat_wxyz]
         frames = [(self.rate, {"counter": c, "gyr_x": r[0], "gyr_y": r[1], "gyr_z": r[2]}),
                   (self.attitude, {"q_w": q[0], "q_x": q[1], "q_y": q[2], "q_z": q[3]})]
         if position_m is not None:
-            p = [min(max(float(x), -5242.88), 5242.87) for x in position_m]
+            p_low, p_high = self.position_range_m
+            p = [min(max(float(x), p_low), p_high) for x in position_m]
             frames.append((self.position, {"counter": c, "pos_e": p[0], "pos_n": p[1], "pos_u": p[2]}))
         # values are clipped above, so cantools' per-signal range check (a third of the encode time) is skipped
         return [can.Message(arbitration_id=m.frame_id, data=m.encode(v, strict=False), is_extended_id=False) for m, v in frames]
 
     def encode_health(self, mode: str, last_fault: int, frames_ok: int, faults: int, latency_us: float,
                       state_resets: int) -> can.Message:
-        data = self.health.encode({"mode": HEALTH_MODES[mode], "last_fault": last_fault, "frames_ok": frames_ok % 65536,
+        data = self.health.encode({"mode": self.health_modes[mode], "last_fault": last_fault, "frames_ok": frames_ok % 65536,
                                    "faults": faults % 65536, "latency": int(min(max(latency_us, 0), 65535)),
                                    "state_resets": state_resets % 256})
         return can.Message(arbitration_id=self.health.frame_id, data=data, is_extended_id=False)
@@ -111,11 +156,21 @@ class CanCodec:
     def kind(self, msg: can.Message) -> int | None:
         """Frame kind of ``msg``, None for an id this runtime does not read."""
         if msg.is_extended_id:
-            pgn = j1939_pgn(msg.arbitration_id)
-            return J1939_RATE if pgn == J1939_PGN_ARI else J1939_ACCEL if pgn == J1939_PGN_ACCS else None
+            return self._extended_kind(msg.arbitration_id)
         if msg.arbitration_id in self._output_ids:
             return OUTPUT
         return self._kind_by_id.get(msg.arbitration_id)
+
+    def _extended_kind(self, arbitration_id: int) -> int | None:
+        """J1939 ARI / ACCS from any source address; the PGN lookup (cantools, ~27 µs) is done once per id."""
+        kind = self._kind_by_extended_id.get(arbitration_id, -1)
+        if kind != -1:
+            return kind
+        pgn = j1939_pgn(arbitration_id)
+        kind = J1939_RATE if pgn == self.pgn_ari else J1939_ACCEL if pgn == self.pgn_accs else None
+        if len(self._kind_by_extended_id) < _MAX_REMEMBERED_IDS:
+            self._kind_by_extended_id[arbitration_id] = kind
+        return kind
 
     def decode(self, kind: int, msg: can.Message) -> dict[str, float]:
         """Signals of a frame of known kind; ProtocolError on a wrong length."""

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from imuedge.errors import DataError
-from imuedge.runtime.recording import ARRAY_FIELDS, FIELD_UNITS, OPTIONAL_FIELDS, Recording
+from imuedge.core.errors import DataError
+from imuedge.core.recording import ARRAY_FIELDS, FIELD_UNITS, OPTIONAL_FIELDS, Recording
 
 FORMAT_NAME = "imuedge-recording"
 SCHEMA_VERSION = 1

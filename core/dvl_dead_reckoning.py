@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.runtime.rotations import quat_rotate
+from imuedge.core.rotations import quat_rotate
 
 
 def hold_last_valid(values: np.ndarray, valid: np.ndarray) -> np.ndarray:

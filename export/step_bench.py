@@ -1,0 +1,141 @@
+"""The step part of ``imuedge bench``: latency of every shipped model's step, measured side by side.
+
+Per model (``models/*/onnx``): per-frame step latency p50/p99/max in PyTorch eager (1 thread), ONNX float
+and int8 at T = 1 and chunked (per frame = per call / T), and the onnxruntime floor — a graph with the same
+inputs and outputs and no arithmetic; file sizes, parameters, MACs per frame. The end-to-end part (node and
+runtime in real time) is ``imuedge.live_bench``.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imuedge.core.manifest import FileRole, ModelForm, ModelKind
+from imuedge.core.model_directory import open_model_directory
+from imuedge.core.onnx_session import open_session
+from imuedge.core.stateful_step import StatefulStep
+from imuedge.export.floor_model import write_floor_model
+from imuedge.export.onnx_cost import macs_per_call, parameter_count
+
+STEP_CORE, NODE_CORE = 1, 0
+
+
+def pin_to_core(core: int) -> None:
+    if hasattr(os, "sched_setaffinity") and core < os.cpu_count():
+        os.sched_setaffinity(0, {core})
+
+
+def _stats_us(seconds: np.ndarray, frames_per_call: int) -> dict[str, float]:
+    us = seconds * 1e6 / frames_per_call
+    return {"p50_us": float(np.percentile(us, 50)), "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max()),
+            "frames_per_call": frames_per_call}
+
+
+def _time_calls(call, n: int, warmup: int = 50, idle_s: float = 0.0) -> np.ndarray:
+    """Seconds per call; with ``idle_s`` the thread sleeps that long before each call, as the runtime does
+    between frames (caches and the core go cold: on this VM a step after 2 ms idle costs 3–6× more)."""
+    for _ in range(warmup):
+        call()
+    out = np.empty(n)
+    for i in range(n):
+        if idle_s:
+            time.sleep(idle_s)
+        t = time.perf_counter()
+        call()
+        out[i] = time.perf_counter() - t
+    return out
+
+
+def _onnx_stepper(path, directory, chunk: int):
+    step = StatefulStep(open_session(path), directory.manifest, chunk)
+    step.frames[:] = np.random.default_rng(0).normal(size=step.frames.shape)
+    return step.run
+
+
+def _torch_stepper(model, checkpoint):
+    import torch
+
+    torch.set_num_threads(1)
+    x = torch.randn(1, 1, 6)
+    if checkpoint["kind"] != ModelKind.DPI_LSTM:
+        state = [model.initial_state(1)]
+
+        def call():
+            with torch.no_grad():
+                _, state[0] = model.step(x, state[0])
+        return call
+    if checkpoint["form"] == ModelForm.STATEFUL:
+        hc = [model.initial_state(1)]
+
+        def call():
+            with torch.no_grad():
+                *_, hc[0] = model.forward_sequence(x, hc[0])
+        return call
+    window = torch.randn(1, model.window_frames, 6)
+
+    def call():
+        with torch.no_grad():
+            model.forward_window(window)
+    return call
+
+
+def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
+    from imuedge.train.checkpoint import load_model
+
+    directory = open_model_directory(model_root / "onnx")
+    model, checkpoint = load_model(model_root)
+    result: dict[str, Any] = {"model_kind": checkpoint["kind"], "form": directory.manifest.form.value,
+                              "sample_rate_hz": directory.sample_rate_hz, "variants": {}}
+    variants = result["variants"]
+    variants["pytorch_eager_T1"] = _stats_us(_time_calls(_torch_stepper(model.eval(), checkpoint), max(200, calls // 5)), 1)
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, entry in directory.manifest.files.items():
+            role = {FileRole.STREAMING_STEP: "onnx_float", FileRole.STREAMING_STEP_INT8: "onnx_int8"}.get(entry.role)
+            if role is None:
+                continue
+            chunk = entry.chunk_frames
+            label = f"{role}_T{chunk}"
+            variants[label] = _stats_us(_time_calls(_onnx_stepper(directory.path / name, directory, chunk), calls), chunk)
+            variants[label].update({"file_bytes": (directory.path / name).stat().st_size})
+            if chunk == 1:
+                idle = 1.0 / directory.sample_rate_hz
+                variants[f"{label}_after_idle"] = _stats_us(
+                    _time_calls(_onnx_stepper(directory.path / name, directory, 1), max(200, calls // 5), idle_s=idle), 1)
+            if role == "onnx_float":
+                floor = Path(tmp) / f"floor_T{chunk}.onnx"
+                write_floor_model(directory.manifest, chunk, floor)
+                variants[f"onnx_floor_T{chunk}"] = _stats_us(_time_calls(_onnx_stepper(floor, directory, chunk), calls), chunk)
+    step_file = directory.step_file(1)
+    result["parameters"] = parameter_count(step_file)
+    result["macs_per_frame"] = macs_per_call(step_file)
+    v = {k: x["p50_us"] for k, x in variants.items()}
+    result["ratios_p50"] = {"eager_over_onnx_float_T1": v["pytorch_eager_T1"] / v["onnx_float_T1"],
+                            "onnx_float_T1_over_floor_T1": v["onnx_float_T1"] / v["onnx_floor_T1"]}
+    if "onnx_int8_T1" in v:
+        result["ratios_p50"]["int8_over_float_T1"] = v["onnx_int8_T1"] / v["onnx_float_T1"]
+    return result
+
+
+def bench_models(models_dir: str | Path = "models", calls: int = 5000, progress=print) -> dict[str, Any]:
+    """Step latency of every model directory under ``models_dir`` (``*/onnx``), on a pinned core."""
+    pin_to_core(STEP_CORE)
+    import onnxruntime
+
+    result: dict[str, Any] = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+                                          "python": platform.python_version(), "pinned_core": STEP_CORE,
+                                          "onnxruntime": onnxruntime.__version__}, "models": {}}
+    for root in sorted(p.parent.parent for p in Path(models_dir).glob("*/onnx/manifest.json")):
+        progress(f"bench step: {root.name}")
+        result["models"][root.name] = bench_model(root, calls)
+    window, stateful = result["models"].get("dpi_lstm_window_sim_uav"), result["models"].get("dpi_lstm_stateful_sim_uav")
+    if window and stateful:
+        result["dpi_window_over_stateful_per_output_p50"] = (window["variants"]["onnx_float_T1"]["p50_us"]
+                                                             / stateful["variants"]["onnx_float_T1"]["p50_us"])
+    return result

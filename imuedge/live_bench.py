@@ -1,0 +1,67 @@
+"""``imuedge bench``: the step latency of every shipped model (``imuedge.export.step_bench``) and the runtime end
+to end, measured side by side. End to end: the firmware node (one process) streams a simulated dive or flight
+over slcan on a pty in real time, ``imuedge run`` (another process, pinned to one core) runs it; its
+frame-to-output latency, deadline misses, lost samples, CPU and peak RSS come from its own summary and ``wait4``.
+Application level (it starts processes of every stage), beside the demo's live session.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from imuedge.live_session import stream_into_runtime
+
+STEP_CORE, NODE_CORE = 1, 0  # the runtime on one core, the node on the other
+
+
+def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path) -> dict[str, Any]:
+    """Node → slcan pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime process."""
+    run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, preset,
+                              node_core=NODE_CORE, runtime_core=STEP_CORE)  # no recording: figures from the summary
+    summary = run["runtime"]
+    health = summary["health"]
+    return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": health["samples_ok"],
+            "latency_us": summary["latency_us"],
+            "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
+            "total_faults_excluding_end_stale": health["total_faults"] - health["stale"],
+            "cpu_percent_of_one_core": summary["loop_cpu_percent_of_one_core"],
+            "cpu_percent_including_startup": run["cpu_percent_including_startup"],
+            "peak_rss_mb": summary["peak_rss_mb"], "torch_loaded": summary.get("torch_loaded"),
+            "note": "CPU % over the loop (from the first read to the last, the rest-calibration catch-up included); "
+                    "peak RSS is the runtime process's VmHWM"}
+
+
+def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minutes: float = 10.0,
+              progress=print) -> dict[str, Any]:
+    """``imuedge bench``: every model's step (export.step_bench), then the runtime end to end."""
+    from imuedge.export.step_bench import bench_models
+
+    models_dir = Path(models_dir)
+    result = bench_models(models_dir, calls, progress)
+    if runtime_minutes > 0:
+        with tempfile.TemporaryDirectory() as tmp:
+            result["runtime"] = {}
+            for preset, model in (("auv", "ugdn_sim_auv"), ("uav", "dpi_lstm_stateful_sim_uav")):
+                progress(f"bench runtime: {preset} ({runtime_minutes:g} min of frames in real time)")
+                result["runtime"][preset] = bench_runtime(models_dir / model / "onnx", preset, runtime_minutes, Path(tmp))
+    return result
+
+
+def format_bench(result: dict[str, Any]) -> str:
+    lines = [f"machine: {result['machine']}", "", "per-frame step latency, µs (p50 / p99 / max)"]
+    for name, m in result["models"].items():
+        lines.append(f"{name} ({m['model_kind']}, {m['form']}, {m['parameters']:,} parameters, {m['macs_per_frame']:,} MACs/frame)")
+        for label, v in m["variants"].items():
+            size = f"  {v['file_bytes'] / 1024:.0f} kB" if "file_bytes" in v else ""
+            lines.append(f"  {label:20s} {v['p50_us']:8.1f} {v['p99_us']:8.1f} {v['max_us']:8.1f}{size}")
+        lines.append("  ratios (p50): " + ", ".join(f"{k} {x:.2f}" for k, x in m["ratios_p50"].items()))
+    if "dpi_window_over_stateful_per_output_p50" in result:
+        lines.append(f"DPI-LSTM window / stateful per output (p50, ONNX float T1): {result['dpi_window_over_stateful_per_output_p50']:.1f}x")
+    for preset, r in result.get("runtime", {}).items():
+        lat = r["latency_us"]
+        lines.append(f"runtime {preset}: {r['samples']:,} samples, latency p50 {lat['p50']:.0f} p99 {lat['p99']:.0f} max {lat['max']:.0f} µs, "
+                     f"deadline misses {r['deadline_miss']}, lost {r['lost_samples']}, CPU {r['cpu_percent_of_one_core']:.1f} % of a core, "
+                     f"peak RSS {r['peak_rss_mb']:.0f} MB, torch loaded: {r['torch_loaded']}")
+    return "\n".join(lines)

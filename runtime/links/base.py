@@ -1,0 +1,94 @@
+"""The interface every transport link implements, and the common part they share: open with back-off,
+and the rule that a link's known failures are ``TransportError`` — counted as a bus error, the port
+closed and reopened later (back-off doubling from ``min_s`` to ``max_s``), never raised into the loop.
+
+A link implements the primitives (python-can style): ``_open``, ``_close``, ``_read`` (one item or
+None, raising TransportError), ``decode``, ``send_outputs``, ``send_health``. ``recv`` is here.
+"""
+
+from __future__ import annotations
+
+import time
+
+from imuedge.core.errors import TransportError
+
+SEND_TIMEOUT_S = 0.002  # a send that cannot go out this fast is dropped and counted: the loop never waits on a port
+
+
+class Link:
+    """``recv`` → item; ``decode(item)`` → NOTHING / SAMPLE / DVL_MEASUREMENT with ``sample`` / ``dvl`` filled."""
+
+    def __init__(self, health, min_s: float, max_s: float, what: str):
+        self.health, self.min_s, self.max_s, self.what = health, min_s, max_s, what
+        self._backoff_s = min_s
+        self._retry_at = 0.0
+        self.connected = False
+
+    # --- primitives of each link -----------------------------------------------------------
+    def _open(self) -> None:
+        raise NotImplementedError
+
+    def _close(self) -> None:
+        raise NotImplementedError
+
+    def _read(self, timeout_s: float):
+        raise NotImplementedError
+
+    def decode(self, item, arrival_s: float) -> int:
+        raise NotImplementedError
+
+    def send_outputs(self, counter: int, time_usec: int, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
+        raise NotImplementedError
+
+    def send_health(self, health) -> None:
+        raise NotImplementedError
+
+    # --- common ---------------------------------------------------------------------------
+    @property
+    def sample(self):
+        return self.decoder.sample
+
+    @property
+    def dvl(self):
+        return self.decoder.dvl
+
+    def recv(self, timeout_s: float):
+        """The next item, or None (timeout, or the link is down and waiting to reopen)."""
+        if not self.connected and not self._try_open():
+            return None
+        try:
+            return self._read(timeout_s)
+        except TransportError as exc:
+            self._failed(f"read: {exc}")
+            return None
+
+    def close(self) -> None:
+        self._close_quietly()
+
+    def _try_open(self) -> bool:
+        now = time.monotonic()
+        if now < self._retry_at:
+            time.sleep(min(0.01, self._retry_at - now))
+            return False
+        try:
+            self._open()
+        except TransportError as exc:
+            self._failed(f"open {self.what}: {exc}")
+            return False
+        if self._retry_at:
+            self.health.event("reconnects")
+        self.connected, self._backoff_s = True, self.min_s
+        return True
+
+    def _failed(self, detail: str) -> None:
+        self.health.fault("bus_error", detail=detail)
+        self._close_quietly()
+        self.connected = False
+        self._retry_at = time.monotonic() + self._backoff_s
+        self._backoff_s = min(self.max_s, 2 * self._backoff_s)
+
+    def _close_quietly(self) -> None:
+        try:
+            self._close()
+        except TransportError:  # closing a failed port may fail again; nothing to do
+            pass

@@ -1,0 +1,104 @@
+"""CAN: any python-can interface by configuration (``can.Bus(interface=…, channel=…)``), the project's
+frames or J1939 through ``CanImuDecoder``, outputs and health as ``imuedge.dbc`` frames, and every frame
+in and out through python-can's log writer when ``log.can_log`` is set."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import can
+
+from imuedge.core.errors import TransportError
+from imuedge.core.protocol.can_frames import CanCodec
+from imuedge.runtime.imu_decoders import CanImuDecoder
+from imuedge.runtime.links.base import SEND_TIMEOUT_S, Link
+from imuedge.runtime.runtime_config import CanSourceConfig
+
+# What python-can and the serial layers below it raise when an adapter fails or goes away
+# (CanOperationError, CanInitializationError, CanInterfaceNotImplementedError are CanError;
+# serial.SerialException is an OSError; a half-written slcan line can end in ValueError).
+KNOWN_FAILURES = (can.CanError, OSError, ValueError)
+
+
+class CanLink(Link):
+    def __init__(self, cfg: CanSourceConfig, health, period_s: float, min_s: float, max_s: float,
+                 can_log: str | None = None):
+        super().__init__(health, min_s, max_s, f"CAN {cfg.interface}:{cfg.channel}")
+        self.cfg, self.bus = cfg, None
+        self._fast_slcan = cfg.interface == "slcan" and cfg.options.get("fast", True)
+        if self._fast_slcan:
+            from imuedge.runtime.fast_slcan import FastSlcanBus  # noqa: F401 — checks the python-can version now, at start
+
+        self.codec = CanCodec()
+        self.decoder = CanImuDecoder(self.codec, period_s, health, cfg.protocol, cfg.j1939_gyro_axes, cfg.j1939_gyro_signs,
+                                     cfg.j1939_accel_axes, cfg.j1939_accel_signs)
+        self.logger = None
+        if can_log:
+            Path(can_log).parent.mkdir(parents=True, exist_ok=True)
+            self.logger = can.Logger(can_log)
+
+    # --- primitives -----------------------------------------------------------------------
+    def _open(self) -> None:
+        kwargs = dict(self.cfg.options)
+        kwargs.pop("fast", None)
+        if self.cfg.bitrate is not None:
+            kwargs["bitrate"] = self.cfg.bitrate
+        try:
+            if self._fast_slcan:
+                from imuedge.runtime.fast_slcan import FastSlcanBus
+
+                self.bus = FastSlcanBus(channel=self.cfg.channel, **kwargs)
+            else:
+                self.bus = can.Bus(interface=self.cfg.interface, channel=self.cfg.channel, **kwargs)
+        except KNOWN_FAILURES as exc:
+            raise TransportError(str(exc)) from exc
+
+    def _close(self) -> None:
+        bus, self.bus = self.bus, None
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except KNOWN_FAILURES as exc:
+                raise TransportError(str(exc)) from exc
+
+    def _read(self, timeout_s: float):
+        try:
+            msg = self.bus.recv(timeout_s)
+        except KNOWN_FAILURES as exc:
+            raise TransportError(str(exc)) from exc
+        if msg is not None and msg.is_error_frame:
+            self.health.fault("bus_error", detail="error frame")
+            return None
+        return msg
+
+    def decode(self, msg, arrival_s: float) -> int:
+        if self.logger is not None:
+            self.logger(msg)
+        return self.decoder.on_frame(msg, arrival_s)
+
+    def send_outputs(self, counter: int, time_usec: int, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
+        self._send(self.codec.encode_outputs(counter, rate_rad_s, quat_wxyz, position_m))
+
+    def send_health(self, health) -> None:
+        self._send([self.codec.encode_health(health.mode, health.last_fault, health.counts["samples_ok"],
+                                             health.total_faults, health.last_latency_us, health.counts["state_reset"])])
+
+    def close(self) -> None:
+        super().close()
+        if self.logger is not None:
+            self.logger.stop()
+
+    def _send(self, messages) -> None:
+        """Send without ever blocking the loop for long: a frame that cannot go out within the timeout is
+        counted and dropped (a failed link shows up in ``recv``, which reconnects)."""
+        if self.logger is not None:
+            for m in messages:
+                self.logger(m)
+        if not self.connected:
+            return
+        for m in messages:
+            try:
+                self.bus.send(m, timeout=SEND_TIMEOUT_S)
+            except KNOWN_FAILURES as exc:
+                self.health.fault("tx_overflow", detail=f"send: {exc}")
+                return
