@@ -1,5 +1,5 @@
 """The one onnxruntime session factory: CPU, one intra-op and one inter-op thread (two threads with
-spinning gave multi-ms p99 tails on these 2-core machines; DESIGN.md)."""
+spinning gave multi-ms p99 tails on these 2-core machines; docs/architecture.md)."""
 
 from __future__ import annotations
 

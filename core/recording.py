@@ -63,7 +63,7 @@ class Recording:
         if self.eval_mask is None:
             self.eval_mask = np.asarray(self.ref_valid, bool).copy()
 
-    def head(self, frames: int) -> "Recording":
+    def head(self, frames: int) -> Recording:
         """The first ``frames`` samples (every per-sample array cut alike)."""
         cut = slice(0, frames)
         arrays = {f: getattr(self, f)[cut] for f in ("t_s", "gyr_rad_s", "acc_m_s2", "mag_uT", "quat_ref", "pos_ref_m",
@@ -90,7 +90,7 @@ class Recording:
             raise DataError(f"recording {self.name!r}: no sample has a valid reference orientation (quat_ref)")
         return int(idx[0])
 
-    def validate(self, origin: str | None = None) -> "Recording":
+    def validate(self, origin: str | None = None) -> Recording:
         """Check shapes, dtypes, time order and finiteness; raise DataError naming ``origin`` and the field."""
         where = origin or self.name
         t = np.asarray(self.t_s)

@@ -11,15 +11,24 @@ from __future__ import annotations
 import os
 import platform
 from pathlib import Path
-from typing import Any
 
 import onnx
 import onnxruntime
 import torch
 
 from imuedge.core.errors import ModelError
-from imuedge.core.manifest import (FileEntry, FileRole, InputConventions, Manifest, ModelForm, ModelKind, SourceCheckpoint,
-                                   StateSpec, TensorSpec)
+from imuedge.core.manifest import (
+    FileEntry,
+    FileRole,
+    InputConventions,
+    Manifest,
+    ModelForm,
+    ModelKind,
+    SourceCheckpoint,
+    StateSpec,
+    TensorSpec,
+)
+from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, trace_to_onnx
 from imuedge.train.checkpoint import load_model
@@ -87,7 +96,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
         chunk_sizes=tuple(sorted(chunks)),
         receptive_field_frames=_receptive_field_frames(model, checkpoint),
         input_conventions=InputConventions(bool(checkpoint["inputs"]["rest_calibration"]),
-                                           float(checkpoint["inputs"].get("rest_window_s", 2.0))),
+                                           float(checkpoint["inputs"].get("rest_window_s", REST_WINDOW_S))),
         source_checkpoint=_source(Path(model_path), out, checkpoint),
         exported_with={"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
                        "opset": ONNX_OPSET, "python": platform.python_version()},

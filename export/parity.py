@@ -22,13 +22,13 @@ import numpy as np
 import torch
 
 from imuedge.core.errors import ModelError
-from imuedge.export.dpi_onnx import dpi_graph
-from imuedge.export.quantize import output_errors
 from imuedge.core.manifest import IMU_INPUT, FileRole, ModelForm, ModelKind
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
-from imuedge.export.streaming_run import stream_outputs
 from imuedge.core.recording import Recording
+from imuedge.export.dpi_onnx import dpi_graph
+from imuedge.export.quantize import output_errors
+from imuedge.export.streaming_run import stream_outputs
 from imuedge.train.baselines.evaluate import integrate_from_reference
 from imuedge.train.checkpoint import load_model
 from imuedge.train.dpi_data import reference_velocity_m_s

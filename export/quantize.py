@@ -1,6 +1,6 @@
 """``imuedge quantize``: add an int8 twin of every streaming step to a model directory, with parity figures.
 
-Per operator, what really runs as int8 (DESIGN.md): static QDQ with uint8 activations and int8
+Per operator, what really runs as int8 (measured; docs/architecture.md): static QDQ with uint8 activations and int8
 per-channel weights for Conv (the form onnxruntime fuses into QLinearConv on x86 and ARM; MatMul and
 Gemm are kept float where measured to hurt, see STATIC_OPS_BY_KIND), calibrated by streaming real recordings through the float step with
 the state carried, so the buffers and hidden states the layers see are realistic; then dynamic
@@ -12,7 +12,6 @@ round-trips through int8 on every frame.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import onnx

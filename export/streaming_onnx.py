@@ -5,7 +5,7 @@ tensor ``X`` as ``X_in``; outputs: the model's outputs [1, T, …] and each new 
 BatchNorm is folded into the preceding convolution and dropout is gone (eval mode) before tracing.
 Exported with torch's legacy exporter (``dynamo=False``, opset 17, fixed shapes for the steps): it
 keeps LSTM weights as initializers, which onnxruntime's dynamic LSTM quantization needs
-(../shared/DESIGN.md). The full-sequence graph has no state and a dynamic frame axis.
+(docs/architecture.md). The full-sequence graph has no state and a dynamic frame axis.
 
 This file holds the gyro denoisers' graphs (UGDN, Gyros-Net); DPI-LSTM's are in ``dpi_onnx``.
 """

@@ -10,10 +10,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2
 from imuedge.firmware_sim.allan import allan_deviation, expected_allan_deviation
 from imuedge.firmware_sim.imu_error_model import SensorUnit, measure
 from imuedge.firmware_sim.imu_presets import imu_preset
-from imuedge.core.constants import STANDARD_GRAVITY_M_S2
 
 
 def _unquantised(spec):

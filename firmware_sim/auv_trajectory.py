@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.firmware_sim.trajectory import Trajectory, smooth_random_signal, smoothstep, trajectory_from_samples
 from imuedge.core.rotations import euler_rpy_to_quat
+from imuedge.firmware_sim.trajectory import Trajectory, smooth_random_signal, smoothstep, trajectory_from_samples
 
 KNOT_M_S = 0.514444
 DEG = np.pi / 180.0

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuedge.firmware_sim.trajectory import Trajectory, smooth_random_signal
 from imuedge.core.rotations import quat_conjugate, quat_rotate
+from imuedge.firmware_sim.trajectory import Trajectory, smooth_random_signal
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ class FaultConfig:
     seed: int = 0
 
     @classmethod
-    def parse(cls, text: str | None) -> "FaultConfig":
+    def parse(cls, text: str | None) -> FaultConfig:
         """``key=value,key=value`` (the CLI's --faults)."""
         if not text:
             return cls()

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 
 from imuedge.core.errors import ConfigError
+from imuedge.core.recording import Recording
+from imuedge.core.recording_file import write_recording
 from imuedge.firmware_sim.dvl import simulate_dvl
 from imuedge.firmware_sim.imu_error_model import SensorUnit, draw_unit, measure
 from imuedge.firmware_sim.scenarios import Scenario, scenario
-from imuedge.core.recording import Recording
-from imuedge.core.recording_file import write_recording
 
 _EXTRA_UNITS = {
     "true_gyr_rad_s": "rad/s", "true_acc_m_s2": "m/s^2", "gyro_bias_rad_s": "rad/s", "accel_bias_m_s2": "m/s^2",

@@ -21,7 +21,6 @@ from itertools import accumulate
 import numpy as np
 
 
-
 @dataclass(frozen=True)
 class SensorTriadSpec:
     """Error levels of one triad (gyro or accelerometer); SI units (rad/s or m/s² for 'X')."""

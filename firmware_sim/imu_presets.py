@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from imuedge.core.constants import STANDARD_GRAVITY_M_S2 as G
 from imuedge.core.errors import ConfigError
 from imuedge.firmware_sim.imu_error_model import ImuSpec, SensorTriadSpec
-from imuedge.core.constants import STANDARD_GRAVITY_M_S2 as G
 
 DEG = np.pi / 180.0
 DEG_PER_H = DEG / 3600.0

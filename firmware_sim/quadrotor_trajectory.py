@@ -11,8 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.firmware_sim.trajectory import GRAVITY_WORLD_M_S2, Trajectory, smooth_random_signal, smootherstep, trajectory_from_samples
 from imuedge.core.rotations import matrix_to_quat
+from imuedge.firmware_sim.trajectory import (
+    GRAVITY_WORLD_M_S2,
+    Trajectory,
+    smooth_random_signal,
+    smootherstep,
+    trajectory_from_samples,
+)
 
 # Keep the thrust direction well defined: never accelerate downward faster than this fraction of g,
 # and tilt at most this far (beyond it the yaw construction below nears its singularity at 90°;

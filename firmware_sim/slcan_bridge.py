@@ -22,7 +22,7 @@ class SlcanBridge:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
-    def start(self) -> "SlcanBridge":
+    def start(self) -> SlcanBridge:
         self._thread.start()
         return self
 

@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from imuedge.firmware_sim.faults import FaultConfig, FaultInjector
 from imuedge.core.protocol.can_frames import CanCodec
 from imuedge.core.protocol.mavlink_frames import new_mavlink, send_imu
 from imuedge.core.recording import Recording
+from imuedge.firmware_sim.faults import FaultConfig, FaultInjector
 
 _CORRUPT_BYTES = b"\xfe\x09\x00\x00\x00\x00\x00\xff\xff\x00\x00\x00"  # a MAVLink 2 start byte with a bad body
 

@@ -1,4 +1,5 @@
-"""``imuedge demo``: the whole pipeline on a fresh machine, in about four minutes on 2 cores (two 3-minute dives, one streamed in real time).
+"""``imuedge demo``: the whole pipeline on a fresh machine, in about four minutes on 2 cores (two 3-minute dives,
+one streamed in real time).
 
 1. simulate two held-out AUV dives (the IMU unit the shipped UGDN was trained for; new dives);
 2. take the shipped UGDN (``models/ugdn_sim_auv``, trained by ``configs/ugdn_sim_auv.yaml``), export it to a
@@ -37,11 +38,11 @@ class _Progress:
 
 def _score(dive, runtime_rates: np.ndarray, int8_rates: np.ndarray, rest_window_s: float, plots: Path) -> dict[str, Any]:
     from imuedge.core.rest_calibration import check_rest
+    from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
     from imuedge.train.baselines.evaluate import integrate_from_reference
     from imuedge.train.evaluate_models import dvl_rows
     from imuedge.train.metrics import orientation_errors_deg
     from imuedge.train.plots import plot_error_over_time, plot_trajectories
-    from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
 
     k0 = dive.first_valid_index()
     rest = check_rest(dive, rest_window_s)
@@ -58,6 +59,9 @@ def _score(dive, runtime_rates: np.ndarray, int8_rates: np.ndarray, rest_window_
 
 
 def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str, Any]:
+    from imuedge.core.model_directory import open_model_directory
+    from imuedge.core.onnx_session import open_session
+    from imuedge.core.recording_file import read_recording, write_recording
     from imuedge.export.export_model_dir import export_model_dir
     from imuedge.export.parity import format_parity_report, parity_report
     from imuedge.export.quantize import quantize_model_dir
@@ -65,9 +69,6 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     from imuedge.firmware_sim.generate import simulate_held_out
     from imuedge.firmware_sim.stream import wire_values
     from imuedge.live_session import stream_into_runtime
-    from imuedge.core.model_directory import open_model_directory
-    from imuedge.core.onnx_session import open_session
-    from imuedge.core.recording_file import read_recording, write_recording
     from imuedge.train.training_data import model_input
 
     say = _Progress()
@@ -144,7 +145,8 @@ the same wire-quantised frames; `sins_fog` is the fibre-optic reference IMU the 
   missing from the runtime's recording {report['samples_missing_from_runtime']}
 - frame-to-output latency p50 {lat.get('p50', float('nan')):.0f} µs, p99 {lat.get('p99', float('nan')):.0f} µs,
   max {lat.get('max', float('nan')):.0f} µs; deadline misses {h['deadline_miss']}; faults {h['total_faults']}
-  (the `stale` and `bus_error`s at the end are the node stopping and its pty going away); torch loaded in the runtime: {rt.get('torch_loaded')}
+  (the `stale` and `bus_error`s at the end are the node stopping and its pty going away);
+  torch loaded in the runtime: {rt.get('torch_loaded')}
 - node: {report['node']['samples']:,} samples, {report['node']['frames_sent']:,} frames in {report['node']['wall_s']:.1f} s
 
 Plots: `plots/orientation_error.png`, `plots/dvl_dead_reckoning.png`. Logs: `runtime.blf` (replay with

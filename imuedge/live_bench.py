@@ -58,10 +58,12 @@ def format_bench(result: dict[str, Any]) -> str:
             lines.append(f"  {label:20s} {v['p50_us']:8.1f} {v['p99_us']:8.1f} {v['max_us']:8.1f}{size}")
         lines.append("  ratios (p50): " + ", ".join(f"{k} {x:.2f}" for k, x in m["ratios_p50"].items()))
     if "dpi_window_over_stateful_per_output_p50" in result:
-        lines.append(f"DPI-LSTM window / stateful per output (p50, ONNX float T1): {result['dpi_window_over_stateful_per_output_p50']:.1f}x")
+        ratio = result["dpi_window_over_stateful_per_output_p50"]
+        lines.append(f"DPI-LSTM window / stateful per output (p50, ONNX float T1): {ratio:.1f}x")
     for preset, r in result.get("runtime", {}).items():
         lat = r["latency_us"]
-        lines.append(f"runtime {preset}: {r['samples']:,} samples, latency p50 {lat['p50']:.0f} p99 {lat['p99']:.0f} max {lat['max']:.0f} µs, "
+        lines.append(f"runtime {preset}: {r['samples']:,} samples, "
+                     f"latency p50 {lat['p50']:.0f} p99 {lat['p99']:.0f} max {lat['max']:.0f} µs, "
                      f"deadline misses {r['deadline_miss']}, lost {r['lost_samples']}, CPU {r['cpu_percent_of_one_core']:.1f} % of a core, "
                      f"peak RSS {r['peak_rss_mb']:.0f} MB, torch loaded: {r['torch_loaded']}")
     return "\n".join(lines)

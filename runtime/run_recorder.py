@@ -15,8 +15,9 @@ from imuedge.core.recording_file import write_recording
 
 _FIELDS = {"sample_index": 1, "gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
            "latency_s": 1, "sent": 1, "filled_or_catch_up": 1, "fallback": 1}
-_UNITS = {"sample_index": "sample periods since the first sample (lost samples included)", "rate_out_rad_s": "rad/s", "quat_out": "wxyz body->world", "position_out_m": "m", "latency_s": "s",
-          "sent": "bool", "filled_or_catch_up": "bool", "fallback": "bool", "gyr_in_rad_s": "rad/s", "acc_in_m_s2": "m/s^2"}
+_UNITS = {"sample_index": "sample periods since the first sample (lost samples included)", "rate_out_rad_s": "rad/s",
+          "quat_out": "wxyz body->world", "position_out_m": "m", "latency_s": "s", "sent": "bool", "filled_or_catch_up": "bool",
+          "fallback": "bool", "gyr_in_rad_s": "rad/s", "acc_in_m_s2": "m/s^2"}
 
 
 class RunRecorder:

@@ -13,8 +13,15 @@ from pathlib import Path
 import numpy as np
 
 from imuedge.core.recording_file import read_recording, write_recording
-from imuedge.runtime.runtime_config import (CanSourceConfig, EstimatorConfig, LogConfig, MavlinkSourceConfig, RuntimeConfig,
-                                            SourceConfig, StopConfig)
+from imuedge.runtime.runtime_config import (
+    CanSourceConfig,
+    EstimatorConfig,
+    LogConfig,
+    MavlinkSourceConfig,
+    RuntimeConfig,
+    SourceConfig,
+    StopConfig,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED_AUV_MODEL = REPO / "models" / "ugdn_sim_auv" / "onnx"
@@ -57,10 +64,10 @@ class LoopThread:
     def _run(self):
         try:
             self.summary = self.loop.run()
-        except BaseException as exc:  # the test reports it
+        except BaseException as exc:  # noqa: BLE001 — handed to the test thread, which re-raises it
             self.error = exc
 
-    def start(self, wait_connected_s: float = 10.0) -> "LoopThread":
+    def start(self, wait_connected_s: float = 10.0) -> LoopThread:
         self.thread.start()
         deadline = time.monotonic() + wait_connected_s
         while not self.loop.link.connected and time.monotonic() < deadline:
@@ -101,8 +108,8 @@ def wired(recording, transport: str):
 
 def offline_rates(model_dir: Path, recording) -> np.ndarray:
     """The source checkpoint's corrected rates over the whole recording, as ``imuedge eval`` computes them."""
-    from imuedge.export.parity import source_checkpoint
     from imuedge.core.model_directory import open_model_directory
+    from imuedge.export.parity import source_checkpoint
     from imuedge.train.checkpoint import load_model
     from imuedge.train.gyro_inference import corrected_rates_rad_s
 

@@ -11,9 +11,11 @@ from synthetic import rotating_recording
 from imuedge.core.constants import STANDARD_GRAVITY_M_S2
 from imuedge.core.recording import Recording
 from imuedge.core.recording_file import write_recording
+from imuedge.core.rest_calibration import check_rest
 from imuedge.core.rotations import (
     error_quat_world,
     heading_inclination_rad,
+    level_from_accelerometer,
     quat_about_z,
     quat_conjugate,
     quat_multiply,
@@ -22,9 +24,7 @@ from imuedge.core.rotations import (
 )
 from imuedge.train.baselines.alignment import align_heading_at
 from imuedge.train.baselines.evaluate import attitude_estimates, evaluate_baselines
-from imuedge.core.rotations import level_from_accelerometer
 from imuedge.train.baselines.mahony import mahony_6d
-from imuedge.core.rest_calibration import check_rest
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.metrics import orientation_errors_deg
 

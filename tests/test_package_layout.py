@@ -1,8 +1,6 @@
 import subprocess
 import sys
 
-import imuedge
-
 
 def _run(code: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
@@ -11,10 +9,10 @@ def _run(code: str) -> subprocess.CompletedProcess:
 def test_runtime_and_firmware_sim_import_no_torch():
     code = (
         "import sys\n"
-        "import imuedge.runtime, imuedge.core.rotations, imuedge.core.recording, imuedge.core.recording_file\n"
-        "import imuedge.firmware_sim\n"
+        "import imuedge.core.rotations, imuedge.core.recording, imuedge.core.recording_file\n"
+        "import imuedge.runtime, imuedge.firmware_sim\n"
         "import pkgutil, importlib\n"
-        "for pkg in (imuedge.runtime, imuedge.firmware_sim):\n"
+        "for pkg in (imuedge.core, imuedge.runtime, imuedge.firmware_sim):\n"
         "    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
         "        importlib.import_module(m.name)\n"
         "loaded = sorted(m for m in sys.modules if m == 'torch' or m.startswith('torch.'))\n"
@@ -32,14 +30,26 @@ def test_baselines_do_not_need_torch():
     assert result.stdout.strip() == "False"
 
 
-def test_stages_are_subpackages_of_one_import_name():
-    import imuedge.export
-    import imuedge.firmware_sim
-    import imuedge.runtime
-    import imuedge.train
+def test_every_source_folder_is_a_package_that_a_plain_install_ships():
+    """pyproject lists each package and maps each stage folder under the one import name ``imuedge``; a folder
+    with an ``__init__.py`` that is not listed would be missing from a wheel (an editable install hides that)."""
+    from pathlib import Path
 
-    for module in (imuedge.train, imuedge.export, imuedge.runtime, imuedge.firmware_sim):
-        assert module.__name__.startswith("imuedge.")
+    import tomllib
+
+    repo = Path(__file__).resolve().parents[1]
+    setup = tomllib.loads((repo / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folders = {"imuedge": "imuedge", **{k: v for k, v in setup["package-dir"].items() if k != "imuedge"}}
+    on_disk = set()
+    for package, folder in folders.items():
+        for init in (repo / folder).rglob("__init__.py"):
+            relative = init.parent.relative_to(repo / folder).parts
+            on_disk.add(".".join((package, *relative)))
+    assert on_disk == set(setup["packages"])
+    assert set(folders) == {"imuedge", "imuedge.core", "imuedge.train", "imuedge.export", "imuedge.runtime", "imuedge.firmware_sim"}
+    assert "*.dbc" in setup["package-data"]["imuedge.core.protocol"] and (repo / "core/protocol/imuedge.dbc").is_file()
+    import imuedge
+
     assert imuedge.__version__
 
 

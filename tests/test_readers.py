@@ -12,7 +12,6 @@ from imuedge.train.datasets.euroc import read_euroc_folder
 from imuedge.train.datasets.load import find_recordings, iter_recordings
 from imuedge.train.datasets.tumvi import read_tumvi_room
 
-
 # ---- BROAD ----------------------------------------------------------------------------------
 
 def write_broad(path, rec, drop=None, override=None):

@@ -74,7 +74,8 @@ def test_missing_field_is_named(tmp_path):
     [
         ("gyr_rad_s", lambda g: g[:, :2], "'gyr_rad_s' must have shape"),
         ("t_s", lambda t: t[::-1].copy(), "'t_s' is not strictly increasing"),
-        ("acc_m_s2", lambda a: np.where(np.arange(len(a))[:, None] == 7, np.nan, a), "'acc_m_s2' has NaN or Inf at 1 samples, first at sample 7"),
+        ("acc_m_s2", lambda a: np.where(np.arange(len(a))[:, None] == 7, np.nan, a),
+         "'acc_m_s2' has NaN or Inf at 1 samples, first at sample 7"),
         ("quat_ref", lambda q: 2 * q, "'quat_ref' is not a unit quaternion"),
     ],
 )

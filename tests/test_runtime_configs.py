@@ -16,9 +16,45 @@ CONFIGS = sorted((REPO / "configs").glob("runtime_*.yaml"))
 def test_runtime_config_loads_and_its_model_opens(path, monkeypatch):
     monkeypatch.chdir(REPO)
     cfg = load_runtime_config(path)
-    assert cfg.source.transport in ("can", "mavlink")
     directory = open_model_directory(cfg.model)
     assert directory.sample_rate_hz > 0
+
+
+@pytest.mark.parametrize("section, key, value, allowed", [
+    ("source", "transport", "serial", "['can', 'mavlink']"),
+    ("source.can", "protocol", "j1393", "['imuedge', 'j1939']"),
+    ("estimator", "rest_calibration", "maybe", "['model', 'on', 'off']"),
+    ("estimator", "precision", "int4", "['float', 'int8']"),
+])
+def test_an_enumerated_value_outside_its_choices_is_refused_naming_key_value_and_choices(tmp_path, section, key, value, allowed):
+    path = REPO / "configs" / "runtime_auv_slcan.yaml"
+    with pytest.raises(ConfigError) as raised:
+        load_runtime_config(path, [f"{section}.{key}={value}"])
+    message = str(raised.value)
+    assert f"{section}.{key}" in message and repr(value) in message and allowed in message
+
+
+def test_unquoted_yaml_on_and_off_mean_on_and_off():
+    path = REPO / "configs" / "runtime_auv_slcan.yaml"
+    assert load_runtime_config(path, ["estimator.rest_calibration=on"]).estimator.rest_calibration == "on"
+    assert load_runtime_config(path, ["estimator.rest_calibration=off"]).estimator.rest_calibration == "off"
+
+
+@pytest.mark.parametrize("override, names", [
+    ("source.can.j1939_gyro_axes=[roll_rate, pitch_rate, yaw_rat]", "j1939_gyro_axes"),
+    ("source.can.j1939_accel_axes=[lateral_acc, vertical_acc]", "j1939_accel_axes"),
+    ("source.can.j1939_gyro_signs=[1, 1, 2]", "j1939_gyro_signs"),
+    ("source.can.interface=udp_multicast", "interface"),
+    ("source.can.interface=sockcan", "interface"),
+    ("estimator.initial_position_m=[0, 0]", "initial_position_m"),
+    ("estimator.initial_quat_wxyz=[0, 0, 0, 0]", "initial_quat_wxyz"),
+    ("estimator.initial_quat_wxyz=[.nan, 0, 0, 1]", "initial_quat_wxyz"),
+    ("estimator.deadline_s=0", "deadline_s"),
+])
+def test_values_that_would_fail_at_the_first_frame_are_refused_at_load(override, names):
+    path = REPO / "configs" / "runtime_j1939_socketcan.yaml"
+    with pytest.raises(ConfigError, match=names):
+        load_runtime_config(path, [override])
 
 
 def test_a_misspelled_key_is_refused(tmp_path):
@@ -31,9 +67,9 @@ def test_a_misspelled_key_is_refused(tmp_path):
 def test_j1939_config_decodes_ari_and_accs_with_its_axis_order():
     import numpy as np
 
+    from imuedge.core.protocol.can_frames import CanCodec
     from imuedge.runtime.health import Health
     from imuedge.runtime.imu_decoders import SAMPLE, CanImuDecoder
-    from imuedge.core.protocol.can_frames import CanCodec
 
     cfg = load_runtime_config(REPO / "configs" / "runtime_j1939_socketcan.yaml").source.can
     codec, health = CanCodec(), Health()

@@ -8,8 +8,7 @@ import pytest
 pytest.importorskip("torch")
 pytest.importorskip("onnx")
 
-from runtime_harness import (SHIPPED_AUV_MODEL, LoopThread, auv_recording, offline_rates, runtime_config, save,  # noqa: E402
-                             start_node, wired)
+from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, offline_rates, runtime_config, save, start_node, wired  # noqa: E402
 
 RATE_TOLERANCE_RAD_S = 1e-5
 
@@ -112,8 +111,8 @@ def test_python_can_log_replayed_by_can_player_into_slcan_is_processed(tmp_path)
 
     import can
 
-    from imuedge.firmware_sim.slcan_bridge import SlcanBridge
     from imuedge.core.protocol.can_frames import CanCodec
+    from imuedge.firmware_sim.slcan_bridge import SlcanBridge
 
     recording = auv_recording(25.0, seed=5)
     codec = CanCodec()
@@ -142,7 +141,6 @@ def test_dpi_lstm_runtime_composes_a_pose_from_its_increments(uav_recording_10s,
     """The shipped stateful DPI-LSTM at 500 Hz over virtual CAN: a position comes out, finite, composed every
     40 frames from the model's increments, and follows the flight (not the origin)."""
     import can
-
     from runtime_harness import REPO
 
     from imuedge.firmware_sim.stream import CanSink, stream_recording

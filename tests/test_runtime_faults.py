@@ -57,23 +57,37 @@ def _assert_recovered(out, clean, rate_hz=100.0, recovered_from_s=RECOVERED_FROM
     assert error <= RECOVERY_TOLERANCE_RAD_S, error
 
 
-@pytest.mark.parametrize("faults, counter", [
-    ("corrupt=0.02", "bad_dlc"),
-    ("unknown_id=0.05", "unknown_id"),
-    ("drop=0.02", "missing_half"),
-    ("burst=0.01,burst_samples=5", "lost_samples"),
-    ("duplicate=0.05", "duplicate"),
-    ("reorder=0.02", "out_of_order"),
-    ("time_jump_at_s=27,time_jump_ms=4", "time_jump"),
-    ("missing_accel=0.02", "missing_half"),
-    ("saturate=0.002", "saturated"),
-    ("silence_at_s=27,silence_s=0.5", "stale"),
+END_OF_STREAM_STALE = 1  # every run ends with the node going quiet: one more "stale" than was injected
+
+
+# (faults, the runtime's counter, the injections it must equal, how many the counter may fall short):
+# each injected fault is exactly one count, but a dropped frame is a missing half only when it is an IMU
+# half (not DVL) and its pair got through, so "drop" bounds the count from above.
+@pytest.mark.parametrize("faults, counter, injected_as, exact", [
+    ("corrupt=0.02", "bad_dlc", "corrupt", True),
+    ("unknown_id=0.05", "unknown_id", "unknown_id", True),
+    ("drop=0.02", "missing_half", "drop", False),
+    ("burst=0.01,burst_samples=5", "lost_samples", "burst", True),
+    ("duplicate=0.05", "duplicate", "duplicate", True),
+    ("reorder=0.02", "out_of_order", "reorder", True),
+    ("time_jump_at_s=27,time_jump_ms=4", "time_jump", "time_jump", True),
+    ("missing_accel=0.02", "missing_half", "missing_accel", True),
+    ("saturate=0.002", "saturated", "saturate", True),
+    ("silence_at_s=27,silence_s=0.5", "stale", "silence", True),
 ])
-def test_fault_is_counted_survived_and_recovered_from(recording, clean_run, tmp_path, faults, counter):
+def test_fault_is_counted_survived_and_recovered_from(recording, clean_run, tmp_path, faults, counter, injected_as, exact):
     summary, out, stats = _run_can(recording, tmp_path, faults, f"faults-{counter}-{len(faults)}")
-    assert sum(stats.injected.values()) > 0, stats.injected
+    injected = stats.injected[injected_as]
+    assert injected > 0, stats.injected
+    from imuedge.firmware_sim.faults import FaultConfig
+
+    per_injection = FaultConfig.parse(faults).burst_samples if injected_as == "burst" else 1  # a burst loses that many
+    expected = injected * per_injection + (END_OF_STREAM_STALE if counter == "stale" else 0)
     health = summary["health"]
-    assert health[counter] > 0, health
+    if exact:
+        assert health[counter] == expected, (health, stats.injected)
+    else:
+        assert 0 < health[counter] <= expected, (health, stats.injected)
     assert health["samples_ok"] > 0.9 * recording.n_samples
     _assert_recovered(out, clean_run)
 

@@ -120,7 +120,6 @@ def test_runtime_loader_refuses_a_file_whose_sha256_no_longer_matches(tmp_path):
 def test_runtime_loader_refuses_a_model_for_another_rate(tmp_path):
     from imuedge.core.errors import ModelError
     from imuedge.core.model_directory import open_model_directory
-    from imuedge.core.onnx_session import open_session
 
     with pytest.raises(ModelError, match="runs at 100.0 Hz"):
         open_model_directory(_exported_dir(tmp_path), expected_rate_hz=500.0)
@@ -129,9 +128,8 @@ def test_runtime_loader_refuses_a_model_for_another_rate(tmp_path):
 def test_quantize_adds_an_int8_step_that_the_loader_accepts_with_parity_figures(miscalibrated_gyro_dir, tmp_path):
     import onnx
 
-    from imuedge.export.quantize import quantize_model_dir
     from imuedge.core.model_directory import open_model_directory
-    from imuedge.core.onnx_session import open_session
+    from imuedge.export.quantize import quantize_model_dir
 
     directory = _exported_dir(tmp_path)
     entry = quantize_model_dir(directory, miscalibrated_gyro_dir, miscalibrated_gyro_dir, 3000, 3000)["model.int8.onnx"]

@@ -11,7 +11,14 @@ torch = pytest.importorskip("torch")
 from imuedge.core.errors import ConfigError  # noqa: E402
 from imuedge.train.checkpoint import load_model  # noqa: E402
 from imuedge.train.config_schema import (  # noqa: E402
-    AugmentConfig, DataConfig, DpiModelConfig, DpiOptimConfig, DpiTrainConfig, GyroModelConfig, GyroTrainConfig, OptimConfig,
+    AugmentConfig,
+    DataConfig,
+    DpiModelConfig,
+    DpiOptimConfig,
+    DpiTrainConfig,
+    GyroModelConfig,
+    GyroTrainConfig,
+    OptimConfig,
 )
 from imuedge.train.gyro_batches import GyroCropSampler, GyroTrainingSequence, step_times_s  # noqa: E402
 from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss  # noqa: E402

@@ -12,6 +12,7 @@ import torch
 
 from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
+from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.core.rotations import so3_log
 from imuedge.train.preintegration import imu_increments, truth_increments
 from imuedge.train.training_data import model_input
@@ -27,11 +28,12 @@ class DpiSequence:
     targets: dict[str, np.ndarray]  # dq (M, 4), dv (M, 3), dp (M, 3), dt (M,), imu_dq/imu_dv/imu_dp, valid (M,)
 
 
-def prepare_dpi_sequence(recording: Recording, window_frames: int, rest_calibration: bool) -> DpiSequence:
+def prepare_dpi_sequence(recording: Recording, window_frames: int, rest_calibration: bool,
+                         rest_window_s: float = REST_WINDOW_S) -> DpiSequence:
     if recording.pos_ref_m is None:
         raise DataError(f"recording {recording.name!r}: DPI-LSTM needs reference positions")
     vel = recording.vel_ref_m_s if recording.vel_ref_m_s is not None else reference_velocity_m_s(recording)
-    imu = model_input(recording, rest_calibration).imu
+    imu = model_input(recording, rest_calibration, rest_window_s).imu
     ends = np.arange(window_frames, recording.n_samples)
     starts = ends - window_frames
     truth = truth_increments(recording.t_s, recording.quat_ref, recording.pos_ref_m, vel, starts, ends)

@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 
 from imuedge.core.recording import Recording
-from imuedge.train.baselines.alignment import align_heading_at
+from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.core.rotations import level_from_accelerometer
+from imuedge.train.baselines.alignment import align_heading_at
 from imuedge.train.baselines.mahony import mahony_6d
-from imuedge.core.rest_calibration import check_rest, specific_force_bias_m_s2
 from imuedge.train.dpi_data import reference_velocity_m_s
 from imuedge.train.dpi_inference import dpi_increments
 from imuedge.train.metrics import ape_translation_m, attitude_metrics_deg, position_metrics_m
@@ -28,7 +28,6 @@ from imuedge.train.preintegration import Increments, compose_increments, imu_inc
 from imuedge.train.training_data import model_input
 
 DEFAULT_SEGMENT_S = 5.0
-BASELINES = ("direct_ins", "bias_ins", "mahony_ins")
 
 
 def _subset(inc: Increments, rows: slice) -> Increments:
@@ -49,10 +48,11 @@ def compose_in_segments(recording: Recording, velocity: np.ndarray, inc: Increme
     return quats, positions
 
 
-def baseline_increments(recording: Recording, starts: np.ndarray, ends: np.ndarray) -> dict[str, Increments | None]:
+def baseline_increments(recording: Recording, starts: np.ndarray, ends: np.ndarray,
+                        rest_window_s: float = REST_WINDOW_S) -> dict[str, Increments | None]:
     t, gyr, acc = recording.t_s, recording.gyr_rad_s, recording.acc_m_s2
     out: dict[str, Increments | None] = {"direct_ins": imu_increments(t, gyr, acc, starts, ends)}
-    rest = check_rest(recording)
+    rest = check_rest(recording, rest_window_s)
     if rest.at_rest:
         acc_bias = specific_force_bias_m_s2(rest)
         out["bias_ins"] = imu_increments(t, gyr - rest.gyro_bias_rad_s, acc - acc_bias, starts, ends)
@@ -65,7 +65,8 @@ def baseline_increments(recording: Recording, starts: np.ndarray, ends: np.ndarr
 
 
 def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Recording, rest_calibration: bool,
-                           segment_s: float = DEFAULT_SEGMENT_S, plots_dir: str | None = None) -> dict[str, Any]:
+                           rest_window_s: float = REST_WINDOW_S, segment_s: float = DEFAULT_SEGMENT_S,
+                           plots_dir: str | None = None) -> dict[str, Any]:
     """{"position": {method: metrics}, "attitude": {method: metrics}} for one recording."""
     w = next(iter(models.values()))[0].window_frames if models else 40
     k0 = max(recording.first_valid_index(), w)
@@ -73,8 +74,8 @@ def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Record
     starts = ends - w
     velocity = recording.vel_ref_m_s if recording.vel_ref_m_s is not None else reference_velocity_m_s(recording)
     per_segment = max(1, int(round(segment_s * recording.rate_hz / w)))
-    increments = baseline_increments(recording, starts, ends)
-    imu = model_input(recording, rest_calibration).imu
+    increments = baseline_increments(recording, starts, ends, rest_window_s)
+    imu = model_input(recording, rest_calibration, rest_window_s).imu
     for name, (model, form) in models.items():
         increments[name] = dpi_increments(model, imu, recording.t_s, ends, form)
     mask = recording.ref_valid[ends] & recording.eval_mask[ends]
@@ -101,10 +102,11 @@ def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Record
 
 
 def evaluate_dpi_on_recordings(models, recordings: list[Recording], rest_calibration: bool,
-                               segment_s: float = DEFAULT_SEGMENT_S, plots_dir: str | None = None) -> dict[str, Any]:
+                               rest_window_s: float = REST_WINDOW_S, segment_s: float = DEFAULT_SEGMENT_S,
+                               plots_dir: str | None = None) -> dict[str, Any]:
     from imuedge.train.baselines.evaluate import mean_over_recordings
 
-    rows = [evaluate_dpi_recording(models, r, rest_calibration, segment_s, plots_dir) for r in recordings]
+    rows = [evaluate_dpi_recording(models, r, rest_calibration, rest_window_s, segment_s, plots_dir) for r in recordings]
     position = mean_over_recordings(rows, "position")
     attitude = mean_over_recordings(rows, "attitude")
     mean = {m: {"position": position[m], "attitude": attitude[m]} for m in position}

@@ -15,11 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from imuedge.core.errors import ConfigError, ModelError
 from imuedge.core.dvl_dead_reckoning import dvl_dead_reckoning_m
+from imuedge.core.errors import ConfigError, ModelError
+from imuedge.core.manifest import GYRO_KINDS
 from imuedge.core.recording import Recording
-from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
 from imuedge.core.rest_calibration import REST_WINDOW_S
+from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
 from imuedge.train.baselines.evaluate import attitude_estimates, integrate_from_reference, mean_over_recordings
 from imuedge.train.checkpoint import load_model
 from imuedge.train.datasets.load import iter_recordings
@@ -27,7 +28,6 @@ from imuedge.train.datasets.resample import resample_recording
 from imuedge.train.gyro_inference import corrected_rates_rad_s
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, rpe
 
-GYRO_KINDS = ("ugdn", "gyros_net")
 RPE_DELTA_S = 20.0
 
 
@@ -163,7 +163,7 @@ def evaluate_models(model_paths: list[str], data: str, split: str = "test", plot
         from imuedge.train.dpi_evaluation import evaluate_dpi_on_recordings
 
         result = evaluate_dpi_on_recordings({m.name: (m.model, m.checkpoint["form"]) for m in models}, recordings,
-                                            models[0].rest_calibration, plots_dir=plots_dir)
+                                            models[0].rest_calibration, models[0].rest_window_s, plots_dir=plots_dir)
         text = format_dpi_report(result)
     result.update({"models": {m.name: str(p) for m, p in zip(models, model_paths)}, "data": str(data), "split": split})
     return {"data": result, "text": text}

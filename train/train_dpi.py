@@ -8,13 +8,11 @@ Adam, gradient clipping at 0.5, the data + physics loss of ``losses.dpi_loss``.
 
 from __future__ import annotations
 
-import sys
 import time
 from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from imuedge.core.config import config_to_dict
 from imuedge.core.errors import ConfigError
@@ -23,8 +21,8 @@ from imuedge.train.config_schema import DpiTrainConfig
 from imuedge.train.dpi_data import DpiSequence, prepare_dpi_sequence, target_statistics, targets_to_torch
 from imuedge.train.losses.dpi_loss import dpi_loss
 from imuedge.train.models import build_model
-from imuedge.train.train_gyro import seed_everything
 from imuedge.train.training_data import input_statistics, load_split
+from imuedge.train.training_loop import run_training_loop, seed_everything
 
 VARIANTS = {(False, False): "lstm", (False, True): "pi_lstm", (True, False): "d_lstm", (True, True): "dpi_lstm"}
 
@@ -99,7 +97,7 @@ def train_dpi(cfg: DpiTrainConfig, progress: bool = True) -> dict[str, Any]:
     started = time.perf_counter()
     recordings, split = load_split(cfg.data)
     w = cfg.model.window_frames
-    sequences = [prepare_dpi_sequence(r, w, cfg.data.rest_calibration) for r in recordings["train"]]
+    sequences = [prepare_dpi_sequence(r, w, cfg.data.rest_calibration, cfg.data.rest_window_s) for r in recordings["train"]]
     stats_np = target_statistics(sequences)
     model_args = _model_args(cfg)
     model = build_model("dpi_lstm", model_args)
@@ -111,39 +109,35 @@ def train_dpi(cfg: DpiTrainConfig, progress: bool = True) -> dict[str, Any]:
     stateful = cfg.model.form == "stateful"
     source = StreamChunks(sequences, cfg.optim.tbptt_frames, noise_std, cfg.seed) if stateful \
         else WindowBatches(sequences, w, noise_std, cfg.seed)
-    state = model.initial_state(len(sequences)) if stateful else None
-    losses = []
-    model.train()
-    bar = tqdm(range(cfg.optim.steps), desc=f"train {cfg.name}", disable=not progress, file=sys.stderr)
-    for _ in bar:
+    carried = [model.initial_state(len(sequences)) if stateful else None]  # the LSTM state between chunks
+
+    def loss_step():
         if stateful:
             imu, targets, restarted = source.next()
-            h, c = (s.detach() for s in state)
+            h, c = (s.detach() for s in carried[0])
             for i in restarted:
                 h[:, i], c[:, i] = 0.0, 0.0
-            translation, quat, quat_raw, state = model.forward_sequence(imu, (h, c))
+            translation, quat, quat_raw, carried[0] = model.forward_sequence(imu, (h, c))
         else:
             imu, targets = source.batch(cfg.optim.batch_windows)
             translation, quat, quat_raw = model.forward_window(imu)
         loss, terms = dpi_loss(translation, quat, quat_raw, targets, stats, cfg.loss)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.optim.grad_clip_norm)
-        optimizer.step()
-        losses.append(loss.item())
-        bar.set_postfix(loss=f"{losses[-1]:.4g}", data=f"{terms['data']:.3g}")
+        return loss, {"data": f"{terms['data']:.3g}"}
+
+    losses = run_training_loop(model, optimizer, loss_step, cfg.optim.steps, cfg.name, cfg.optim.grad_clip_norm,
+                               progress=progress)
     train_time_s = time.perf_counter() - started
     model.eval()
     rate_hz = float(np.median([r.rate_hz for r in recordings["train"]]))
     metrics = evaluate_dpi_on_recordings({variant_name(cfg): (model, cfg.model.form)}, recordings["test"],
-                                         cfg.data.rest_calibration)
+                                         cfg.data.rest_calibration, cfg.data.rest_window_s)
     payload = {
         "config": config_to_dict(cfg),
         "variant": variant_name(cfg),
         "form": cfg.model.form,
         "split": split,
-        "inputs": {"rate_hz": rate_hz, "rest_calibration": cfg.data.rest_calibration, "channels": "gyr_rad_s(3), acc_m_s2(3)",
-                   "window_frames": w},
+        "inputs": {"rate_hz": rate_hz, "rest_calibration": cfg.data.rest_calibration,
+                   "rest_window_s": cfg.data.rest_window_s, "channels": "gyr_rad_s(3), acc_m_s2(3)", "window_frames": w},
         "target_statistics": {k: v.tolist() for k, v in stats_np.items()},
         "metrics": {"test": metrics["mean"][variant_name(cfg)], "test_all_methods": metrics["mean"]},
         "loss_history": losses,

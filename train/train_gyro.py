@@ -9,16 +9,14 @@ from __future__ import annotations
 
 import copy
 import math
-import sys
 import time
 from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from imuedge.core.errors import ConfigError
 from imuedge.core.config import config_to_dict
+from imuedge.core.errors import ConfigError
 from imuedge.train.baselines.evaluate import integrate_from_reference
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import GyroTrainConfig
@@ -28,13 +26,7 @@ from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss
 from imuedge.train.metrics import orientation_errors_deg
 from imuedge.train.models import build_model
 from imuedge.train.training_data import input_statistics, load_split, model_input
-
-
-def seed_everything(seed: int, threads: int) -> None:
-    torch.manual_seed(seed)
-    np.random.seed(seed)
-    torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(True)
+from imuedge.train.training_loop import run_training_loop, seed_everything
 
 
 def _model_args(cfg: GyroTrainConfig) -> dict[str, Any]:
@@ -103,26 +95,22 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
         optimizer, T_0=cfg.optim.restart_period_steps, T_mult=2, eta_min=cfg.optim.min_lr)
-    losses = []
     best = _Best(recordings["validation"], cfg.data.rest_calibration, cfg.data.rest_window_s)
     best.consider(model, 0)
-    model.train()
-    bar = tqdm(range(cfg.optim.steps), desc=f"train {cfg.name}", disable=not progress, file=sys.stderr)
-    for step in bar:
+
+    def loss_step():
         imu, dt, dq_ref, valid = sampler.batch(cfg.optim.batch_sequences)
         loss = cfg.loss.loss_scale * rotation_increment_loss(
             model(imu), dt, dq_ref, valid, cfg.loss.scales_frames, cfg.loss.huber_delta_rad, skip_blocks)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if cfg.optim.grad_clip_norm:
-            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.optim.grad_clip_norm)
-        optimizer.step()
-        scheduler.step()
-        losses.append(loss.item())
-        bar.set_postfix(loss=f"{losses[-1]:.4g}", lr=f"{scheduler.get_last_lr()[0]:.2g}")
-        if cfg.optim.validate_every_steps and (step + 1) % cfg.optim.validate_every_steps == 0:
-            best.consider(model, step + 1)
+        return loss, {"lr": f"{scheduler.get_last_lr()[0]:.2g}"}
+
+    def validate(step: int) -> None:
+        if cfg.optim.validate_every_steps and step % cfg.optim.validate_every_steps == 0:
+            best.consider(model, step)
             model.train()
+
+    losses = run_training_loop(model, optimizer, loss_step, cfg.optim.steps, cfg.name, cfg.optim.grad_clip_norm,
+                               scheduler, validate, progress)
     best.consider(model, cfg.optim.steps)
     best.restore(model)
     train_time_s = time.perf_counter() - started

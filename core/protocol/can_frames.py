@@ -13,7 +13,7 @@ Also SAE J1939 ARI (PGN 61482) and ACCS (PGN 61485) from an off-the-shelf IMU, a
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import can
@@ -31,7 +31,7 @@ J1939_FIRST_INVALID_RAW = 0xFB00  # SAE J1939-71: 0xFB00… reserved, 0xFE00… 
 _MAX_REMEMBERED_IDS = 4096  # extended ids whose PGN has been looked up (bounded: a noisy bus must not grow it)
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_database(dbc_path: str = str(DBC_PATH)) -> cantools.database.can.Database:
     """``imuedge.dbc``, parsed once per process."""
     return cantools.database.load_file(dbc_path)

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 DEFAULT_KP_PER_S = 0.5
 DEFAULT_KI_PER_S2 = 0.0
 

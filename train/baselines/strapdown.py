@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.core.errors import DataError
 from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
 from imuedge.core.rotations import quat_rotate
 

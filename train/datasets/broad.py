@@ -62,7 +62,3 @@ def read_broad_trial(path: str | Path) -> Recording:
     )
     return recording.validate(origin=str(path))
 
-
-def list_broad_trials(folder: str | Path) -> list[Path]:
-    """The trial files of a BROAD folder, sorted by trial number."""
-    return sorted(Path(folder).glob("[0-9][0-9]_*.hdf5"))

@@ -7,8 +7,8 @@ an EuRoC/ASL folder (holding ``mav0/``) or a folder of them, a folder of project
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording

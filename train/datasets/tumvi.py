@@ -58,7 +58,3 @@ def read_tumvi_room(imu_csv: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) -
     )
     return recording.validate(origin=str(imu_path))
 
-
-def list_tumvi_rooms(folder: str | Path) -> list[Path]:
-    """The IMU CSVs of a TUM-VI folder (those with a ground-truth CSV beside them)."""
-    return sorted(p for p in Path(folder).glob("dataset-*.csv") if not p.stem.endswith("_gt"))
