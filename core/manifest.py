@@ -349,10 +349,11 @@ class _Fields:
 
 
 def _shape(value: Any, where: str, name: str, symbolic: bool) -> tuple:
+    """Tensor shapes: integers ≥ 0 (a conv with kernel 1 buffers 0 frames), or "T" for the frame axis of I/O."""
     ok = isinstance(value, list) and value and all(
-        (type(d) is int and d > 0) or (symbolic and d == FRAMES_AXIS) for d in value)
+        (type(d) is int and d >= 0) or (symbolic and d == FRAMES_AXIS) for d in value)
     if not ok:
-        raise ModelError(f"{where}: {name}.shape = {value!r}, expected a list of positive integers"
+        raise ModelError(f"{where}: {name}.shape = {value!r}, expected a list of integers ≥ 0"
                          + (f" (or {FRAMES_AXIS!r} for the frame axis)" if symbolic else ""))
     return tuple(value)
 

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Set up a virtual environment with every extra and run the whole test suite.
+# Set up a virtual environment with every extra, lint, and run the whole test suite.
 # Tests that need the shared BROAD / TUM-VI recordings skip (and say why) when ../shared/data is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -e ".[train,dev]"
+.venv/bin/ruff check .   # lint (pyproject [tool.ruff]) before the tests
 .venv/bin/python -m pytest "$@"
