@@ -7,6 +7,7 @@ Two tasks: ``gyro`` (UGDN, Gyros-Net: corrected rates under the rotation-increme
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 
 @dataclass
@@ -30,7 +31,7 @@ class AugmentConfig:
 
 @dataclass
 class GyroModelConfig:
-    kind: str  # "ugdn" | "gyros_net"
+    kind: Literal["ugdn", "gyros_net"]  # the gyro denoisers of core.manifest.GYRO_KINDS
     dropout: float = 0.1
     correction_scale_rad_s: float = 0.05
 
@@ -76,7 +77,7 @@ class DpiModelConfig:
     layers: int = 2
     branch_hidden: int = 64
     dual_branch: bool = True  # False: one joint head (the LSTM / PI-LSTM ablations)
-    form: str = "window"  # "window" | "stateful"
+    form: Literal["window", "stateful"] = "window"
 
 
 @dataclass

@@ -16,6 +16,7 @@ import torch
 
 from imuedge.core.config import config_to_dict
 from imuedge.core.errors import ConfigError
+from imuedge.core.manifest import ModelKind
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import DpiTrainConfig
 from imuedge.train.dpi_data import DpiSequence, prepare_dpi_sequence, target_statistics, targets_to_torch
@@ -100,7 +101,7 @@ def train_dpi(cfg: DpiTrainConfig, progress: bool = True) -> dict[str, Any]:
     sequences = [prepare_dpi_sequence(r, w, cfg.data.rest_calibration, cfg.data.rest_window_s) for r in recordings["train"]]
     stats_np = target_statistics(sequences)
     model_args = _model_args(cfg)
-    model = build_model("dpi_lstm", model_args)
+    model = build_model(ModelKind.DPI_LSTM, model_args)
     model.set_normalization(*input_statistics([s.imu for s in sequences]), stats_np["translation_mean"], stats_np["translation_std"])
     stats = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in stats_np.items()}
     a = cfg.augment

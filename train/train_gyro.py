@@ -17,6 +17,7 @@ import torch
 
 from imuedge.core.config import config_to_dict
 from imuedge.core.errors import ConfigError
+from imuedge.core.manifest import GYRO_KINDS
 from imuedge.train.baselines.evaluate import integrate_from_reference
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import GyroTrainConfig
@@ -30,8 +31,8 @@ from imuedge.train.training_loop import run_training_loop, seed_everything
 
 
 def _model_args(cfg: GyroTrainConfig) -> dict[str, Any]:
-    if cfg.model.kind not in ("ugdn", "gyros_net"):
-        raise ConfigError(f"model.kind: {cfg.model.kind!r} is not a gyro model (ugdn, gyros_net)")
+    if cfg.model.kind not in GYRO_KINDS:  # a config built in code skips the loader's Literal check
+        raise ConfigError(f"model.kind: {cfg.model.kind!r} is not a gyro model {sorted(k.value for k in GYRO_KINDS)}")
     return {"dropout": cfg.model.dropout, "correction_scale_rad_s": cfg.model.correction_scale_rad_s}
 
 

@@ -10,13 +10,14 @@ from __future__ import annotations
 from typing import Any
 
 from imuedge.core.errors import ModelError
+from imuedge.core.manifest import ModelKind
 
 
 def build_model(kind: str, args: dict[str, Any]):
     from imuedge.train.models.dpi_lstm import DpiLstm
     from imuedge.train.models.gyro_denoiser import GyrosNet, Ugdn
 
-    classes = {"ugdn": Ugdn, "gyros_net": GyrosNet, "dpi_lstm": DpiLstm}
+    classes = {ModelKind.UGDN: Ugdn, ModelKind.GYROS_NET: GyrosNet, ModelKind.DPI_LSTM: DpiLstm}
     if kind not in classes:
-        raise ModelError(f"unknown model kind {kind!r}; expected one of {sorted(classes)}")
+        raise ModelError(f"unknown model kind {kind!r}; expected one of {sorted(k.value for k in classes)}")
     return classes[kind](**args)

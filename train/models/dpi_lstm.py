@@ -21,6 +21,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from imuedge.core.manifest import ModelKind
 from imuedge.train.rotations_torch import quat_normalize
 
 TRANSLATION_OUTPUTS = 6  # Δp (m), Δv (m/s), body frame at the window start
@@ -32,7 +33,7 @@ def _head(hidden: int, branch_hidden: int, outputs: int) -> nn.Sequential:
 
 
 class DpiLstm(nn.Module):
-    kind = "dpi_lstm"
+    kind = ModelKind.DPI_LSTM.value
 
     def __init__(self, window_frames: int = 40, hidden: int = 128, layers: int = 2, branch_hidden: int = 64,
                  dual_branch: bool = True, stateful: bool = False):

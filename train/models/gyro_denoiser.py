@@ -19,6 +19,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from imuedge.core.manifest import ModelKind
 from imuedge.train.models.causal_conv import CausalConvBlock, receptive_field_frames
 
 
@@ -71,7 +72,7 @@ class _GyroDenoiser(nn.Module):
 
 
 class GyrosNet(_GyroDenoiser):
-    kind = "gyros_net"
+    kind = ModelKind.GYROS_NET.value
 
     def __init__(self, channels: tuple[int, ...] = (16, 32, 64, 128), kernel: int = 7,
                  dilations: tuple[int, ...] = (1, 4, 16, 64), dropout: float = 0.1,
@@ -93,7 +94,7 @@ class GyrosNet(_GyroDenoiser):
 
 
 class Ugdn(_GyroDenoiser):
-    kind = "ugdn"
+    kind = ModelKind.UGDN.value
 
     def __init__(self, channels: tuple[int, ...] = (16, 64, 128, 3), kernel: int = 7,
                  dilations: tuple[int, ...] = (1, 4, 16, 1), dropout: float = 0.1, lstm_layers: int = 2,
