@@ -1,4 +1,5 @@
-"""Vehicle runtime: numpy + onnxruntime + python-can + pyserial + cantools + pymavlink. Never torch.
+"""The vehicle loop: numpy + onnxruntime + python-can + pyserial + cantools + pymavlink. Never torch.
 
-Also the home of the numpy maths and the recording type that firmware_sim/ and train/ share.
+What the stages share (rotations, recordings, protocols, the manifest) is in ``imuedge.core``; this
+package is only what runs on the vehicle: the links, decoders, estimator and loop.
 """

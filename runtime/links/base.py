@@ -9,10 +9,20 @@ None, raising TransportError), ``decode``, ``send_outputs``, ``send_health``. ``
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 
 from imuedge.core.errors import TransportError
 
 SEND_TIMEOUT_S = 0.002  # a send that cannot go out this fast is dropped and counted: the loop never waits on a port
+
+
+@contextmanager
+def as_transport_error(known_failures: tuple[type[BaseException], ...]):
+    """Re-raise a link's known failures as TransportError (not on the per-frame path: a try is cheaper there)."""
+    try:
+        yield
+    except known_failures as exc:
+        raise TransportError(f"{type(exc).__name__}: {exc}") from exc
 
 
 class Link:

@@ -11,7 +11,7 @@ import can
 from imuedge.core.errors import TransportError
 from imuedge.core.protocol.can_frames import CanCodec
 from imuedge.runtime.imu_decoders import CanImuDecoder
-from imuedge.runtime.links.base import SEND_TIMEOUT_S, Link
+from imuedge.runtime.links.base import SEND_TIMEOUT_S, Link, as_transport_error
 from imuedge.runtime.runtime_config import CanSourceConfig
 
 # What python-can and the serial layers below it raise when an adapter fails or goes away
@@ -43,23 +43,19 @@ class CanLink(Link):
         kwargs.pop("fast", None)
         if self.cfg.bitrate is not None:
             kwargs["bitrate"] = self.cfg.bitrate
-        try:
+        with as_transport_error(KNOWN_FAILURES):
             if self._fast_slcan:
                 from imuedge.runtime.fast_slcan import FastSlcanBus
 
                 self.bus = FastSlcanBus(channel=self.cfg.channel, **kwargs)
             else:
                 self.bus = can.Bus(interface=self.cfg.interface, channel=self.cfg.channel, **kwargs)
-        except KNOWN_FAILURES as exc:
-            raise TransportError(str(exc)) from exc
 
     def _close(self) -> None:
         bus, self.bus = self.bus, None
         if bus is not None:
-            try:
+            with as_transport_error(KNOWN_FAILURES):
                 bus.shutdown()
-            except KNOWN_FAILURES as exc:
-                raise TransportError(str(exc)) from exc
 
     def _read(self, timeout_s: float):
         try:

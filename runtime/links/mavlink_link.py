@@ -12,7 +12,7 @@ import serial
 from imuedge.core.errors import TransportError
 from imuedge.core.protocol.mavlink_frames import new_mavlink, send_outputs
 from imuedge.runtime.imu_decoders import MavlinkImuDecoder
-from imuedge.runtime.links.base import SEND_TIMEOUT_S, Link
+from imuedge.runtime.links.base import SEND_TIMEOUT_S, Link, as_transport_error
 from imuedge.runtime.runtime_config import MavlinkSourceConfig
 
 KNOWN_FAILURES = (serial.SerialException, OSError, ValueError)  # a vanished pty, a port that will not open
@@ -31,18 +31,14 @@ class MavlinkLink(Link):
 
     # --- primitives -----------------------------------------------------------------------
     def _open(self) -> None:
-        try:
+        with as_transport_error(KNOWN_FAILURES):
             self.port = serial.serial_for_url(self.cfg.device, baudrate=self.cfg.baud, timeout=0.01)
-        except KNOWN_FAILURES as exc:
-            raise TransportError(str(exc)) from exc
 
     def _close(self) -> None:
         port, self.port = self.port, None
         if port is not None:
-            try:
+            with as_transport_error(KNOWN_FAILURES):
                 port.close()
-            except KNOWN_FAILURES as exc:
-                raise TransportError(str(exc)) from exc
 
     def _read(self, timeout_s: float):
         if self._queue:
