@@ -61,3 +61,18 @@ def test_mavlink_frames_are_ned_frd():
     assert yaw == pytest.approx(np.pi / 2)
     roll = np.arctan2(2 * (q[0] * q[1] + q[2] * q[3]), 1 - 2 * (q[1] ** 2 + q[2] ** 2))
     assert abs(roll) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_health_fault_codes_are_the_dbc_value_table(codec):
+    """The health frame's last_fault reads the same on the bus (DBC), in the log and in Health."""
+    from imuedge.runtime.health import FAULT_CODES
+
+    table = codec.health.get_signal_by_name("last_fault").choices
+    assert {str(name): int(code) for code, name in table.items() if int(code) != 0} == FAULT_CODES
+
+
+def test_j1939_invalid_and_range_limits_come_from_the_dbc(codec):
+    """Raw 0xFB00 and up are reserved / error / not available (J1939-71): 252 °/s and 322.56 m/s² here."""
+    assert codec.j1939_rate_invalid_from_deg_s == pytest.approx(0xFB00 / 128 - 250)
+    assert codec.j1939_accel_invalid_from_m_s2 == pytest.approx(0xFB00 * 0.01 - 320)
+    assert (codec.pgn_ari, codec.pgn_accs) == (61482, 61485)
