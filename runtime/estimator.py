@@ -12,8 +12,9 @@ kind. ``on_sample`` reads as its steps:
    buffers keep their time base, and resets the model state after a longer one (counted);
 3. the model step; if it raises or misses its deadline, the rest-calibrated raw gyro is used for
    this sample and ``state.fallback`` says so;
-4. attitude q ← q ⊗ exp(ω·Δt) (the output carries the attitude at this sample, as the offline
-   integration does) and the navigator's position.
+4. the attitude stage (``core/attitude_filter.py``: open-loop q ← q ⊗ exp(ω·Δt), Mahony or VQF, fed by this
+   sample's rate and specific force; the output carries the attitude at this sample, as offline) and the
+   navigator's position.
 
 The estimator counts faults and events in ``Health`` but never sets its mode (the loop owns it).
 """
@@ -25,9 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imuedge.core.attitude_filter import make_attitude_filter
 from imuedge.core.model_directory import ModelDirectory
 from imuedge.core.rotations import level_from_accelerometer
-from imuedge.runtime.attitude_step import integrate_attitude
 from imuedge.runtime.gap_policy import FILL, GapPolicy
 from imuedge.runtime.model_stepper import ModelStepper
 from imuedge.runtime.navigators import DpiNavigator, DvlNavigator, Navigator
@@ -82,6 +83,7 @@ class Estimator:
         self.stepper = ModelStepper(directory, cfg.precision)
         self.rest = RestCalibrator(c.rest_window_s, directory.sample_rate_hz, c.rest_calibration)
         self.gaps = GapPolicy(c.max_fill_frames)
+        self.attitude = make_attitude_filter(cfg.attitude, c.period_s)
         manifest = directory.manifest
         self.navigator: Navigator = (DpiNavigator(cfg.initial_position_m, manifest.increment_window_frames, c.period_s)
                                      if manifest.is_dpi else DvlNavigator(cfg.initial_position_m))
@@ -98,6 +100,7 @@ class Estimator:
         self.rest.reset()
         self.stepper.reset()
         self.navigator.reset()
+        self._attitude_started = False
 
     # --- read-outs (the loop, the recorder and the output encoders use these) --------------------
     @property
@@ -231,7 +234,10 @@ class Estimator:
         s = self.state
         q = self._quat_floats
         q[:] = s.quat  # the attitude at this sample stays in state.quat until it is recorded and sent
+        if not self._attitude_started:  # the filter starts from the first attitude (levelled, or from the config)
+            self.attitude.reset(q)
+            self._attitude_started = True
         self.navigator.advance(q, dt_s)
-        r = s.rate_rad_s
-        integrate_attitude(q, float(r[0]), float(r[1]), float(r[2]), dt_s)
+        r, a = s.rate_rad_s, self.last_acc_m_s2
+        self.attitude.advance(q, float(r[0]), float(r[1]), float(r[2]), float(a[0]), float(a[1]), float(a[2]), dt_s)
         s.quat[:] = q

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.runtime.attitude_step import rotate
+from imuedge.core.attitude_step import rotate
 from imuedge.runtime.dpi_pose import DpiPose
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Optional
 
+from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import load_config
 from imuedge.core.errors import ConfigError
 
@@ -83,6 +84,7 @@ class EstimatorConfig:
     reset_after_gap_s: float = 0.5  # where the receptive field is unbounded (a stateful LSTM)
     deadline_s: Optional[float] = None  # a step slower than this falls back; default 0.8 sample periods
     initial_position_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    attitude: AttitudeConfig = field(default_factory=AttitudeConfig)  # integrate | mahony | vqf, fed by the model's rates
 
     def __post_init__(self):
         _check_vector("initial_position_m", self.initial_position_m, 3)

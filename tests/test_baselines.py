@@ -9,6 +9,7 @@ import pytest
 from synthetic import rotating_recording
 
 from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.mahony_filter import mahony_6d
 from imuedge.core.recording import Recording
 from imuedge.core.recording_file import write_recording
 from imuedge.core.rest_calibration import check_rest
@@ -24,7 +25,6 @@ from imuedge.core.rotations import (
 )
 from imuedge.train.baselines.alignment import align_heading_at
 from imuedge.train.baselines.evaluate import attitude_estimates, evaluate_baselines
-from imuedge.train.baselines.mahony import mahony_6d
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.metrics import orientation_errors_deg
 

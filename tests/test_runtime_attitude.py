@@ -2,8 +2,8 @@
 
 import numpy as np
 
+from imuedge.core.attitude_step import integrate_attitude, rotate
 from imuedge.core.rotations import integrate_rates, quat_rotate
-from imuedge.runtime.attitude_step import integrate_attitude, rotate
 
 
 def test_integrate_attitude_matches_integrate_rates_over_a_long_run():

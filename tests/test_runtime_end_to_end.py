@@ -157,3 +157,42 @@ def test_dpi_lstm_runtime_composes_a_pose_from_its_increments(uav_recording_10s,
     assert np.all(np.isfinite(position)) and np.linalg.norm(position[-1]) > 1.0
     steps = np.linalg.norm(np.diff(position, axis=0), axis=1) > 0
     assert 0.02 <= steps.mean() <= 0.03  # the pose moves once per 40-frame increment (1/40 = 0.025 of samples)
+
+
+def _vqf_available() -> bool:
+    try:
+        import vqf  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("attitude_filter", ["mahony", pytest.param("vqf", marks=pytest.mark.skipif(
+    not _vqf_available(), reason="the vqf package is not installed (workstation extra)"))])
+def test_runtime_fused_attitude_equals_offline_fused_attitude(tmp_path, attitude_filter):
+    """The attitude stage fed by the model's rates: the runtime's attitude frames equal the offline stage
+    (``core.attitude_filter.fused_attitude``, as ``imuedge eval`` runs it) on the same wire-quantised inputs."""
+    import can
+
+    from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
+    from imuedge.core.rest_calibration import check_rest
+    from imuedge.core.rotations import level_from_accelerometer, quat_angle_rad, quat_conjugate, quat_multiply
+    from imuedge.firmware_sim.stream import CanSink, stream_recording
+
+    recording = auv_recording(30.0, seed=5)
+    cfg = AttitudeConfig(filter=attitude_filter)
+    channel = f"e2e-fused-{attitude_filter}"
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel=channel, deadline_s=1.0, attitude=cfg)).start()
+    bus = can.Bus(interface="virtual", channel=channel)
+    stream_recording(recording, CanSink(bus), speed=0)
+    loop.join()
+    bus.shutdown()
+    out = loop.recording()
+    wire = wired(recording, "can")
+    window_s = loop.loop.estimator.coefficients.rest_window_s
+    q0 = level_from_accelerometer(check_rest(wire, window_s).acc_mean_m_s2)
+    offline = fused_attitude(cfg, offline_rates(SHIPPED_AUV_MODEL, wire), wire.acc_m_s2, 1.0 / wire.rate_hz, q0)
+    assert not np.any(out.extras["fallback"])
+    angle = quat_angle_rad(quat_multiply(quat_conjugate(offline), out.extras["quat_out"]))
+    print(f"{attitude_filter}: runtime vs offline fused attitude max {np.max(angle):.2e} rad over {len(angle)} samples")
+    assert len(angle) == recording.n_samples and np.max(angle) <= 1e-6

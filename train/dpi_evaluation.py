@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from imuedge.core.mahony_filter import mahony_6d
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.core.rotations import level_from_accelerometer
 from imuedge.train.baselines.alignment import align_heading_at
-from imuedge.train.baselines.mahony import mahony_6d
 from imuedge.train.dpi_data import reference_velocity_m_s
 from imuedge.train.dpi_inference import dpi_increments
 from imuedge.train.metrics import ape_translation_m, attitude_metrics_deg, position_metrics_m

@@ -13,11 +13,11 @@ from typing import Any
 
 import numpy as np
 
+from imuedge.core.mahony_filter import mahony_6d
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.core.rotations import integrate_rates, level_from_accelerometer
 from imuedge.train.baselines.alignment import align_heading_at, start_from_reference
-from imuedge.train.baselines.mahony import mahony_6d
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.baselines.vqf_filter import vqf_6d
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
