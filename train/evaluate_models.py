@@ -15,17 +15,19 @@ from typing import Any
 
 import numpy as np
 
+from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
 from imuedge.core.dvl_dead_reckoning import dvl_dead_reckoning_m
 from imuedge.core.errors import ConfigError, ModelError
 from imuedge.core.manifest import GYRO_KINDS
 from imuedge.core.recording import Recording
-from imuedge.core.rest_calibration import REST_WINDOW_S
-from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
+from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest
+from imuedge.core.rotations import level_from_accelerometer, quat_angle_rad, quat_conjugate, quat_multiply
+from imuedge.train.baselines.alignment import align_heading_at
 from imuedge.train.baselines.evaluate import attitude_estimates, integrate_from_reference, mean_over_recordings
 from imuedge.train.checkpoint import load_model
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.datasets.resample import resample_recording
-from imuedge.train.gyro_inference import corrected_rates_rad_s
+from imuedge.train.gyro_inference import calibration_only_rates_rad_s, corrected_rates_rad_s
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, rpe
 
 RPE_DELTA_S = 20.0
@@ -86,13 +88,38 @@ def _has_dvl(recording: Recording) -> bool:
     return {"dvl_vel_body_m_s", "dvl_valid", "ref_gyr_rad_s"} <= set(recording.extras) and recording.pos_ref_m is not None
 
 
+# The filter the models' rates are fed to in the "+vqf" rows (bias estimation off: the model owns the bias), and
+# the portable one (mahony, which the aarch64 vehicle install runs)
+FUSED_ROWS = {"vqf": AttitudeConfig(filter="vqf", vqf_bias_estimation=False), "mahony": AttitudeConfig(filter="mahony")}
+CLASSICAL_ROWS = ("raw", "rest_calibrated", "mahony", "vqf_6d", "rest_calibrated+vqf")
+
+
+def _fused_from_reference(recording: Recording, rates_rad_s: np.ndarray, cfg: AttitudeConfig) -> np.ndarray:
+    """The attitude stage over the whole recording, levelled from the first sample, heading aligned at k0."""
+    q = fused_attitude(cfg, rates_rad_s, recording.acc_m_s2, 1.0 / recording.rate_hz,
+                       level_from_accelerometer(recording.acc_m_s2[0]))
+    return align_heading_at(q, recording.quat_ref, recording.first_valid_index())
+
+
 def gyro_attitudes(models: list[LoadedModel], recording: Recording) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
+    """Open-loop rows (each model, the baselines) and fused rows: each model's rates, and its learned calibration Ĉω
+    alone (network correction off), through the attitude stage — the rows that say whether the network earns its place."""
     # the rest_calibrated baseline averages the same start-up rest as the (first) model's input
     attitudes, notes = attitude_estimates(recording, models[0].rest_window_s)
     k0 = recording.first_valid_index()
+    rest = check_rest(recording, models[0].rest_window_s)
+    if rest.at_rest:
+        attitudes["rest_calibrated+vqf"] = _fused_from_reference(recording, recording.gyr_rad_s - rest.gyro_bias_rad_s,
+                                                                 FUSED_ROWS["vqf"])
+    else:
+        attitudes["rest_calibrated+vqf"], notes["rest_calibrated+vqf"] = None, notes["rest_calibrated"]
     for m in models:
         rates = corrected_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
         attitudes[m.name] = integrate_from_reference(recording, rates, k0)
+        for filter_name, cfg in FUSED_ROWS.items():
+            attitudes[f"{m.name}+{filter_name}"] = _fused_from_reference(recording, rates, cfg)
+        calibrated = calibration_only_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
+        attitudes[f"{m.name}_ccal_only+vqf"] = _fused_from_reference(recording, calibrated, FUSED_ROWS["vqf"])
     if _has_dvl(recording):
         attitudes["sins_fog"] = integrate_from_reference(recording, recording.extras["ref_gyr_rad_s"], k0)
     return attitudes, notes
@@ -143,10 +170,36 @@ def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording],
         plot_error_cdfs(Path(plots_dir) / "orientation_error_cdf.png", per_recording_errors,
                         {r.name: r.eval_mask & r.ref_valid for r in recordings})
     out = {"recordings": results, "mean": {"attitude": mean_over_recordings(results, "attitude")}}
+    out["deploy_verdicts"] = deploy_verdicts(out["mean"]["attitude"], [m.name for m in models])
     if dvl_results:
         out["dvl_recordings"] = dvl_results
         out["mean"]["dvl"] = mean_over_recordings(dvl_results, "dvl")
     return out
+
+
+def deploy_verdicts(means: dict[str, dict], model_names: list[str], metric: str = "total_deg") -> dict[str, dict]:
+    """Per model pipeline (alone, +vqf, +mahony): its mean ``metric`` against the best classical row on the same
+    recordings, and whether it beats it (a negative margin beats it)."""
+    classical = {m: means[m][metric] for m in CLASSICAL_ROWS if m in means and metric in means[m]}
+    best_name = min(classical, key=classical.get)
+    verdicts = {}
+    for name in model_names:
+        for row in (name, f"{name}+vqf", f"{name}+mahony"):
+            if row in means and metric in means[row]:
+                value = means[row][metric]
+                verdicts[row] = {metric: value, "best_classical": best_name, "best_classical_value": classical[best_name],
+                                 "margin_relative": (value - classical[best_name]) / classical[best_name],
+                                 "beats_best_classical": bool(value < classical[best_name])}
+    return verdicts
+
+
+def format_deploy_verdicts(verdicts: dict[str, dict], metric: str = "total_deg") -> str:
+    lines = [f"deploy verdict ({metric}, mean over these recordings, against the best classical row):"]
+    for row, v in verdicts.items():
+        word = "BEATS" if v["beats_best_classical"] else "does NOT beat"
+        lines.append(f"  {row:24s} {v[metric]:.3f} {word} {v['best_classical']} ({v['best_classical_value']:.3f}) "
+                     f"by {-v['margin_relative']:+.1%}")
+    return "\n".join(lines)
 
 
 def evaluate_models(model_paths: list[str], data: str, split: str = "test", plots_dir: str | None = None) -> dict[str, Any]:
@@ -158,7 +211,7 @@ def evaluate_models(model_paths: list[str], data: str, split: str = "test", plot
         Path(plots_dir).mkdir(parents=True, exist_ok=True)
     if models[0].is_gyro:
         result = evaluate_gyro_models(models, recordings, plots_dir)
-        text = format_gyro_report(result)
+        text = format_gyro_report(result) + "\n\n" + format_deploy_verdicts(result["deploy_verdicts"])
     else:
         from imuedge.train.dpi_evaluation import evaluate_dpi_on_recordings
 

@@ -17,3 +17,11 @@ def corrected_rates_rad_s(model: torch.nn.Module, recording: Recording, rest_cal
     imu = model_input(recording, rest_calibration, rest_window_s).imu
     out = model.eval()(torch.from_numpy(imu.astype(np.float32)).unsqueeze(0))
     return out[0].double().numpy()
+
+
+@torch.no_grad()
+def calibration_only_rates_rad_s(model: torch.nn.Module, recording: Recording, rest_calibration: bool,
+                                 rest_window_s: float = REST_WINDOW_S) -> np.ndarray:
+    """(N, 3) rates with only the model's learned calibration Ĉω applied (its network correction switched off)."""
+    imu = model_input(recording, rest_calibration, rest_window_s).imu
+    return imu[:, :3] @ model.calibration_matrix().double().numpy().T
