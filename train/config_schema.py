@@ -26,6 +26,8 @@ class AugmentConfig:
     gyro_noise_std_rad_s: float = 0.0
     acc_noise_std_m_s2: float = 0.0
     gyro_bias_std_rad_s: float = 0.0  # constant per training crop
+    gyro_scale_std: float = 0.0  # per crop: a new scale error per axis (relative), as another power-up would have
+    gyro_misalignment_std_rad: float = 0.0  # per crop: small off-diagonal (cross-axis) terms
     acc_bias_std_m_s2: float = 0.0
 
 
@@ -54,6 +56,10 @@ class OptimConfig:
     sequence_frames: int = 8192  # training crop length
     grad_clip_norm: float | None = None
     validate_every_steps: int = 50  # with data.validation: score there and keep the best weights (step 0 included)
+    ema_decay: float | None = None  # e.g. 0.98: validate and ship the moving average of the weights, not the last step
+    # what early stopping minimises on the validation recordings: open-loop AOE, or the total error of the rates fed
+    # to the attitude filter the vehicle runs (VQF 6D, bias estimation off) — the deployed pipeline
+    validation_metric: Literal["aoe_deg", "fused_total_deg"] = "aoe_deg"
 
 
 @dataclass

@@ -15,15 +15,19 @@ from typing import Any
 
 import numpy as np
 
-from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
+from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.dvl_dead_reckoning import dvl_dead_reckoning_m
 from imuedge.core.errors import ConfigError, ModelError
 from imuedge.core.manifest import GYRO_KINDS
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest
-from imuedge.core.rotations import level_from_accelerometer, quat_angle_rad, quat_conjugate, quat_multiply
-from imuedge.train.baselines.alignment import align_heading_at
-from imuedge.train.baselines.evaluate import attitude_estimates, integrate_from_reference, mean_over_recordings
+from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
+from imuedge.train.baselines.evaluate import (
+    attitude_estimates,
+    fused_from_reference,
+    integrate_from_reference,
+    mean_over_recordings,
+)
 from imuedge.train.checkpoint import load_model
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.datasets.resample import resample_recording
@@ -94,13 +98,6 @@ FUSED_ROWS = {"vqf": AttitudeConfig(filter="vqf", vqf_bias_estimation=False), "m
 CLASSICAL_ROWS = ("raw", "rest_calibrated", "mahony", "vqf_6d", "rest_calibrated+vqf")
 
 
-def _fused_from_reference(recording: Recording, rates_rad_s: np.ndarray, cfg: AttitudeConfig) -> np.ndarray:
-    """The attitude stage over the whole recording, levelled from the first sample, heading aligned at k0."""
-    q = fused_attitude(cfg, rates_rad_s, recording.acc_m_s2, 1.0 / recording.rate_hz,
-                       level_from_accelerometer(recording.acc_m_s2[0]))
-    return align_heading_at(q, recording.quat_ref, recording.first_valid_index())
-
-
 def gyro_attitudes(models: list[LoadedModel], recording: Recording) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
     """Open-loop rows (each model, the baselines) and fused rows: each model's rates, and its learned calibration Ĉω
     alone (network correction off), through the attitude stage — the rows that say whether the network earns its place."""
@@ -109,7 +106,7 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording) -> tuple[dic
     k0 = recording.first_valid_index()
     rest = check_rest(recording, models[0].rest_window_s)
     if rest.at_rest:
-        attitudes["rest_calibrated+vqf"] = _fused_from_reference(recording, recording.gyr_rad_s - rest.gyro_bias_rad_s,
+        attitudes["rest_calibrated+vqf"] = fused_from_reference(recording, recording.gyr_rad_s - rest.gyro_bias_rad_s,
                                                                  FUSED_ROWS["vqf"])
     else:
         attitudes["rest_calibrated+vqf"], notes["rest_calibrated+vqf"] = None, notes["rest_calibrated"]
@@ -117,9 +114,9 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording) -> tuple[dic
         rates = corrected_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
         attitudes[m.name] = integrate_from_reference(recording, rates, k0)
         for filter_name, cfg in FUSED_ROWS.items():
-            attitudes[f"{m.name}+{filter_name}"] = _fused_from_reference(recording, rates, cfg)
+            attitudes[f"{m.name}+{filter_name}"] = fused_from_reference(recording, rates, cfg)
         calibrated = calibration_only_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
-        attitudes[f"{m.name}_ccal_only+vqf"] = _fused_from_reference(recording, calibrated, FUSED_ROWS["vqf"])
+        attitudes[f"{m.name}_ccal_only+vqf"] = fused_from_reference(recording, calibrated, FUSED_ROWS["vqf"])
     if _has_dvl(recording):
         attitudes["sins_fog"] = integrate_from_reference(recording, recording.extras["ref_gyr_rad_s"], k0)
     return attitudes, notes

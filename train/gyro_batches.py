@@ -60,6 +60,10 @@ class GyroCropSampler:
         a = self.augment
         std = np.array([a.gyro_noise_std_rad_s] * 3 + [a.acc_noise_std_m_s2] * 3)
         bias = np.array([a.gyro_bias_std_rad_s] * 3 + [a.acc_bias_std_m_s2] * 3)
+        if a.gyro_scale_std or a.gyro_misalignment_std_rad:
+            m = np.eye(3) + np.diag(self.rng.normal(size=3) * a.gyro_scale_std)
+            m += (1.0 - np.eye(3)) * self.rng.normal(size=(3, 3)) * a.gyro_misalignment_std_rad
+            imu = np.concatenate([imu[:, :3] @ m.T, imu[:, 3:]], axis=1)
         return imu + self.rng.normal(size=imu.shape) * std + self.rng.normal(size=6) * bias
 
     def batch(self, n: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -15,10 +15,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import config_to_dict
 from imuedge.core.errors import ConfigError
 from imuedge.core.manifest import GYRO_KINDS
-from imuedge.train.baselines.evaluate import integrate_from_reference
+from imuedge.train.baselines.evaluate import fused_from_reference, integrate_from_reference
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import GyroTrainConfig
 from imuedge.train.gyro_batches import GyroCropSampler, GyroTrainingSequence, step_times_s
@@ -27,7 +28,7 @@ from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss
 from imuedge.train.metrics import orientation_errors_deg
 from imuedge.train.models import build_model
 from imuedge.train.training_data import input_statistics, load_split, model_input
-from imuedge.train.training_loop import run_training_loop, seed_everything
+from imuedge.train.training_loop import WeightAverage, run_training_loop, seed_everything
 
 
 def _model_args(cfg: GyroTrainConfig) -> dict[str, Any]:
@@ -41,11 +42,16 @@ def _training_sequences(recordings, rest_calibration: bool, rest_window_s: float
                                  r.quat_ref, r.ref_valid) for r in recordings]
 
 
-def score_on_recordings(model, recordings, rest_calibration: bool, rest_window_s: float) -> dict[str, Any]:
-    """Per test recording and mean orientation errors of open-loop integration of the corrected rates."""
+VALIDATION_FILTER = AttitudeConfig(filter="vqf", vqf_bias_estimation=False)
+
+
+def score_on_recordings(model, recordings, rest_calibration: bool, rest_window_s: float, fused: bool = False) -> dict[str, Any]:
+    """Per recording and mean orientation errors of the corrected rates, integrated open loop (default) or fed to the
+    attitude filter the vehicle runs (``fused``)."""
     rows = {}
     for r in recordings:
-        q = integrate_from_reference(r, corrected_rates_rad_s(model, r, rest_calibration, rest_window_s), r.first_valid_index())
+        rates = corrected_rates_rad_s(model, r, rest_calibration, rest_window_s)
+        q = fused_from_reference(r, rates, VALIDATION_FILTER) if fused else integrate_from_reference(r, rates, r.first_valid_index())
         rows[r.name] = orientation_errors_deg(q, r.quat_ref, r.eval_mask & r.ref_valid)
     keys = [k for k in next(iter(rows.values())) if k != "n_samples"] if rows else []
     return {"recordings": rows, "mean": {k: float(np.mean([row[k] for row in rows.values()])) for k in keys}}
@@ -58,10 +64,11 @@ class _Best:
     plain integration of the input) competes too, so training never ships something worse there.
     """
 
-    def __init__(self, recordings, rest_calibration: bool, rest_window_s: float):
+    def __init__(self, recordings, rest_calibration: bool, rest_window_s: float, metric: str = "aoe_deg"):
         self.recordings, self.rest_calibration, self.rest_window_s = recordings, rest_calibration, rest_window_s
+        self.metric = metric
         self.history: list[tuple[int, float]] = []
-        self.step, self.aoe_deg, self.state = None, float("inf"), None
+        self.step, self.value, self.state = None, float("inf"), None
 
     def consider(self, model, step: int) -> None:
         if not self.recordings:
@@ -69,10 +76,12 @@ class _Best:
             return
         if self.history and self.history[-1][0] == step:
             return
-        aoe = score_on_recordings(model.eval(), self.recordings, self.rest_calibration, self.rest_window_s)["mean"]["aoe_deg"]
-        self.history.append((step, aoe))
-        if aoe < self.aoe_deg:
-            self.step, self.aoe_deg, self.state = step, aoe, copy.deepcopy(model.state_dict())
+        fused = self.metric == "fused_total_deg"
+        scores = score_on_recordings(model.eval(), self.recordings, self.rest_calibration, self.rest_window_s, fused)
+        value = scores["mean"]["total_deg" if fused else "aoe_deg"]
+        self.history.append((step, value))
+        if value < self.value:
+            self.step, self.value, self.state = step, value, copy.deepcopy(model.state_dict())
 
     def restore(self, model) -> None:
         if self.state is not None:
@@ -96,8 +105,9 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
         optimizer, T_0=cfg.optim.restart_period_steps, T_mult=2, eta_min=cfg.optim.min_lr)
-    best = _Best(recordings["validation"], cfg.data.rest_calibration, cfg.data.rest_window_s)
+    best = _Best(recordings["validation"], cfg.data.rest_calibration, cfg.data.rest_window_s, cfg.optim.validation_metric)
     best.consider(model, 0)
+    average = WeightAverage(model, cfg.optim.ema_decay) if cfg.optim.ema_decay else None
 
     def loss_step():
         imu, dt, dq_ref, valid = sampler.batch(cfg.optim.batch_sequences)
@@ -106,12 +116,16 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
         return loss, {"lr": f"{scheduler.get_last_lr()[0]:.2g}"}
 
     def validate(step: int) -> None:
+        if average is not None:
+            average.update(model)
         if cfg.optim.validate_every_steps and step % cfg.optim.validate_every_steps == 0:
-            best.consider(model, step)
+            best.consider(model if average is None else average.model, step)
             model.train()
 
     losses = run_training_loop(model, optimizer, loss_step, cfg.optim.steps, cfg.name, cfg.optim.grad_clip_norm,
                                scheduler, validate, progress)
+    if average is not None:  # from here on the averaged weights are the model
+        model.load_state_dict(average.model.state_dict())
     best.consider(model, cfg.optim.steps)
     best.restore(model)
     train_time_s = time.perf_counter() - started
@@ -125,7 +139,7 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
                    "receptive_field_frames": model.receptive_field_frames},
         "metrics": {"test": metrics["mean"], "test_recordings": metrics["recordings"]},
         "loss_history": losses,
-        "validation": {"history": best.history, "best_step": best.step},
+        "validation": {"history": best.history, "best_step": best.step, "metric": best.metric},
         "train_time_s": train_time_s,
         "parameters": sum(p.numel() for p in model.parameters()),
     }

@@ -4,6 +4,7 @@ a hook after each step (validation, early stopping). Each trainer supplies only 
 
 from __future__ import annotations
 
+import copy
 import sys
 from collections.abc import Callable
 
@@ -43,3 +44,21 @@ def run_training_loop(model: torch.nn.Module, optimizer: torch.optim.Optimizer, 
         if after_step is not None:
             after_step(step + 1)
     return losses
+
+
+class WeightAverage:
+    """An exponential moving average of the weights (Polyak averaging): the last steps of a noisy run averaged,
+    which generalises better than any one of them. BatchNorm running statistics are copied, not averaged."""
+
+    def __init__(self, model: torch.nn.Module, decay: float):
+        self.decay = decay
+        self.model = copy.deepcopy(model).eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        for avg, live in zip(self.model.parameters(), model.parameters()):
+            avg.mul_(self.decay).add_(live.detach(), alpha=1.0 - self.decay)
+        for avg, live in zip(self.model.buffers(), model.buffers()):
+            avg.copy_(live)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
 from imuedge.core.mahony_filter import mahony_6d
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
@@ -29,6 +30,14 @@ def integrate_from_reference(recording: Recording, gyr_rad_s: np.ndarray, k0: in
     """Open-loop integration of ``gyr_rad_s`` from the reference orientation at k0 (NaN before k0)."""
     q = integrate_rates(recording.quat_ref[k0], gyr_rad_s[k0:], np.diff(recording.t_s[k0:]))
     return start_from_reference(q, recording.n_samples, k0)
+
+
+def fused_from_reference(recording: Recording, rates_rad_s: np.ndarray, cfg: AttitudeConfig) -> np.ndarray:
+    """The attitude stage (the vehicle's code) over the whole recording, levelled from the first sample, heading
+    aligned to the reference at k0 (a 6D filter cannot know the heading)."""
+    q = fused_attitude(cfg, rates_rad_s, recording.acc_m_s2, 1.0 / recording.rate_hz,
+                       level_from_accelerometer(recording.acc_m_s2[0]))
+    return align_heading_at(q, recording.quat_ref, recording.first_valid_index())
 
 
 def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_S
