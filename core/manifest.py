@@ -145,6 +145,22 @@ class SourceCheckpoint:
 
 
 @dataclass(frozen=True)
+class DeployGate:
+    """``imuedge export``'s verdict: the model's recorded test metric against the no-model baseline, same recordings
+    (lower is better); ``exported_anyway``: it failed (or could not be judged) and ``--allow-worse`` was given."""
+
+    metric: str
+    model_value: float | None
+    baseline: str
+    baseline_value: float | None
+    passes: bool
+    exported_anyway: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
 class FileEntry:
     """One file of the directory; ``sha256`` is None until the manifest is written."""
 
@@ -183,6 +199,7 @@ class Manifest:
     exported_with: dict[str, Any]
     files: dict[str, FileEntry]
     increment_window_frames: int | None = None  # DPI-LSTM: frames each pose increment spans
+    deploy_gate: DeployGate | None = None  # written by export since the gate exists
     inputs: dict[str, TensorSpec] = field(default_factory=lambda: {
         IMU_INPUT: TensorSpec((1, FRAMES_AXIS, IMU_CHANNELS), "float32", IMU_INPUT_UNITS)})
     state_io: str = STATE_IO
@@ -229,8 +246,10 @@ class Manifest:
             out["increment_window_frames"] = self.increment_window_frames
         out.update({"chunk_sizes": list(self.chunk_sizes), "receptive_field_frames": self.receptive_field_frames,
                     "input_conventions": self.input_conventions.to_dict(),
-                    "source_checkpoint": self.source_checkpoint.to_dict(), "exported_with": dict(self.exported_with),
-                    "files": {n: e.to_dict() for n, e in self.files.items()}})
+                    "source_checkpoint": self.source_checkpoint.to_dict(), "exported_with": dict(self.exported_with)})
+        if self.deploy_gate is not None:
+            out["deploy_gate"] = self.deploy_gate.to_dict()
+        out["files"] = {n: e.to_dict() for n, e in self.files.items()}
         return out
 
     @staticmethod
@@ -415,6 +434,22 @@ def _source_checkpoint(f: _Fields) -> SourceCheckpoint:
     return source
 
 
+def _deploy_gate(f: _Fields) -> DeployGate | None:
+    g = f.obj("deploy_gate", optional=True)
+    if g is None:
+        return None
+    values = {}
+    for key in ("model_value", "baseline_value"):
+        v = g.raw(key, None)
+        if v is not None and type(v) not in (int, float):
+            raise g.error(key, "a number or null")
+        values[key] = v
+    gate = DeployGate(g.text("metric"), values["model_value"], g.text("baseline"), values["baseline_value"],
+                      g.boolean("passes"), g.boolean("exported_anyway"))
+    g.done()
+    return gate
+
+
 def _parse_manifest(f: _Fields) -> Manifest:
     version = f.raw("schema_version", None)
     if version != SCHEMA_VERSION:
@@ -430,7 +465,7 @@ def _parse_manifest(f: _Fields) -> Manifest:
         receptive_field_frames=f.integer("receptive_field_frames", 1, optional=True),
         input_conventions=InputConventions(conventions.boolean("rest_calibration"),
                                            conventions.number("rest_window_s", positive=True)),
-        source_checkpoint=_source_checkpoint(f), exported_with=f.mapping("exported_with"),
+        source_checkpoint=_source_checkpoint(f), exported_with=f.mapping("exported_with"), deploy_gate=_deploy_gate(f),
         files={name: _file_entry(name, value, f.where) for name, value in f.mapping("files").items()})
     conventions.done()
     f.done()

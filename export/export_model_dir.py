@@ -29,6 +29,7 @@ from imuedge.core.manifest import (
     TensorSpec,
 )
 from imuedge.core.rest_calibration import REST_WINDOW_S
+from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, trace_to_onnx
 from imuedge.train.checkpoint import load_model
@@ -71,10 +72,12 @@ def _source(model_path: Path, out: Path, checkpoint: dict) -> SourceCheckpoint:
                             split={k: list(v) for k, v in checkpoint["split"].items()})
 
 
-def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[int, ...] = DEFAULT_CHUNKS) -> Manifest:
+def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[int, ...] = DEFAULT_CHUNKS,
+                     allow_worse: bool = False) -> Manifest:
     model, checkpoint = load_model(model_path)
     if 1 not in chunks:
         raise ModelError("chunk sizes must include 1 (model.onnx, the step the runtime loads by default)")
+    gate = deploy_gate(checkpoint, allow_worse)  # before writing anything: a refused model leaves no directory
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     step = _graph(model, checkpoint, "step")
@@ -101,6 +104,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
         exported_with={"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
                        "opset": ONNX_OPSET, "python": platform.python_version()},
         files=files,
+        deploy_gate=gate,
     )
     manifest.write(out)
     return manifest

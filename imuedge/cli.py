@@ -61,6 +61,22 @@ def _cmd_sim_allan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_cv(args: argparse.Namespace) -> int:
+    from imuedge.core.errors import ConfigError
+    from imuedge.train.cross_validation import cross_validate, format_cv, make_folds
+    from imuedge.train.run import resolve_config
+
+    cfg = resolve_config(args.config, args.set or [])
+    if cfg.task != "gyro":
+        raise ConfigError(f"{args.config}: imuedge cv runs gyro-model configs (task: gyro), got task {cfg.task!r}")
+    folds = make_folds(args.folds, cfg.data.path, cfg.data.rest_window_s)
+    if args.max_folds:
+        folds = folds[: args.max_folds]
+    result = cross_validate(cfg, folds, args.seeds, args.out, progress=lambda t: print(t, file=sys.stderr, flush=True))
+    print(json.dumps(result, indent=1) if args.json else format_cv(result))
+    return 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from imuedge.train.run import train_from_config
 
@@ -90,8 +106,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from imuedge.export.export_model_dir import export_model_dir
 
-    manifest = export_model_dir(args.model, args.out, tuple(args.chunks))
+    manifest = export_model_dir(args.model, args.out, tuple(args.chunks), args.allow_worse)
     print(f"exported {manifest.model_kind.value} -> {args.out}: {', '.join(manifest.files)} + manifest.json")
+    g = manifest.deploy_gate
+    verdict = "passes" if g.passes else "FAILS (exported with --allow-worse)"
+    print(f"deploy gate {verdict}: test {g.metric} {g.model_value} vs {g.baseline} {g.baseline_value}")
     return 0
 
 
@@ -255,6 +274,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train)
 
+    p = sub.add_parser("cv", help="cross-validate a gyro training config: leave one bias cluster / recording out")
+    p.add_argument("--config", required=True)
+    p.add_argument("--folds", default="bias-clusters", choices=["bias-clusters", "recordings"],
+                   help="bias-clusters: BROAD's power-ups (start-up rest bias); recordings: one recording each (TUM-VI rooms)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--max-folds", type=int, default=None, help="only the first N folds (smoke runs)")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
+    p.add_argument("--out", required=True, help="folder for the fold models and cv.json")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_cv)
+
     p = sub.add_parser("eval", help="the seed papers' tables: trained models beside the classical baselines")
     p.add_argument("--model", action="append", required=True, help="model directory (repeatable)")
     p.add_argument("--data", required=True, help="recordings folder (the models' test split is used)")
@@ -267,6 +297,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", required=True, help="model directory written by `imuedge train`")
     p.add_argument("--out", required=True)
     p.add_argument("--chunks", type=int, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
+    p.add_argument("--allow-worse", action="store_true",
+                   help="export even if the model's test metric is worse than the no-model baseline (recorded in the manifest)")
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("quantize", help="add an int8 twin of every streaming step (static QDQ Conv, dynamic LSTM)")

@@ -87,7 +87,7 @@ def test_dpi_sequence_model_takes_any_length(form, tmp_path):
 
 def _parity(model_dir, data, tmp_path, capsys):
     out = tmp_path / "onnx"
-    assert main(["export", "--model", str(model_dir), "--out", str(out)]) == 0
+    assert main(["export", "--model", str(model_dir), "--out", str(out), "--allow-worse"]) == 0  # 3 training steps
     assert main(["quantize", "--model", str(out), "--calibration-data", str(data), "--calibration-frames", "5000",
                  "--test-frames", "5000"]) == 0
     capsys.readouterr()

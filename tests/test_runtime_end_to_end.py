@@ -24,7 +24,7 @@ def uav_model_500hz(tiny_uav_dir, tmp_path_factory):
     train_gyro(GyroTrainConfig(task="gyro", name="t", data=DataConfig(path=str(tiny_uav_dir)), model=GyroModelConfig(kind="ugdn"),
                                out=str(root / "m"), optim=OptimConfig(steps=3, batch_sequences=2, sequence_frames=1024)),
                progress=False)
-    export_model_dir(root / "m", root / "onnx", (1,))
+    export_model_dir(root / "m", root / "onnx", (1,), allow_worse=True)  # 3 training steps
     return root / "onnx"
 
 

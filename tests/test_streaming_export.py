@@ -77,7 +77,8 @@ def test_export_command_writes_checked_onnx_and_a_manifest_with_hashes(miscalibr
     train_gyro(GyroTrainConfig(task="gyro", name="t", data=DataConfig(path=str(miscalibrated_gyro_dir)),
                                model=GyroModelConfig(kind="ugdn"), out=str(tmp_path / "m"),
                                optim=OptimConfig(steps=2, batch_sequences=2, sequence_frames=1024)), progress=False)
-    assert main(["export", "--model", str(tmp_path / "m"), "--out", str(tmp_path / "dir"), "--chunks", "1", "10"]) == 0
+    assert main(["export", "--model", str(tmp_path / "m"), "--out", str(tmp_path / "dir"), "--chunks", "1", "10",
+                 "--allow-worse"]) == 0  # 2 training steps: the gate is tested on its own
     manifest = json.loads((tmp_path / "dir" / "manifest.json").read_text())
     assert manifest["schema_version"] == 1 and manifest["model_kind"] == "ugdn"
     assert manifest["chunk_sizes"] == [1, 10] and manifest["receptive_field_frames"] == 133
@@ -95,7 +96,7 @@ def _exported_dir(tmp_path):
     save_model_dir(tmp_path / "m", model, {}, {"config": {"data": {}}, "split": {},
                    "inputs": {"rate_hz": 100.0, "rest_calibration": True, "receptive_field_frames": 133},
                    "metrics": {"test": {}}})
-    export_model_dir(tmp_path / "m", tmp_path / "dir", (1,))
+    export_model_dir(tmp_path / "m", tmp_path / "dir", (1,), allow_worse=True)  # untrained: no metrics to judge
     return tmp_path / "dir"
 
 

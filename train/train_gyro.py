@@ -19,6 +19,7 @@ from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import config_to_dict
 from imuedge.core.errors import ConfigError
 from imuedge.core.manifest import GYRO_KINDS
+from imuedge.train.baseline_scores import gyro_baseline_scores
 from imuedge.train.baselines.evaluate import fused_from_reference, integrate_from_reference
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import GyroTrainConfig
@@ -131,13 +132,14 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     train_time_s = time.perf_counter() - started
     model.eval()
     metrics = score_on_recordings(model, recordings["test"], cfg.data.rest_calibration, cfg.data.rest_window_s)
+    baselines = gyro_baseline_scores(recordings["test"], cfg.data.rest_window_s)  # for export's deploy gate
     payload = {
         "config": config_to_dict(cfg),
         "split": split,
         "inputs": {"rate_hz": rate_hz, "rest_calibration": cfg.data.rest_calibration,
                    "rest_window_s": cfg.data.rest_window_s, "channels": "gyr_rad_s(3), acc_m_s2(3)",
                    "receptive_field_frames": model.receptive_field_frames},
-        "metrics": {"test": metrics["mean"], "test_recordings": metrics["recordings"]},
+        "metrics": {"test": metrics["mean"], "test_recordings": metrics["recordings"], "test_baselines": baselines},
         "loss_history": losses,
         "validation": {"history": best.history, "best_step": best.step, "metric": best.metric},
         "train_time_s": train_time_s,

@@ -1,0 +1,139 @@
+"""``imuedge cv``: cross-validation of a gyro-model training config on recordings each fold has never seen.
+
+Folds leave one group out — a BROAD bias cluster (trials grouped by their start-up rest bias, which is what
+tells one power-up from another), or one recording (a TUM-VI room). Each fold trains from scratch on every
+other group except its validation group, which is a *different* group again (the smallest one left), so early
+stopping never sees the fold's test. Per fold and seed: the model alone, the model's rates through the
+attitude filter, its learned calibration Ĉω alone through the filter, and the classical rows on the same
+recordings, all from ``imuedge eval``'s code; then the mean and spread over folds and seeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imuedge.core.errors import ConfigError
+from imuedge.core.recording import Recording
+from imuedge.core.rest_calibration import check_rest
+from imuedge.train.config_schema import GyroTrainConfig
+from imuedge.train.datasets.load import iter_recordings
+
+CLUSTER_DISTANCE_RAD_S = np.deg2rad(0.08)  # BROAD's power-ups differ by ≥ 0.15 °/s, trials of one by ≤ 0.05 °/s
+METRIC = "total_deg"
+
+
+@dataclasses.dataclass(frozen=True)
+class Fold:
+    name: str
+    test: tuple[str, ...]  # recording names
+    validation: tuple[str, ...]
+
+
+def bias_clusters(recordings: list[Recording], rest_window_s: float,
+                  distance_rad_s: float = CLUSTER_DISTANCE_RAD_S) -> list[list[str]]:
+    """Recordings grouped by start-up rest bias (single linkage: a trial joins a group within ``distance_rad_s``)."""
+    biases = {r.name: check_rest(r, rest_window_s).gyro_bias_rad_s for r in recordings}
+    groups: list[list[str]] = []
+    for name, bias in biases.items():
+        near = [g for g in groups if min(np.linalg.norm(bias - biases[n]) for n in g) <= distance_rad_s]
+        merged = [name] + [n for g in near for n in g]
+        groups = [g for g in groups if g not in near] + [sorted(merged)]
+    return sorted(groups)
+
+
+def leave_one_group_out(groups: list[list[str]]) -> list[Fold]:
+    """One fold per group; its validation group is the smallest other group (ties: the first)."""
+    if len(groups) < 3:
+        raise ConfigError(f"cross-validation needs at least 3 groups (train, validation, test), got {len(groups)}")
+    folds = []
+    for i, test in enumerate(groups):
+        others = [g for j, g in enumerate(groups) if j != i]
+        validation = min(others, key=len)
+        folds.append(Fold(_fold_name(test), tuple(test), tuple(validation)))
+    return folds
+
+
+def _fold_name(test: list[str]) -> str:
+    """"02-05-07+7" for BROAD trials 02_…, "dataset-room2" for a TUM-VI room."""
+    ids = [n.split("_")[0] for n in test]
+    return "-".join(ids) if len(ids) <= 3 else "-".join(ids[:3]) + f"+{len(ids) - 3}"
+
+
+def make_folds(kind: str, data: str, rest_window_s: float) -> list[Fold]:
+    recordings = list(iter_recordings(data))
+    if kind == "bias-clusters":
+        return leave_one_group_out(bias_clusters(recordings, rest_window_s))
+    if kind == "recordings":
+        return leave_one_group_out([[r.name] for r in recordings])
+    raise ConfigError(f"--folds {kind!r}: expected bias-clusters or recordings")
+
+
+def _fold_config(cfg: GyroTrainConfig, fold: Fold, all_names: list[str], seed: int, out: Path) -> GyroTrainConfig:
+    held = set(fold.test) | set(fold.validation)
+    train = [n for n in all_names if n not in held]
+    data = dataclasses.replace(cfg.data, train=train + list(fold.validation), validation=list(fold.validation),
+                               test=list(fold.test))
+    return dataclasses.replace(cfg, data=data, seed=seed, out=str(out), name=f"{cfg.name}_{fold.name}_s{seed}")
+
+
+def cross_validate(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: str | Path,
+                   progress=print) -> dict[str, Any]:
+    from imuedge.train.evaluate_models import evaluate_models
+    from imuedge.train.train_gyro import train_gyro
+
+    out_dir = Path(out_dir)
+    all_names = [r.name for r in iter_recordings(cfg.data.path)]
+    runs = []
+    for fold in folds:
+        for seed in seeds:
+            model_dir = out_dir / fold.name / f"seed{seed}"
+            started = time.perf_counter()
+            train_gyro(_fold_config(cfg, fold, all_names, seed, model_dir), progress=False)
+            train_s = time.perf_counter() - started
+            means = evaluate_models([str(model_dir)], cfg.data.path, "test")["data"]["mean"]["attitude"]
+            rows = {_generic(method, cfg.model.kind): v[METRIC] for method, v in means.items() if METRIC in v}
+            runs.append({"fold": fold.name, "seed": seed, "test": list(fold.test), "validation": list(fold.validation),
+                         "train_s": train_s, METRIC: rows})
+            progress(f"{fold.name} seed {seed}: " + ", ".join(f"{k} {v:.2f}" for k, v in rows.items()) + f" ({train_s:.0f} s)")
+    result = {"config": cfg.name, "metric": METRIC, "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds,
+              "runs": runs, "summary": summarize(runs)}
+    (out_dir / "cv.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _generic(method: str, kind: str) -> str:
+    """The model's rows under one name whatever its kind ("model", "model+vqf", …), so folds aggregate."""
+    return "model" + method[len(kind):] if method.startswith(kind) else method
+
+
+def summarize(runs: list[dict]) -> dict[str, dict[str, float]]:
+    """Per method: mean and std over all runs (folds × seeds), the mean of the per-fold means, and per fold."""
+    methods = sorted({m for r in runs for m in r[METRIC]})
+    out = {}
+    for m in methods:
+        values = [r[METRIC][m] for r in runs if m in r[METRIC]]
+        per_fold = {}
+        for r in runs:
+            if m in r[METRIC]:
+                per_fold.setdefault(r["fold"], []).append(r[METRIC][m])
+        out[m] = {"mean": float(np.mean(values)), "std": float(np.std(values)), "runs": len(values),
+                  "per_fold_mean": {f: float(np.mean(v)) for f, v in per_fold.items()}}
+    return out
+
+
+def format_cv(result: dict[str, Any]) -> str:
+    summary = result["summary"]
+    folds = [f["name"] for f in result["folds"]]
+    lines = [f"cross-validation of {result['config']}: {len(folds)} folds × {len(result['seeds'])} seeds, "
+             f"{result['metric']} on each fold's held-out recordings (mean ± std over runs, then per fold)",
+             f"{'method':26s} {'mean':>7s} {'std':>6s}  " + " ".join(f"{f[:14]:>14s}" for f in folds)]
+    for method, s in summary.items():
+        cells = " ".join(f"{s['per_fold_mean'].get(f, float('nan')):14.3f}" for f in folds)
+        lines.append(f"{method:26s} {s['mean']:7.3f} {s['std']:6.3f}  {cells}")
+    return "\n".join(lines)
