@@ -55,13 +55,13 @@ def leave_one_group_out(groups: list[list[str]]) -> list[Fold]:
     for i, test in enumerate(groups):
         others = [g for j, g in enumerate(groups) if j != i]
         validation = min(others, key=len)
-        folds.append(Fold(_fold_name(test), tuple(test), tuple(validation)))
+        folds.append(Fold(f"{i}_{_fold_name(test)}", tuple(test), tuple(validation)))  # index first: names stay unique
     return folds
 
 
 def _fold_name(test: list[str]) -> str:
     """"02-05-07+7" for BROAD trials 02_…, "dataset-room2" for a TUM-VI room."""
-    ids = [n.split("_")[0] for n in test]
+    ids = [n.split("_")[0] if len(test) > 1 else n for n in test]
     return "-".join(ids) if len(ids) <= 3 else "-".join(ids[:3]) + f"+{len(ids) - 3}"
 
 
