@@ -12,13 +12,18 @@ data_for() {
     *_sim_uav) echo data/sim_uav ;;
   esac
 }
+# These lose to the no-model baseline on their own test split today (README, "deploy verdict"): exported for
+# comparison with --allow-worse, and their manifests say so (deploy_gate). Every other model must pass the gate.
+ALLOW_WORSE="ugdn_broad gyros_net_broad dpi_lstm_window_sim_uav dpi_lstm_stateful_sim_uav"
 for dir in models/*/; do
   name=$(basename "$dir")
   [ -f "$dir/checkpoint.pt" ] || continue
   data=$(data_for "$name")
   out="$dir/onnx"
   rm -rf "$out"
-  .venv/bin/imuedge export --model "$dir" --out "$out"
+  allow=""
+  case " $ALLOW_WORSE " in *" $name "*) allow="--allow-worse" ;; esac
+  .venv/bin/imuedge export --model "$dir" --out "$out" $allow
   .venv/bin/imuedge quantize --model "$out" --calibration-data "$data" --test-data "$data"
   .venv/bin/imuedge parity --model "$out" --data "$data" --json > "$out/parity.json"
   .venv/bin/python -c "import json,sys; from imuedge.export.parity import format_parity_report as f; print(f(json.load(open(sys.argv[1]))))" "$out/parity.json"
