@@ -13,6 +13,10 @@ source:
 estimator:
   precision: float              # or int8 (model.int8.onnx; see README parity table)
   rest_calibration: model       # as the model was trained: 15 s at the dock
+  attitude:
+    filter: integrate           # integrate | mahony | vqf (vqf: workstation or a source build; no aarch64 wheel).
+                                # On the simulated dives the open-loop attitude gives the better DVL track
+                                # (APE 9.9 m against 14.3 m through VQF, README); a filter bounds inclination.
 outputs: {send: true, health_rate_hz: 10}
 log:
   can_log: out/runtime_auv.blf  # replay with `python -m can.player out/runtime_auv.blf`

@@ -9,6 +9,7 @@ source:
 estimator:
   precision: float
   rest_calibration: model
+  attitude: {filter: mahony}  # the accelerometer bounds inclination; runs on the aarch64 install (no vqf needed)
 log:
   recording: out/runtime_uav.imurec.npz
 stale_after_s: 0.02
