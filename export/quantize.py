@@ -39,8 +39,8 @@ def int8_file_name(float_name: str) -> str:
     return float_name.replace(".onnx", ".int8.onnx")
 
 
-def model_inputs(directory: ModelDirectory, data: str | Path, max_frames: int, split: str | None = None) -> list[np.ndarray]:
-    """Recordings under ``data`` prepared as the model expects (its input conventions), up to ``max_frames``.
+def model_inputs(directory: ModelDirectory, data: str | Path, max_frames: int | None, split: str | None = None) -> list[np.ndarray]:
+    """Recordings under ``data`` prepared as the model expects (its input conventions), up to ``max_frames`` (None: all).
 
     With ``split`` ("train"/"test"), only the source checkpoint's recordings of that split are used
     where ``data`` holds any of them (a single file is used as it is)."""
@@ -54,9 +54,9 @@ def model_inputs(directory: ModelDirectory, data: str | Path, max_frames: int, s
         if abs(r.rate_hz - directory.sample_rate_hz) > 0.01 * directory.sample_rate_hz:
             raise ModelError(f"{r.name}: {r.rate_hz:g} Hz, the model runs at {directory.sample_rate_hz:g} Hz")
         x = model_input(r, conv.rest_calibration, conv.rest_window_s).imu.astype(np.float32)
-        inputs.append(x[: max_frames - total])
+        inputs.append(x if max_frames is None else x[: max_frames - total])
         total += len(inputs[-1])
-        if total >= max_frames:
+        if max_frames is not None and total >= max_frames:
             break
     return inputs
 
@@ -101,7 +101,11 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
                        calibration_frames: int = 20_000, test_frames: int = 20_000) -> dict[str, FileEntry]:
     directory = open_model_directory(model_dir)
     manifest = directory.manifest
-    calibration = model_inputs(directory, calibration_data, calibration_frames, "train")
+    # Calibration feeds are spread over *every* training recording, streamed whole with the state carried: static
+    # ranges taken from the first frames only (one slow trial) clipped on faster motion (0.047 rad/s on BROAD).
+    calibration = model_inputs(directory, calibration_data, None, "train")
+    total_frames = sum(len(x) for x in calibration)
+    keep_every = max(_CALIBRATION_EVERY_FRAMES, total_frames // max(1, calibration_frames // _CALIBRATION_EVERY_FRAMES))
     tests = model_inputs(directory, test_data, test_frames, "test")
     static_ops = STATIC_OPS_BY_KIND[manifest.model_kind]
     added = {}
@@ -109,7 +113,7 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
         float_path = directory.step_file(chunk)
         int8_path = directory.path / int8_file_name(float_path.name)
         float_session = open_session(float_path)
-        feeds = [f for x in calibration for f in stream_outputs(float_session, manifest, x, chunk, _CALIBRATION_EVERY_FRAMES)[1]]
+        feeds = [f for x in calibration for f in stream_outputs(float_session, manifest, x, chunk, keep_every)[1]]
         _quantize_step(float_path, int8_path, feeds, static_ops)
         onnx.checker.check_model(str(int8_path), full_check=True)
         int8_session = open_session(int8_path)
@@ -122,6 +126,7 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
             parity_vs_float={"frames": int(len(next(iter(reference.values()))) - manifest.warmup_frames),
                              "outputs": output_errors(quantized, reference, manifest.warmup_frames),
                              "calibration_data": str(calibration_data), "calibration_frames": calibration_frames,
+                             "calibration_spread_over_frames": total_frames,
                              "test_data": str(test_data)})
     manifest.with_files(added).write(directory.path)
     return added
