@@ -129,7 +129,8 @@ def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording
 
     real_run = onnxruntime.InferenceSession.run
     monkeypatch.setattr(onnxruntime.InferenceSession, "run", flaky_run)
-    summary, out, _ = _run_can(recording, tmp_path, "", "faults-step", deadline_s=0.008)
+    # 15 ms: the injected 20-ms stall misses it, while a shared machine's own stalls (8 ms seen under load) do not
+    summary, out, _ = _run_can(recording, tmp_path, "", "faults-step", deadline_s=0.015)
     health = summary["health"]
     assert health["step_failed"] == 1 and health["deadline_miss"] >= 1 and health["fallback_steps"] >= 2
     fallback = out.extras["fallback"]
