@@ -29,10 +29,12 @@ from imuedge.train.baselines.evaluate import (
     mean_over_recordings,
 )
 from imuedge.train.checkpoint import load_model
+from imuedge.train.classical_calibration import LinearCalibration, fit_linear_calibration
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.datasets.resample import resample_recording
 from imuedge.train.gyro_inference import calibration_only_rates_rad_s, corrected_rates_rad_s
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, rpe
+from imuedge.train.training_data import model_input
 
 RPE_DELTA_S = 20.0
 
@@ -95,10 +97,23 @@ def _has_dvl(recording: Recording) -> bool:
 # The filter the models' rates are fed to in the "+vqf" rows (bias estimation off: the model owns the bias), and
 # the portable one (mahony, which the aarch64 vehicle install runs)
 FUSED_ROWS = {"vqf": AttitudeConfig(filter="vqf", vqf_bias_estimation=False), "mahony": AttitudeConfig(filter="mahony")}
-CLASSICAL_ROWS = ("raw", "rest_calibrated", "mahony", "vqf_6d", "rest_calibrated+vqf")
+CLASSICAL_ROWS = ("raw", "rest_calibrated", "mahony", "vqf_6d", "rest_calibrated+vqf", "classical_calibration",
+                  "classical_calibration+vqf")
 
 
-def gyro_attitudes(models: list[LoadedModel], recording: Recording) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
+def fit_classical_calibration(model: LoadedModel, data: str) -> LinearCalibration | None:
+    """The linear calibration fitted on ``model``'s own training recordings (None where ``data`` lacks them)."""
+    names = set(model.checkpoint["split"].get("train", []))
+    train = [r for r in iter_recordings(data) if r.name in names]
+    if not names or len(train) != len(names):
+        return None
+    loss = model.checkpoint["config"]["loss"]
+    return fit_linear_calibration(train, model.rest_calibration, model.rest_window_s, loss["scales_frames"],
+                                  loss["huber_delta_rad"], crop_frames=model.checkpoint["config"]["optim"]["sequence_frames"])
+
+
+def gyro_attitudes(models: list[LoadedModel], recording: Recording,
+                   calibration: LinearCalibration | None = None) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
     """Open-loop rows (each model, the baselines) and fused rows: each model's rates, and its learned calibration Ĉω
     alone (network correction off), through the attitude stage — the rows that say whether the network earns its place."""
     # the rest_calibrated baseline averages the same start-up rest as the (first) model's input
@@ -110,6 +125,10 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording) -> tuple[dic
                                                                  FUSED_ROWS["vqf"])
     else:
         attitudes["rest_calibrated+vqf"], notes["rest_calibrated+vqf"] = None, notes["rest_calibrated"]
+    if calibration is not None:  # classical: scale, misalignment, g-sensitivity fitted on the training recordings
+        rates = calibration.apply(model_input(recording, models[0].rest_calibration, models[0].rest_window_s).imu)
+        attitudes["classical_calibration"] = integrate_from_reference(recording, rates, k0)
+        attitudes["classical_calibration+vqf"] = fused_from_reference(recording, rates, FUSED_ROWS["vqf"])
     for m in models:
         rates = corrected_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
         attitudes[m.name] = integrate_from_reference(recording, rates, k0)
@@ -140,10 +159,11 @@ def dvl_rows(recording: Recording, attitudes: dict[str, np.ndarray | None]) -> t
     return rows, tracks
 
 
-def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording], plots_dir: str | None) -> dict[str, Any]:
+def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording], plots_dir: str | None,
+                         calibration: LinearCalibration | None = None) -> dict[str, Any]:
     results, per_recording_errors, dvl_results = [], {}, []
     for r in recordings:
-        attitudes, notes = gyro_attitudes(models, r)
+        attitudes, notes = gyro_attitudes(models, r, calibration)
         mask = r.eval_mask & r.ref_valid
         results.append({"recording": r.name, "attitude": {
             m: orientation_errors_deg(q, r.quat_ref, mask) if q is not None else {"note": notes[m]} for m, q in attitudes.items()}})
@@ -199,7 +219,8 @@ def format_deploy_verdicts(verdicts: dict[str, dict], metric: str = "total_deg")
     return "\n".join(lines)
 
 
-def evaluate_models(model_paths: list[str], data: str, split: str = "test", plots_dir: str | None = None) -> dict[str, Any]:
+def evaluate_models(model_paths: list[str], data: str, split: str = "test", plots_dir: str | None = None,
+                    classical_calibration: bool = True) -> dict[str, Any]:
     from imuedge.train.eval_report import format_dpi_report, format_gyro_report
 
     models = load_models(model_paths)
@@ -207,7 +228,8 @@ def evaluate_models(model_paths: list[str], data: str, split: str = "test", plot
     if plots_dir:
         Path(plots_dir).mkdir(parents=True, exist_ok=True)
     if models[0].is_gyro:
-        result = evaluate_gyro_models(models, recordings, plots_dir)
+        calibration = fit_classical_calibration(models[0], data) if classical_calibration else None
+        result = evaluate_gyro_models(models, recordings, plots_dir, calibration)
         text = format_gyro_report(result) + "\n\n" + format_deploy_verdicts(result["deploy_verdicts"])
     else:
         from imuedge.train.dpi_evaluation import evaluate_dpi_on_recordings
