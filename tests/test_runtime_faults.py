@@ -73,10 +73,13 @@ END_OF_STREAM_STALE = 1  # every run ends with the node going quiet: one more "s
     ("time_jump_at_s=27,time_jump_ms=4", "time_jump", "time_jump", True),
     ("missing_accel=0.02", "missing_half", "missing_accel", True),
     ("saturate=0.002", "saturated", "saturate", True),
+    # paced (2× real time): flooded as fast as it can send, the runtime may still be draining the backlog during
+    # the node's pause and never see it fall silent (seen on CI), so the silence would not be a silence on its side
     ("silence_at_s=27,silence_s=0.5", "stale", "silence", True),
 ])
 def test_fault_is_counted_survived_and_recovered_from(recording, clean_run, tmp_path, faults, counter, injected_as, exact):
-    summary, out, stats = _run_can(recording, tmp_path, faults, f"faults-{counter}-{len(faults)}")
+    speed = 2.0 if injected_as == "silence" else 0
+    summary, out, stats = _run_can(recording, tmp_path, faults, f"faults-{counter}-{len(faults)}", speed=speed)
     injected = stats.injected[injected_as]
     assert injected > 0, stats.injected
     from imuedge.firmware_sim.faults import FaultConfig
