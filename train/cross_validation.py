@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -127,12 +128,21 @@ def summarize(runs: list[dict]) -> dict[str, dict[str, float]]:
     return out
 
 
+def _column_labels(folds: list[str]) -> list[str]:
+    """Fold names without what they all share ("0_dataset-room1_512_16" … → "0_1_512_16"), at most 14 characters."""
+    index = [f.split("_", 1)[0] for f in folds]
+    rest = [f.split("_", 1)[1] if "_" in f else f for f in folds]
+    common = os.path.commonprefix(rest) if len(rest) > 1 else ""
+    return [f"{i}_{r[len(common):] or r}"[:14] for i, r in zip(index, rest)]
+
+
 def format_cv(result: dict[str, Any]) -> str:
     summary = result["summary"]
     folds = [f["name"] for f in result["folds"]]
+    labels = _column_labels(folds)
     lines = [f"cross-validation of {result['config']}: {len(folds)} folds × {len(result['seeds'])} seeds, "
              f"{result['metric']} on each fold's held-out recordings (mean ± std over runs, then per fold)",
-             f"{'method':26s} {'mean':>7s} {'std':>6s}  " + " ".join(f"{f[:14]:>14s}" for f in folds)]
+             f"{'method':26s} {'mean':>7s} {'std':>6s}  " + " ".join(f"{label:>14s}" for label in labels)]
     for method, s in summary.items():
         cells = " ".join(f"{s['per_fold_mean'].get(f, float('nan')):14.3f}" for f in folds)
         lines.append(f"{method:26s} {s['mean']:7.3f} {s['std']:6.3f}  {cells}")
