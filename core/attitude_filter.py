@@ -97,17 +97,19 @@ def make_attitude_filter(cfg: AttitudeConfig, sample_time_s: float):
     return IntegrateAttitude()
 
 
-def fused_attitude(cfg: AttitudeConfig, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, sample_time_s: float,
-                   q0) -> np.ndarray:
-    """(N, 4) attitudes of the stage run over a whole recording from ``q0`` (out[0] = q0), exactly as the vehicle."""
-    stage = make_attitude_filter(cfg, sample_time_s)
+def fused_attitude(cfg: AttitudeConfig, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, dt_s, q0) -> np.ndarray:
+    """(N, 4) attitudes of the stage run over a whole recording from ``q0`` (out[0] = q0), exactly as the vehicle.
+    ``dt_s``: the sample period (the vehicle's fixed one), or the (N − 1,) steps of a recording (VQF's fixed
+    sample time is then their mean)."""
+    n = len(gyr_rad_s)
+    steps = np.broadcast_to(np.asarray(dt_s, float), (n - 1,))
+    stage = make_attitude_filter(cfg, float(np.mean(steps)) if n > 1 else float(np.mean(dt_s)))
     q = [float(v) for v in q0]
     stage.reset(q)
-    n = len(gyr_rad_s)
     out = np.empty((n, 4))
     out[0] = q
-    gyr, acc = np.asarray(gyr_rad_s, float).tolist(), np.asarray(acc_m_s2, float).tolist()
+    gyr, acc, dt = np.asarray(gyr_rad_s, float).tolist(), np.asarray(acc_m_s2, float).tolist(), steps.tolist()
     for k in range(n - 1):
-        stage.advance(q, *gyr[k], *acc[k], sample_time_s)
+        stage.advance(q, *gyr[k], *acc[k], dt[k])
         out[k + 1] = q
     return out

@@ -8,7 +8,8 @@ integral (ki, 1/s², a gyro-bias estimate) correction of the measured rate.
 Gains: kp = 0.5 /s, ki = 0 — the defaults of the widely used reference implementation
 (S. Madgwick's MahonyAHRS.c: twoKp = 2·0.5, twoKi = 0), fixed, not tuned on any recording here.
 Written by hand because the filter is twelve lines and no well-kept package offers it on numpy with
-aarch64 wheels; the same ``MahonyFilter.update`` runs offline (``mahony_6d``) and on the vehicle.
+aarch64 wheels; the same ``MahonyFilter.update`` runs offline (``attitude_filter.fused_attitude``, which the
+baselines use too) and on the vehicle.
 Plain Python floats: one sample costs about 2 µs, numpy's small-array calls would cost ten times that.
 """
 
@@ -16,8 +17,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
-import numpy as np
 
 DEFAULT_KP_PER_S = 0.5
 DEFAULT_KI_PER_S2 = 0.0
@@ -76,16 +75,3 @@ class MahonyFilter:
         q[0], q[1], q[2], q[3] = w / qn, x / qn, y / qn, z / qn
         return q
 
-
-def mahony_6d(gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, dt_s: np.ndarray, q0: np.ndarray,
-              params: MahonyParams = MahonyParams()) -> np.ndarray:
-    """Orientation estimates (N, 4), starting at ``q0``; dt_s is (N-1,) or a scalar."""
-    n = gyr_rad_s.shape[0]
-    dt = np.broadcast_to(np.asarray(dt_s, float), (n - 1,)).tolist()
-    out = np.empty((n, 4))
-    f = MahonyFilter(q0, params)
-    out[0] = f.q
-    gyr, acc = gyr_rad_s.tolist(), acc_m_s2.tolist()
-    for k in range(n - 1):
-        out[k + 1] = f.update(*gyr[k], *acc[k], dt[k])
-    return out

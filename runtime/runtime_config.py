@@ -14,6 +14,12 @@ from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import load_config
 from imuedge.core.errors import ConfigError
 
+# python-can interfaces the runtime refuses, and why. UDP multicast puts every frame on the network, off the
+# vehicle's own bus (on the project's shared machines its packets leave the host); in-process tests use
+# `virtual`, cross-process ones slcan or MAVLink over a pty.
+REFUSED_CAN_INTERFACES = {"udp_multicast": "sends the vehicle's frames off the host onto the network; use socketcan, a "
+                                           "USB-CAN adapter (slcan, gs_usb, pcan …), or `virtual` to test in one process"}
+
 
 def _check_vector(key: str, value, length: int) -> None:
     if len(value) != length or not all(math.isfinite(v) for v in value):
@@ -48,9 +54,8 @@ class CanSourceConfig:
         if self.interface not in can.interfaces.VALID_INTERFACES:
             raise ConfigError(f"interface: {self.interface!r} is not a python-can interface; allowed: "
                               f"{sorted(can.interfaces.VALID_INTERFACES)}")
-        if self.interface == "udp_multicast":
-            raise ConfigError("interface: 'udp_multicast' sends the vehicle's frames off the host; use socketcan or a "
-                              "USB-CAN adapter (slcan, gs_usb, pcan …)")
+        if self.interface in REFUSED_CAN_INTERFACES:  # refused at load: never opened, not even once
+            raise ConfigError(f"interface: {self.interface!r} {REFUSED_CAN_INTERFACES[self.interface]}")
         from imuedge.core.protocol.can_frames import j1939_axis_names
 
         rate_axes, accel_axes = j1939_axis_names()

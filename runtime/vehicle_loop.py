@@ -62,8 +62,8 @@ class VehicleLoop:
         if not ready:
             return
         if self.cfg.outputs.send:
-            time_usec = int(round(est.state.samples * self.period_s * 1e6))
-            self.link.send_outputs(s.counter, time_usec, est.rate_rad_s, s.acc_m_s2, est.quat, est.position_m)
+            self.link.send_outputs(s.counter, est.state.samples * self.period_s, est.rate_rad_s, s.acc_m_s2, est.quat,
+                                   est.position_m)
         latency_s = time.perf_counter() - arrival_s
         if self.recorder is not None:
             self.recorder.mark_sent(self.recorder.n - 1, latency_s)

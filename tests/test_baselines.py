@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from synthetic import rotating_recording
 
+from imuedge.core.attitude_filter import fused_attitude
 from imuedge.core.constants import STANDARD_GRAVITY_M_S2
-from imuedge.core.mahony_filter import mahony_6d
 from imuedge.core.recording import Recording
 from imuedge.core.recording_file import write_recording
 from imuedge.core.rest_calibration import check_rest
@@ -24,7 +24,7 @@ from imuedge.core.rotations import (
     so3_exp,
 )
 from imuedge.train.baselines.alignment import align_heading_at
-from imuedge.train.baselines.evaluate import attitude_estimates, evaluate_baselines
+from imuedge.train.baselines.evaluate import MAHONY, attitude_estimates, evaluate_baselines
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.metrics import orientation_errors_deg
 
@@ -75,7 +75,7 @@ def test_heading_alignment_matches_heading_at_that_sample_only():
 def test_mahony_converges_from_a_tilted_start():
     rec = rotating_recording(duration_s=40.0, rest_s=40.0)  # at rest, level
     q0 = so3_exp(np.deg2rad([15.0, -10.0, 0.0]))
-    q = mahony_6d(rec.gyr_rad_s, rec.acc_m_s2, rec.dt_s, q0)
+    q = fused_attitude(MAHONY, rec.gyr_rad_s, rec.acc_m_s2, rec.dt_s, q0)
     _, _, incl = heading_inclination_rad(error_quat_world(q, rec.quat_ref))
     assert np.rad2deg(incl[0]) > 15.0
     assert np.rad2deg(incl[-1]) < 0.1

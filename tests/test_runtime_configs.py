@@ -44,7 +44,7 @@ def test_unquoted_yaml_on_and_off_mean_on_and_off():
     ("source.can.j1939_gyro_axes=[roll_rate, pitch_rate, yaw_rat]", "j1939_gyro_axes"),
     ("source.can.j1939_accel_axes=[lateral_acc, vertical_acc]", "j1939_accel_axes"),
     ("source.can.j1939_gyro_signs=[1, 1, 2]", "j1939_gyro_signs"),
-    ("source.can.interface=udp_multicast", "interface"),
+    ("source.can.interface=udp_multicast", "interface: 'udp_multicast' sends the vehicle's frames off the host"),
     ("source.can.interface=sockcan", "interface"),
     ("estimator.initial_position_m=[0, 0]", "initial_position_m"),
     ("estimator.initial_quat_wxyz=[0, 0, 0, 0]", "initial_quat_wxyz"),

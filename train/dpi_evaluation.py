@@ -16,11 +16,12 @@ from typing import Any
 
 import numpy as np
 
-from imuedge.core.mahony_filter import mahony_6d
+from imuedge.core.attitude_filter import fused_attitude
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.core.rotations import level_from_accelerometer
 from imuedge.train.baselines.alignment import align_heading_at
+from imuedge.train.baselines.evaluate import MAHONY
 from imuedge.train.dpi_data import reference_velocity_m_s
 from imuedge.train.dpi_inference import dpi_increments
 from imuedge.train.metrics import ape_translation_m, attitude_metrics_deg, position_metrics_m
@@ -58,7 +59,7 @@ def baseline_increments(recording: Recording, starts: np.ndarray, ends: np.ndarr
         out["bias_ins"] = imu_increments(t, gyr - rest.gyro_bias_rad_s, acc - acc_bias, starts, ends)
     else:
         out["bias_ins"] = None
-    q_mahony = align_heading_at(mahony_6d(gyr, acc, recording.dt_s, level_from_accelerometer(acc[0])),
+    q_mahony = align_heading_at(fused_attitude(MAHONY, gyr, acc, recording.dt_s, level_from_accelerometer(acc[0])),
                                 recording.quat_ref, recording.first_valid_index())
     out["mahony_ins"] = imu_increments(t, gyr, acc, starts, ends, attitude=q_mahony)
     return out

@@ -47,7 +47,7 @@ class Link:
     def decode(self, item, arrival_s: float) -> int:
         raise NotImplementedError
 
-    def send_outputs(self, counter: int, time_usec: int, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
+    def send_outputs(self, counter: int, sample_time_s: float, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
         raise NotImplementedError
 
     def send_health(self, health) -> None:

@@ -72,7 +72,7 @@ class CanLink(Link):
             self.logger(msg)
         return self.decoder.on_frame(msg, arrival_s)
 
-    def send_outputs(self, counter: int, time_usec: int, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
+    def send_outputs(self, counter: int, sample_time_s: float, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
         self._send(self.codec.encode_outputs(counter, rate_rad_s, quat_wxyz, position_m))
 
     def send_health(self, health) -> None:

@@ -60,8 +60,8 @@ class MavlinkLink(Link):
     def decode(self, msg, arrival_s: float) -> int:
         return self.decoder.on_message(msg, arrival_s)
 
-    def send_outputs(self, counter: int, time_usec: int, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
-        send_outputs(self.mav, time_usec, rate_rad_s, acc_m_s2, quat_wxyz, position_m)
+    def send_outputs(self, counter: int, sample_time_s: float, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
+        send_outputs(self.mav, int(round(sample_time_s * 1e6)), rate_rad_s, acc_m_s2, quat_wxyz, position_m)
 
     def send_health(self, health) -> None:
         now = time.monotonic()

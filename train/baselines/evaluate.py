@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 
 from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
-from imuedge.core.mahony_filter import mahony_6d
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.core.rotations import integrate_rates, level_from_accelerometer
@@ -24,6 +23,7 @@ from imuedge.train.baselines.vqf_filter import vqf_6d
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
 
 POSITION_METHODS = ("direct_ins", "bias_ins", "mahony_ins")
+MAHONY = AttitudeConfig(filter="mahony")  # the Mahony baseline: default gains, the vehicle's code
 
 
 def integrate_from_reference(recording: Recording, gyr_rad_s: np.ndarray, k0: int) -> np.ndarray:
@@ -55,8 +55,8 @@ def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_
         notes["rest_calibrated"] = (
             f"not at rest over the first {rest.window_s:g} s (gyro std {rest.gyro_std_rad_s:.3f} rad/s)"
         )
-    q_mahony = mahony_6d(recording.gyr_rad_s, recording.acc_m_s2, recording.dt_s,
-                         level_from_accelerometer(recording.acc_m_s2[0]))
+    q_mahony = fused_attitude(MAHONY, recording.gyr_rad_s, recording.acc_m_s2, recording.dt_s,
+                              level_from_accelerometer(recording.acc_m_s2[0]))
     estimates["mahony"] = align_heading_at(q_mahony, recording.quat_ref, k0)
     estimates["vqf_6d"] = align_heading_at(vqf_6d(recording), recording.quat_ref, k0)
     return estimates, notes
