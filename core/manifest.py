@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from imuedge.core.errors import ModelError
+from imuedge.core.window_increments import ABSOLUTE_OUTPUTS, RESIDUAL_OUTPUTS
 
 SCHEMA_VERSION = 1
 MANIFEST_FILE = "manifest.json"
@@ -48,6 +49,14 @@ class ModelForm(str, Enum):
     STREAMING = "streaming"  # gyro denoisers: conv shift buffers + LSTM h/c
     STATEFUL = "stateful"  # DPI-LSTM carrying h/c from frame to frame
     WINDOW = "window"  # DPI-LSTM recomputing a window from a raw-frame buffer
+
+
+class IncrementForm(str, Enum):
+    """What a DPI-LSTM graph outputs: the window increments, or corrections to the runtime's own
+    preintegration of the window (residual DPI-LSTM, ``core.window_increments``)."""
+
+    ABSOLUTE = "absolute"
+    RESIDUAL = "residual"
 
 
 class Precision(str, Enum):
@@ -199,6 +208,7 @@ class Manifest:
     exported_with: dict[str, Any]
     files: dict[str, FileEntry]
     increment_window_frames: int | None = None  # DPI-LSTM: frames each pose increment spans
+    increment_form: IncrementForm | None = None  # DPI-LSTM: absent in manifests written before residual models = absolute
     deploy_gate: DeployGate | None = None  # written by export since the gate exists
     inputs: dict[str, TensorSpec] = field(default_factory=lambda: {
         IMU_INPUT: TensorSpec((1, FRAMES_AXIS, IMU_CHANNELS), "float32", IMU_INPUT_UNITS)})
@@ -209,6 +219,10 @@ class Manifest:
     @property
     def is_dpi(self) -> bool:
         return self.model_kind is ModelKind.DPI_LSTM
+
+    @property
+    def is_residual(self) -> bool:
+        return self.increment_form is IncrementForm.RESIDUAL
 
     @property
     def output_names(self) -> list[str]:
@@ -244,6 +258,8 @@ class Manifest:
             "state": [s.to_dict() for s in self.state], "state_io": self.state_io, "warmup_frames": self.warmup_frames}
         if self.increment_window_frames is not None:
             out["increment_window_frames"] = self.increment_window_frames
+        if self.increment_form is not None:
+            out["increment_form"] = self.increment_form.value
         out.update({"chunk_sizes": list(self.chunk_sizes), "receptive_field_frames": self.receptive_field_frames,
                     "input_conventions": self.input_conventions.to_dict(),
                     "source_checkpoint": self.source_checkpoint.to_dict(), "exported_with": dict(self.exported_with)})
@@ -461,6 +477,7 @@ def _parse_manifest(f: _Fields) -> Manifest:
         inputs=_tensor_specs(f, "inputs"), outputs=_tensor_specs(f, "outputs"), state=_state_specs(f),
         state_io=f.text("state_io"), warmup_frames=f.integer("warmup_frames", 0),
         increment_window_frames=f.integer("increment_window_frames", 1, optional=True),
+        increment_form=f.choice("increment_form", IncrementForm) if f.raw("increment_form", None) is not None else None,
         chunk_sizes=tuple(f.items("chunk_sizes")),
         receptive_field_frames=f.integer("receptive_field_frames", 1, optional=True),
         input_conventions=InputConventions(conventions.boolean("rest_calibration"),
@@ -485,6 +502,13 @@ def _check_consistency(m: Manifest, where: str) -> None:
     if m.is_dpi and m.increment_window_frames is None:
         raise ModelError(f"{where}: a DPI-LSTM manifest needs increment_window_frames (re-export it with `imuedge export`: "
                          "the runtime composes increments over exactly that many frames)")
+    if m.increment_form is not None and not m.is_dpi:
+        raise ModelError(f"{where}: increment_form is for DPI-LSTM models only")
+    if m.is_dpi:
+        expected = RESIDUAL_OUTPUTS if m.is_residual else ABSOLUTE_OUTPUTS
+        if {n: o.width for n, o in m.outputs.items()} != expected:
+            raise ModelError(f"{where}: a {(m.increment_form or IncrementForm.ABSOLUTE).value} DPI-LSTM model has outputs "
+                             f"{expected} ([1, T, width]), got {list(m.outputs)}")
     if not all(type(c) is int and c > 0 for c in m.chunk_sizes) or 1 not in m.chunk_sizes:
         raise ModelError(f"{where}: chunk_sizes = {list(m.chunk_sizes)}, expected positive integers including 1")
     for chunk in m.chunk_sizes:

@@ -2,7 +2,10 @@
 
 Outputs per frame k: the preintegrated increments over the last W frames (k−W+1 … k), body frame
 at the window start — ``delta_p_m`` [1, T, 3], ``delta_v_m_s`` [1, T, 3], ``delta_quat_wxyz``
-[1, T, 4] (unit) — which the runtime composes into a pose with the navigation equations.
+[1, T, 4] (unit) — which the runtime composes into a pose with the navigation equations. A residual
+model outputs the corrections to the runtime's own preintegration of those frames instead
+(``delta_p_correction_m``, ``delta_v_correction_m_s``, ``delta_rotvec_correction_rad``, each [1, T, 3];
+``core.window_increments``): the preintegration stays outside the graph, one cheap float update a sample.
 
 - **stateful**: the encoder's h and c (each [layers, 1, hidden]) are the state; one LSTM step a frame.
 - **window**: the last W−1 raw frames are the state (``window_buffer`` [1, W−1, 6]); every frame
@@ -15,13 +18,17 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from imuedge.core.window_increments import ABSOLUTE_OUTPUTS, RESIDUAL_OUTPUTS
 from imuedge.export.streaming_onnx import Graph
 
-DPI_OUTPUTS = {"delta_p_m": 3, "delta_v_m_s": 3, "delta_quat_wxyz": 4}
+
+def dpi_output_names(model) -> dict[str, int]:
+    """The graph's outputs and their widths: increments, or a residual model's corrections."""
+    return RESIDUAL_OUTPUTS if model.residual else ABSOLUTE_OUTPUTS
 
 
-def _split(translation: torch.Tensor, quat: torch.Tensor):
-    return translation[..., :3], translation[..., 3:], quat
+def _split(translation: torch.Tensor, rotation: torch.Tensor):
+    return translation[..., :3], translation[..., 3:], rotation
 
 
 class _StatefulStep(nn.Module):
@@ -78,12 +85,13 @@ class _WindowSequence(nn.Module):
 def dpi_graph(model, form: str, role: str) -> Graph:
     """``form`` = "stateful" | "window"; ``role`` = "step" | "sequence"."""
     model = model.eval()
+    outputs = dpi_output_names(model)
     if form == "stateful":
         if role == "sequence":
-            return Graph(_StatefulSequence(model), DPI_OUTPUTS)
+            return Graph(_StatefulSequence(model), outputs)
         h, c = model.initial_state(1)
-        return Graph(_StatefulStep(model), DPI_OUTPUTS, {"lstm_h": h, "lstm_c": c})
+        return Graph(_StatefulStep(model), outputs, {"lstm_h": h, "lstm_c": c})
     warmup = model.window_frames - 1
     if role == "sequence":
-        return Graph(_WindowSequence(model), DPI_OUTPUTS, warmup_frames=warmup)
-    return Graph(_WindowStep(model), DPI_OUTPUTS, {"window_buffer": torch.zeros(1, warmup, 6)}, warmup)
+        return Graph(_WindowSequence(model), outputs, warmup_frames=warmup)
+    return Graph(_WindowStep(model), outputs, {"window_buffer": torch.zeros(1, warmup, 6)}, warmup)

@@ -20,6 +20,7 @@ from imuedge.core.errors import ModelError
 from imuedge.core.manifest import (
     FileEntry,
     FileRole,
+    IncrementForm,
     InputConventions,
     Manifest,
     ModelForm,
@@ -96,6 +97,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
         state=tuple(StateSpec(n, tuple(s.shape)) for n, s in step.state.items()),
         warmup_frames=step.warmup_frames,
         increment_window_frames=model.window_frames if kind is ModelKind.DPI_LSTM else None,
+        increment_form=(IncrementForm.RESIDUAL if model.residual else IncrementForm.ABSOLUTE) if kind is ModelKind.DPI_LSTM else None,
         chunk_sizes=tuple(sorted(chunks)),
         receptive_field_frames=_receptive_field_frames(model, checkpoint),
         input_conventions=InputConventions(bool(checkpoint["inputs"]["rest_calibration"]),

@@ -26,7 +26,8 @@ from imuedge.core.manifest import IMU_INPUT, FileRole, ModelForm, ModelKind
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
 from imuedge.core.recording import Recording
-from imuedge.export.dpi_onnx import dpi_graph
+from imuedge.core.window_increments import RESIDUAL_OUTPUTS, apply_corrections
+from imuedge.export.dpi_onnx import dpi_graph, dpi_output_names
 from imuedge.export.quantize import output_errors
 from imuedge.export.streaming_run import stream_outputs
 from imuedge.train.baselines.evaluate import integrate_from_reference
@@ -35,8 +36,8 @@ from imuedge.train.dpi_data import reference_velocity_m_s
 from imuedge.train.dpi_evaluation import DEFAULT_SEGMENT_S, compose_in_segments
 from imuedge.train.evaluate_models import LoadedModel, select_recordings
 from imuedge.train.metrics import orientation_errors_deg, position_metrics_m
-from imuedge.train.preintegration import Increments
-from imuedge.train.training_data import model_input
+from imuedge.train.preintegration import Increments, imu_increments
+from imuedge.train.training_data import ModelInput, model_input
 
 REFERENCE = "pytorch"
 MIN_FRAMES = 20_000
@@ -53,9 +54,9 @@ def source_checkpoint(directory: ModelDirectory) -> Path:
     raise ModelError(f"{directory.path}: source checkpoint not found at {[str(c) for c in candidates]}")
 
 
-def _split_dpi(translation: torch.Tensor, quat: torch.Tensor) -> dict[str, np.ndarray]:
-    t, q = translation[0].double().numpy(), quat[0].double().numpy()
-    return {"delta_p_m": t[:, :3], "delta_v_m_s": t[:, 3:], "delta_quat_wxyz": q}
+def _split_dpi(model, translation: torch.Tensor, rotation: torch.Tensor) -> dict[str, np.ndarray]:
+    t, r = translation[0].double().numpy(), rotation[0].double().numpy()
+    return dict(zip(dpi_output_names(model), (t[:, :3], t[:, 3:], r)))
 
 
 @torch.no_grad()
@@ -64,10 +65,10 @@ def pytorch_outputs(model, checkpoint: dict, imu: np.ndarray) -> dict[str, np.nd
     if checkpoint["kind"] != ModelKind.DPI_LSTM:
         return {"gyr_corrected_rad_s": model(x)[0].double().numpy()}
     if checkpoint["form"] == ModelForm.STATEFUL:
-        translation, quat, _, _ = model.forward_sequence(x)
-        return _split_dpi(translation, quat)
+        translation, rotation, _, _ = model.forward_sequence(x)
+        return _split_dpi(model, translation, rotation)
     return _in_overlapping_blocks(lambda block: {k: v[0].double().numpy() for k, v in zip(
-        ("delta_p_m", "delta_v_m_s", "delta_quat_wxyz"), dpi_graph(model, "window", "sequence").module(block))},
+        dpi_output_names(model), dpi_graph(model, "window", "sequence").module(block))},
         x, model.window_frames - 1)
 
 
@@ -109,16 +110,29 @@ def gyro_aoe_deg(recording: Recording, rates_rad_s: np.ndarray) -> float:
     return orientation_errors_deg(q, recording.quat_ref, recording.eval_mask & recording.ref_valid)["aoe_deg"]
 
 
-def dpi_position_rmse_m(recording: Recording, outputs: dict[str, np.ndarray], window_frames: int) -> float:
+def _window_increments(recording: Recording, given: ModelInput, outputs: dict[str, np.ndarray], ends: np.ndarray,
+                       window_frames: int) -> Increments:
+    """The increments of the windows ending at ``ends`` from the outputs at frames ``ends − 1`` (which cover
+    frames k − W … k − 1): as they are, or a residual model's corrections applied to plain preintegration."""
+    rows = ends - 1
+    if "delta_quat_wxyz" in outputs:
+        quat = outputs["delta_quat_wxyz"][rows].astype(np.float64)
+        return Increments(ends - window_frames, ends, recording.t_s[ends] - recording.t_s[ends - window_frames],
+                          quat / np.linalg.norm(quat, axis=1, keepdims=True), outputs["delta_v_m_s"][rows].astype(np.float64),
+                          outputs["delta_p_m"][rows].astype(np.float64))
+    imu = given.imu.astype(np.float32).astype(np.float64)  # the float32 frames the model saw
+    plain = imu_increments(recording.t_s, imu[:, :3], imu[:, 3:] - given.specific_force_bias_m_s2, ends - window_frames, ends)
+    dq, dv, dp = apply_corrections(plain.dq, plain.dv_m_s, plain.dp_m, *(
+        outputs[name][rows].astype(np.float64) for name in RESIDUAL_OUTPUTS))
+    return Increments(plain.starts, plain.ends, plain.dt_s, dq, dv, dp)
+
+
+def dpi_position_rmse_m(recording: Recording, given: ModelInput, outputs: dict[str, np.ndarray], window_frames: int) -> float:
     """Position RMSE (per axis, the DPI-LSTM tables' figure) of the increments composed in 5-s segments at
-    window ends, exactly as ``imuedge eval`` scores it."""
+    window ends, exactly as ``imuedge eval`` scores it (``given``: the model input the outputs came from)."""
     k0 = max(recording.first_valid_index(), window_frames)
     ends = np.arange(k0 + window_frames, recording.n_samples, window_frames)
-    rows = ends - 1  # the output at frame k − 1 covers frames k − W … k − 1
-    quat = outputs["delta_quat_wxyz"][rows].astype(np.float64)
-    inc = Increments(ends - window_frames, ends, recording.t_s[ends] - recording.t_s[ends - window_frames],
-                     quat / np.linalg.norm(quat, axis=1, keepdims=True), outputs["delta_v_m_s"][rows].astype(np.float64),
-                     outputs["delta_p_m"][rows].astype(np.float64))
+    inc = _window_increments(recording, given, outputs, ends, window_frames)
     velocity = recording.vel_ref_m_s if recording.vel_ref_m_s is not None else reference_velocity_m_s(recording)
     per_segment = max(1, int(round(DEFAULT_SEGMENT_S * recording.rate_hz / window_frames)))
     _, p = compose_in_segments(recording, velocity, inc, per_segment)
@@ -128,7 +142,8 @@ def dpi_position_rmse_m(recording: Recording, outputs: dict[str, np.ndarray], wi
 
 def _recording_parity(model, checkpoint, directory, sessions, recording: Recording) -> dict[str, Any]:
     conventions = directory.manifest.input_conventions
-    imu = model_input(recording, conventions.rest_calibration, conventions.rest_window_s).imu.astype(np.float32)
+    given = model_input(recording, conventions.rest_calibration, conventions.rest_window_s)
+    imu = given.imu.astype(np.float32)
     outputs = {REFERENCE: pytorch_outputs(model, checkpoint, imu)}
     for label, (session, chunk) in sessions.items():
         outputs[label] = (_onnx_sequence_outputs(session, directory, imu) if chunk is None
@@ -136,7 +151,7 @@ def _recording_parity(model, checkpoint, directory, sessions, recording: Recordi
     warmup = directory.manifest.warmup_frames
     errors = {label: output_errors(out, outputs[REFERENCE], warmup) for label, out in outputs.items() if label != REFERENCE}
     if checkpoint["kind"] == ModelKind.DPI_LSTM:
-        metric = {label: dpi_position_rmse_m(recording, out, model.window_frames) for label, out in outputs.items()}
+        metric = {label: dpi_position_rmse_m(recording, given, out, model.window_frames) for label, out in outputs.items()}
     else:
         metric = {label: gyro_aoe_deg(recording, out["gyr_corrected_rad_s"]) for label, out in outputs.items()}
     return {"recording": recording.name, "frames": recording.n_samples - warmup, "errors": errors, "metric": metric}

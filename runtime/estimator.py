@@ -85,7 +85,8 @@ class Estimator:
         self.gaps = GapPolicy(c.max_fill_frames)
         self.attitude = make_attitude_filter(cfg.attitude, c.period_s)
         manifest = directory.manifest
-        self.navigator: Navigator = (DpiNavigator(cfg.initial_position_m, manifest.increment_window_frames, c.period_s)
+        self.navigator: Navigator = (DpiNavigator(cfg.initial_position_m, manifest.increment_window_frames, c.period_s,
+                                                  manifest.is_residual)
                                      if manifest.is_dpi else DvlNavigator(cfg.initial_position_m))
         # the sample in hand, public: the recorder reads it, held-fill repeats it
         self.last_gyr_rad_s, self.last_acc_m_s2 = np.zeros(3), np.zeros(3)
@@ -142,6 +143,7 @@ class Estimator:
         s, rest = self.state, self.rest.result
         s.rest_applied = rest.at_rest
         s.gyro_bias_rad_s = self.rest.gyro_bias_rad_s
+        self.navigator.set_specific_force_bias(self.rest.specific_force_bias_m_s2)
         if s.quat is None:
             s.quat = level_from_accelerometer(rest.acc_mean_m_s2)
         self._process_block(self.rest.rows)  # catch up: the model sees the rest window as offline
@@ -199,8 +201,7 @@ class Estimator:
             s.rate_rad_s[:] = frame_outputs[0]
         else:  # the fallback, and DPI-LSTM (pose, not a rate): attitude from the calibrated gyro
             s.rate_rad_s[:] = self._model_in
-        if frame_outputs is not None:
-            self.navigator.on_model_outputs(frame_outputs, s.quat, s.samples)
+        self.navigator.on_model_outputs(frame_outputs, s.quat, s.samples, self._model_in, self.last_acc_m_s2)
         s.samples += 1
         if self.recorder is not None:
             self.recorder.add(self, catching_up)

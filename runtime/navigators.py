@@ -3,7 +3,10 @@
 - ``DvlNavigator`` (gyro denoisers): dead reckoning p ← p + R(q)·v_DVL·Δt from the latest valid DVL
   velocity, once one has arrived, with the attitude at this sample (before it is advanced).
 - ``DpiNavigator`` (DPI-LSTM): the model's increments composed every ``window_frames`` samples with the
-  navigation equations (``DpiPose``), starting from the attitude at the first output.
+  navigation equations (``DpiPose``), starting from the attitude at the first output. It preintegrates the
+  model's input over each window itself (``WindowPreintegrator``): a residual model's corrections are applied
+  to that, and a window whose last sample has no model output (a fallback step) is composed from the plain
+  preintegration (Bias INS for that window) rather than dropped.
 ``position_m`` is None until a position is known; ``reset`` starts over.
 """
 
@@ -12,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from imuedge.core.attitude_step import rotate
+from imuedge.core.window_increments import WindowPreintegrator, apply_corrections
 from imuedge.runtime.dpi_pose import DpiPose
 
 
@@ -26,8 +30,13 @@ class Navigator:
     def on_dvl(self, vel_body_m_s: np.ndarray, valid: bool) -> None:
         """A DVL measurement (ignored by navigators that do not use it)."""
 
-    def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, samples_done: int) -> None:
-        """This sample's model outputs (ignored by navigators that do not use them)."""
+    def set_specific_force_bias(self, bias_m_s2: np.ndarray) -> None:
+        """The start-up rest's specific-force error (ignored by navigators that do not preintegrate)."""
+
+    def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, samples_done: int, gyr_in_rad_s: np.ndarray,
+                         acc_m_s2: np.ndarray) -> None:
+        """This sample's model outputs (None: a fallback step) and model input (ignored by navigators that do
+        not use them)."""
 
     def advance(self, quat_floats: list[float], dt_s: float) -> None:
         """Move on by ``dt_s`` with the attitude at this sample."""
@@ -57,19 +66,40 @@ class DvlNavigator(Navigator):
 
 
 class DpiNavigator(Navigator):
-    def __init__(self, initial_position_m, window_frames: int, period_s: float):
-        self.window_frames, self.window_s = window_frames, window_frames * period_s
+    def __init__(self, initial_position_m, window_frames: int, period_s: float, residual: bool = False):
+        self.window_frames, self.period_s, self.window_s = window_frames, period_s, window_frames * period_s
+        self.residual = residual
+        self.preintegrator = WindowPreintegrator()
         super().__init__(initial_position_m)
 
     def reset(self) -> None:
         super().reset()
         self.pose: DpiPose | None = None
+        self.preintegrator.reset()
+        self.acc_bias_m_s2 = (0.0, 0.0, 0.0)
 
-    def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, samples_done: int) -> None:
+    def set_specific_force_bias(self, bias_m_s2: np.ndarray) -> None:
+        self.acc_bias_m_s2 = tuple(float(b) for b in bias_m_s2)
+
+    def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, samples_done: int, gyr_in_rad_s: np.ndarray,
+                         acc_m_s2: np.ndarray) -> None:
         """The output at the last frame of each window spans that window: compose it."""
         if self.pose is None:
             self.pose = DpiPose(quat_wxyz, position_m=self.initial_position_m)
+        g, a, b = gyr_in_rad_s, acc_m_s2, self.acc_bias_m_s2
+        self.preintegrator.add(float(g[0]), float(g[1]), float(g[2]), float(a[0]) - b[0], float(a[1]) - b[1],
+                               float(a[2]) - b[2], self.period_s)
         if (samples_done + 1) % self.window_frames == 0:
-            dp, dv, dq = (np.asarray(o, float) for o in frame_outputs[:3])
-            self.pose.compose(dq, dv, dp, self.window_s)
+            self.pose.compose(*self._window_increments(frame_outputs), self.window_s)
             self.position_m = self.pose.position_m
+            self.preintegrator.reset()
+
+    def _window_increments(self, frame_outputs):
+        """(ΔR, Δv, Δp) of the window that ends at this sample."""
+        plain = self.preintegrator
+        if frame_outputs is None:
+            return plain.dq, plain.dv_m_s, plain.dp_m
+        if self.residual:
+            return apply_corrections(plain.dq, plain.dv_m_s, plain.dp_m, *(np.asarray(o, float) for o in frame_outputs[:3]))
+        dp, dv, dq = frame_outputs[:3]
+        return dq, dv, dp

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.core.rest_calibration import RestCheck, rest_statistics, rest_window_frames
+from imuedge.core.rest_calibration import RestCheck, rest_statistics, rest_window_frames, specific_force_bias_m_s2
 
 
 class RestCalibrator:
@@ -44,3 +44,11 @@ class RestCalibrator:
         if self.result is None or not self.result.at_rest:
             return np.zeros(3)
         return self.result.gyro_bias_rad_s
+
+    @property
+    def specific_force_bias_m_s2(self) -> np.ndarray:
+        """The rest's specific-force error along gravity (zero when not at rest): Bias INS removes it, and so does
+        the preintegration a residual DPI-LSTM corrects; the model's own input keeps the raw specific force."""
+        if self.result is None or not self.result.at_rest:
+            return np.zeros(3)
+        return specific_force_bias_m_s2(self.result)

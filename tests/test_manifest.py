@@ -81,6 +81,18 @@ def test_a_dpi_manifest_without_its_increment_span_is_refused():
         Manifest.from_dict(data, "dpi")
 
 
+def test_a_dpi_manifest_whose_outputs_do_not_match_its_increment_form_is_refused():
+    path = REPO / "models" / "dpi_lstm_stateful_sim_uav" / "onnx" / "manifest.json"
+    data = copy.deepcopy(json.loads(path.read_text()))
+    assert Manifest.from_dict(copy.deepcopy(data), "dpi").increment_form is None  # written before residual models: absolute
+    data["increment_form"] = "residual"  # the graph still outputs whole increments: the runtime would misread them
+    with pytest.raises(ModelError, match="a residual DPI-LSTM model has outputs"):
+        Manifest.from_dict(copy.deepcopy(data), "dpi")
+    data["increment_form"] = "relative"
+    with pytest.raises(ModelError, match="increment_form = 'relative', expected one of"):
+        Manifest.from_dict(data, "dpi")
+
+
 def test_with_files_drops_stale_hashes_and_write_rehashes(tmp_path):
     directory = tmp_path / "model"
     shutil.copytree(UGDN_AUV, directory)

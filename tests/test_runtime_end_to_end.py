@@ -196,3 +196,73 @@ def test_runtime_fused_attitude_equals_offline_fused_attitude(tmp_path, attitude
     angle = quat_angle_rad(quat_multiply(quat_conjugate(offline), out.extras["quat_out"]))
     print(f"{attitude_filter}: runtime vs offline fused attitude max {np.max(angle):.2e} rad over {len(angle)} samples")
     assert len(angle) == recording.n_samples and np.max(angle) <= 1e-6
+
+
+@pytest.fixture(scope="module")
+def residual_dpi_model(tiny_uav_dir, tmp_path_factory):
+    """A residual DPI-LSTM (stateful) trained here for a few steps on 500 Hz quadrotor data, exported."""
+    from imuedge.export.export_model_dir import export_model_dir
+    from imuedge.train.config_schema import DataConfig, DpiModelConfig, DpiOptimConfig, DpiTrainConfig
+    from imuedge.train.train_dpi import train_dpi
+
+    root = tmp_path_factory.mktemp("residual_dpi")
+    train_dpi(DpiTrainConfig(task="dpi", name="r", data=DataConfig(path=str(tiny_uav_dir)), out=str(root / "m"),
+                             model=DpiModelConfig(hidden=32, branch_hidden=16, form="stateful", residual=True),
+                             optim=DpiOptimConfig(steps=20, lr=3e-3, tbptt_frames=50)), progress=False)
+    export_model_dir(root / "m", root / "onnx", (1, 10), allow_worse=True)  # 20 training steps
+    return root / "onnx"
+
+
+def test_residual_dpi_runtime_pose_equals_offline_composition(residual_dpi_model, uav_recording_10s, tmp_path):
+    """The runtime preintegrates the model's input sample by sample, applies the residual model's corrections
+    every 40 frames and composes: its positions equal the offline composition (PyTorch corrections on the same
+    wire-quantised inputs, plain preintegration of whole windows, the navigation equations)."""
+    import can
+    import torch
+
+    from imuedge.core.model_directory import open_model_directory
+    from imuedge.core.rest_calibration import check_rest
+    from imuedge.core.rotations import level_from_accelerometer
+    from imuedge.core.window_increments import apply_corrections
+    from imuedge.export.parity import source_checkpoint
+    from imuedge.firmware_sim.stream import CanSink, stream_recording
+    from imuedge.runtime.dpi_pose import DpiPose
+    from imuedge.train.checkpoint import load_model
+    from imuedge.train.preintegration import imu_increments
+    from imuedge.train.training_data import model_input
+
+    loop = LoopThread(runtime_config(residual_dpi_model, tmp_path, channel="e2e-residual", deadline_s=1.0)).start()
+    bus = can.Bus(interface="virtual", channel="e2e-residual")
+    stream_recording(uav_recording_10s, CanSink(bus), speed=0)
+    loop.join()
+    bus.shutdown()
+    out = loop.recording()
+    assert not np.any(out.extras["fallback"])
+
+    directory = open_model_directory(residual_dpi_model)
+    assert directory.manifest.is_residual
+    model, _ = load_model(source_checkpoint(directory))
+    wire = wired(uav_recording_10s, "can")
+    window_s = directory.manifest.input_conventions.rest_window_s
+    given = model_input(wire, True, window_s)
+    with torch.no_grad():
+        translation, rotation, _, _ = model.forward_sequence(torch.from_numpy(given.imu.astype(np.float32))[None])
+    w, n, period = model.window_frames, wire.n_samples, 1.0 / wire.rate_hz
+    ends = np.arange(w, n + 1, w)
+    t = np.arange(n + 1) * period
+    imu = np.vstack([given.imu, given.imu[-1:]])  # imu_increments reads frames s … k − 1 of each window
+    plain = imu_increments(t, imu[:, :3], imu[:, 3:] - given.specific_force_bias_m_s2, ends - w, ends)
+    rows = ends - 1
+    tr, rot = translation[0, rows].double().numpy(), rotation[0, rows].double().numpy()
+    dq, dv, dp = apply_corrections(plain.dq, plain.dv_m_s, plain.dp_m, tr[:, :3], tr[:, 3:], rot)
+    pose = DpiPose(level_from_accelerometer(check_rest(wire, window_s).acc_mean_m_s2))
+    offline = []
+    for i in range(len(ends)):
+        pose.compose(dq[i], dv[i], dp[i], w * period)
+        offline.append(pose.position_m.copy())
+    index = out.extras["sample_index"].astype(int)
+    runtime = out.extras["position_out_m"][np.searchsorted(index, rows)]
+    error = np.max(np.abs(runtime - np.array(offline)))
+    print(f"residual DPI-LSTM runtime vs offline position: max {error:.2e} m over {len(ends)} windows, "
+          f"{np.linalg.norm(offline[-1]):.1f} m travelled")
+    assert np.linalg.norm(offline[-1]) > 1.0 and error <= 1e-3

@@ -84,6 +84,7 @@ class DpiModelConfig:
     branch_hidden: int = 64
     dual_branch: bool = True  # False: one joint head (the LSTM / PI-LSTM ablations)
     form: Literal["window", "stateful"] = "window"
+    residual: bool = False  # True: correct the window's own IMU preintegration (zero correction = Bias INS)
 
 
 @dataclass

@@ -76,9 +76,9 @@ def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Record
     velocity = recording.vel_ref_m_s if recording.vel_ref_m_s is not None else reference_velocity_m_s(recording)
     per_segment = max(1, int(round(segment_s * recording.rate_hz / w)))
     increments = baseline_increments(recording, starts, ends, rest_window_s)
-    imu = model_input(recording, rest_calibration, rest_window_s).imu
+    given = model_input(recording, rest_calibration, rest_window_s)
     for name, (model, form) in models.items():
-        increments[name] = dpi_increments(model, imu, recording.t_s, ends, form)
+        increments[name] = dpi_increments(model, given.imu, recording.t_s, ends, form, given.specific_force_bias_m_s2)
     mask = recording.ref_valid[ends] & recording.eval_mask[ends]
     result: dict[str, Any] = {"recording": recording.name, "position": {}, "attitude": {}, "segment_s": segment_s,
                               "n_windows": int(mask.sum())}

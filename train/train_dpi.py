@@ -29,8 +29,8 @@ VARIANTS = {(False, False): "lstm", (False, True): "pi_lstm", (True, False): "d_
 
 
 def variant_name(cfg: DpiTrainConfig) -> str:
-    """The paper's row name for this config's (dual_branch, physics) pair."""
-    return VARIANTS[(cfg.model.dual_branch, cfg.loss.physics)]
+    """The paper's row name for this config's (dual_branch, physics) pair, ``residual_`` in front when residual."""
+    return ("residual_" if cfg.model.residual else "") + VARIANTS[(cfg.model.dual_branch, cfg.loss.physics)]
 
 
 class WindowBatches:
@@ -88,7 +88,7 @@ def _model_args(cfg: DpiTrainConfig) -> dict[str, Any]:
         raise ConfigError(f"model.form: {cfg.model.form!r}; expected window or stateful")
     m = cfg.model
     return {"window_frames": m.window_frames, "hidden": m.hidden, "layers": m.layers, "branch_hidden": m.branch_hidden,
-            "dual_branch": m.dual_branch, "stateful": m.form == "stateful"}
+            "dual_branch": m.dual_branch, "stateful": m.form == "stateful", "residual": m.residual}
 
 
 def train_dpi(cfg: DpiTrainConfig, progress: bool = True) -> dict[str, Any]:
@@ -99,10 +99,11 @@ def train_dpi(cfg: DpiTrainConfig, progress: bool = True) -> dict[str, Any]:
     recordings, split = load_split(cfg.data)
     w = cfg.model.window_frames
     sequences = [prepare_dpi_sequence(r, w, cfg.data.rest_calibration, cfg.data.rest_window_s) for r in recordings["train"]]
-    stats_np = target_statistics(sequences)
+    stats_np = target_statistics(sequences, cfg.model.residual)
     model_args = _model_args(cfg)
     model = build_model(ModelKind.DPI_LSTM, model_args)
-    model.set_normalization(*input_statistics([s.imu for s in sequences]), stats_np["translation_mean"], stats_np["translation_std"])
+    model.set_normalization(*input_statistics([s.imu for s in sequences]), stats_np["translation_mean"],
+                            stats_np["translation_std"], stats_np["rotation_std_rad"])
     stats = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in stats_np.items()}
     a = cfg.augment
     noise_std = np.array([a.gyro_noise_std_rad_s] * 3 + [a.acc_noise_std_m_s2] * 3)
@@ -118,10 +119,11 @@ def train_dpi(cfg: DpiTrainConfig, progress: bool = True) -> dict[str, Any]:
             h, c = (s.detach() for s in carried[0])
             for i in restarted:
                 h[:, i], c[:, i] = 0.0, 0.0
-            translation, quat, quat_raw, carried[0] = model.forward_sequence(imu, (h, c))
+            *heads, carried[0] = model.forward_sequence(imu, (h, c))
         else:
             imu, targets = source.batch(cfg.optim.batch_windows)
-            translation, quat, quat_raw = model.forward_window(imu)
+            heads = model.forward_window(imu)
+        translation, quat, quat_raw = model.to_increments(*heads, targets)
         loss, terms = dpi_loss(translation, quat, quat_raw, targets, stats, cfg.loss)
         return loss, {"data": f"{terms['data']:.3g}"}
 

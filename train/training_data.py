@@ -9,14 +9,14 @@ is an error — a silent leak of test data into training is the failure this mod
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from imuedge.core.errors import ConfigError
 from imuedge.core.recording import Recording
-from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest
+from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.train.config_schema import DataConfig
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.datasets.resample import resample_recording
@@ -68,6 +68,9 @@ class ModelInput:
     imu: np.ndarray
     rest_bias_rad_s: np.ndarray  # (3,) subtracted from the gyro (zeros when not applied)
     rest_applied: bool
+    # (3,) the rest's specific-force error along gravity (zeros when not applied): not removed from the
+    # model's input, but from the plain preintegration a residual DPI-LSTM corrects (as Bias INS does)
+    specific_force_bias_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 def model_input(recording: Recording, rest_calibration: bool, rest_window_s: float = REST_WINDOW_S) -> ModelInput:
@@ -76,7 +79,8 @@ def model_input(recording: Recording, rest_calibration: bool, rest_window_s: flo
     applied = bool(rest_calibration and rest.at_rest)
     bias = rest.gyro_bias_rad_s if applied else np.zeros(3)
     imu = np.concatenate([recording.gyr_rad_s - bias, recording.acc_m_s2], axis=1)
-    return ModelInput(imu=imu, rest_bias_rad_s=bias, rest_applied=applied)
+    acc_bias = specific_force_bias_m_s2(rest) if applied else np.zeros(3)
+    return ModelInput(imu=imu, rest_bias_rad_s=bias, rest_applied=applied, specific_force_bias_m_s2=acc_bias)
 
 
 def input_statistics(inputs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
