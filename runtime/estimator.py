@@ -21,6 +21,7 @@ The estimator counts faults and events in ``Health`` but never sets its mode (th
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -131,9 +132,16 @@ class Estimator:
             if self.rest.add(gyr_rad_s, acc_m_s2):
                 self._finish_calibration()
             return False
-        if steps > 1:
-            self._bridge_gap(steps - 1)
-        self._process(gyr_rad_s, acc_m_s2)
+        s = self.state
+        index_before, samples_before = s.sample_index, s.samples
+        try:
+            if steps > 1:
+                self._bridge_gap(steps - 1)
+            self._process(gyr_rad_s, acc_m_s2)
+        except Exception:
+            # the loop contains it; the sample still takes its place in time, so later samples keep their index
+            s.sample_index, s.samples = index_before + steps, samples_before + steps
+            raise
         return True
 
     def on_dvl(self, vel_body_m_s: np.ndarray, valid: bool) -> None:
@@ -204,8 +212,16 @@ class Estimator:
         self.navigator.on_model_outputs(frame_outputs, s.quat, s.samples, self._model_in, self.last_acc_m_s2)
         s.samples += 1
         if self.recorder is not None:
-            self.recorder.add(self, catching_up)
+            try:
+                self.recorder.add(self, catching_up)
+            except Exception as exc:  # noqa: BLE001 — contained: the recording is dropped, navigation goes on
+                self.drop_recorder(exc)
         self._advance_attitude_and_position(self.coefficients.period_s)
+
+    def drop_recorder(self, exc: BaseException) -> None:
+        """A recording that failed is closed and dropped (counted as log_error); outputs keep going out."""
+        self.health.contained("log_error", exc)
+        self.recorder = None
 
     def _step(self, gyr, acc):
         s = self.state
@@ -223,6 +239,13 @@ class Estimator:
                 s.consecutive_failures = 0
             return None
         s.consecutive_failures = 0
+        if not _all_finite(outputs):  # an input the model cannot take (or a poisoned state): never integrated
+            s.fallback = True
+            self.health.fault("output_non_finite")
+            self.health.event("fallback_steps")
+            self.stepper.reset()  # a non-finite value in the carried state would stay there
+            self.health.fault("state_reset", detail="non-finite model output")
+            return None
         if time.perf_counter() - started > self.coefficients.deadline_s:
             s.fallback = True
             self.health.fault("deadline_miss")
@@ -242,3 +265,11 @@ class Estimator:
         r, a = s.rate_rad_s, self.last_acc_m_s2
         self.attitude.advance(q, float(r[0]), float(r[1]), float(r[2]), float(a[0]), float(a[1]), float(a[2]), dt_s)
         s.quat[:] = q
+
+
+def _all_finite(outputs) -> bool:
+    """One sum per output (T = 1: a handful of numbers): NaN or ±inf anywhere makes the sum non-finite."""
+    for o in outputs:
+        if not math.isfinite(float(o.sum())):
+            return False
+    return True

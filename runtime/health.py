@@ -10,7 +10,10 @@ import logging
 
 FAULT_CODES = {"unknown_id": 1, "bad_dlc": 2, "lost_samples": 3, "duplicate": 4, "out_of_order": 5, "time_jump": 6,
                "non_finite": 7, "saturated": 8, "missing_half": 9, "bus_error": 10, "stale": 11, "step_failed": 12,
-               "deadline_miss": 13, "state_reset": 14, "tx_overflow": 15}
+               "deadline_miss": 13, "state_reset": 14, "tx_overflow": 15,
+               # contained failures: an exception in one stage for one frame, counted, logged, the loop goes on
+               "decode_error": 16, "estimate_error": 17, "send_error": 18, "log_error": 19,
+               "output_non_finite": 20}
 # Events that are counted but are not faults of the input
 EVENTS = ("frames_in", "samples_ok", "samples_filled", "outputs_sent", "reconnects", "fallback_steps", "dvl_frames",
           "ignored_output_frames")
@@ -33,6 +36,15 @@ class Health:
         self.last_fault = FAULT_CODES[kind]
         if _crosses_power_of_ten(before, before + amount):
             log.warning("%s: %d so far%s", kind, before + amount, f" ({detail})" if detail else "")
+
+    def contained(self, kind: str, exc: BaseException) -> None:
+        """An exception caught at a stage boundary of the loop: counted as ``kind``, logged with its traceback
+        at the 1st, 10th, 100th … occurrence (never per frame), and the loop goes on."""
+        before = self.counts[kind]
+        self.counts[kind] = before + 1
+        self.last_fault = FAULT_CODES[kind]
+        if _crosses_power_of_ten(before, before + 1):
+            log.warning("%s: %d so far, contained (%s: %s)", kind, before + 1, type(exc).__name__, exc, exc_info=exc)
 
     def event(self, kind: str, amount: int = 1) -> None:
         self.counts[kind] += amount

@@ -109,16 +109,14 @@ class CanImuDecoder:
         self._pending_gyro = None
         result = _accept(self.sample, self.sequence, self.health, counter, s["sample_time"] / 1000.0, arrival_s)
         if result == SAMPLE:
-            self.sample.gyr_rad_s[:] = self._pending
-            self.sample.acc_m_s2[:] = (s["acc_x"], s["acc_y"], s["acc_z"])
-            self._check_saturation()
+            g, ax, ay, az = self._pending, s["acc_x"], s["acc_y"], s["acc_z"]
+            if (max(abs(g[0]), abs(g[1]), abs(g[2])) >= self._gyro_saturation
+                    or max(abs(ax), abs(ay), abs(az)) >= self._accel_saturation):
+                self.health.fault("saturated")  # a clipped value is not the motion: the last sample is held instead
+                return result
+            self.sample.gyr_rad_s[:] = g
+            self.sample.acc_m_s2[:] = (ax, ay, az)
         return result
-
-    def _check_saturation(self) -> None:
-        g, a = self._pending, self.sample.acc_m_s2
-        if (max(abs(g[0]), abs(g[1]), abs(g[2])) >= self._gyro_saturation
-                or max(abs(a[0]), abs(a[1]), abs(a[2])) >= self._accel_saturation):
-            self.health.fault("saturated")
 
     def _on_dvl(self, s) -> int:
         self.health.event("dvl_frames")
@@ -178,8 +176,9 @@ class MavlinkImuDecoder:
             return NOTHING
         result = _accept(self.sample, self.sequence, self.health, None, msg.time_usec * 1e-6, arrival_s)
         if result == SAMPLE:
+            if np.max(np.abs(v[:3])) >= self._gyro_range or np.max(np.abs(v[3:])) >= self._accel_range:
+                self.health.fault("saturated")  # beyond the configured range: the last sample is held instead
+                return result
             self.sample.gyr_rad_s[:] = frd_to_flu(v[:3])
             self.sample.acc_m_s2[:] = frd_to_flu(v[3:])
-            if np.max(np.abs(v[:3])) >= self._gyro_range or np.max(np.abs(v[3:])) >= self._accel_range:
-                self.health.fault("saturated")
         return result

@@ -5,6 +5,11 @@ attitude and position → send the output frames → log. A health frame goes ou
 whatever happens, so a consumer sees "stale" when the source goes silent and never mistakes old
 outputs for fresh ones. Each sample's latency is measured from the moment its last frame was read
 to the moment its outputs were handed to the bus or port.
+
+Containment: each stage of one frame — decode, estimate, send, record — runs inside its own
+``try``; an exception there is counted as that stage's fault (``decode_error``, ``estimate_error``,
+``send_error``, ``log_error``), logged with its traceback at the 1st, 10th, 100th … occurrence, and the
+loop goes on with the next frame. A recording sink that fails is closed and dropped; navigation goes on.
 """
 
 from __future__ import annotations
@@ -36,8 +41,8 @@ class VehicleLoop:
         self.directory = open_model_directory(cfg.model)
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()
-        self.recorder = RunRecorder(self.period_s) if cfg.log.recording else None
-        self.estimator = Estimator(self.directory, cfg.estimator, self.health, self.recorder)
+        recorder = RunRecorder(self.period_s) if cfg.log.recording else None  # owned by the estimator (it may drop it)
+        self.estimator = Estimator(self.directory, cfg.estimator, self.health, recorder)
         self.link = open_link(cfg, self.health, self.period_s)
         self._stop = False
         self._stale = False
@@ -57,16 +62,27 @@ class VehicleLoop:
     def _on_sample(self, arrival_s: float) -> None:
         s = self.link.sample
         est = self.estimator
-        ready = est.on_sample(s.gyr_rad_s, s.acc_m_s2, s.steps)
+        try:
+            ready = est.on_sample(s.gyr_rad_s, s.acc_m_s2, s.steps)
+        except Exception as exc:  # noqa: BLE001 — contained: this sample is lost, counted, the next one goes on
+            self.health.contained("estimate_error", exc)
+            ready = False
         self._update_mode()
         if not ready:
             return
         if self.cfg.outputs.send:
-            self.link.send_outputs(s.counter, est.state.samples * self.period_s, est.rate_rad_s, s.acc_m_s2, est.quat,
-                                   est.position_m)
+            try:
+                self.link.send_outputs(s.counter, est.state.samples * self.period_s, est.rate_rad_s, s.acc_m_s2, est.quat,
+                                       est.position_m)
+            except Exception as exc:  # noqa: BLE001 — contained: an encoder or port failure loses this output only
+                self.health.contained("send_error", exc)
+                return
         latency_s = time.perf_counter() - arrival_s
-        if self.recorder is not None:
-            self.recorder.mark_sent(self.recorder.n - 1, latency_s)
+        if est.recorder is not None:
+            try:
+                est.recorder.mark_sent(est.recorder.n - 1, latency_s)
+            except Exception as exc:  # noqa: BLE001 — contained: the recording is dropped, navigation goes on
+                est.drop_recorder(exc)
         self.health.last_latency_us = latency_s * 1e6
         self.health.event("outputs_sent")
         if self.n_latency == len(self._latency_s):
@@ -102,18 +118,32 @@ class VehicleLoop:
                 self._update_mode()
                 self.health.fault("stale", detail=f"no frame for {cfg.stale_after_s} s")
             if now >= next_health:
-                self.link.send_health(self.health)
+                self._contained("send_error", self.link.send_health, self.health)
                 next_health = now + 1.0 / cfg.outputs.health_rate_hz
             if self._should_stop(now, started, last_frame):
                 break
         return self.finish()
 
     def _handle(self, item, arrival_s: float) -> None:
-        result = self.link.decode(item, arrival_s)
+        try:
+            result = self.link.decode(item, arrival_s)
+        except Exception as exc:  # noqa: BLE001 — contained: one frame the decoder cannot take is counted and skipped
+            self.health.contained("decode_error", exc)
+            return
         if result == SAMPLE:
             self._on_sample(arrival_s)
         elif result == DVL_MEASUREMENT:
-            self.estimator.on_dvl(self.link.dvl.vel_body_m_s, self.link.dvl.valid)
+            try:
+                self.estimator.on_dvl(self.link.dvl.vel_body_m_s, self.link.dvl.valid)
+            except Exception as exc:  # noqa: BLE001 — contained like a sample
+                self.health.contained("estimate_error", exc)
+
+    def _contained(self, kind: str, action, *args) -> None:
+        """``action(*args)`` outside the per-frame path (health, close, the recording at exit), contained."""
+        try:
+            action(*args)
+        except Exception as exc:  # noqa: BLE001 — counted and logged; the run still ends with its summary
+            self.health.contained(kind, exc)
 
     def _should_stop(self, now: float, started: float, last_frame: float) -> bool:
         stop = self.cfg.stop
@@ -130,13 +160,14 @@ class VehicleLoop:
         return out
 
     def finish(self) -> dict[str, Any]:
-        self.link.send_health(self.health)
-        self.link.close()
-        if self.recorder is not None:
-            self.recorder.write(self.cfg.log.recording, "runtime", self.directory.sample_rate_hz,
-                                {"model": str(self.cfg.model), "health": self.health.summary()})
+        self._contained("send_error", self.link.send_health, self.health)
+        self._contained("send_error", self.link.close)
+        recorder = self.estimator.recorder
+        if recorder is not None:
+            self._contained("log_error", recorder.write, self.cfg.log.recording, "runtime", self.directory.sample_rate_hz,
+                            {"model": str(self.cfg.model), "health": self.health.summary()})
         latency = self._latency_s[: self.n_latency]
-        summary = {"health": self.health.summary(), "samples_recorded": self.recorder.n if self.recorder else 0,
+        summary = {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
                    "rest_applied": self.estimator.state.rest_applied}

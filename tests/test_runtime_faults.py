@@ -198,3 +198,109 @@ def test_the_adapter_going_away_is_a_counted_bus_error_and_the_runtime_reconnect
     # restart took in wall time, which this test does not control: lost, a reset, or a clock jump)
     assert health["stale"] >= 1 and (health["lost_samples"] + health["state_reset"] + health["time_jump"]) >= 1
     assert np.all(np.isfinite(loop.recording().extras["rate_out_rad_s"]))
+
+
+def _fail_once_at(call: int, real, exc: BaseException, counter: dict):
+    """``real`` wrapped so that its ``call``-th call raises ``exc`` (once); counts calls in ``counter``."""
+    def wrapped(*args, **kwargs):
+        counter["n"] += 1
+        if counter["n"] == call:
+            raise exc
+        return real(*args, **kwargs)
+    return wrapped
+
+
+@pytest.mark.parametrize("stage, fault", [
+    ("decode", "decode_error"),
+    ("estimate", "estimate_error"),
+    ("send", "send_error"),
+    ("can_log", "log_error"),
+])
+def test_an_exception_in_one_stage_is_contained_counted_and_the_loop_goes_on(recording, clean_run, tmp_path, monkeypatch,
+                                                                            stage, fault):
+    """One frame whose decoding, estimation, sending or CAN logging raises (a bug, a full disk): counted as that
+    stage's fault, the run ends with its summary and recording, and the outputs after it equal a clean run's."""
+    import can
+
+    from imuedge.runtime.estimator import Estimator
+    from imuedge.runtime.imu_decoders import CanImuDecoder
+    from imuedge.runtime.links.can_link import CanLink
+
+    counter = {"n": 0}
+    at = 2 * 2700  # about t = 27 s (two IMU frames a sample)
+    if stage == "decode":
+        monkeypatch.setattr(CanImuDecoder, "on_frame", _fail_once_at(at, CanImuDecoder.on_frame, KeyError("x"), counter))
+    elif stage == "estimate":  # inside the estimator, as attitude_step's "math domain error" on an inf rate was
+        monkeypatch.setattr(Estimator, "_advance_attitude_and_position",
+                            _fail_once_at(2700, Estimator._advance_attitude_and_position, ValueError("math domain error"), counter))
+    elif stage == "send":
+        monkeypatch.setattr(CanLink, "send_outputs", _fail_once_at(1200, CanLink.send_outputs, OverflowError("encode"), counter))
+    else:  # the BLF writer: the disk filled up
+        monkeypatch.setattr(can.BLFWriter, "on_message_received",
+                            _fail_once_at(at, can.BLFWriter.on_message_received, OSError(28, "No space left on device"), counter))
+    summary, out, _ = _run_can(recording, tmp_path, "", f"contained-{stage}")
+    health = summary["health"]
+    assert health[fault] == 1, health
+    assert health["samples_ok"] >= recording.n_samples - 1
+    if stage == "can_log":
+        assert (tmp_path / "runtime.blf").is_file()  # closed when it failed, what it had written kept
+    _assert_recovered(out, clean_run)
+
+
+def test_a_failing_recording_is_dropped_and_outputs_go_on(recording, clean_run, tmp_path, monkeypatch):
+    from imuedge.runtime.run_recorder import RunRecorder
+
+    counter = {"n": 0}
+    monkeypatch.setattr(RunRecorder, "add", _fail_once_at(2000, RunRecorder.add, MemoryError(), counter))
+    summary, _, _ = _run_can_no_recording_read(recording, tmp_path, "contained-recorder")
+    health = summary["health"]
+    assert health["log_error"] == 1 and health["outputs_sent"] == int(clean_run.extras["sent"].sum()), health
+
+
+def _run_can_no_recording_read(recording, tmp_path, channel):
+    import can
+
+    from imuedge.firmware_sim.stream import CanSink, stream_recording
+
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel=channel, deadline_s=1.0)).start()
+    bus = can.Bus(interface="virtual", channel=channel)
+    stream_recording(recording, CanSink(bus), speed=0)
+    summary = loop.join()
+    bus.shutdown()
+    return summary, None, None
+
+
+def test_a_non_finite_model_output_falls_back_and_resets_the_state(recording, clean_run, tmp_path, monkeypatch):
+    """The model returns NaN once (an input it cannot take, a poisoned state): that sample carries the flagged
+    fallback, the state is reset, nothing non-finite reaches the attitude, and the outputs recover."""
+    import onnxruntime
+
+    real_run = onnxruntime.InferenceSession.run
+    calls = {"n": 0}
+
+    def nan_once(self, output_names, feed):
+        result = real_run(self, output_names, feed)
+        if feed["imu"].shape[1] == 1:
+            calls["n"] += 1
+            if calls["n"] == 1100:
+                result[0] = np.full_like(result[0], np.nan)
+        return result
+
+    monkeypatch.setattr(onnxruntime.InferenceSession, "run", nan_once)
+    summary, out, _ = _run_can(recording, tmp_path, "", "contained-nan")
+    health = summary["health"]
+    assert health["output_non_finite"] == 1 and health["state_reset"] == 1, health
+    assert np.all(np.isfinite(out.extras["rate_out_rad_s"])) and np.all(np.isfinite(out.extras["quat_out"]))
+    assert out.extras["fallback"].sum() == 1
+    _assert_recovered(out, clean_run)
+
+
+def test_a_saturated_sample_is_held_not_integrated(recording, tmp_path):
+    """A value at the DBC's range limit is the sensor clipping: counted, and the previous sample is used."""
+    from imuedge.core.protocol.can_frames import CanCodec
+
+    summary, out, stats = _run_can(recording, tmp_path, "saturate=0.01", "held-saturated")
+    codec = CanCodec()
+    assert summary["health"]["saturated"] == stats.injected["saturate"] > 0
+    assert np.max(np.abs(out.gyr_rad_s)) < codec.gyro_limit_rad_s - codec.gyro_step_rad_s
+    assert np.max(np.abs(out.acc_m_s2)) < codec.accel_limit_m_s2 - codec.accel_step_m_s2

@@ -69,8 +69,24 @@ class CanLink(Link):
 
     def decode(self, msg, arrival_s: float) -> int:
         if self.logger is not None:
-            self.logger(msg)
+            self._log(msg)
         return self.decoder.on_frame(msg, arrival_s)
+
+    def _log(self, msg) -> None:
+        try:
+            self.logger(msg)
+        except Exception as exc:  # noqa: BLE001 — a full disk or a frame the writer cannot take: the log is closed
+            self._drop_logger(exc)
+
+    def _drop_logger(self, exc: BaseException) -> None:
+        """The CAN log failed (counted as log_error, logged once): close what it holds and stop logging; the
+        loop's inputs and outputs go on."""
+        self.health.contained("log_error", exc)
+        logger, self.logger = self.logger, None
+        try:
+            logger.stop()
+        except Exception:  # noqa: BLE001, S110 — closing a writer that just failed may fail again; it is dropped anyway
+            pass
 
     def send_outputs(self, counter: int, sample_time_s: float, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
         self._send(self.codec.encode_outputs(counter, rate_rad_s, quat_wxyz, position_m))
@@ -82,14 +98,20 @@ class CanLink(Link):
     def close(self) -> None:
         super().close()
         if self.logger is not None:
-            self.logger.stop()
+            try:
+                self.logger.stop()
+            except Exception as exc:  # noqa: BLE001 — the tail of the log is lost; the run still ends with its summary
+                self.health.contained("log_error", exc)
+            self.logger = None
 
     def _send(self, messages) -> None:
         """Send without ever blocking the loop for long: a frame that cannot go out within the timeout is
         counted and dropped (a failed link shows up in ``recv``, which reconnects)."""
         if self.logger is not None:
             for m in messages:
-                self.logger(m)
+                self._log(m)
+                if self.logger is None:
+                    break
         if not self.connected:
             return
         for m in messages:
