@@ -153,6 +153,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_recover(args: argparse.Namespace) -> int:
+    from imuedge.core.recording_file import write_recording
+    from imuedge.runtime.run_recorder import recording_from_journal
+
+    recording = recording_from_journal(args.journal, {"recovered_from": str(args.journal)})
+    out = args.out or str(args.journal).removesuffix(".imurec.journal") + ".imurec.npz"
+    path = write_recording(recording, out)
+    print(f"recovered {recording.n_samples} samples ({recording.n_samples / recording.rate_hz:.1f} s) from {args.journal} -> {path}")
+    return 0
+
+
 def _stream_recording_for(args: argparse.Namespace):
     from imuedge.core.recording_file import read_recording
 
@@ -321,6 +332,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", required=True, help="configs/runtime_*.yaml")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("recover", help="the recording of a run that was killed: its journal -> .imurec.npz")
+    p.add_argument("journal", help="the *.imurec.journal a killed `imuedge run` left beside log.recording")
+    p.add_argument("--out", help="default: the journal's name with .imurec.npz")
+    p.set_defaults(func=_cmd_recover)
 
     sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
     p = sim.add_parser("stream", help="play the IMU (and DVL) node over CAN or serial, with optional faults")

@@ -93,6 +93,10 @@ class Estimator:
         self.last_gyr_rad_s, self.last_acc_m_s2 = np.zeros(3), np.zeros(3)
         self._model_in = np.zeros(3)
         self._quat_floats = [1.0, 0.0, 0.0, 0.0]
+        # this sample's attitude and position, as recorded and as sent (the state moves on to the next sample)
+        self.quat_out = np.array([1.0, 0.0, 0.0, 0.0])
+        self._position_out = np.zeros(3)
+        self._position_known = False
         self.reset()
 
     def reset(self) -> None:
@@ -120,6 +124,11 @@ class Estimator:
     @property
     def position_m(self) -> np.ndarray | None:
         return self.navigator.position_m
+
+    @property
+    def position_out_m(self) -> np.ndarray | None:
+        """This sample's position (None until one is known), as recorded and sent."""
+        return self._position_out if self._position_known else None
 
     @property
     def fallback(self) -> bool:
@@ -210,6 +219,11 @@ class Estimator:
         else:  # the fallback, and DPI-LSTM (pose, not a rate): attitude from the calibrated gyro
             s.rate_rad_s[:] = self._model_in
         self.navigator.on_model_outputs(frame_outputs, s.quat, s.samples, self._model_in, self.last_acc_m_s2)
+        self.quat_out[:] = s.quat
+        position = self.navigator.position_m
+        self._position_known = position is not None
+        if self._position_known:
+            self._position_out[:] = position
         s.samples += 1
         if self.recorder is not None:
             try:
@@ -219,9 +233,14 @@ class Estimator:
         self._advance_attitude_and_position(self.coefficients.period_s)
 
     def drop_recorder(self, exc: BaseException) -> None:
-        """A recording that failed is closed and dropped (counted as log_error); outputs keep going out."""
+        """A recording that failed is closed and dropped (counted as log_error); outputs keep going out. What it
+        had written stays in its journal (``imuedge recover``)."""
         self.health.contained("log_error", exc)
-        self.recorder = None
+        recorder, self.recorder = self.recorder, None
+        try:
+            recorder.close_journal()
+        except Exception:  # noqa: BLE001, S110 — the failure is already counted; the journal keeps what reached it
+            pass
 
     def _step(self, gyr, acc):
         s = self.state

@@ -1,70 +1,169 @@
-"""The runtime's own recording of what it read and what it sent, in the project format (.imurec.npz).
+"""The runtime's own recording of what it read and what it sent, streamed to disk as it runs.
 
-Arrays are preallocated in blocks and grown by doubling, so recording costs a few stores per sample.
-Rows are model samples (held-filled ones included); ``sent`` says which went out on the wire.
+Rows are model samples (held-filled ones included); ``sent`` says which went out on the wire. Rows go
+into one of a few preallocated chunk buffers (≤ 1 s of samples each, a few stores per sample); a full
+chunk is handed to a writer thread that appends it to the journal (``core.recording_journal``) and
+fsyncs, so the loop never waits on the disk and a crash or power cut loses at most the chunk in hand.
+Memory is those buffers, whatever the run's length. ``finish`` turns the journal into the project's
+``.imurec.npz`` and removes it; a killed run's journal is read back by ``imuedge recover``.
+
+The journal file is created when the recorder is made (at start-up), so a path that cannot be written
+is an error before the first frame, not at the end of the run.
 """
 
 from __future__ import annotations
 
+import os
+import queue
+import threading
 from pathlib import Path
 
 import numpy as np
 
+from imuedge.core.errors import ConfigError
 from imuedge.core.recording import Recording
 from imuedge.core.recording_file import write_recording
+from imuedge.core.recording_journal import ROW_DTYPE, journal_header, journal_path_for, read_journal
 
 _FIELDS = {"sample_index": 1, "gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
            "latency_s": 1, "sent": 1, "filled_or_catch_up": 1, "fallback": 1}
 _UNITS = {"sample_index": "sample periods since the first sample (lost samples included)", "rate_out_rad_s": "rad/s",
           "quat_out": "wxyz body->world", "position_out_m": "m", "latency_s": "s", "sent": "bool", "filled_or_catch_up": "bool",
           "fallback": "bool", "gyr_in_rad_s": "rad/s", "acc_in_m_s2": "m/s^2"}
+_COLUMN = {}
+_start = 0
+for _name, _width in _FIELDS.items():
+    _COLUMN[_name] = slice(_start, _start + _width)
+    _start += _width
+ROW_WIDTH = _start
+CHUNK_BUFFERS = 4  # one being filled, the rest queued for (or being written by) the writer thread
 
 
 class RunRecorder:
-    def __init__(self, period_s: float, capacity: int = 65536):
-        self.period_s = period_s
-        self.n = 0
-        self._arrays = {k: np.full((capacity, w), np.nan) for k, w in _FIELDS.items()}
+    def __init__(self, path: str | Path, period_s: float, name: str = "runtime", meta: dict | None = None):
+        self.path, self.period_s, self.name = Path(path), period_s, name
+        self.rate_hz = 1.0 / period_s
+        self.journal_path = journal_path_for(self.path)
+        try:
+            self.journal_path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.journal_path, "wb")  # noqa: SIM115 — open for the whole run, closed in finish
+            self._file.write(journal_header(name, self.rate_hz, period_s, dict(_FIELDS), meta or {}))
+            self._file.flush()
+        except OSError as exc:
+            raise ConfigError(f"log.recording: cannot write {self.journal_path} ({exc.strerror or exc})") from None
+        self.chunk_rows = max(64, int(round(1.0 / period_s)))
+        self._buffers = [np.full((self.chunk_rows, ROW_WIDTH), np.nan) for _ in range(CHUNK_BUFFERS)]
+        self._free: queue.SimpleQueue[int] = queue.SimpleQueue()
+        for i in range(1, CHUNK_BUFFERS):
+            self._free.put(i)
+        self._full: queue.SimpleQueue[tuple[int, int] | None] = queue.SimpleQueue()
+        self._current, self._row = 0, 0
+        self.n = 0  # rows recorded so far
+        self.dropped_rows = 0  # rows lost because the disk could not keep up (every buffer waiting to be written)
+        self.error: BaseException | None = None
+        self._writer = threading.Thread(target=self._write_chunks, name="imuedge-recorder", daemon=True)
+        self._writer.start()
 
-    def _grow(self) -> None:
-        for k, a in self._arrays.items():
-            bigger = np.full((2 * len(a), a.shape[1]), np.nan)
-            bigger[: len(a)] = a
-            self._arrays[k] = bigger
-
+    # --- the loop's side ------------------------------------------------------------------
     def add(self, estimator, catching_up: bool) -> int:
-        """Store the sample the estimator just processed (its public last input and its outputs); returns
-        its row (the loop fills latency and sent later)."""
-        if self.n == len(self._arrays["sent"]):
-            self._grow()
-        a, k = self._arrays, self.n
-        a["sample_index"][k, 0] = estimator.state.sample_index
-        a["gyr_in_rad_s"][k], a["acc_in_m_s2"][k] = estimator.last_gyr_rad_s, estimator.last_acc_m_s2
-        a["rate_out_rad_s"][k] = estimator.rate_rad_s
-        a["quat_out"][k] = estimator.quat
-        if estimator.position_m is not None:
-            a["position_out_m"][k] = estimator.position_m
-        a["filled_or_catch_up"][k, 0] = catching_up
-        a["fallback"][k, 0] = estimator.fallback
-        a["sent"][k, 0] = 0.0
+        """Store the sample the estimator just processed (its public last input and its outputs); returns its
+        row number (the loop marks it sent later, while it is still in the buffer in hand)."""
+        if self.error is not None:
+            raise self.error  # the writer failed: the estimator drops this recorder (counted as log_error)
+        if self._row == self.chunk_rows:
+            self._hand_over()
+        row = self._buffers[self._current][self._row]
+        row[_COLUMN["sample_index"]] = estimator.state.sample_index
+        row[_COLUMN["gyr_in_rad_s"]] = estimator.last_gyr_rad_s
+        row[_COLUMN["acc_in_m_s2"]] = estimator.last_acc_m_s2
+        row[_COLUMN["rate_out_rad_s"]] = estimator.rate_rad_s
+        row[_COLUMN["quat_out"]] = estimator.quat_out
+        position = estimator.position_out_m
+        row[_COLUMN["position_out_m"]] = np.nan if position is None else position
+        row[_COLUMN["latency_s"]] = np.nan
+        row[_COLUMN["sent"]] = 0.0
+        row[_COLUMN["filled_or_catch_up"]] = catching_up
+        row[_COLUMN["fallback"]] = estimator.fallback
+        self._row += 1
         self.n += 1
-        return k
+        return self.n - 1
 
     def mark_sent(self, row: int, latency_s: float) -> None:
-        self._arrays["sent"][row, 0] = 1.0
-        self._arrays["latency_s"][row, 0] = latency_s
+        """Mark the last row added as sent (rows already handed to the writer cannot change)."""
+        if row == self.n - 1 and self._row > 0:
+            r = self._buffers[self._current][self._row - 1]
+            r[_COLUMN["sent"]] = 1.0
+            r[_COLUMN["latency_s"]] = latency_s
+
+    def _hand_over(self) -> None:
+        try:
+            spare = self._free.get_nowait()
+        except queue.Empty:  # the disk is behind by every buffer: this chunk's rows are lost, counted
+            self.dropped_rows += self._row
+            self._row = 0
+            return
+        self._full.put((self._current, self._row))
+        self._current, self._row = spare, 0
+
+    # --- the writer thread ----------------------------------------------------------------
+    def _write_chunks(self) -> None:
+        while True:
+            item = self._full.get()
+            if item is None:
+                return
+            index, rows = item
+            try:
+                self._file.write(np.ascontiguousarray(self._buffers[index][:rows], dtype=ROW_DTYPE).tobytes())
+                self._file.flush()
+                os.fsync(self._file.fileno())
+            except (OSError, ValueError) as exc:
+                self.error = exc
+            self._free.put(index)
+
+    # --- the end --------------------------------------------------------------------------
+    def close_journal(self) -> None:
+        """Write what is in hand and stop the writer (the journal stays complete on disk)."""
+        if self._writer.is_alive():
+            if self._row:
+                self._full.put((self._current, self._row))
+                self._row = 0
+            self._full.put(None)
+            self._writer.join()
+        if not self._file.closed:
+            self._file.close()
+        if self.error is not None:
+            raise self.error
+
+    def finish(self, meta: dict) -> Path | None:
+        """The whole run as ``.imurec.npz`` (read back from the journal), then the journal removed; None (and
+        no file) when the run stopped before its first output."""
+        self.close_journal()
+        if self.n == 0:
+            self.journal_path.unlink()
+            return None
+        path = write_recording(recording_from_journal(self.journal_path, meta), self.path)
+        self.journal_path.unlink()
+        return path
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: (a[: self.n, 0] if a.shape[1] == 1 else a[: self.n]) for k, a in self._arrays.items()}
+        """Everything recorded so far (written chunks and the chunk in hand): for tests and tools."""
+        _, written = read_journal(self.journal_path)
+        in_hand = self._buffers[self._current][: self._row]
+        return {k: np.concatenate([v.reshape(len(v), -1), in_hand[:, _COLUMN[k]]]).squeeze(-1) if _FIELDS[k] == 1
+                else np.concatenate([v, in_hand[:, _COLUMN[k]]]) for k, v in written.items()}
 
-    def write(self, path: str | Path, name: str, rate_hz: float, meta: dict) -> Path:
-        a = self.arrays()
-        extras = {k: v for k, v in a.items() if k not in ("gyr_in_rad_s", "acc_in_m_s2")}
-        for k in ("sent", "filled_or_catch_up", "fallback"):
-            extras[k] = extras[k].astype(bool)
-        extras["latency_s"] = np.nan_to_num(extras["latency_s"], nan=-1.0)  # −1: not sent
-        extras["position_out_m"] = np.nan_to_num(extras["position_out_m"], nan=0.0)
-        recording = Recording(name=name, source="imuedge-runtime", rate_hz=rate_hz, t_s=np.arange(self.n) * self.period_s,
-                              gyr_rad_s=a["gyr_in_rad_s"], acc_m_s2=a["acc_in_m_s2"], extras=extras,
-                              meta={**meta, "extra_units": {k: _UNITS[k] for k in extras}})
-        return write_recording(recording, path)
+
+def recording_from_journal(journal_path: str | Path, meta: dict | None = None) -> Recording:
+    """The recording a journal holds (a killed run's too: its complete rows), as the runtime writes it at exit."""
+    header, a = read_journal(journal_path)
+    n = len(a["sample_index"])
+    extras = {k: v for k, v in a.items() if k not in ("gyr_in_rad_s", "acc_in_m_s2")}
+    for k in ("sent", "filled_or_catch_up", "fallback"):
+        extras[k] = extras[k].astype(bool)
+    extras["latency_s"] = np.nan_to_num(extras["latency_s"], nan=-1.0)  # −1: not sent
+    extras["position_out_m"] = np.nan_to_num(extras["position_out_m"], nan=0.0)
+    period_s = float(header["period_s"])
+    return Recording(name=str(header["name"]), source="imuedge-runtime", rate_hz=float(header["rate_hz"]),
+                     t_s=np.arange(n) * period_s, gyr_rad_s=np.array(a["gyr_in_rad_s"]), acc_m_s2=np.array(a["acc_in_m_s2"]),
+                     extras={k: np.array(v) for k, v in extras.items()},
+                     meta={**header.get("meta", {}), **(meta or {}), "extra_units": {k: _UNITS[k] for k in extras}})

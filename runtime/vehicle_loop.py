@@ -41,7 +41,8 @@ class VehicleLoop:
         self.directory = open_model_directory(cfg.model)
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()
-        recorder = RunRecorder(self.period_s) if cfg.log.recording else None  # owned by the estimator (it may drop it)
+        # owned by the estimator (which drops it if it fails); created now, so an unwritable path fails at start-up
+        recorder = RunRecorder(cfg.log.recording, self.period_s, meta={"model": str(cfg.model)}) if cfg.log.recording else None
         self.estimator = Estimator(self.directory, cfg.estimator, self.health, recorder)
         self.link = open_link(cfg, self.health, self.period_s)
         self._stop = False
@@ -72,8 +73,8 @@ class VehicleLoop:
             return
         if self.cfg.outputs.send:
             try:
-                self.link.send_outputs(s.counter, est.state.samples * self.period_s, est.rate_rad_s, s.acc_m_s2, est.quat,
-                                       est.position_m)
+                self.link.send_outputs(s.counter, est.state.samples * self.period_s, est.rate_rad_s, s.acc_m_s2,
+                                       est.quat_out, est.position_out_m)
             except Exception as exc:  # noqa: BLE001 — contained: an encoder or port failure loses this output only
                 self.health.contained("send_error", exc)
                 return
@@ -164,8 +165,7 @@ class VehicleLoop:
         self._contained("send_error", self.link.close)
         recorder = self.estimator.recorder
         if recorder is not None:
-            self._contained("log_error", recorder.write, self.cfg.log.recording, "runtime", self.directory.sample_rate_hz,
-                            {"model": str(self.cfg.model), "health": self.health.summary()})
+            self._contained("log_error", recorder.finish, {"model": str(self.cfg.model), "health": self.health.summary()})
         latency = self._latency_s[: self.n_latency]
         summary = {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),

@@ -1,0 +1,101 @@
+"""The runtime recording survives the process: ``imuedge run`` (its own process, slcan on a pty from the
+firmware node in another) is killed with SIGKILL mid-run; its journal holds every sample up to the last
+second, ``imuedge recover`` turns it into a recording, and memory does not hold the run."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+
+from runtime_harness import SHIPPED_AUV_MODEL, auv_recording, save, start_node  # noqa: E402
+
+
+def _runtime_config(tmp_path, link):
+    config = tmp_path / "runtime.yaml"
+    config.write_text(f"""model: {SHIPPED_AUV_MODEL}
+source:
+  transport: can
+  can: {{interface: slcan, channel: {link}, options: {{sleep_after_open: 0, tty_baudrate: 3000000}}}}
+estimator: {{deadline_s: 1.0}}
+log: {{recording: {tmp_path / "run.imurec.npz"}}}
+stop: {{idle_exit_s: 30}}
+""")
+    return config
+
+
+def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp_path):
+    from imuedge.core.recording_file import read_recording
+    from imuedge.core.recording_journal import read_journal
+
+    recording = auv_recording(60.0, seed=21)
+    replay = save(recording, tmp_path / "replay.imurec.npz")
+    link = tmp_path / "slcan"
+    node = start_node(["--replay", str(replay), "--interface", "slcan-pty", "--link", str(link), "--speed", "1",
+                       "--linger-s", "5"], link)
+    runtime = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "run", "--config", str(_runtime_config(tmp_path, link))],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    journal = tmp_path / "run.imurec.journal"
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # until the runtime is well past its 15-s rest window, in real time
+            time.sleep(0.5)
+            if journal.is_file() and len(read_journal(journal)[1]["sample_index"]) >= 2500:
+                break
+        time.sleep(0.3)
+        _, before_kill = read_journal(journal)
+        os.kill(runtime.pid, signal.SIGKILL)
+        runtime.wait(timeout=10)
+    finally:
+        for proc in (runtime, node):
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert not (tmp_path / "run.imurec.npz").exists()  # it never reached its clean exit
+    _, rows = read_journal(journal)
+    n = len(rows["sample_index"])
+    assert n >= len(before_kill["sample_index"]) >= 2500
+    out = subprocess.run([sys.executable, "-m", "imuedge.cli", "recover", str(journal)], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    recovered = read_recording(tmp_path / "run.imurec.npz")
+    assert recovered.n_samples == n
+    assert np.array_equal(recovered.extras["sample_index"], np.arange(n))
+    np.testing.assert_allclose(recovered.gyr_rad_s, recording.gyr_rad_s[:n], atol=2e-4)  # the wire's quantisation
+
+
+def test_a_journal_cut_mid_row_is_read_up_to_its_last_whole_row(tmp_path):
+    from imuedge.core.recording_journal import read_journal
+    from imuedge.runtime.run_recorder import ROW_WIDTH, RunRecorder
+
+    class _Estimator:  # what the recorder reads of an estimator
+        def __init__(self):
+            self.state = type("S", (), {"sample_index": 0})()
+            self.last_gyr_rad_s, self.last_acc_m_s2, self.rate_rad_s = np.zeros(3), np.zeros(3), np.zeros(3)
+            self.quat_out, self.position_out_m, self.fallback = np.array([1.0, 0, 0, 0]), None, False
+
+    recorder = RunRecorder(tmp_path / "r.imurec.npz", 0.002)
+    est = _Estimator()
+    for k in range(1234):
+        est.state.sample_index = k
+        recorder.add(est, False)
+    recorder.close_journal()
+    with open(recorder.journal_path, "ab") as f:
+        f.write(np.zeros(ROW_WIDTH // 2).tobytes())  # the crash cut the last row short
+    _, rows = read_journal(recorder.journal_path)
+    assert np.array_equal(rows["sample_index"], np.arange(1234))
+
+
+def test_an_unwritable_recording_path_is_refused_at_start_up(tmp_path):
+    from imuedge.core.errors import ConfigError
+    from imuedge.runtime.run_recorder import RunRecorder
+
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    with pytest.raises(ConfigError, match="log.recording: cannot write"):
+        RunRecorder(blocked / "run.imurec.npz", 0.01)
