@@ -120,11 +120,23 @@ class LogConfig:
     recording: Optional[str] = None  # inputs and outputs in the project format (.imurec.npz)
 
 
+def _check_positive(key: str, value, allow_none: bool = True) -> None:
+    """A count or duration that must be a finite number > 0 (None: not set, where that is allowed)."""
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not value > 0:
+        raise ConfigError(f"{key}: {value!r}, expected a finite number > 0")
+
+
 @dataclass
 class StopConfig:
     max_samples: Optional[int] = None
     duration_s: Optional[float] = None
     idle_exit_s: Optional[float] = None  # stop after this long with no frame (tests, replays)
+
+    def __post_init__(self):
+        for key in ("max_samples", "duration_s", "idle_exit_s"):
+            _check_positive(key, getattr(self, key))
 
 
 @dataclass
@@ -138,6 +150,12 @@ class RuntimeConfig:
     stale_after_s: float = 0.1
     reconnect_min_s: float = 0.05
     reconnect_max_s: float = 2.0
+
+    def __post_init__(self):
+        for key in ("stale_after_s", "reconnect_min_s", "reconnect_max_s"):
+            _check_positive(key, getattr(self, key), allow_none=False)
+        if self.reconnect_max_s < self.reconnect_min_s:
+            raise ConfigError(f"reconnect_max_s: {self.reconnect_max_s!r}, expected ≥ reconnect_min_s ({self.reconnect_min_s!r})")
 
 
 def load_runtime_config(path: str | Path, overrides: list[str] | None = None) -> RuntimeConfig:

@@ -50,6 +50,12 @@ def test_unquoted_yaml_on_and_off_mean_on_and_off():
     ("estimator.initial_quat_wxyz=[0, 0, 0, 0]", "initial_quat_wxyz"),
     ("estimator.initial_quat_wxyz=[.nan, 0, 0, 1]", "initial_quat_wxyz"),
     ("estimator.deadline_s=0", "deadline_s"),
+    ("stale_after_s=0", "stale_after_s: 0.0, expected a finite number > 0"),  # would spin a core on recv(0)
+    ("outputs.health_rate_hz=-10", "health_rate_hz"),
+    ("stop.max_samples=0", "max_samples: 0"),
+    ("stop.idle_exit_s=-1", "idle_exit_s"),
+    ("reconnect_max_s=0.01", "reconnect_max_s"),
+    ("source.transport=CAN", "'CAN' is not one of the allowed values"),
 ])
 def test_values_that_would_fail_at_the_first_frame_are_refused_at_load(override, names):
     path = REPO / "configs" / "runtime_j1939_socketcan.yaml"
