@@ -7,10 +7,18 @@ far end to take the bytes. Measured on this machine through a pty at 500 Hz: 70 
 waiting in one call and ``_write`` hands the line to the kernel without draining; parsing, commands,
 bit rates and error handling stay python-can's. Selected with ``interface: slcan`` (``fast: false`` in
 the CAN source options gives python-can's own class).
+
+Lines are checked before python-can parses them: a frame line that is not well formed (a sign or a
+non-hex digit in the id, a DLC beyond 8, data that does not match the DLC — python-can would raise, or
+worse accept ``t-108…`` as id −16 for the log writer to choke on) is dropped and reported to
+``on_malformed`` (the link counts it); the port stays open. A run of bytes with no terminator is cut
+at ``MAX_LINE_BYTES``, so the buffer is bounded.
 """
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
 from typing import Optional
 
 import can
@@ -19,6 +27,24 @@ from can.interfaces.slcan import slcanBus
 from imuedge.core.errors import TransportError
 
 _TERMINATORS = (b"\r", b"\x07")
+MAX_LINE_BYTES = 256  # the longest slcan line (CAN FD extended, 64 bytes) is 139 characters
+_HEX = "[0-9A-Fa-f]"
+_CLASSIC = re.compile(rf"(?:t{_HEX}{{3}}|T{_HEX}{{8}})([0-8])({_HEX}*)\r")
+_REMOTE = re.compile(rf"(?:r{_HEX}{{3}}|R{_HEX}{{8}})[0-8]\r")
+_FD = re.compile(rf"(?:[db]{_HEX}{{3}}|[DB]{_HEX}{{8}})({_HEX})({_HEX}*)\r")
+_FD_BYTES = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+_FRAME_STARTS = frozenset("tTrRdDbB")
+
+
+def well_formed_frame_line(line: str) -> bool:
+    """A received frame line python-can can parse into the frame it says (non-frame lines are not checked)."""
+    m = _CLASSIC.fullmatch(line)
+    if m:
+        return len(m.group(2)) == 2 * int(m.group(1))
+    if _REMOTE.fullmatch(line):
+        return True
+    m = _FD.fullmatch(line)
+    return bool(m) and len(m.group(2)) == 2 * _FD_BYTES[int(m.group(1), 16)]
 # The private members overridden or used below exist in these python-can releases (checked against 4.3–4.6's
 # slcan.py); pyproject pins the same range. Outside it the speed-up refuses to load rather than misbehave.
 TESTED_PYTHON_CAN = ((4, 3), (4, 7))  # [from, to)
@@ -40,6 +66,8 @@ _check_python_can()
 
 
 class FastSlcanBus(slcanBus):
+    on_malformed: Optional[Callable[[str], None]] = None  # set by the link: counts what was dropped
+
     def _read(self, timeout: Optional[float]) -> Optional[str]:
         port = self.serialPortOrig
         line = self._take_line()
@@ -57,13 +85,26 @@ class FastSlcanBus(slcanBus):
         return self._take_line()
 
     def _take_line(self) -> Optional[str]:
-        ends = [i for i in (self._buffer.find(t) for t in _TERMINATORS) if i >= 0]
-        if not ends:
-            return None
-        end = min(ends) + 1
-        line = self._buffer[:end].decode()
-        del self._buffer[:end]
-        return line
+        """The next complete, well-formed line in the buffer, or None; malformed ones are dropped and reported."""
+        while True:
+            ends = [i for i in (self._buffer.find(t) for t in _TERMINATORS) if i >= 0]
+            if not ends:
+                if len(self._buffer) > MAX_LINE_BYTES:
+                    self._malformed(self._buffer[:40].decode("ascii", "replace"))
+                    self._buffer.clear()
+                return None
+            end = min(ends) + 1
+            raw = bytes(self._buffer[:end])
+            del self._buffer[:end]
+            line = raw.decode("ascii", "replace")
+            if line[0] in _FRAME_STARTS and not well_formed_frame_line(line):
+                self._malformed(line)
+                continue
+            return line
+
+    def _malformed(self, line: str) -> None:
+        if self.on_malformed is not None:
+            self.on_malformed(line)
 
     def _write(self, string: str) -> None:
         self.serialPortOrig.write(string.encode() + self.LINE_TERMINATOR)

@@ -48,8 +48,13 @@ class CanLink(Link):
                 from imuedge.runtime.fast_slcan import FastSlcanBus
 
                 self.bus = FastSlcanBus(channel=self.cfg.channel, **kwargs)
+                self.bus.on_malformed = self._on_malformed_line
             else:
                 self.bus = can.Bus(interface=self.cfg.interface, channel=self.cfg.channel, **kwargs)
+
+    def _on_malformed_line(self, line: str) -> None:
+        """A line the adapter sent that is not a well-formed frame: counted and skipped, the port stays open."""
+        self.health.fault("malformed_line", detail=repr(line[:40]))
 
     def _close(self) -> None:
         bus, self.bus = self.bus, None
