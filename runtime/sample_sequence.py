@@ -10,6 +10,10 @@ from __future__ import annotations
 
 DUPLICATE, OUT_OF_ORDER = 0, -1
 _JITTER_FRACTION = 0.3  # a sensor clock off its grid by more than this share of a period is a jump
+# An absolute sensor clock (MAVLink time_usec) that disagrees with the arrival times by more than this has
+# been reset (a flight-controller reboot: backwards) or jumped (forwards): the sequence resynchronises on
+# it, placing the sample by its arrival time, instead of calling every later sample late or a gap of hours.
+RESYNC_S = 0.5
 
 
 class SampleSequence:
@@ -52,6 +56,12 @@ class SampleSequence:
             wraps = int(((arrival_s - self.last_arrival_s) - elapsed_s) / self.clock_modulo_s + 0.25)
             if wraps > 0:
                 elapsed_s += wraps * self.clock_modulo_s
+        else:
+            arrival_gap_s = arrival_s - self.last_arrival_s
+            if elapsed_s < -RESYNC_S or elapsed_s - arrival_gap_s > RESYNC_S:
+                self.health.fault("time_jump", detail=f"sensor clock moved {elapsed_s:.3f} s in {arrival_gap_s:.3f} s: "
+                                                      "resynchronised on it")
+                return max(1, round(arrival_gap_s / self.period_s))
         if abs(elapsed_s) < _JITTER_FRACTION * self.period_s:
             return DUPLICATE
         if elapsed_s < 0:
