@@ -71,6 +71,7 @@ class EstimatorState:
     rate_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))  # this sample's rate out
     gyro_bias_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rest_applied: bool = False
+    rest_rejected: bool = False  # a rest calibration was configured and the rest window was not still
     samples: int = 0  # samples handed to the model since calibration (filled ones included)
     sample_index: int = -1  # sample periods since the first sample, lost ones included
     fallback: bool = False  # this sample's rate is the calibrated raw gyro, not the model's
@@ -159,6 +160,11 @@ class Estimator:
     def _finish_calibration(self) -> None:
         s, rest = self.state, self.rest.result
         s.rest_applied = rest.at_rest
+        s.rest_rejected = not rest.at_rest
+        if s.rest_rejected:  # loud, never silent: the outputs carry the uncalibrated gyro's bias from here on
+            self.health.fault("rest_rejected", detail=f"the first {rest.window_s:g} s were not still (gyro std "
+                              f"{rest.gyro_std_rad_s:.2e} rad/s, specific-force norm std {rest.acc_norm_std_m_s2:.3f} m/s^2): "
+                              "running without the rest calibration, mode 'uncalibrated'")
         s.gyro_bias_rad_s = self.rest.gyro_bias_rad_s
         self.navigator.set_specific_force_bias(self.rest.specific_force_bias_m_s2)
         if s.quat is None:

@@ -57,7 +57,7 @@ class VehicleLoop:
     def _update_mode(self) -> None:
         est = self.estimator
         self.health.mode = ("stale" if self._stale else "calibrating" if not est.calibrated
-                            else "fallback" if est.fallback else "running")
+                            else "fallback" if est.fallback else "uncalibrated" if est.state.rest_rejected else "running")
 
     # --- one iteration ----------------------------------------------------------------------
     def _on_sample(self, arrival_s: float) -> None:

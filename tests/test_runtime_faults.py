@@ -349,3 +349,19 @@ def test_malformed_slcan_lines_are_counted_and_skipped_without_reopening_the_por
     assert health["samples_ok"] == recording.n_samples
     _assert_recovered(out := loop.recording(), clean_run, recovered_from_s=15.0)
     assert out.n_samples == clean_run.n_samples
+
+
+def test_a_bump_in_the_rest_window_is_reported_loudly_not_silently_dropped(tmp_path):
+    """One accelerometer bump during the dock rest: the calibration cannot be trusted, so it is not applied —
+    and the runtime says so (a rest_rejected fault, mode 'uncalibrated'), instead of running as if calibrated."""
+    import dataclasses
+
+    recording = auv_recording(22.0, seed=15)
+    acc = recording.acc_m_s2.copy()
+    bump = (recording.t_s >= 5.0) & (recording.t_s < 5.5)  # someone steps onto the dock
+    acc[bump] += [0.0, 0.0, 3.0]
+    summary, out, _ = _run_can(dataclasses.replace(recording, acc_m_s2=acc), tmp_path, "", "rest-bump")
+    health = summary["health"]
+    assert health["rest_rejected"] == 1 and health["mode"] in ("uncalibrated", "stale"), health
+    assert not summary["rest_applied"] and summary["rest_bias_rad_s"] == [0.0, 0.0, 0.0]
+    assert np.all(np.isfinite(out.extras["quat_out"]))
