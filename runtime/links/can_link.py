@@ -94,6 +94,11 @@ class CanLink(Link):
             pass
 
     def send_outputs(self, counter: int, sample_time_s: float, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
+        if position_m is not None:
+            low, high = self.codec.position_range_m
+            p0, p1, p2 = position_m
+            if not (low <= p0 <= high and low <= p1 <= high and low <= p2 <= high):
+                self.health.fault("position_clipped", detail=f"{list(position_m)} m beyond the frame's ±{high:g} m")
         self._send(self.codec.encode_outputs(counter, rate_rad_s, quat_wxyz, position_m))
 
     def send_health(self, health) -> None:
