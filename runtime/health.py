@@ -14,7 +14,8 @@ FAULT_CODES = {"unknown_id": 1, "bad_dlc": 2, "lost_samples": 3, "duplicate": 4,
                # contained failures: an exception in one stage for one frame, counted, logged, the loop goes on
                "decode_error": 16, "estimate_error": 17, "send_error": 18, "log_error": 19,
                "output_non_finite": 20, "malformed_line": 21,
-               "rest_rejected": 22, "position_clipped": 23}  # the start-up rest was not still: running without its calibration (mode uncalibrated)
+               # the start-up rest was not still: running without its calibration (mode uncalibrated)
+               "rest_rejected": 22, "position_clipped": 23}
 # Events that are counted but are not faults of the input
 EVENTS = ("frames_in", "samples_ok", "samples_filled", "outputs_sent", "reconnects", "fallback_steps", "dvl_frames",
           "ignored_output_frames")
