@@ -29,11 +29,11 @@ from imuedge.core.errors import TransportError
 _TERMINATORS = (b"\r", b"\x07")
 MAX_LINE_BYTES = 256  # the longest slcan line (CAN FD extended, 64 bytes) is 139 characters
 _HEX = "[0-9A-Fa-f]"
-_CLASSIC = re.compile(rf"(?:t{_HEX}{{3}}|T{_HEX}{{8}})([0-8])({_HEX}*)\r")
+_CLASSIC = re.compile(rf"(?:t{_HEX}{{3}}|[Tx]{_HEX}{{8}})([0-8])({_HEX}*)\r")  # x: CANDapter's T
 _REMOTE = re.compile(rf"(?:r{_HEX}{{3}}|R{_HEX}{{8}})[0-8]\r")
 _FD = re.compile(rf"(?:[db]{_HEX}{{3}}|[DB]{_HEX}{{8}})({_HEX})({_HEX}*)\r")
 _FD_BYTES = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
-_FRAME_STARTS = frozenset("tTrRdDbB")
+_FRAME_STARTS = frozenset("tTxrRdDbB")  # the first characters python-can parses as a frame
 
 
 def well_formed_frame_line(line: str) -> bool:
