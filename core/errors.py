@@ -27,3 +27,7 @@ class ProtocolError(ImuedgeError):
 
 class TransportError(ImuedgeError):
     """A bus or serial port failed to open, went away or timed out."""
+
+
+class TrainingError(ImuedgeError):
+    """Training cannot go on (a non-finite loss): stopped with the step and what to look at, nothing written."""

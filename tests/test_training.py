@@ -2,6 +2,7 @@
 checkpoint carries what it must, and configs reject what they do not know."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +25,8 @@ from imuedge.train.gyro_batches import GyroCropSampler, GyroTrainingSequence, st
 from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss  # noqa: E402
 from imuedge.train.run import resolve_config  # noqa: E402
 from imuedge.train.train_dpi import train_dpi  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
 from imuedge.train.train_gyro import train_gyro  # noqa: E402
 from imuedge.train.training_data import load_split, model_input  # noqa: E402
 
@@ -106,3 +109,34 @@ def test_split_refuses_overlap_and_prefixes_that_match_nothing(tiny_auv_dir):
         load_split(DataConfig(path=str(tiny_auv_dir), train=["auv_00"], test=["auv_002"]))
     with pytest.raises(ConfigError, match="matches no recording"):
         load_split(DataConfig(path=str(tiny_auv_dir), train=["auv_000"], test=["room2"]))
+
+
+@pytest.mark.parametrize("override, message", [
+    ("loss.huber_delta_rad=0", "huber_delta_rad: 0.0, expected a finite number > 0"),  # trained a NaN model before
+    ("optim.steps=0", "steps: 0"),
+    ("optim.lr=-0.01", "lr: -0.01"),
+    ("model.dropout=1.5", "dropout: 1.5"),
+    ("optim.ema_decay=1", "ema_decay: 1"),
+    ("threads=0", "threads: 0"),
+    ("data.rest_window_s=0", "rest_window_s"),
+    ("loss.scales_frames=[0, 16]", "scales_frames"),
+    ("augment.gyro_scale_std=-0.1", "gyro_scale_std"),
+])
+def test_a_training_override_out_of_range_is_refused_naming_the_key(override, message):
+    with pytest.raises(ConfigError, match=message):
+        resolve_config(str(REPO / "configs" / "ugdn_sim_auv.yaml"), [override])
+
+
+def test_an_unwritable_out_is_refused_before_training_and_a_nan_loss_stops_it(tmp_path, tiny_auv_dir):
+    from imuedge.core.errors import TrainingError
+    from imuedge.train.run import check_output_directory
+
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    with pytest.raises(ConfigError, match="out: cannot write to"):
+        check_output_directory(str(blocked / "model"))
+    cfg = _gyro_config(tiny_auv_dir, tmp_path / "m", steps=3)
+    cfg.optim.lr = float("inf")
+    with pytest.raises(TrainingError, match="the loss is nan"):
+        train_gyro(cfg, progress=False)
+    assert not (tmp_path / "m" / "checkpoint.pt").exists()

@@ -6,8 +6,24 @@ Two tasks: ``gyro`` (UGDN, Gyros-Net: corrected rates under the rotation-increme
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
+
+from imuedge.core.errors import ConfigError
+
+
+def _check(obj, low: float, *keys: str, above: bool = True, high: float | None = None) -> None:
+    """Each of ``keys`` (None allowed: not set) a finite number > low (≥ low with ``above=False``), < high if given."""
+    for key in keys:
+        value = getattr(obj, key)
+        if value is None:
+            continue
+        ok = (not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+              and (value > low if above else value >= low) and (high is None or value < high))
+        if not ok:
+            bound = f"{'>' if above else '≥'} {low:g}" + (f" and < {high:g}" if high is not None else "")
+            raise ConfigError(f"{key}: {value!r}, expected a finite number {bound}")
 
 
 @dataclass
@@ -20,6 +36,9 @@ class DataConfig:
     rest_calibration: bool = True  # subtract the start-up rest bias from the gyro input
     rest_window_s: float = 2.0  # how much of the start-up rest to average (a docked AUV has 20 s)
 
+    def __post_init__(self):
+        _check(self, 0, "rate_hz", "rest_window_s")
+
 
 @dataclass
 class AugmentConfig:
@@ -30,6 +49,9 @@ class AugmentConfig:
     gyro_misalignment_std_rad: float = 0.0  # per crop: small off-diagonal (cross-axis) terms
     acc_bias_std_m_s2: float = 0.0
 
+    def __post_init__(self):
+        _check(self, 0, *self.__dataclass_fields__, above=False)
+
 
 @dataclass
 class GyroModelConfig:
@@ -37,12 +59,21 @@ class GyroModelConfig:
     dropout: float = 0.1
     correction_scale_rad_s: float = 0.05
 
+    def __post_init__(self):
+        _check(self, 0, "dropout", above=False, high=1)
+        _check(self, 0, "correction_scale_rad_s")
+
 
 @dataclass
 class GyroLossConfig:
     scales_frames: list[int] = field(default_factory=lambda: [16, 32])  # rotation increments (powers of 2)
     huber_delta_rad: float = 0.005
     loss_scale: float = 1.0e6  # Brossard's w: keeps the loss gradient above Adam's coupled weight decay
+
+    def __post_init__(self):
+        _check(self, 0, "huber_delta_rad", "loss_scale")
+        if not self.scales_frames or not all(isinstance(f, int) and f > 0 for f in self.scales_frames):
+            raise ConfigError(f"scales_frames: {self.scales_frames!r}, expected positive integers")
 
 
 @dataclass
@@ -61,6 +92,12 @@ class OptimConfig:
     # to the attitude filter the vehicle runs (VQF 6D, bias estimation off) — the deployed pipeline
     validation_metric: Literal["aoe_deg", "fused_total_deg"] = "aoe_deg"
 
+    def __post_init__(self):
+        _check(self, 0, "steps", "lr", "restart_period_steps", "batch_sequences", "sequence_frames", "grad_clip_norm",
+               "validate_every_steps")
+        _check(self, 0, "weight_decay", "min_lr", above=False)
+        _check(self, 0, "ema_decay", high=1)
+
 
 @dataclass
 class GyroTrainConfig:
@@ -75,6 +112,9 @@ class GyroTrainConfig:
     optim: OptimConfig = field(default_factory=OptimConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 
+    def __post_init__(self):
+        _check(self, 0, "threads")
+
 
 @dataclass
 class DpiModelConfig:
@@ -86,6 +126,9 @@ class DpiModelConfig:
     form: Literal["window", "stateful"] = "window"
     residual: bool = False  # True: correct the window's own IMU preintegration (zero correction = Bias INS)
 
+    def __post_init__(self):
+        _check(self, 0, "window_frames", "hidden", "layers", "branch_hidden")
+
 
 @dataclass
 class DpiLossConfig:
@@ -96,6 +139,9 @@ class DpiLossConfig:
     vel_weight: float = 0.1
     pos_weight: float = 0.1
 
+    def __post_init__(self):
+        _check(self, 0, "quat_weight", "vec_weight", "acc_weight", "vel_weight", "pos_weight", above=False)
+
 
 @dataclass
 class DpiOptimConfig:
@@ -105,6 +151,10 @@ class DpiOptimConfig:
     batch_windows: int = 64  # window form: random windows per step
     tbptt_frames: int = 200  # stateful form: frames per truncated-BPTT chunk (all sequences in a batch)
     grad_clip_norm: float = 0.5
+
+    def __post_init__(self):
+        _check(self, 0, "steps", "batch_windows", "tbptt_frames", "grad_clip_norm")
+        _check(self, 0, "lr", "weight_decay", above=False)
 
 
 @dataclass
@@ -119,6 +169,9 @@ class DpiTrainConfig:
     loss: DpiLossConfig = field(default_factory=DpiLossConfig)
     optim: DpiOptimConfig = field(default_factory=DpiOptimConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+    def __post_init__(self):
+        _check(self, 0, "threads")
 
 
 TASKS = {"gyro": GyroTrainConfig, "dpi": DpiTrainConfig}

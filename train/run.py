@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
 from typing import Any
 
 from imuedge.core.config import apply_overrides, from_dict, read_yaml_mapping
@@ -19,8 +21,20 @@ def resolve_config(path: str, overrides: list[str], out: str | None = None):
     return from_dict(TASKS[task], data, where=path)
 
 
+def check_output_directory(out: str, key: str = "out") -> None:
+    """The model directory can be written: checked before any work, not after half an hour of training."""
+    directory = Path(out)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".imuedge-write-check-"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"{key}: cannot write to {directory} ({exc.strerror or exc})") from None
+
+
 def train_from_config(path: str, overrides: list[str], out: str | None = None, progress: bool = True) -> dict[str, Any]:
     cfg = resolve_config(path, overrides, out)
+    check_output_directory(cfg.out)
     if cfg.task == "gyro":
         from imuedge.train.train_gyro import train_gyro
 

@@ -5,12 +5,15 @@ a hook after each step (validation, early stopping). Each trainer supplies only 
 from __future__ import annotations
 
 import copy
+import math
 import sys
 from collections.abc import Callable
 
 import numpy as np
 import torch
 from tqdm import tqdm
+
+from imuedge.core.errors import TrainingError
 
 # (loss, progress-bar fields) for one step; the trainer draws its batch inside
 LossStep = Callable[[], tuple[torch.Tensor, dict[str, str]]]
@@ -32,6 +35,10 @@ def run_training_loop(model: torch.nn.Module, optimizer: torch.optim.Optimizer, 
     bar = tqdm(range(steps), desc=f"train {name}", disable=not progress, file=sys.stderr)
     for step in bar:
         loss, fields = loss_step()
+        if not math.isfinite(loss.item()):  # a NaN model is never written as if trained
+            raise TrainingError(f"train {name}: the loss is {loss.item()} at step {step + 1} (last finite: "
+                                f"{losses[-1] if losses else 'none'}); check the loss scales (a zero Huber delta or "
+                                "normaliser), the learning rate and the input data for NaN or inf")
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if grad_clip_norm:
