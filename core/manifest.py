@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from imuedge.core.atomic_files import write_text_atomic
 from imuedge.core.errors import ModelError
 from imuedge.core.window_increments import ABSOLUTE_OUTPUTS, RESIDUAL_OUTPUTS
 
@@ -283,7 +284,7 @@ class Manifest:
         hashed = dataclasses.replace(self, files=files)
         _check_consistency(hashed, str(directory / MANIFEST_FILE))
         path = directory / MANIFEST_FILE
-        path.write_text(json.dumps(hashed.to_dict(), indent=1, allow_nan=False) + "\n")
+        write_text_atomic(path, json.dumps(hashed.to_dict(), indent=1, allow_nan=False) + "\n")
         return path
 
 

@@ -16,6 +16,7 @@ import onnx
 import onnxruntime
 import torch
 
+from imuedge.core.atomic_files import replacing_directory
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import (
     FileEntry,
@@ -80,33 +81,34 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
         raise ModelError("chunk sizes must include 1 (model.onnx, the step the runtime loads by default)")
     gate = deploy_gate(checkpoint, allow_worse)  # before writing anything: a refused model leaves no directory
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    step = _graph(model, checkpoint, "step")
-    files = {}
-    for chunk in chunks:
-        _write_checked(step, out / step_file_name(chunk), chunk)
-        files[step_file_name(chunk)] = FileEntry(FileRole.STREAMING_STEP, chunk_frames=chunk)
-    _write_checked(_graph(model, checkpoint, "sequence"), out / SEQUENCE_FILE, _SEQUENCE_TRACE_FRAMES, dynamic=True)
-    files[SEQUENCE_FILE] = FileEntry(FileRole.SEQUENCE, note="whole recording in one call, no state inputs (initial state)")
-    kind = ModelKind(checkpoint["kind"])
-    manifest = Manifest(
-        model_kind=kind,
-        form=ModelForm(checkpoint.get("form", ModelForm.STREAMING)),
-        sample_rate_hz=float(checkpoint["inputs"]["rate_hz"]),
-        outputs={n: TensorSpec((1, "T", w)) for n, w in step.outputs.items()},
-        state=tuple(StateSpec(n, tuple(s.shape)) for n, s in step.state.items()),
-        warmup_frames=step.warmup_frames,
-        increment_window_frames=model.window_frames if kind is ModelKind.DPI_LSTM else None,
-        increment_form=(IncrementForm.RESIDUAL if model.residual else IncrementForm.ABSOLUTE) if kind is ModelKind.DPI_LSTM else None,
-        chunk_sizes=tuple(sorted(chunks)),
-        receptive_field_frames=_receptive_field_frames(model, checkpoint),
-        input_conventions=InputConventions(bool(checkpoint["inputs"]["rest_calibration"]),
-                                           float(checkpoint["inputs"].get("rest_window_s", REST_WINDOW_S))),
-        source_checkpoint=_source(Path(model_path), out, checkpoint),
-        exported_with={"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
-                       "opset": ONNX_OPSET, "python": platform.python_version()},
-        files=files,
-        deploy_gate=gate,
-    )
-    manifest.write(out)
+    # built beside the target and swapped in whole: a failure leaves the previous model directory as it was
+    with replacing_directory(out) as staging:
+        step = _graph(model, checkpoint, "step")
+        files = {}
+        for chunk in chunks:
+            _write_checked(step, staging / step_file_name(chunk), chunk)
+            files[step_file_name(chunk)] = FileEntry(FileRole.STREAMING_STEP, chunk_frames=chunk)
+        _write_checked(_graph(model, checkpoint, "sequence"), staging / SEQUENCE_FILE, _SEQUENCE_TRACE_FRAMES, dynamic=True)
+        files[SEQUENCE_FILE] = FileEntry(FileRole.SEQUENCE, note="whole recording in one call, no state inputs (initial state)")
+        kind = ModelKind(checkpoint["kind"])
+        manifest = Manifest(
+            model_kind=kind,
+            form=ModelForm(checkpoint.get("form", ModelForm.STREAMING)),
+            sample_rate_hz=float(checkpoint["inputs"]["rate_hz"]),
+            outputs={n: TensorSpec((1, "T", w)) for n, w in step.outputs.items()},
+            state=tuple(StateSpec(n, tuple(s.shape)) for n, s in step.state.items()),
+            warmup_frames=step.warmup_frames,
+            increment_window_frames=model.window_frames if kind is ModelKind.DPI_LSTM else None,
+            increment_form=(IncrementForm.RESIDUAL if model.residual else IncrementForm.ABSOLUTE) if kind is ModelKind.DPI_LSTM else None,
+            chunk_sizes=tuple(sorted(chunks)),
+            receptive_field_frames=_receptive_field_frames(model, checkpoint),
+            input_conventions=InputConventions(bool(checkpoint["inputs"]["rest_calibration"]),
+                                               float(checkpoint["inputs"].get("rest_window_s", REST_WINDOW_S))),
+            source_checkpoint=_source(Path(model_path), out, checkpoint),
+            exported_with={"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
+                           "opset": ONNX_OPSET, "python": platform.python_version()},
+            files=files,
+            deploy_gate=gate,
+        )
+        manifest.write(staging)
     return manifest

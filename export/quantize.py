@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import onnx
 
+from imuedge.core.atomic_files import replacing_directory
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import FileEntry, FileRole, ModelKind
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
@@ -108,25 +109,28 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
     keep_every = max(_CALIBRATION_EVERY_FRAMES, total_frames // max(1, calibration_frames // _CALIBRATION_EVERY_FRAMES))
     tests = model_inputs(directory, test_data, test_frames, "test")
     static_ops = STATIC_OPS_BY_KIND[manifest.model_kind]
-    added = {}
-    for chunk in manifest.chunk_sizes:
-        float_path = directory.step_file(chunk)
-        int8_path = directory.path / int8_file_name(float_path.name)
-        float_session = open_session(float_path)
-        feeds = [f for x in calibration for f in stream_outputs(float_session, manifest, x, chunk, keep_every)[1]]
-        _quantize_step(float_path, int8_path, feeds, static_ops)
-        onnx.checker.check_model(str(int8_path), full_check=True)
-        int8_session = open_session(int8_path)
-        reference = _concat([stream_outputs(float_session, manifest, x, chunk)[0] for x in tests])
-        quantized = _concat([stream_outputs(int8_session, manifest, x, chunk)[0] for x in tests])
-        added[int8_path.name] = FileEntry(
-            FileRole.STREAMING_STEP_INT8, chunk_frames=chunk, quantized_from=float_path.name,
-            static_qdq_ops=tuple(static_ops), dynamic_ops=tuple(DYNAMIC_OPS),
-            size_ratio_vs_float=int8_path.stat().st_size / float_path.stat().st_size,
-            parity_vs_float={"frames": int(len(next(iter(reference.values()))) - manifest.warmup_frames),
-                             "outputs": output_errors(quantized, reference, manifest.warmup_frames),
-                             "calibration_data": str(calibration_data), "calibration_frames": calibration_frames,
-                             "calibration_spread_over_frames": total_frames,
-                             "test_data": str(test_data)})
-    manifest.with_files(added).write(directory.path)
+    # the int8 files and the new manifest are written to a copy of the directory swapped in whole: a failure
+    # half-way leaves the directory as it was (before, int8 files written ahead of the manifest made it unreadable)
+    with replacing_directory(directory.path, keep_existing_files=True) as staging:
+        added = {}
+        for chunk in manifest.chunk_sizes:
+            float_path = directory.step_file(chunk)
+            int8_path = staging / int8_file_name(float_path.name)
+            float_session = open_session(float_path)
+            feeds = [f for x in calibration for f in stream_outputs(float_session, manifest, x, chunk, keep_every)[1]]
+            _quantize_step(float_path, int8_path, feeds, static_ops)
+            onnx.checker.check_model(str(int8_path), full_check=True)
+            int8_session = open_session(int8_path)
+            reference = _concat([stream_outputs(float_session, manifest, x, chunk)[0] for x in tests])
+            quantized = _concat([stream_outputs(int8_session, manifest, x, chunk)[0] for x in tests])
+            added[int8_path.name] = FileEntry(
+                FileRole.STREAMING_STEP_INT8, chunk_frames=chunk, quantized_from=float_path.name,
+                static_qdq_ops=tuple(static_ops), dynamic_ops=tuple(DYNAMIC_OPS),
+                size_ratio_vs_float=int8_path.stat().st_size / float_path.stat().st_size,
+                parity_vs_float={"frames": int(len(next(iter(reference.values()))) - manifest.warmup_frames),
+                                 "outputs": output_errors(quantized, reference, manifest.warmup_frames),
+                                 "calibration_data": str(calibration_data), "calibration_frames": calibration_frames,
+                                 "calibration_spread_over_frames": total_frames,
+                                 "test_data": str(test_data)})
+        manifest.with_files(added).write(staging)
     return added

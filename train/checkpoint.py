@@ -18,6 +18,7 @@ from typing import Any
 import torch
 import yaml
 
+from imuedge.core.atomic_files import replacing_file, write_text_atomic
 from imuedge.core.errors import ModelError
 
 CHECKPOINT_FORMAT = 1
@@ -50,11 +51,12 @@ def save_model_dir(out_dir: str | Path, model: torch.nn.Module, model_args: dict
         "versions": {"torch": torch.__version__, "python": platform.python_version()},
         **payload,
     }
-    torch.save(checkpoint, out / CHECKPOINT_FILE)
-    (out / "config.yaml").write_text(yaml.safe_dump(payload["config"], sort_keys=False))
+    with replacing_file(out / CHECKPOINT_FILE, "wb") as f:  # each file whole or not at all (core.atomic_files)
+        torch.save(checkpoint, f)
+    write_text_atomic(out / "config.yaml", yaml.safe_dump(payload["config"], sort_keys=False))
     summary = {k: checkpoint[k] for k in ("kind", "git_commit", "command", "versions")}
     summary.update({k: payload[k] for k in ("split", "metrics", "train_time_s", "parameters") if k in payload})
-    (out / "metrics.json").write_text(json.dumps(summary, indent=1, allow_nan=True) + "\n")
+    write_text_atomic(out / "metrics.json", json.dumps(summary, indent=1, allow_nan=True) + "\n")
     return out
 
 

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from imuedge.core.atomic_files import write_text_atomic
 from imuedge.core.errors import ConfigError
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import check_rest
@@ -104,7 +105,7 @@ def cross_validate(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], ou
             progress(f"{fold.name} seed {seed}: " + ", ".join(f"{k} {v:.2f}" for k, v in rows.items()) + f" ({train_s:.0f} s)")
     result = {"config": cfg.name, "metric": METRIC, "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds,
               "runs": runs, "summary": summarize(runs)}
-    (out_dir / "cv.json").write_text(json.dumps(result, indent=1))
+    write_text_atomic(out_dir / "cv.json", json.dumps(result, indent=1))
     return result
 
 

@@ -1,0 +1,67 @@
+"""Model directories, checkpoints and reports are written whole or not at all: a failure half-way (here an
+exception injected after some files are written) leaves the previous directory exactly as it was, still
+opening; a successful write replaces it and leaves no temporary files behind."""
+
+import shutil
+
+import pytest
+
+from imuedge.core.atomic_files import replacing_directory, write_text_atomic
+
+
+def _tree(path):
+    return {p.relative_to(path).as_posix(): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def test_a_failed_directory_write_leaves_the_previous_one(tmp_path):
+    target = tmp_path / "model"
+    target.mkdir()
+    (target / "a.onnx").write_bytes(b"old a")
+    (target / "manifest.json").write_text("{}")
+    before = _tree(target)
+    with pytest.raises(RuntimeError):
+        with replacing_directory(target, keep_existing_files=True) as staging:
+            (staging / "a.onnx").unlink()
+            (staging / "a.onnx").write_bytes(b"new a")
+            (staging / "b.int8.onnx").write_bytes(b"half")
+            raise RuntimeError("quantization failed half-way")
+    assert _tree(target) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]  # no staging left behind
+
+
+def test_a_successful_directory_write_replaces_it_whole(tmp_path):
+    target = tmp_path / "model"
+    target.mkdir()
+    (target / "stale.onnx").write_bytes(b"x")
+    with replacing_directory(target) as staging:
+        (staging / "model.onnx").write_bytes(b"new")
+    assert _tree(target) == {"model.onnx": b"new"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]
+
+
+def test_write_text_atomic_leaves_no_partial_file(tmp_path):
+    path = write_text_atomic(tmp_path / "r.json", "one")
+    assert path.read_text() == "one"
+    write_text_atomic(path, "two")
+    assert path.read_text() == "two" and [p.name for p in tmp_path.iterdir()] == ["r.json"]
+
+
+def test_a_quantize_that_fails_half_way_leaves_a_directory_that_still_opens(tmp_path, monkeypatch):
+    pytest.importorskip("onnxruntime")
+    from imuedge.core.model_directory import open_model_directory
+    from imuedge.export import quantize
+
+    source = shutil.copytree(__import__("pathlib").Path(__file__).resolve().parents[1] / "models" / "ugdn_sim_auv" / "onnx",
+                             tmp_path / "onnx")
+    before = _tree(source)
+
+    def fail_after_first(float_path, int8_path, feeds, static_ops):
+        int8_path.write_bytes(b"not a model")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(quantize, "_quantize_step", fail_after_first)
+    monkeypatch.setattr(quantize, "model_inputs", lambda *a, **k: [])
+    with pytest.raises(OSError):
+        quantize.quantize_model_dir(source, "unused", "unused")
+    assert _tree(source) == before
+    open_model_directory(source)  # hashes and manifest as they were
