@@ -153,6 +153,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_soak(args: argparse.Namespace) -> int:
+    from imuedge.core.errors import ConfigError
+    from imuedge.soak import format_soak, run_soak
+
+    if not args.minutes > 0:
+        raise ConfigError(f"--minutes: {args.minutes!r}, expected > 0")
+    from imuedge.soak import DEFAULT_FAULTS
+
+    result = run_soak(args.model, args.preset, args.minutes, args.faults or DEFAULT_FAULTS)
+    print(json.dumps(result, indent=1) if args.json else format_soak(result))
+    return 0
+
+
 def _cmd_recover(args: argparse.Namespace) -> int:
     from imuedge.core.recording_file import write_recording
     from imuedge.runtime.run_recorder import recording_from_journal
@@ -332,6 +345,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", required=True, help="configs/runtime_*.yaml")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("soak", help="the 500 Hz loop over slcan for a long time with faults injected: RSS, counts, losses")
+    p.add_argument("--model", default="models/dpi_lstm_stateful_sim_uav/onnx")
+    p.add_argument("--preset", default="uav", choices=["auv", "uav"])
+    p.add_argument("--minutes", type=float, default=60.0, help="minutes of frames, in real time")
+    p.add_argument("--faults", default=None, help="the node's --faults (default: a mix of every kind, see imuedge/soak.py)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_soak)
 
     p = sub.add_parser("recover", help="the recording of a run that was killed: its journal -> .imurec.npz")
     p.add_argument("journal", help="the *.imurec.journal a killed `imuedge run` left beside log.recording")

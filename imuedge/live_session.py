@@ -22,10 +22,33 @@ def _pinned(core: int | None):
     return lambda: os.sched_setaffinity(0, {core})
 
 
+def _rss_mb(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
+
+
+def _wait_sampling_rss(proc: subprocess.Popen, every_s: float) -> list[tuple[float, float]]:
+    """Wait for ``proc``, sampling its resident set every ``every_s``: [(seconds since start, MB)]."""
+    started, samples = time.monotonic(), []
+    while proc.poll() is None:
+        rss = _rss_mb(proc.pid)
+        if rss is not None:
+            samples.append((time.monotonic() - started, rss))
+        time.sleep(every_s)
+    return samples
+
+
 def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, name: str, log: dict | None = None,
-                        node_core: int | None = None, runtime_core: int | None = None) -> dict[str, Any]:
+                        node_core: int | None = None, runtime_core: int | None = None, node_faults: str | None = None,
+                        rss_every_s: float | None = None) -> dict[str, Any]:
     """``node_source``: ``["--replay", FILE]`` or ``["--preset", "auv", "--minutes", "10"]``. Returns the runtime's
-    summary, the node's stats, the runtime's log lines and its CPU from start-up on."""
+    summary, the node's stats, the runtime's log lines and its CPU from start-up on; with ``rss_every_s`` also
+    the runtime's resident set sampled that often (``rss_mb``: [(s, MB)])."""
     link = work / f"slcan_{name}"
     config = work / f"runtime_{name}.yaml"
     config.write_text(json.dumps({
@@ -33,7 +56,8 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
         "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS}},
         "log": log or {}, "stop": {"idle_exit_s": 3.0}}, indent=1))
     node = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", *node_source, "--interface", "slcan-pty",
-                             "--link", str(link), "--speed", "1", "--linger-s", "1"],
+                             "--link", str(link), "--speed", "1", "--linger-s", "1",
+                             *(["--faults", node_faults] if node_faults else [])],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(node_core))
     deadline = time.monotonic() + 120
     while not link.exists() and time.monotonic() < deadline and node.poll() is None:
@@ -41,6 +65,8 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     before, started = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
     runtime = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "run", "--config", str(config)], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(runtime_core))
+    # the runtime's log is sparse (each fault kind at its 1st, 10th, 100th …), so the pipes cannot fill meanwhile
+    rss_mb = _wait_sampling_rss(runtime, rss_every_s) if rss_every_s else []
     output, log_lines = runtime.communicate()  # reaps the runtime only: the node is still running or unreaped
     after, wall_s = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic() - started
     node_out, node_err = node.communicate(timeout=60)
@@ -48,4 +74,4 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
         raise RuntimeError(f"imuedge run failed:\n{log_lines[-2000:]}")
     cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return {"runtime": json.loads(output), "node": json.loads(node_out.strip().splitlines()[-1]), "runtime_log": log_lines,
-            "cpu_percent_including_startup": 100.0 * cpu_s / wall_s}
+            "cpu_percent_including_startup": 100.0 * cpu_s / wall_s, "rss_mb": rss_mb}
