@@ -17,6 +17,7 @@ model:
   branch_hidden: 64
   dual_branch: true
   form: window
+  residual: true                # correct the window's Bias-INS preintegration (false: the paper's from-scratch form)
 loss:
   physics: true
   quat_weight: 0.1

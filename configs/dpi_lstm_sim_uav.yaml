@@ -2,7 +2,8 @@
 # (500 Hz MPU-9250 model, 12 x 3 min, split.json holds out 3), made by:
 #   imuedge sim generate --preset uav --seed 1 --out data/sim_uav
 # Ablations by flags: --set model.dual_branch=false (LSTM / PI-LSTM), --set loss.physics=false
-# (LSTM / D-LSTM), --set model.form=stateful (the streaming form, truncated BPTT).
+# (LSTM / D-LSTM), --set model.form=stateful (the streaming form, truncated BPTT), --set model.residual=false
+# (the paper's form: increments regressed from scratch; 4x worse than Bias INS here, README).
 task: dpi
 name: dpi_lstm_sim_uav
 seed: 0
@@ -18,6 +19,7 @@ model:
   branch_hidden: 64
   dual_branch: true
   form: window
+  residual: true                # correct the window's Bias-INS preintegration (false: the paper's from-scratch form)
 loss:
   physics: true
   quat_weight: 0.1

@@ -310,7 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_cv)
 
     p = sub.add_parser("eval", help="the seed papers' tables: trained models beside the classical baselines")
-    p.add_argument("--model", action="append", required=True, help="model directory (repeatable)")
+    p.add_argument("--model", action="extend", nargs="+", required=True,
+                   help="model directories (several after one --model, or --model repeated)")
     p.add_argument("--data", required=True, help="recordings folder (the models' test split is used)")
     p.add_argument("--split", choices=["test", "train", "all"], default="test")
     p.add_argument("--plots", default=None, help="write PNG plots into this folder")

@@ -14,7 +14,7 @@ data_for() {
 }
 # These lose to the no-model baseline on their own test split today (README, "deploy verdict"): exported for
 # comparison with --allow-worse, and their manifests say so (deploy_gate). Every other model must pass the gate.
-ALLOW_WORSE="ugdn_broad gyros_net_broad dpi_lstm_window_sim_uav dpi_lstm_stateful_sim_uav"
+ALLOW_WORSE="ugdn_broad gyros_net_broad"
 for dir in models/*/; do
   name=$(basename "$dir")
   [ -f "$dir/checkpoint.pt" ] || continue

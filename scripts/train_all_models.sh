@@ -8,7 +8,10 @@ cd "$(dirname "$0")/.."
 for name in ugdn_broad gyros_net_broad ugdn_tumvi ugdn_sim_auv; do
   .venv/bin/imuedge train --config "configs/$name.yaml" --no-progress
 done
-scripts/train_dpi_models.sh configs/dpi_lstm_sim_uav.yaml out/dpi_sim_uav "window stateful"
-for form in window stateful; do
-  rm -rf "models/dpi_lstm_${form}_sim_uav" && cp -r "out/dpi_sim_uav_dpi_lstm_${form}" "models/dpi_lstm_${form}_sim_uav"
+RESIDUAL=true scripts/train_dpi_models.sh configs/dpi_lstm_sim_uav.yaml out/dpi_sim_uav_residual "window stateful"
+RESIDUAL=false scripts/train_dpi_models.sh configs/dpi_lstm_sim_uav.yaml out/dpi_sim_uav "window stateful"
+for form in window stateful; do  # shipped: the residual DPI-LSTM (the cross-check against Bias INS is in the README)
+  rm -rf "models/dpi_lstm_${form}_sim_uav"
+  mkdir -p "models/dpi_lstm_${form}_sim_uav"
+  cp "out/dpi_sim_uav_residual_dpi_lstm_${form}"/{checkpoint.pt,config.yaml,metrics.json} "models/dpi_lstm_${form}_sim_uav/"
 done

@@ -1,5 +1,5 @@
 task: dpi
-name: dpi_lstm_window
+name: residual_dpi_lstm_window
 data:
   path: data/sim_uav
   train: []
@@ -9,8 +9,8 @@ data:
   rest_calibration: true
   rest_window_s: 2.0
 seed: 0
-threads: 1
-out: out/dpi_sim_uav_dpi_lstm_window
+threads: 2
+out: out/res_dpi_window
 model:
   window_frames: 40
   hidden: 128
@@ -18,6 +18,7 @@ model:
   branch_hidden: 64
   dual_branch: true
   form: window
+  residual: true
 loss:
   physics: true
   quat_weight: 0.1
@@ -36,4 +37,6 @@ augment:
   gyro_noise_std_rad_s: 0.0
   acc_noise_std_m_s2: 0.0
   gyro_bias_std_rad_s: 0.0
+  gyro_scale_std: 0.0
+  gyro_misalignment_std_rad: 0.0
   acc_bias_std_m_s2: 0.0
