@@ -17,12 +17,19 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextmanager
 def replacing_file(path: str | Path, mode: str = "w") -> Iterator:
     """``with replacing_file(p) as f: f.write(...)``: ``p`` becomes the new content on success, is untouched on failure."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600: the file gets the mode an ordinary open would give
     try:
         with os.fdopen(fd, mode) as f:
             yield f
@@ -49,6 +56,7 @@ def replacing_directory(target: str | Path, keep_existing_files: bool = False) -
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.new-", dir=target.parent))
+    os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes it 0700: another user (the vehicle's service) must read it
     try:
         if keep_existing_files and target.is_dir():
             shutil.copytree(target, staging, dirs_exist_ok=True)

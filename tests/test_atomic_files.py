@@ -65,3 +65,18 @@ def test_a_quantize_that_fails_half_way_leaves_a_directory_that_still_opens(tmp_
         quantize.quantize_model_dir(source, "unused", "unused")
     assert _tree(source) == before
     open_model_directory(source)  # hashes and manifest as they were
+
+
+def test_written_files_and_directories_get_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        path = write_text_atomic(tmp_path / "m.json", "{}")
+        with replacing_directory(tmp_path / "d") as staging:
+            (staging / "f").write_text("x")
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+    assert stat.S_IMODE((tmp_path / "d").stat().st_mode) == 0o755
