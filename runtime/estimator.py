@@ -139,9 +139,17 @@ class Estimator:
     def on_sample(self, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, steps: int) -> bool:
         """Process one accepted sample; True when an output for it is ready (False while calibrating)."""
         if not self.rest.done:
-            if self.rest.add(gyr_rad_s, acc_m_s2):
-                self._finish_calibration()
-            return False
+            lost = steps - 1
+            while lost > 0 and not self.rest.done:  # samples lost in the rest window: held, as a live gap would be
+                lost -= 1
+                self.health.event("samples_filled")
+                if self.rest.add_held():
+                    self._finish_calibration()
+            if not self.rest.done:
+                if self.rest.add(gyr_rad_s, acc_m_s2):
+                    self._finish_calibration()
+                return False
+            steps = lost + 1  # the window filled up inside the gap: the rest of it is bridged live, below
         s = self.state
         index_before, samples_before = s.sample_index, s.samples
         try:

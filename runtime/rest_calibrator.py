@@ -28,6 +28,13 @@ class RestCalibrator:
     def done(self) -> bool:
         return self.collected >= self.window_frames
 
+    def add_held(self) -> bool:
+        """A lost sample inside the window: the last one repeated (as the live path holds a gap), so the window
+        keeps its time base and every sample period gets its row. True when the window is now complete."""
+        k = self.collected
+        last = self.rows[k - 1] if k > 0 else np.zeros(6)
+        return self.add(last[:3].copy(), last[3:].copy())
+
     def add(self, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray) -> bool:
         """Buffer one sample; True when the window is complete and ``result`` is set."""
         k = self.collected

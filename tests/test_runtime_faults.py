@@ -365,3 +365,15 @@ def test_a_bump_in_the_rest_window_is_reported_loudly_not_silently_dropped(tmp_p
     assert health["rest_rejected"] == 1 and health["mode"] in ("uncalibrated", "stale"), health
     assert not summary["rest_applied"] and summary["rest_bias_rad_s"] == [0.0, 0.0, 0.0]
     assert np.all(np.isfinite(out.extras["quat_out"]))
+
+
+def test_samples_lost_during_the_rest_window_keep_their_place_in_time(tmp_path):
+    """Bursts of lost samples while calibrating: held like a live gap, so the recording has a row for every
+    sample period (sample_index 0 … N−1, no hole) and the rest window spans its configured time."""
+    recording = auv_recording(22.0, seed=16)
+    summary, out, stats = _run_can(recording, tmp_path, "burst=0.01,burst_samples=5", "rest-burst", window=(2.0, 12.0))
+    health = summary["health"]
+    lost = stats.injected["burst"] * 5
+    assert lost > 0 and health["lost_samples"] == lost and health["samples_filled"] == lost, health
+    index = out.extras["sample_index"].astype(int)
+    assert np.array_equal(index, np.arange(recording.n_samples)), (index[:5], len(index))
