@@ -25,6 +25,7 @@ from imuedge.core.window_increments import ABSOLUTE_OUTPUTS, RESIDUAL_OUTPUTS
 
 SCHEMA_VERSION = 1
 MANIFEST_FILE = "manifest.json"
+MANIFEST_HASH_FILE = "manifest.sha256"  # ``sha256sum`` format: `sha256sum -c manifest.sha256` checks it too
 IMU_INPUT = "imu"  # the one model input: [1, T, 6] = gyro rad/s (3), specific force m/s² (3), body frame
 IMU_CHANNELS = 6
 IMU_INPUT_UNITS = "gyr rad/s (3), acc m/s^2 (3), body frame"
@@ -285,6 +286,7 @@ class Manifest:
         _check_consistency(hashed, str(directory / MANIFEST_FILE))
         path = directory / MANIFEST_FILE
         write_text_atomic(path, json.dumps(hashed.to_dict(), indent=1, allow_nan=False) + "\n")
+        write_manifest_hash(directory)
         return path
 
 
@@ -508,7 +510,8 @@ def _check_consistency(m: Manifest, where: str) -> None:
     if m.is_dpi:
         expected = RESIDUAL_OUTPUTS if m.is_residual else ABSOLUTE_OUTPUTS
         if {n: o.width for n, o in m.outputs.items()} != expected:
-            raise ModelError(f"{where}: a {(m.increment_form or IncrementForm.ABSOLUTE).value} DPI-LSTM model has outputs "
+            form = (m.increment_form or IncrementForm.ABSOLUTE).value
+            raise ModelError(f"{where}: {'an' if form == 'absolute' else 'a'} {form} DPI-LSTM model has outputs "
                              f"{expected} ([1, T, width]), got {list(m.outputs)}")
     if not all(type(c) is int and c > 0 for c in m.chunk_sizes) or 1 not in m.chunk_sizes:
         raise ModelError(f"{where}: chunk_sizes = {list(m.chunk_sizes)}, expected positive integers including 1")
@@ -521,3 +524,24 @@ def _check_consistency(m: Manifest, where: str) -> None:
             raise ModelError(f"{where}: files.{name}: chunk_frames is required on streaming steps and only there")
         if entry.role is FileRole.STREAMING_STEP_INT8 and entry.quantized_from not in m.files:
             raise ModelError(f"{where}: files.{name}: quantized_from {entry.quantized_from!r} is not a file of this manifest")
+
+
+def write_manifest_hash(directory: str | Path) -> Path:
+    """``manifest.sha256`` for the manifest as it is now (the manifest covered by a hash, as its files are)."""
+    directory = Path(directory)
+    return write_text_atomic(directory / MANIFEST_HASH_FILE, f"{sha256_file(directory / MANIFEST_FILE)}  {MANIFEST_FILE}\n")
+
+
+def check_manifest_hash(directory: str | Path) -> None:
+    """ModelError unless ``manifest.sha256`` matches ``manifest.json`` (a hand edit is refused, not half-trusted)."""
+    directory = Path(directory)
+    hash_path = directory / MANIFEST_HASH_FILE
+    if not hash_path.is_file():
+        raise ModelError(f"{directory}: no {MANIFEST_HASH_FILE} (a directory exported before manifests were hashed); "
+                         f"re-export it, or accept this manifest as it is with `sha256sum {MANIFEST_FILE} > {MANIFEST_HASH_FILE}`")
+    recorded = hash_path.read_text().split()
+    actual = sha256_file(directory / MANIFEST_FILE)
+    if not recorded or recorded[0] != actual:
+        raise ModelError(f"{directory / MANIFEST_FILE}: sha256 {actual[:16]}… does not match {MANIFEST_HASH_FILE} "
+                         f"({(recorded or ['nothing'])[0][:16]}…): the manifest was edited after export; re-export, or if "
+                         f"the edit is meant, `sha256sum {MANIFEST_FILE} > {MANIFEST_HASH_FILE}`")

@@ -1,5 +1,5 @@
 """Open a model directory: parse its typed manifest once, refuse anything that does not match it
-(schema, field types, sha256 of every file, sample rate), and find its files by role.
+(the manifest's own sha256, schema, field types, sha256 of every file, sample rate), and find its files by role.
 
 Everything the runtime knows about a model comes from the manifest; nothing is hard-coded.
 """
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from imuedge.core.errors import ModelError
-from imuedge.core.manifest import MANIFEST_FILE, Manifest, Precision, read_manifest, sha256_file
+from imuedge.core.manifest import MANIFEST_FILE, Manifest, Precision, check_manifest_hash, read_manifest, sha256_file
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,7 @@ def open_model_directory(path: str | Path, expected_rate_hz: float | None = None
     manifest_path = path / MANIFEST_FILE
     if not manifest_path.is_file():
         raise ModelError(f"{path}: no {MANIFEST_FILE} (expected a directory written by `imuedge export`)")
+    check_manifest_hash(path)
     manifest = read_manifest(manifest_path)
     for name, entry in manifest.files.items():
         file = path / name

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from imuedge.core.errors import ModelError
-from imuedge.core.manifest import FileRole, Manifest, ModelForm, ModelKind, Precision
+from imuedge.core.manifest import FileRole, Manifest, ModelForm, ModelKind, Precision, write_manifest_hash
 from imuedge.core.model_directory import open_model_directory
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,6 +42,7 @@ def _edited(tmp_path, edit):
     data = json.loads((directory / "manifest.json").read_text())
     edit(data)
     (directory / "manifest.json").write_text(json.dumps(data))
+    write_manifest_hash(directory)  # the edit accepted as the hash file says how: the fields are checked next
     return directory
 
 
@@ -84,9 +85,9 @@ def test_a_dpi_manifest_without_its_increment_span_is_refused():
 def test_a_dpi_manifest_whose_outputs_do_not_match_its_increment_form_is_refused():
     path = REPO / "models" / "dpi_lstm_stateful_sim_uav" / "onnx" / "manifest.json"
     data = copy.deepcopy(json.loads(path.read_text()))
-    assert Manifest.from_dict(copy.deepcopy(data), "dpi").increment_form is None  # written before residual models: absolute
-    data["increment_form"] = "residual"  # the graph still outputs whole increments: the runtime would misread them
-    with pytest.raises(ModelError, match="a residual DPI-LSTM model has outputs"):
+    assert Manifest.from_dict(copy.deepcopy(data), "dpi").is_residual  # the shipped DPI-LSTM is the residual form
+    del data["increment_form"]  # read as a manifest from before residual models: absolute increments expected
+    with pytest.raises(ModelError, match="an absolute DPI-LSTM model has outputs"):
         Manifest.from_dict(copy.deepcopy(data), "dpi")
     data["increment_form"] = "relative"
     with pytest.raises(ModelError, match="increment_form = 'relative', expected one of"):
@@ -102,3 +103,15 @@ def test_with_files_drops_stale_hashes_and_write_rehashes(tmp_path):
     assert all(e.sha256 is None for e in edited.files.values())
     edited.write(directory)
     assert open_model_directory(directory).manifest.files["model.sequence.onnx"].sha256 != manifest.files["model.sequence.onnx"].sha256
+
+
+def test_a_manifest_edited_after_export_is_refused_by_its_hash(tmp_path):
+    directory = tmp_path / "model"
+    shutil.copytree(UGDN_AUV, directory)
+    text = (directory / "manifest.json").read_text()
+    (directory / "manifest.json").write_text(text.replace('"warmup_frames": 0', '"warmup_frames": 5'))
+    with pytest.raises(ModelError, match="the manifest was edited after export"):
+        open_model_directory(directory)
+    (directory / "manifest.sha256").unlink()
+    with pytest.raises(ModelError, match="no manifest.sha256"):
+        open_model_directory(directory)
