@@ -154,11 +154,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_soak(args: argparse.Namespace) -> int:
-    from imuedge.core.errors import ConfigError
     from imuedge.soak import format_soak, run_soak
 
-    if not args.minutes > 0:
-        raise ConfigError(f"--minutes: {args.minutes!r}, expected > 0")
     from imuedge.soak import DEFAULT_FAULTS
 
     result = run_soak(args.model, args.preset, args.minutes, args.faults or DEFAULT_FAULTS)
@@ -269,24 +266,43 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _number(kind, low: float, strictly: bool):
+    """An argparse type: ``kind`` (int or float), finite, > low (≥ low unless ``strictly``); a clear error otherwise."""
+    import math
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not math.isfinite(value) or not (value > low if strictly else value >= low):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a finite number {'>' if strictly else '≥'} {low:g}")
+        return value
+    return parse
+
+
+POSITIVE_INT, POSITIVE, NON_NEGATIVE, NON_NEGATIVE_INT = (_number(int, 0, True), _number(float, 0, True),
+                                                          _number(float, 0, False), _number(int, 0, False))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imuedge", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("demo", help="the whole pipeline in ~4 minutes: simulate, export, quantize, parity, stream over CAN, run, report")
     p.add_argument("--out", default="out/demo", help="report folder (report.md, plots, logs)")
-    p.add_argument("--minutes", type=float, default=3.0, help="length of each simulated dive (one is streamed in real time)")
+    p.add_argument("--minutes", type=POSITIVE, default=3.0, help="length of each simulated dive (one is streamed in real time)")
     p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("bench", help="step latency of every shipped model (eager, ONNX float/int8, floor) and the runtime end to end")
     p.add_argument("--models", default="models")
-    p.add_argument("--calls", type=int, default=5000, help="timed steps per variant")
-    p.add_argument("--runtime-minutes", type=float, default=10.0, help="minutes of frames per runtime run (real time); 0 skips")
+    p.add_argument("--calls", type=POSITIVE_INT, default=5000, help="timed steps per variant")
+    p.add_argument("--runtime-minutes", type=NON_NEGATIVE, default=10.0, help="minutes of frames per runtime run (real time); 0 skips")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("baselines", help="classical orientation/position baselines on recordings")
     p.add_argument("--data", required=True, help="BROAD / TUM-VI / EuRoC folder, folder of .imurec.npz, or one file")
-    p.add_argument("--rate-hz", type=float, default=None, help="resample (anti-aliased) to this rate first")
+    p.add_argument("--rate-hz", type=POSITIVE, default=None, help="resample (anti-aliased) to this rate first")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=_cmd_baselines)
 
@@ -302,8 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", required=True)
     p.add_argument("--folds", default="bias-clusters", choices=["bias-clusters", "recordings"],
                    help="bias-clusters: BROAD's power-ups (start-up rest bias); recordings: one recording each (TUM-VI rooms)")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--max-folds", type=int, default=None, help="only the first N folds (smoke runs)")
+    p.add_argument("--seeds", type=NON_NEGATIVE_INT, nargs="+", default=[0, 1, 2])
+    p.add_argument("--max-folds", type=POSITIVE_INT, default=None, help="only the first N folds (smoke runs)")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
     p.add_argument("--out", required=True, help="folder for the fold models and cv.json")
     p.add_argument("--json", action="store_true")
@@ -321,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="checkpoint -> streaming ONNX model directory with manifest.json")
     p.add_argument("--model", required=True, help="model directory written by `imuedge train`")
     p.add_argument("--out", required=True)
-    p.add_argument("--chunks", type=int, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
+    p.add_argument("--chunks", type=POSITIVE_INT, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
     p.add_argument("--allow-worse", action="store_true",
                    help="export even if the model's test metric is worse than the no-model baseline (recorded in the manifest)")
     p.set_defaults(func=_cmd_export)
@@ -330,15 +346,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
     p.add_argument("--calibration-data", required=True, help="recordings streamed through the float model to calibrate")
     p.add_argument("--test-data", default=None, help="recordings for the parity figures (default: the calibration data)")
-    p.add_argument("--calibration-frames", type=int, default=20_000)
-    p.add_argument("--test-frames", type=int, default=20_000)
+    p.add_argument("--calibration-frames", type=POSITIVE_INT, default=20_000)
+    p.add_argument("--test-frames", type=POSITIVE_INT, default=20_000)
     p.set_defaults(func=_cmd_quantize)
 
     p = sub.add_parser("parity", help="exported ONNX (float, int8, streaming, sequence) against the PyTorch model")
     p.add_argument("--model", required=True, help="model directory written by `imuedge export` (and quantize)")
     p.add_argument("--data", required=True, help="recordings folder (the source checkpoint's test split is used)")
     p.add_argument("--split", choices=["test", "train", "all"], default="test")
-    p.add_argument("--max-frames", type=int, default=None, help="per recording (default: whole recordings)")
+    p.add_argument("--max-frames", type=POSITIVE_INT, default=None, help="per recording (default: whole recordings)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_parity)
 
@@ -350,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("soak", help="the 500 Hz loop over slcan for a long time with faults injected: RSS, counts, losses")
     p.add_argument("--model", default="models/dpi_lstm_stateful_sim_uav/onnx")
     p.add_argument("--preset", default="uav", choices=["auv", "uav"])
-    p.add_argument("--minutes", type=float, default=60.0, help="minutes of frames, in real time")
+    p.add_argument("--minutes", type=POSITIVE, default=60.0, help="minutes of frames, in real time")
     p.add_argument("--faults", default=None, help="the node's --faults (default: a mix of every kind, see imuedge/soak.py)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_soak)
@@ -365,33 +381,33 @@ def build_parser() -> argparse.ArgumentParser:
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--preset", choices=["auv", "uav"], help="simulate a fresh sequence")
     source.add_argument("--replay", help="an .imurec.npz recording to play")
-    p.add_argument("--minutes", type=float, default=2.0, help="length of a --preset sequence")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--minutes", type=POSITIVE, default=2.0, help="length of a --preset sequence")
+    p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     p.add_argument("--transport", choices=["can", "serial"], default="can")
     p.add_argument("--interface", default="slcan-pty",
                    help="slcan-pty (this node is the USB-CAN adapter on a pty) or a python-can interface (socketcan …)")
     p.add_argument("--channel", default="vcan0", help="python-can channel (not for slcan-pty)")
     p.add_argument("--link", default="/tmp/imuedge-link", help="path of the pty's symlink (slcan-pty, serial)")
     p.add_argument("--device", default=None, help="serial: a real port instead of a pty")
-    p.add_argument("--baud", type=int, default=921600)
+    p.add_argument("--baud", type=POSITIVE_INT, default=921600)
     p.add_argument("--protocol", choices=["imuedge", "j1939"], default="imuedge")
-    p.add_argument("--speed", type=float, default=1.0, help="1 = real time, 2 = twice as fast, 0 = as fast as the link takes")
+    p.add_argument("--speed", type=NON_NEGATIVE, default=1.0, help="1 = real time, 2 = twice as fast, 0 = as fast as the link takes")
     p.add_argument("--faults", default=None, help="e.g. drop=0.01,duplicate=0.005,silence_at_s=30,silence_s=1")
-    p.add_argument("--wait-s", type=float, default=60.0, help="slcan-pty: how long to wait for the host to open the link")
-    p.add_argument("--linger-s", type=float, default=0.5)
+    p.add_argument("--wait-s", type=POSITIVE, default=60.0, help="slcan-pty: how long to wait for the host to open the link")
+    p.add_argument("--linger-s", type=NON_NEGATIVE, default=0.5)
     p.set_defaults(func=_cmd_sim_stream)
     p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")
     p.add_argument("--preset", choices=["auv", "uav"], required=True)
-    p.add_argument("--sequences", type=int, default=None, help="default: 33 for auv (the UGDN-like set), 12 for uav")
-    p.add_argument("--test-sequences", type=int, default=None, help="held out for test (default: 9 auv, 3 uav)")
-    p.add_argument("--minutes", type=float, default=None, help="per sequence (default: 10 auv, 3 uav)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sequences", type=POSITIVE_INT, default=None, help="default: 33 for auv (the UGDN-like set), 12 for uav")
+    p.add_argument("--test-sequences", type=POSITIVE_INT, default=None, help="held out for test (default: 9 auv, 3 uav)")
+    p.add_argument("--minutes", type=POSITIVE, default=None, help="per sequence (default: 10 auv, 3 uav)")
+    p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     p.add_argument("--out", required=True)
     p.set_defaults(func=_cmd_sim_generate)
     p = sim.add_parser("allan", help="static run of an IMU preset: Allan deviation measured against the model")
     p.add_argument("--imu", default="mems_100hz", help="mems_100hz, mpu9250_500hz or fog_sins_100hz")
-    p.add_argument("--hours", type=float, default=6.0)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--hours", type=POSITIVE, default=6.0)
+    p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     p.set_defaults(func=_cmd_sim_allan)
     return parser
 

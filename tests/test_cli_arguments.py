@@ -1,0 +1,41 @@
+"""Bad command lines end in one clear message and exit status 2, never a traceback: counts and durations
+out of range (zero no longer means "default"), missing files, unwritable outputs, a journal that is not one."""
+
+import pytest
+
+from imuedge.cli import main
+
+BAD = [
+    ["parity", "--model", "m", "--data", "d", "--max-frames", "0"],
+    ["bench", "--calls", "-5"],
+    ["bench", "--runtime-minutes", "nan"],
+    ["sim", "generate", "--preset", "uav", "--sequences", "0", "--out", "x"],
+    ["sim", "generate", "--preset", "uav", "--minutes", "-1", "--out", "x"],
+    ["sim", "stream", "--preset", "uav", "--speed", "-2"],
+    ["quantize", "--model", "m", "--calibration-data", "d", "--calibration-frames", "nan"],
+    ["export", "--model", "m", "--out", "o", "--chunks", "0"],
+    ["cv", "--config", "c", "--max-folds", "0"],
+    ["soak", "--minutes", "0"],
+    ["eval", "--model", "no/such/model", "--data", "no/such/data"],
+    ["parity", "--model", "no/such/model", "--data", "no/such/data"],
+    ["run", "--config", "no/such/config.yaml"],
+    ["train", "--config", "configs/ugdn_sim_auv.yaml", "--set", "optim.steps=0"],
+]
+
+
+@pytest.mark.parametrize("argv", BAD, ids=lambda a: " ".join(a[:4]))
+def test_a_bad_command_line_is_one_clear_error(argv, capsys):
+    try:
+        status = main(argv)
+    except SystemExit as exc:  # argparse's own refusals
+        status = exc.code
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert "error:" in err and "Traceback" not in err, err
+
+
+def test_recover_refuses_a_file_that_is_not_a_journal(tmp_path, capsys):
+    bogus = tmp_path / "x.imurec.journal"
+    bogus.write_bytes(b"\\x00\\x01 not json\\n")
+    assert main(["recover", str(bogus)]) == 2
+    assert "not an imuedge recording journal" in capsys.readouterr().err
