@@ -154,9 +154,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_soak(args: argparse.Namespace) -> int:
-    from imuedge.soak import format_soak, run_soak
-
-    from imuedge.soak import DEFAULT_FAULTS
+    from imuedge.soak import DEFAULT_FAULTS, format_soak, run_soak
 
     result = run_soak(args.model, args.preset, args.minutes, args.faults or DEFAULT_FAULTS)
     print(json.dumps(result, indent=1) if args.json else format_soak(result))
