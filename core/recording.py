@@ -106,6 +106,7 @@ class Recording:
                 f"{where}: field 't_s' is not strictly increasing at sample {k + 1} "
                 f"({t[k]:.9f} s then {t[k + 1]:.9f} s)"
             )
+        _check_time_base(where, t, steps)
         for name, width in _VECTOR_WIDTH.items():
             value = getattr(self, name)
             if value is None:
@@ -136,3 +137,21 @@ class Recording:
             if np.shape(value)[:1] != (n,):
                 raise DataError(f"{where}: extra array {key!r} must have {n} rows, got shape {np.shape(value)}")
         return self
+
+
+# An IMU recording samples between 1 Hz and 10 kHz: a median period outside that is a time unit mistake (ns read
+# as s gives 1e-9 s periods). A gap longer than MAX_GAP_S that is also MAX_GAP_PERIODS sample periods long is
+# two recordings glued together (or a logger that stopped): scoring across it would integrate over the hole.
+MIN_PERIOD_S, MAX_PERIOD_S = 1e-4, 1.0
+MAX_GAP_S, MAX_GAP_PERIODS = 5.0, 100
+
+
+def _check_time_base(where: str, t: np.ndarray, steps: np.ndarray) -> None:
+    period = float(np.median(steps))
+    if not MIN_PERIOD_S <= period <= MAX_PERIOD_S:
+        raise DataError(f"{where}: field 't_s' has a median sample period of {period:.3g} s ({1 / period:.3g} Hz), outside "
+                        f"{MIN_PERIOD_S:g}–{MAX_PERIOD_S:g} s: are the timestamps in another unit (ns, µs, ms)?")
+    gap = int(np.argmax(steps))
+    if steps[gap] > MAX_GAP_S and steps[gap] > MAX_GAP_PERIODS * period:
+        raise DataError(f"{where}: field 't_s' has a gap of {steps[gap]:.1f} s after sample {gap} (t = {t[gap]:.3f} s); "
+                        "split the recording there")

@@ -397,7 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")
     p.add_argument("--preset", choices=["auv", "uav"], required=True)
     p.add_argument("--sequences", type=POSITIVE_INT, default=None, help="default: 33 for auv (the UGDN-like set), 12 for uav")
-    p.add_argument("--test-sequences", type=POSITIVE_INT, default=None, help="held out for test (default: 9 auv, 3 uav)")
+    p.add_argument("--test-sequences", type=NON_NEGATIVE_INT, default=None, help="held out for test (default: 9 auv, 3 uav)")
     p.add_argument("--minutes", type=POSITIVE, default=None, help="per sequence (default: 10 auv, 3 uav)")
     p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     p.add_argument("--out", required=True)

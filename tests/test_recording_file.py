@@ -103,3 +103,25 @@ def test_archive_without_header_is_refused(tmp_path):
     assert zipfile.is_zipfile(path)
     with pytest.raises(DataError, match="'header' is missing"):
         read_recording(path)
+
+
+def test_a_time_base_in_the_wrong_unit_or_with_an_hour_long_gap_is_refused():
+    import numpy as np
+    import pytest as _pytest
+
+    from imuedge.core.errors import DataError
+    from imuedge.core.recording import Recording
+
+    def recording(t):
+        n = len(t)
+        return Recording(name="r", source="test", rate_hz=200.0, t_s=t, gyr_rad_s=np.zeros((n, 3)), acc_m_s2=np.zeros((n, 3)),
+                         ref_valid=np.zeros(n, bool), eval_mask=np.ones(n, bool))
+
+    t = np.arange(2000) * 0.005
+    recording(t).validate()
+    with _pytest.raises(DataError, match="another unit"):
+        recording(t * 1e-9).validate()  # nanoseconds read as seconds, the other way round
+    gapped = t.copy()
+    gapped[1000:] += 3600.0
+    with _pytest.raises(DataError, match="gap of 3600.0 s after sample 999"):
+        recording(gapped).validate()
