@@ -22,12 +22,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from imuedge.core.model_directory import open_model_directory
 from imuedge.runtime.estimator import Estimator
 from imuedge.runtime.health import Health
 from imuedge.runtime.imu_decoders import DVL_MEASUREMENT, SAMPLE
+from imuedge.runtime.latency_histogram import LatencyHistogram
 from imuedge.runtime.links import open_link
 from imuedge.runtime.run_recorder import RunRecorder
 from imuedge.runtime.runtime_config import RuntimeConfig
@@ -47,8 +46,7 @@ class VehicleLoop:
         self.link = open_link(cfg, self.health, self.period_s)
         self._stop = False
         self._stale = False
-        self._latency_s = np.empty(1 << 16)
-        self.n_latency = 0
+        self.latency = LatencyHistogram()  # fixed memory, however long the run
 
     def stop(self, *_: Any) -> None:
         self._stop = True
@@ -86,10 +84,7 @@ class VehicleLoop:
                 est.drop_recorder(exc)
         self.health.last_latency_us = latency_s * 1e6
         self.health.event("outputs_sent")
-        if self.n_latency == len(self._latency_s):
-            self._latency_s = np.concatenate([self._latency_s, np.empty_like(self._latency_s)])
-        self._latency_s[self.n_latency] = latency_s
-        self.n_latency += 1
+        self.latency.add(latency_s)
 
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -166,14 +161,13 @@ class VehicleLoop:
         recorder = self.estimator.recorder
         if recorder is not None:
             self._contained("log_error", recorder.finish, {"model": str(self.cfg.model), "health": self.health.summary()})
-        latency = self._latency_s[: self.n_latency]
+        latency = self.latency.summary()
         summary = {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
                    "rest_applied": self.estimator.state.rest_applied}
-        if len(latency):
-            summary["latency_us"] = {"p50": float(np.percentile(latency, 50) * 1e6), "p99": float(np.percentile(latency, 99) * 1e6),
-                                     "max": float(latency.max() * 1e6), "n": int(len(latency))}
+        if latency is not None:
+            summary["latency_us"] = latency
         return summary
 
 
