@@ -69,6 +69,10 @@ class CanImuDecoder:
                        np.asarray(j1939_accel_signs, float))
 
     def on_frame(self, msg, arrival_s: float) -> int:
+        # Sequence by the bus's receive timestamp where the interface gives one (socketcan: the kernel's; virtual:
+        # the send time), not by when this loop got round to reading it: a loop that was busy for most of a clock
+        # rollover then reads a backlog, and read times would make a phantom gap of one rollover out of it.
+        arrival_s = msg.timestamp or arrival_s
         self.health.event("frames_in")
         kind = self.codec.kind(msg)
         if kind is None:

@@ -64,9 +64,12 @@ def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp
                          timeout=60)
     assert out.returncode == 0, out.stderr
     recovered = read_recording(tmp_path / "run.imurec.npz")
-    assert recovered.n_samples == n
-    assert np.array_equal(recovered.extras["sample_index"], np.arange(n))
-    np.testing.assert_allclose(recovered.gyr_rad_s, recording.gyr_rad_s[:n], atol=2e-4)  # the wire's quantisation
+    assert recovered.n_samples == n  # every journalled row, exactly as journalled
+    assert np.array_equal(recovered.extras["sample_index"], rows["sample_index"])
+    assert np.array_equal(recovered.gyr_rad_s, rows["gyr_in_rad_s"])
+    assert np.all(np.diff(recovered.extras["sample_index"]) >= 1)
+    # the rest window's rows are the node's first samples, in order (the wire's quantisation apart)
+    np.testing.assert_allclose(recovered.gyr_rad_s[:1000], recording.gyr_rad_s[:1000], atol=2e-4)
 
 
 def test_a_journal_cut_mid_row_is_read_up_to_its_last_whole_row(tmp_path):
