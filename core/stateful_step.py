@@ -37,6 +37,11 @@ class StatefulStep:
             self.feed[name] = value
         return result[:self._n_outputs]
 
+    def warm(self) -> None:
+        """One run whose results are dropped (the state stays): brings this session's buffers and code back
+        into the caches after another session ran for a while, so the next real step is not the slow one."""
+        self.session.run(None, self.feed)
+
     def take_state_from(self, other: StatefulStep) -> None:
         """Continue from ``other``'s state (a chunked and a T = 1 step of one model share it)."""
         for name in self.state_names:

@@ -214,6 +214,14 @@ class Estimator:
                 self._finish([o[0, i] for o in outputs], catching_up=True)
         for row in rows[whole:]:
             self._process(row[:3], row[3:], catching_up=True)
+        if whole:
+            self._warm_single_step()
+
+    def _warm_single_step(self) -> None:
+        try:
+            self.stepper.warm_single()
+        except Exception as exc:  # noqa: BLE001 — a warm-up that fails is counted; the next live step will tell
+            self.health.fault("step_failed", detail=f"warm-up after chunked steps: {exc!r}")
 
     def _begin(self, gyr, acc) -> None:
         s = self.state

@@ -43,3 +43,8 @@ class ModelStepper:
         outputs = self._chunk.run(frames.reshape(1, self.chunk_frames, 6))
         self._single.take_state_from(self._chunk)
         return outputs
+
+    def warm_single(self) -> None:
+        """After a run of chunked steps (the rest catch-up): one dropped T = 1 run, so the first live step
+        after it is not the cold one (seen > 15 ms once on a loaded machine; 40-60 µs warm)."""
+        self._single.warm()

@@ -125,15 +125,16 @@ def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording
             if calls["n"] == 1100:  # 1 warm-up step at load, then live samples from 15 s: this is t ≈ 26 s
                 raise RuntimeError("injected step failure")
             if calls["n"] == 1200:
-                time.sleep(0.02)  # twice the 10-ms sample period
+                time.sleep(0.2)  # twenty 10-ms sample periods
         return real_run(self, output_names, feed)
 
     import onnxruntime
 
     real_run = onnxruntime.InferenceSession.run
     monkeypatch.setattr(onnxruntime.InferenceSession, "run", flaky_run)
-    # 15 ms: the injected 20-ms stall misses it, while a shared machine's own stalls (8 ms seen under load) do not
-    summary, out, _ = _run_can(recording, tmp_path, "", "faults-step", deadline_s=0.015)
+    # 100 ms: the injected 200-ms stall misses it, while a shared machine's own stalls (8 ms seen under load,
+    # once > 15 ms on the first live step after the rest catch-up) do not
+    summary, out, _ = _run_can(recording, tmp_path, "", "faults-step", deadline_s=0.1)
     health = summary["health"]
     assert health["step_failed"] == 1 and health["deadline_miss"] >= 1 and health["fallback_steps"] >= 2
     fallback = out.extras["fallback"]
