@@ -28,11 +28,14 @@ class FaultConfig:
     nan: float = 0.0  # probability a sample carries NaN (serial) / J1939-style "not available"
     missing_accel: float = 0.0  # probability only the gyro half of a sample is sent
     unknown_id: float = 0.0  # probability a stray frame with an unknown id is sent before a sample
-    time_jump_at_s: float = -1.0  # the sensor clock jumps forward by time_jump_ms here (once)
+    time_jump_at_s: float = -1.0  # the sensor clock jumps by time_jump_ms here (once; negative: a reset backwards)
     time_jump_ms: float = 0.0
     silence_at_s: float = -1.0  # the node goes silent here (once) for silence_s
     silence_s: float = 0.0
     saturate: float = 0.0  # probability a sample's gyro reads beyond the wire's range
+    stall: float = 0.0  # probability the node (or its USB adapter) stalls stall_ms, then sends the backlog at once
+    stall_ms: float = 100.0
+    garbage: float = 0.0  # probability a malformed line (slcan) or random bytes (serial) go out before a sample
     start_s: float = 0.0  # no fault before this time (keeps the start-up rest clean)
     end_s: float = float("inf")  # no drawn fault after this time
     seed: int = 0
@@ -62,7 +65,8 @@ class FaultInjector:
         self.rng = np.random.default_rng(cfg.seed)
         self.runs_left = {"burst": 0, "stuck": 0}
         self.injected = {name: 0 for name in ("drop", "corrupt", "duplicate", "reorder", "burst", "stuck", "nan",
-                                              "missing_accel", "unknown_id", "time_jump", "silence", "saturate")}
+                                              "missing_accel", "unknown_id", "time_jump", "silence", "saturate", "stall",
+                                              "garbage")}
         self.active = False  # set per sample: t ≥ start_s
         self._jumped = self._silenced = False
 

@@ -22,6 +22,11 @@ from imuedge.core.recording import Recording
 from imuedge.firmware_sim.faults import FaultConfig, FaultInjector
 
 _CORRUPT_BYTES = b"\xfe\x09\x00\x00\x00\x00\x00\xff\xff\x00\x00\x00"  # a MAVLink 2 start byte with a bad body
+# What a noisy USB-CAN link puts between good slcan lines: a sign where the id goes (python-can parses it and
+# the BLF writer raised on it), a bad hex digit, a wrong length, a bare terminator, an unknown command, a
+# line cut short, binary noise.
+_GARBAGE_SLCAN_LINES = (b"t-108DEADBEEF00112233\r", b"t1Z28DEADBEEF00112233\r", b"t1019DEADBEEF\r", b"\r",
+                        b"Q\r", b"T1\r", b"\x00\xff\x13\x88\r")
 
 
 @dataclass
@@ -72,8 +77,15 @@ class CanSink:
 
         return can.Message(arbitration_id=0x7E5, data=b"\x00" * 8, is_extended_id=False)
 
+    def garbage(self, rng) -> bytes | None:
+        """A malformed slcan line, where the port is an slcan adapter (a python-can bus takes only frames)."""
+        return _GARBAGE_SLCAN_LINES[rng.integers(len(_GARBAGE_SLCAN_LINES))] if hasattr(self.port, "send_raw") else None
+
     def send(self, frame) -> None:
-        self.port.send(frame)
+        if isinstance(frame, bytes):
+            self.port.send_raw(frame)
+        else:
+            self.port.send(frame)
 
     def service(self) -> None:
         """Take what the host sent (an slcan adapter must read the host's frames, or both ends stall)."""
@@ -100,6 +112,9 @@ class MavlinkSink:
 
     def stray(self):
         return None
+
+    def garbage(self, rng) -> bytes:
+        return rng.integers(0, 256, int(rng.integers(1, 40)), dtype=np.uint8).tobytes()
 
     def service(self) -> None:
         if hasattr(self.port, "read_available"):
@@ -133,6 +148,8 @@ def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: Fau
         if t_s < silence_until or inject.lose_sample():
             continue
         sink.service()
+        if inject.chance(inject.cfg.stall, "stall"):
+            time.sleep(inject.cfg.stall_ms / 1000.0)  # then the samples due meanwhile go out at once: a burst
         if speed > 0:
             _sleep_until(started + t_s / speed)
         if inject.stuck_now():
@@ -157,6 +174,10 @@ def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: Fau
             frames = frames + frames
         frames = [sink.corrupt(f) if inject.chance(inject.cfg.corrupt, "corrupt") else f for f in frames]
         frames = [f for f in frames if not inject.chance(inject.cfg.drop, "drop")]
+        if inject.chance(inject.cfg.garbage, "garbage"):
+            junk = sink.garbage(inject.rng)
+            if junk is not None:
+                frames.insert(0, junk)
         if inject.cfg.jitter_ms > 0:
             time.sleep(inject.rng.uniform(0, inject.cfg.jitter_ms) / 1000.0)
         if not held and inject.chance(inject.cfg.reorder, "reorder"):

@@ -1,12 +1,14 @@
 """Where a new IMU sample sits in the sequence: the next one, after lost ones, a duplicate, or late.
 
 From a rolling counter and/or the sensor clock (CAN: 4-bit counter + clock modulo 1024 ms;
-MAVLink: time_usec), or from arrival times where the sensor sends neither (J1939). The step is the
+MAVLink: time_usec), or from arrival times where the sensor sends neither (J1939, ``ArrivalSchedule``). The step is the
 number of sample periods since the last accepted sample: 1 is the next sample, k > 1 means k − 1
 were lost, 0 a duplicate, −1 an older sample arriving late.
 """
 
 from __future__ import annotations
+
+from imuedge.runtime.arrival_schedule import ArrivalSchedule
 
 DUPLICATE, OUT_OF_ORDER = 0, -1
 _JITTER_FRACTION = 0.3  # a sensor clock off its grid by more than this share of a period is a jump
@@ -14,6 +16,9 @@ _JITTER_FRACTION = 0.3  # a sensor clock off its grid by more than this share of
 # been reset (a flight-controller reboot: backwards) or jumped (forwards): the sequence resynchronises on
 # it, placing the sample by its arrival time, instead of calling every later sample late or a gap of hours.
 RESYNC_S = 0.5
+# A modulo clock (CAN: 1024 ms) further back than this is a reset, not a late frame: a CAN bus delivers in
+# order, and a reordering adapter holds back a frame or two, not 8 periods.
+_LATE_LIMIT_PERIODS = 8
 
 
 class SampleSequence:
@@ -22,15 +27,19 @@ class SampleSequence:
         self.counter_modulo = counter_modulo
         self.clock_modulo_s = clock_modulo_s
         self.health = health
+        self.arrivals = ArrivalSchedule(period_s)
         self.reset()
 
     def reset(self) -> None:
         self.last_counter = None
         self.last_clock_s = None
         self.last_arrival_s = None
+        self.arrivals.reset()
 
     def step(self, counter: int | None, clock_s: float | None, arrival_s: float) -> int:
         """Periods since the last accepted sample (≥ 1 accepted; DUPLICATE or OUT_OF_ORDER rejected)."""
+        if clock_s is None and counter is None:
+            return self.arrivals.step(arrival_s)
         if self.last_arrival_s is None:
             self._accept(counter, clock_s, arrival_s)
             return 1
@@ -56,6 +65,9 @@ class SampleSequence:
             wraps = int(((arrival_s - self.last_arrival_s) - elapsed_s) / self.clock_modulo_s + 0.25)
             if wraps > 0:
                 elapsed_s += wraps * self.clock_modulo_s
+            if elapsed_s < -_LATE_LIMIT_PERIODS * self.period_s:  # reset (a sensor reboot), not a late frame
+                self.health.fault("time_jump", detail=f"sensor clock moved {elapsed_s * 1e3:.2f} ms: resynchronised on it")
+                return max(1, round((arrival_s - self.last_arrival_s) / self.period_s))
         else:
             arrival_gap_s = arrival_s - self.last_arrival_s
             if elapsed_s < -RESYNC_S or elapsed_s - arrival_gap_s > RESYNC_S:

@@ -22,18 +22,20 @@ def recording():
 
 
 def _run_can(recording, tmp_path, faults: str, channel: str, speed: float = 0, window=(FAULT_START_S, FAULT_END_S),
-             idle_exit_s: float = 1.0, **estimator):
+             idle_exit_s: float = 1.0, protocol: str = "imuedge", **estimator):
     import can
 
     from imuedge.firmware_sim.faults import FaultConfig
     from imuedge.firmware_sim.stream import CanSink, stream_recording
 
     estimator.setdefault("deadline_s", 1.0)  # node and runtime share this process: the GIL sets step times
-    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel=channel, idle_exit_s=idle_exit_s, **estimator)).start()
+    config = runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel=channel, idle_exit_s=idle_exit_s, **estimator)
+    config.source.can.protocol = protocol
+    loop = LoopThread(config).start()
     bus = can.Bus(interface="virtual", channel=channel)
     cfg = FaultConfig.parse(faults) if faults else FaultConfig()
     cfg.start_s, cfg.end_s = window
-    stats = stream_recording(recording, CanSink(bus), speed=speed, faults=cfg)
+    stats = stream_recording(recording, CanSink(bus, protocol), speed=speed, faults=cfg)
     summary = loop.join()
     bus.shutdown()
     return summary, loop.recording(), stats
@@ -71,6 +73,7 @@ END_OF_STREAM_STALE = 1  # every run ends with the node going quiet: one more "s
     ("duplicate=0.05", "duplicate", "duplicate", True),
     ("reorder=0.02", "out_of_order", "reorder", True),
     ("time_jump_at_s=27,time_jump_ms=4", "time_jump", "time_jump", True),
+    ("time_jump_at_s=27,time_jump_ms=-300", "time_jump", "time_jump", True),  # a sensor reboot: its clock back
     ("missing_accel=0.02", "missing_half", "missing_accel", True),
     ("saturate=0.002", "saturated", "saturate", True),
     # paced (2× real time): flooded as fast as it can send, the runtime may still be draining the backlog during
@@ -93,6 +96,21 @@ def test_fault_is_counted_survived_and_recovered_from(recording, clean_run, tmp_
         assert 0 < health[counter] <= expected, (health, stats.injected)
     assert health["samples_ok"] > 0.9 * recording.n_samples
     _assert_recovered(out, clean_run)
+
+
+def test_j1939_adapter_bursts_are_neither_lost_samples_nor_fakes(tmp_path):
+    """J1939 carries no counter or clock: the node stalls 150 ms now and then and sends its backlog at once
+    (a USB adapter, a busy bridge). Real time, because only arrival times place the samples. No sample may be
+    counted lost or held-filled, and the outputs equal a clean J1939 run's sample for sample."""
+    recording = auv_recording(12.0, seed=14)
+    common = dict(speed=1.0, window=(2.0, 11.0), rest_calibration="off", idle_exit_s=2.0, protocol="j1939")
+    _, clean, _ = _run_can(recording, tmp_path / "clean", "", "j1939-clean", **common)
+    summary, out, stats = _run_can(recording, tmp_path / "bursts", "stall=0.02,stall_ms=150", "j1939-bursts", **common)
+    health = summary["health"]
+    assert stats.injected["stall"] >= 5, stats.injected
+    assert health["lost_samples"] == 0 and health["samples_filled"] == 0, health
+    assert health["samples_ok"] == recording.n_samples == out.n_samples
+    _assert_recovered(out, clean, recovered_from_s=0.0)
 
 
 def test_a_gap_longer_than_the_receptive_field_resets_the_state_cleanly(tmp_path):

@@ -36,3 +36,57 @@ def test_late_duplicate_and_lost_samples_are_still_told_apart():
     assert seq.step(None, 0.010, 0.0105) == DUPLICATE
     assert seq.step(None, 0.008, 0.011) == OUT_OF_ORDER
     assert health.counts["time_jump"] == 0
+
+
+def test_a_modulo_clock_reset_backwards_resynchronises_instead_of_calling_samples_late():
+    """CAN's clock is modulo 1024 ms: a sensor reboot 300 ms back must not make the next 150 samples 'late'."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, 16, 1.024, health)
+    clocks = [(k * PERIOD_S) % 1.024 for k in range(100)] + [(0.2 - 0.3 + k * PERIOD_S) % 1.024 for k in range(100, 400)]
+    counters = [k % 16 for k in range(400)]
+    steps = [seq.step(c, t, k * PERIOD_S) for k, (c, t) in enumerate(zip(counters, clocks))]
+    assert steps == [1] * 400
+    assert health.counts["time_jump"] == 1 and health.counts["out_of_order"] == 0
+
+
+# J1939 carries neither counter nor clock: the sequence is placed from arrival times alone (ArrivalSchedule)
+
+def _j1939_steps(arrivals_s):
+    health = Health()
+    seq = SampleSequence(PERIOD_S, None, None, health)
+    return [seq.step(None, None, a) for a in arrivals_s]
+
+
+def _bursty_arrivals(n, every, delay_periods, drift_ppm=0.0):
+    """Sample k taken at k·T·(1 + drift); every ``every`` samples the host stalls ``delay_periods`` and then
+    reads the backlog at once (all with one arrival time)."""
+    arrivals, stall_until = [], -1.0
+    for k in range(n):
+        taken = k * PERIOD_S * (1 + drift_ppm * 1e-6)
+        if k % every == 0 and k:
+            stall_until = taken + delay_periods * PERIOD_S
+        arrivals.append(max(taken, stall_until))
+    return arrivals
+
+
+def test_j1939_bursts_after_stalls_are_not_lost_samples():
+    # stalls of 20, 100 and 200 ms (the last as long as a rest catch-up), each drained in one read
+    for delay in (10, 50, 100):
+        steps = _j1939_steps(_bursty_arrivals(20_000, 700, delay))
+        assert steps == [1] * 20_000, (delay, [s for s in steps if s != 1][:5])
+
+
+def test_j1939_clock_drift_between_sensor_and_host_makes_no_phantom_loss():
+    for ppm in (-300.0, 300.0):
+        assert _j1939_steps(_bursty_arrivals(60_000, 900, 8, drift_ppm=ppm)) == [1] * 60_000  # 2 minutes
+
+
+def test_j1939_lost_samples_are_counted_within_a_window_despite_bursts():
+    arrivals = _bursty_arrivals(20_000, 700, 30)
+    sent = [a for k, a in enumerate(arrivals) if not 5000 <= k < 5007 and not 12_000 <= k < 12_030]  # 7 and 30 lost
+    steps = _j1939_steps(sent)
+    losses = [(i, s - 1) for i, s in enumerate(steps) if s != 1]
+    assert [lost for _, lost in losses] == [7, 30]
+    for (i, _), lost_at in zip(losses, (5000, 12_000 - 7)):  # placed within two windows (2 × 0.5 s) of the loss
+        assert 0 <= i - lost_at <= 2 * 0.5 / PERIOD_S
+    assert sum(steps) == 20_000  # the timeline ends where the sensor's does
