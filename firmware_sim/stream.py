@@ -23,10 +23,10 @@ from imuedge.firmware_sim.faults import FaultConfig, FaultInjector
 
 _CORRUPT_BYTES = b"\xfe\x09\x00\x00\x00\x00\x00\xff\xff\x00\x00\x00"  # a MAVLink 2 start byte with a bad body
 # What a noisy USB-CAN link puts between good slcan lines: a sign where the id goes (python-can parses it and
-# the BLF writer raised on it), a bad hex digit, a wrong length, a bare terminator, an unknown command, a
-# line cut short, binary noise.
-_GARBAGE_SLCAN_LINES = (b"t-108DEADBEEF00112233\r", b"t1Z28DEADBEEF00112233\r", b"t1019DEADBEEF\r", b"\r",
-                        b"Q\r", b"T1\r", b"\x00\xff\x13\x88\r")
+# the BLF writer raised on it), non-hex digits, a DLC over 8, data shorter than its DLC, an id cut short, an
+# unknown command, binary noise. (A bare CR is an adapter's "OK", not noise.)
+GARBAGE_SLCAN_LINES = (b"t-108DEADBEEF00112233\r", b"tXYZ0\r", b"t1019001122\r", b"t10180011\r", b"T1234\r",
+                       b"Q\r", b"\x00\xff\x13\x88\r")
 
 
 @dataclass
@@ -79,7 +79,7 @@ class CanSink:
 
     def garbage(self, rng) -> bytes | None:
         """A malformed slcan line, where the port is an slcan adapter (a python-can bus takes only frames)."""
-        return _GARBAGE_SLCAN_LINES[rng.integers(len(_GARBAGE_SLCAN_LINES))] if hasattr(self.port, "send_raw") else None
+        return GARBAGE_SLCAN_LINES[rng.integers(len(GARBAGE_SLCAN_LINES))] if hasattr(self.port, "send_raw") else None
 
     def send(self, frame) -> None:
         if isinstance(frame, bytes):

@@ -156,7 +156,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_soak(args: argparse.Namespace) -> int:
     from imuedge.soak import DEFAULT_FAULTS, format_soak, run_soak
 
-    result = run_soak(args.model, args.preset, args.minutes, args.faults or DEFAULT_FAULTS)
+    result = run_soak(args.model, args.preset, args.minutes, args.faults or DEFAULT_FAULTS, args.work, args.log_disk_mb)
     print(json.dumps(result, indent=1) if args.json else format_soak(result))
     return 0
 
@@ -366,6 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="uav", choices=["auv", "uav"])
     p.add_argument("--minutes", type=POSITIVE, default=60.0, help="minutes of frames, in real time")
     p.add_argument("--faults", default=None, help="the node's --faults (default: a mix of every kind, see imuedge/soak.py)")
+    p.add_argument("--log-disk-mb", type=POSITIVE_INT, default=8, help="size of the tmpfs the CAN log fills (root only)")
+    p.add_argument("--work", default=None, help="keep the run's files here (default: a temporary directory)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_soak)
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import signal
 import subprocess
 import sys
 import time
@@ -32,10 +33,13 @@ def _rss_mb(pid: int) -> float | None:
     return None
 
 
-def _wait_sampling_rss(proc: subprocess.Popen, every_s: float) -> list[tuple[float, float]]:
-    """Wait for ``proc``, sampling its resident set every ``every_s``: [(seconds since start, MB)]."""
+def _wait_sampling_rss(proc: subprocess.Popen, every_s: float, until: subprocess.Popen | None = None
+                       ) -> list[tuple[float, float]]:
+    """Wait for ``until`` (default ``proc``) to end, sampling ``proc``'s resident set every ``every_s``:
+    [(seconds since start, MB)]."""
     started, samples = time.monotonic(), []
-    while proc.poll() is None:
+    until = until or proc
+    while until.poll() is None and proc.poll() is None:
         rss = _rss_mb(proc.pid)
         if rss is not None:
             samples.append((time.monotonic() - started, rss))
@@ -45,10 +49,12 @@ def _wait_sampling_rss(proc: subprocess.Popen, every_s: float) -> list[tuple[flo
 
 def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, name: str, log: dict | None = None,
                         node_core: int | None = None, runtime_core: int | None = None, node_faults: str | None = None,
-                        rss_every_s: float | None = None) -> dict[str, Any]:
+                        rss_every_s: float | None = None, sigkill_after_node: bool = False) -> dict[str, Any]:
     """``node_source``: ``["--replay", FILE]`` or ``["--preset", "auv", "--minutes", "10"]``. Returns the runtime's
     summary, the node's stats, the runtime's log lines and its CPU from start-up on; with ``rss_every_s`` also
-    the runtime's resident set sampled that often (``rss_mb``: [(s, MB)])."""
+    the runtime's resident set sampled that often (``rss_mb``: [(s, MB)]). ``sigkill_after_node``: once the node
+    has sent its last sample the runtime is killed with SIGKILL instead of left to exit (no summary then:
+    ``runtime`` is None; what it left on disk is the test)."""
     link = work / f"slcan_{name}"
     config = work / f"runtime_{name}.yaml"
     config.write_text(json.dumps({
@@ -66,12 +72,17 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     runtime = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "run", "--config", str(config)], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(runtime_core))
     # the runtime's log is sparse (each fault kind at its 1st, 10th, 100th …), so the pipes cannot fill meanwhile
-    rss_mb = _wait_sampling_rss(runtime, rss_every_s) if rss_every_s else []
+    until = node if sigkill_after_node else runtime
+    rss_mb = _wait_sampling_rss(runtime, rss_every_s or 1.0, until) if rss_every_s or sigkill_after_node else []
+    killed = sigkill_after_node and runtime.poll() is None
+    if killed:
+        runtime.send_signal(signal.SIGKILL)
     output, log_lines = runtime.communicate()  # reaps the runtime only: the node is still running or unreaped
     after, wall_s = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic() - started
     node_out, node_err = node.communicate(timeout=60)
-    if runtime.returncode != 0:
+    if runtime.returncode != 0 and not killed:
         raise RuntimeError(f"imuedge run failed:\n{log_lines[-2000:]}")
     cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"runtime": json.loads(output), "node": json.loads(node_out.strip().splitlines()[-1]), "runtime_log": log_lines,
+    return {"runtime": None if killed else json.loads(output), "killed": killed,
+            "node": json.loads(node_out.strip().splitlines()[-1]), "runtime_log": log_lines,
             "cpu_percent_including_startup": 100.0 * cpu_s / wall_s, "rss_mb": rss_mb}

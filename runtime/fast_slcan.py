@@ -12,7 +12,8 @@ Lines are checked before python-can parses them: a frame line that is not well f
 non-hex digit in the id, a DLC beyond 8, data that does not match the DLC — python-can would raise, or
 worse accept ``t-108…`` as id −16 for the log writer to choke on) is dropped and reported to
 ``on_malformed`` (the link counts it); the port stays open. A run of bytes with no terminator is cut
-at ``MAX_LINE_BYTES``, so the buffer is bounded.
+at ``MAX_LINE_BYTES``, so the buffer is bounded. A line that is neither a frame nor an adapter's response
+(``Q…``, binary noise) is dropped and reported the same way.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ _REMOTE = re.compile(rf"(?:r{_HEX}{{3}}|R{_HEX}{{8}})[0-8]\r")
 _FD = re.compile(rf"(?:[db]{_HEX}{{3}}|[DB]{_HEX}{{8}})({_HEX})({_HEX}*)\r")
 _FD_BYTES = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 _FRAME_STARTS = frozenset("tTxrRdDbB")  # the first characters python-can parses as a frame
+# What else an adapter answers: OK (bare CR), error (BEL), transmit acks, status flags, version, serial number.
+# A line starting with anything else is noise on the link, counted like a malformed frame.
+_RESPONSE_STARTS = frozenset("\r\x07zZFVvN")
 
 
 def well_formed_frame_line(line: str) -> bool:
@@ -97,7 +101,8 @@ class FastSlcanBus(slcanBus):
             raw = bytes(self._buffer[:end])
             del self._buffer[:end]
             line = raw.decode("ascii", "replace")
-            if line[0] in _FRAME_STARTS and not well_formed_frame_line(line):
+            if (line[0] not in _FRAME_STARTS and line[0] not in _RESPONSE_STARTS) or (
+                    line[0] in _FRAME_STARTS and not well_formed_frame_line(line)):
                 self._malformed(line)
                 continue
             return line

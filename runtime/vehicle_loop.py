@@ -30,6 +30,7 @@ from imuedge.runtime.latency_histogram import LatencyHistogram
 from imuedge.runtime.links import open_link
 from imuedge.runtime.run_recorder import RunRecorder
 from imuedge.runtime.runtime_config import RuntimeConfig
+from imuedge.runtime.status_file import StatusFile
 
 log = logging.getLogger("imuedge.runtime")
 
@@ -47,6 +48,8 @@ class VehicleLoop:
         self._stop = False
         self._stale = False
         self.latency = LatencyHistogram()  # fixed memory, however long the run
+        self.status = (StatusFile(cfg.log.status, cfg.log.status_every_s, self._status_snapshot,
+                                  lambda exc: self.health.contained("log_error", exc)) if cfg.log.status else None)
 
     def stop(self, *_: Any) -> None:
         self._stop = True
@@ -94,6 +97,8 @@ class VehicleLoop:
         gc.collect()
         gc.freeze()
         self._loop_started = (time.monotonic(), time.process_time())
+        if self.status is not None:
+            self.status.start()
         started = time.monotonic()
         last_frame = started
         next_health = started
@@ -168,7 +173,15 @@ class VehicleLoop:
                    "rest_applied": self.estimator.state.rest_applied}
         if latency is not None:
             summary["latency_us"] = latency
+        if self.status is not None:
+            self.status.stop(summary)
         return summary
+
+    def _status_snapshot(self) -> dict[str, Any]:
+        """What the status thread writes each period (read under the GIL; counters are plain ints)."""
+        recorder = self.estimator.recorder
+        return {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
+                "latency_us": self.latency.summary(), **self._resource_use()}
 
 
 def _peak_rss_mb() -> float | None:

@@ -2,6 +2,7 @@
 firmware node in another) is killed with SIGKILL mid-run; its journal holds every sample up to the last
 second, ``imuedge recover`` turns it into a recording, and memory does not hold the run."""
 
+import json
 import os
 import signal
 import subprocess
@@ -25,7 +26,7 @@ source:
   transport: can
   can: {{interface: slcan, channel: {link}, options: {{sleep_after_open: 0, tty_baudrate: 3000000}}}}
 estimator: {{deadline_s: 1.0}}
-log: {{recording: {tmp_path / "run.imurec.npz"}}}
+log: {{recording: {tmp_path / "run.imurec.npz"}, status: {tmp_path / "status.json"}, status_every_s: 0.5}}
 stop: {{idle_exit_s: 30}}
 """)
     return config
@@ -59,6 +60,8 @@ def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp
                 proc.kill()
                 proc.wait()
     assert not (tmp_path / "run.imurec.npz").exists()  # it never reached its clean exit
+    status = json.loads((tmp_path / "status.json").read_text())  # written atomically: whole, at most 0.5 s old
+    assert status["state"] == "running" and status["health"]["samples_ok"] >= ROWS_BEFORE_KILL - 100, status
     _, rows = read_journal(journal)
     n = len(rows["sample_index"])
     assert n >= len(before_kill["sample_index"]) >= ROWS_BEFORE_KILL
@@ -104,3 +107,21 @@ def test_an_unwritable_recording_path_is_refused_at_start_up(tmp_path):
     blocked.write_text("")
     with pytest.raises(ConfigError, match="log.recording: cannot write"):
         RunRecorder(blocked / "run.imurec.npz", 0.01)
+
+
+def test_the_status_file_ends_with_the_run_summary_and_an_unwritable_one_is_refused_at_start_up(tmp_path):
+    from imuedge.core.errors import ConfigError
+    from imuedge.runtime.status_file import StatusFile
+
+    (tmp_path / "file").write_text("x")  # a file where the status file's directory would go
+    with pytest.raises(ConfigError, match=r"log.status: cannot write .*nowhere"):
+        StatusFile(tmp_path / "file" / "nowhere" / "status.json", 1.0, dict, print)
+    calls = []
+    status = StatusFile(tmp_path / "status.json", 0.05, lambda: {"health": {"samples_ok": len(calls)}}, calls.append)
+    assert json.loads((tmp_path / "status.json").read_text()) == {"state": "starting"}
+    status.start()
+    time.sleep(0.3)
+    assert json.loads((tmp_path / "status.json").read_text())["state"] == "running"
+    status.stop({"health": {"samples_ok": 123}})
+    assert json.loads((tmp_path / "status.json").read_text()) == {"state": "finished", "health": {"samples_ok": 123}}
+    assert calls == []  # no write failed

@@ -325,18 +325,16 @@ def test_a_saturated_sample_is_held_not_integrated(recording, tmp_path):
     assert np.max(np.abs(out.acc_m_s2)) < codec.accel_limit_m_s2 - codec.accel_step_m_s2
 
 
-MALFORMED_SLCAN_LINES = (b"t-108DEADBEEF00112233\r", b"tXYZ0\r", b"t1019001122\r", b"T1234\r", b"t10180011\r")
-
-
 def test_malformed_slcan_lines_are_counted_and_skipped_without_reopening_the_port(recording, clean_run, tmp_path):
-    """An adapter that sends malformed lines between good frames (a sign in the id, non-hex digits, a DLC over 8,
-    data shorter than its DLC): each is one malformed_line, the port is never closed, no sample is lost, and
-    every output equals the clean run's — the BLF log included in the run (python-can took t-108… as id −16
-    and its BLF writer raised)."""
+    """An adapter that sends malformed lines between good frames (``GARBAGE_SLCAN_LINES``: a sign in the id,
+    non-hex digits, a DLC over 8, data shorter than its DLC, an unknown command, binary noise): each is one
+    malformed_line, the port is never closed, no sample is lost, and every output equals the clean run's —
+    the BLF log included in the run (python-can took t-108… as id −16 and its BLF writer raised)."""
     import threading as _threading
 
+    from imuedge.firmware_sim.faults import FaultConfig
     from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
-    from imuedge.firmware_sim.stream import CanSink, stream_recording
+    from imuedge.firmware_sim.stream import GARBAGE_SLCAN_LINES, CanSink, stream_recording
 
     link = tmp_path / "slcan"
     adapter = SlcanAdapter(link)
@@ -346,24 +344,12 @@ def test_malformed_slcan_lines_are_counted_and_skipped_without_reopening_the_por
     assert adapter.wait_open(20.0)
     starter.join()
 
-    class GarbageBetweenFrames:
-        def __init__(self):
-            self.sent = 0
-            self.injected = 0
-
-        def send(self, msg, block=True):
-            self.sent += 1
-            if self.sent % 97 == 0:
-                adapter.send_raw(MALFORMED_SLCAN_LINES[self.injected % len(MALFORMED_SLCAN_LINES)])
-                self.injected += 1
-            return adapter.send(msg, block)
-
-    port = GarbageBetweenFrames()
-    stream_recording(recording, CanSink(port), speed=4.0)
+    stats = stream_recording(recording, CanSink(adapter), speed=4.0, faults=FaultConfig(garbage=0.02, seed=5))
     summary = loop.join()
     adapter.close()
     health = summary["health"]
-    assert port.injected > 50 and health["malformed_line"] == port.injected, health
+    injected = stats.injected["garbage"]
+    assert injected > 5 * len(GARBAGE_SLCAN_LINES) and health["malformed_line"] == injected, health
     assert health["bus_error"] == 0 and health["reconnects"] == 0 and health["lost_samples"] == 0, health
     assert health["samples_ok"] == recording.n_samples
     _assert_recovered(out := loop.recording(), clean_run, recovered_from_s=15.0)
