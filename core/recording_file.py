@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -98,13 +99,13 @@ def read_recording(path: str | Path) -> Recording:
                 raise DataError(f"{path}: required field {name!r} is missing")
         if listed != present:
             raise DataError(f"{path}: header lists fields {sorted(listed)} but the archive holds {sorted(present)}")
-        values = {name: archive[name] for name in present}
+        values = {name: _member(archive, name, path) for name in present}
     extras = {k[len(_EXTRA_PREFIX):]: v for k, v in values.items() if k.startswith(_EXTRA_PREFIX)}
     try:
         recording = Recording(
             name=str(header["name"]),
             source=str(header["source"]),
-            rate_hz=float(header["rate_hz"]),
+            rate_hz=_header_number(header, "rate_hz", path),
             world_frame=str(header.get("world_frame", "ENU")),
             meta=dict(header.get("meta", {})),
             extras=extras,
@@ -121,8 +122,23 @@ def _open_archive(path: str | Path):
         raise DataError(f"{path}: no such recording file")
     try:
         return np.load(path, allow_pickle=False)
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise DataError(f"{path}: not an imuedge recording (.npz archive): {exc}") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path}: not an imuedge recording (.npz archive): {exc or type(exc).__name__}") from None
+
+
+def _member(archive, name: str, path) -> np.ndarray:
+    """One array of the archive; a damaged member (bad CRC, cut short, pickled) is an error naming it."""
+    try:
+        return archive[name]
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise DataError(f"{path}: field {name!r} cannot be read ({exc or type(exc).__name__}): the file is damaged") from None
+
+
+def _header_number(header: dict, key: str, path) -> float:
+    value = header[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise DataError(f"{path}: header key {key!r} is {value!r}, expected a number")
+    return float(value)
 
 
 def _parse_header(archive, path) -> dict[str, Any]:
@@ -132,6 +148,8 @@ def _parse_header(archive, path) -> dict[str, Any]:
         header = json.loads(archive[_HEADER_KEY].tobytes().decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DataError(f"{path}: header is not valid JSON: {exc}") from None
+    if not isinstance(header, dict):
+        raise DataError(f"{path}: header is JSON but not an object ({type(header).__name__})")
     if header.get("format") != FORMAT_NAME:
         raise DataError(f"{path}: header format is {header.get('format')!r}, expected {FORMAT_NAME!r}")
     version = header.get("schema_version")

@@ -3,6 +3,7 @@ middle of a clean stream. No exception escapes the loop, nothing is counted as a
 random input is a counted *input* fault), every input is counted, and once the clean stream resumes the
 outputs equal a clean run's (the last 15 s, to 1e-5 rad/s)."""
 
+import os
 import threading
 
 import numpy as np
@@ -12,7 +13,10 @@ pytest.importorskip("onnxruntime")
 
 from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, runtime_config  # noqa: E402
 
-FUZZ_INPUTS = 100_000
+# CI: 100,000 per transport with the fixed seeds below. A longer campaign: IMUEDGE_FUZZ_INPUTS=350000
+# IMUEDGE_FUZZ_SEED_OFFSET=1 (other inputs than CI's) — the same assertions hold for any count and seed.
+FUZZ_INPUTS = int(os.environ.get("IMUEDGE_FUZZ_INPUTS", "100000"))
+SEED_OFFSET = int(os.environ.get("IMUEDGE_FUZZ_SEED_OFFSET", "0"))
 FUZZ_FROM_SAMPLE, FUZZ_SAMPLES = 1600, 500  # after the 15-s rest; 200 random inputs before each of ~500 samples
 COMPARED_TAIL_SAMPLES = 1500
 CONTAINED = ("decode_error", "estimate_error", "send_error", "log_error")
@@ -69,7 +73,7 @@ def _run_virtual(recording, tmp_path, channel, fuzz: bool):
 
     loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel=channel, deadline_s=1.0)).start()
     bus = can.Bus(interface="virtual", channel=channel)
-    rng = np.random.default_rng(2026)
+    rng = np.random.default_rng(2026 + SEED_OFFSET)
     port = _FuzzingPort(bus.send, lambda: bus.send(_random_can_frame(rng)), FUZZ_INPUTS // FUZZ_SAMPLES if fuzz else 0)
     stream_recording(recording, CanSink(port), speed=0)
     summary = loop.join(timeout_s=600)
@@ -105,7 +109,7 @@ def test_fuzzed_slcan_lines_through_the_loop(recording, clean_can, tmp_path):
     starter.start()
     assert adapter.wait_open(20.0)
     starter.join()
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(7 + SEED_OFFSET)
     alphabet = np.frombuffer(b"0123456789ABCDEFabcdef-+ tTrRxXdDbBzZ\x07\r", dtype=np.uint8)
 
     def random_line():
@@ -137,7 +141,7 @@ def _run_mavlink(recording, tmp_path, fuzz: bool):
     link = PtyLink(link_path)
     loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, transport="mavlink", channel=link_path, deadline_s=1.0))
     loop.start()
-    rng = np.random.default_rng(11)
+    rng = np.random.default_rng(11 + SEED_OFFSET)
     extremes = np.array([3.4e38, -3.4e38, np.inf, -np.inf, np.nan, 0.0, 1e-45, 40.0, -200.0])
 
     class FuzzingSink(MavlinkSink):

@@ -56,6 +56,7 @@ def test_unquoted_yaml_on_and_off_mean_on_and_off():
     ("stop.idle_exit_s=-1", "idle_exit_s"),
     ("reconnect_max_s=0.01", "reconnect_max_s"),
     ("source.transport=CAN", "'CAN' is not one of the allowed values"),
+    ("log.status_every_s=0", "log.status_every_s"),
 ])
 def test_values_that_would_fail_at_the_first_frame_are_refused_at_load(override, names):
     path = REPO / "configs" / "runtime_j1939_socketcan.yaml"

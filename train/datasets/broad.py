@@ -34,10 +34,10 @@ def read_broad_trial(path: str | Path) -> Recording:
                 raise DataError(f"{path}: required field {name!r} is missing")
         if "sampling_rate" not in f.attrs:
             raise DataError(f"{path}: attribute 'sampling_rate' is missing")
-        rate_hz = float(f.attrs["sampling_rate"])
-        data = {name: np.asarray(f[name][()]) for name in f.keys()}
+        rate_hz = _sampling_rate_hz(path, f.attrs["sampling_rate"])
+        data = {name: _dataset(path, f, name) for name in f.keys()}
     n = data["imu_gyr"].shape[0] if data["imu_gyr"].ndim else 0
-    quat = np.asarray(data["opt_quat"], float)
+    quat = data["opt_quat"]
     if quat.shape != (n, 4):
         raise DataError(f"{path}: field 'opt_quat' must have shape ({n}, 4), got {quat.shape}")
     ref_valid = np.all(np.isfinite(quat), axis=1)
@@ -50,11 +50,11 @@ def read_broad_trial(path: str | Path) -> Recording:
         source="broad",
         rate_hz=rate_hz,
         t_s=np.arange(n) / rate_hz,
-        gyr_rad_s=np.asarray(data["imu_gyr"], float),
-        acc_m_s2=np.asarray(data["imu_acc"], float),
-        mag_uT=None if "imu_mag" not in data else np.asarray(data["imu_mag"], float),
+        gyr_rad_s=data["imu_gyr"],
+        acc_m_s2=data["imu_acc"],
+        mag_uT=data.get("imu_mag"),
         quat_ref=quat,
-        pos_ref_m=None if pos is None else np.asarray(pos, float),
+        pos_ref_m=pos,
         ref_valid=ref_valid,
         eval_mask=movement.astype(bool) & ref_valid,
         world_frame="ENU",
@@ -62,3 +62,29 @@ def read_broad_trial(path: str | Path) -> Recording:
     )
     return recording.validate(origin=str(path))
 
+
+
+def _sampling_rate_hz(path: Path, value) -> float:
+    try:
+        rate_hz = float(np.asarray(value).item())
+    except (TypeError, ValueError):
+        raise DataError(f"{path}: attribute 'sampling_rate' is {value!r}, expected a number in Hz") from None
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        raise DataError(f"{path}: attribute 'sampling_rate' is {rate_hz!r}, expected a finite number > 0 (Hz)")
+    return rate_hz
+
+
+def _dataset(path: Path, f, name: str) -> np.ndarray:
+    """A field as float64 (``movement`` as stored); DataError for a group or a non-numeric field."""
+    import h5py
+
+    item = f[name]
+    if not isinstance(item, h5py.Dataset):
+        raise DataError(f"{path}: field {name!r} is a {type(item).__name__}, expected a numeric dataset")
+    if item.dtype.kind not in "biuf":
+        raise DataError(f"{path}: field {name!r} has dtype {item.dtype}, expected numbers")
+    try:
+        values = item[()]
+    except OSError as exc:
+        raise DataError(f"{path}: field {name!r} cannot be read ({exc}): the file is damaged") from None
+    return np.asarray(values) if name == "movement" else np.asarray(values, float)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -9,19 +10,31 @@ import numpy as np
 from imuedge.core.errors import DataError
 
 
-def read_csv_columns(path: Path, columns: list[str], header_aliases: dict[str, str] | None = None) -> dict[str, np.ndarray]:
-    """Columns of ``path`` by name (float64). ``header_aliases`` maps a file's header text to our name."""
+def read_header(path: Path) -> list[str]:
+    """The header row's column names; DataError for a missing file or one that is not UTF-8 text."""
     if not path.is_file():
         raise DataError(f"{path}: file not found")
-    with open(path, encoding="utf-8") as fh:
-        header = [h.strip() for h in fh.readline().strip().split(",")]
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return [h.strip() for h in fh.readline().strip().split(",")]
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at byte offset {exc.start})") from None
+
+
+def read_csv_columns(path: Path, columns: list[str], header_aliases: dict[str, str] | None = None) -> dict[str, np.ndarray]:
+    """Columns of ``path`` by name (float64). ``header_aliases`` maps a file's header text to our name."""
+    header = read_header(path)
     if header_aliases:
         header = [header_aliases.get(h, h) for h in header]
     for name in columns:
         if name not in header:
             raise DataError(f"{path}: column {name!r} is missing (header has {header})")
     try:
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
+        with warnings.catch_warnings():  # an empty table is reported below, as an error naming the file
+            warnings.simplefilter("ignore", UserWarning)
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float, encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} in the data rows)") from None
     except ValueError as exc:
         raise DataError(f"{path}: not a numeric CSV table: {exc}") from None
     if table.shape[1] != len(header):

@@ -14,7 +14,7 @@ import numpy as np
 
 from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
-from imuedge.train.datasets.csv_table import check_finite_rows, check_increasing, read_csv_columns
+from imuedge.train.datasets.csv_table import check_finite_rows, check_increasing, read_csv_columns, read_header
 from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
 
 _IMU_COLUMNS = ["timestamp", "w_x", "w_y", "w_z", "a_x", "a_y", "a_z"]
@@ -32,10 +32,7 @@ def _short_name(header_text: str) -> str:
 
 
 def _read(path: Path, columns: list[str]) -> dict[str, np.ndarray]:
-    if not path.is_file():
-        raise DataError(f"{path}: file not found")
-    with open(path, encoding="utf-8") as fh:
-        header = [h.strip() for h in fh.readline().strip().split(",")]
+    header = read_header(path)
     return read_csv_columns(path, columns, header_aliases={h: _short_name(h) for h in header})
 
 
