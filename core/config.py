@@ -10,6 +10,7 @@ raising ConfigError("key: what is wrong").
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
@@ -17,6 +18,19 @@ from typing import Any, TypeVar
 from imuedge.core.errors import ConfigError
 
 T = TypeVar("T")
+
+
+def check_number(key: str, value: Any, low: float = 0.0, above: bool = True, high: float | None = None,
+                 allow_none: bool = True) -> None:
+    """``value`` a finite number > ``low`` (≥ with ``above=False``), < ``high`` if given; None only where allowed.
+    For ``__post_init__`` checks: the message names the key, the value and the allowed range."""
+    if value is None and allow_none:
+        return
+    ok = (not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+          and (value > low if above else value >= low) and (high is None or value < high))
+    if not ok:
+        bound = f"{'>' if above else '≥'} {low:g}" + (f" and < {high:g}" if high is not None else "")
+        raise ConfigError(f"{key}: {value!r}, expected a finite number {bound}")
 
 
 def _choice(value: Any, allowed: tuple, where: str) -> Any:

@@ -14,6 +14,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from imuedge.core.proc_status import proc_status_mb
+
 SLCAN_OPTIONS = {"sleep_after_open": 0, "tty_baudrate": 3000000}
 
 
@@ -23,16 +25,6 @@ def _pinned(core: int | None):
     return lambda: os.sched_setaffinity(0, {core})
 
 
-def _rss_mb(pid: int) -> float | None:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return None
-
-
 def _wait_sampling_rss(proc: subprocess.Popen, every_s: float, until: subprocess.Popen | None = None
                        ) -> list[tuple[float, float]]:
     """Wait for ``until`` (default ``proc``) to end, sampling ``proc``'s resident set every ``every_s``:
@@ -40,7 +32,7 @@ def _wait_sampling_rss(proc: subprocess.Popen, every_s: float, until: subprocess
     started, samples = time.monotonic(), []
     until = until or proc
     while until.poll() is None and proc.poll() is None:
-        rss = _rss_mb(proc.pid)
+        rss = proc_status_mb("VmRSS", proc.pid)
         if rss is not None:
             samples.append((time.monotonic() - started, rss))
         time.sleep(every_s)

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any, Literal, Optional
 
 from imuedge.core.attitude_filter import AttitudeConfig
-from imuedge.core.config import load_config
+from imuedge.core.config import check_number, load_config
 from imuedge.core.errors import ConfigError
 
 # python-can interfaces the runtime refuses, and why. UDP multicast puts every frame on the network, off the
@@ -99,9 +99,7 @@ class EstimatorConfig:
             if abs(norm - 1.0) > 1e-3:
                 raise ConfigError(f"initial_quat_wxyz: {self.initial_quat_wxyz!r} has norm {norm:.6g}, expected a unit quaternion")
         for key in ("deadline_s", "reset_after_gap_s"):
-            value = getattr(self, key)
-            if value is not None and not value > 0:
-                raise ConfigError(f"{key}: {value!r}, expected a positive number of seconds")
+            _check_positive(key, getattr(self, key))
 
 
 @dataclass
@@ -110,8 +108,7 @@ class OutputConfig:
     health_rate_hz: float = 10.0
 
     def __post_init__(self):
-        if not self.health_rate_hz > 0:
-            raise ConfigError(f"health_rate_hz: {self.health_rate_hz!r}, expected a positive rate")
+        _check_positive("health_rate_hz", self.health_rate_hz, allow_none=False)
 
 
 @dataclass
@@ -127,10 +124,7 @@ class LogConfig:
 
 def _check_positive(key: str, value, allow_none: bool = True) -> None:
     """A count or duration that must be a finite number > 0 (None: not set, where that is allowed)."""
-    if value is None and allow_none:
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not value > 0:
-        raise ConfigError(f"{key}: {value!r}, expected a finite number > 0")
+    check_number(key, value, 0.0, allow_none=allow_none)
 
 
 @dataclass

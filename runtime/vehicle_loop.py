@@ -19,10 +19,10 @@ import logging
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from imuedge.core.model_directory import open_model_directory
+from imuedge.core.proc_status import proc_status_mb
 from imuedge.runtime.estimator import Estimator
 from imuedge.runtime.health import Health
 from imuedge.runtime.imu_decoders import DVL_MEASUREMENT, SAMPLE
@@ -154,7 +154,7 @@ class VehicleLoop:
 
     def _resource_use(self) -> dict[str, Any]:
         started = getattr(self, "_loop_started", None)
-        out: dict[str, Any] = {"peak_rss_mb": _peak_rss_mb()}
+        out: dict[str, Any] = {"peak_rss_mb": proc_status_mb("VmHWM")}
         if started:
             wall_s, cpu_s = time.monotonic() - started[0], time.process_time() - started[1]
             out.update({"loop_wall_s": wall_s, "loop_cpu_s": cpu_s, "loop_cpu_percent_of_one_core": 100.0 * cpu_s / wall_s})
@@ -182,17 +182,6 @@ class VehicleLoop:
         recorder = self.estimator.recorder
         return {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                 "latency_us": self.latency.summary(), **self._resource_use()}
-
-
-def _peak_rss_mb() -> float | None:
-    """This process's peak resident set since exec (Linux VmHWM; ru_maxrss would include the pre-exec fork)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return None
 
 
 def run_vehicle_loop(cfg: RuntimeConfig) -> dict[str, Any]:

@@ -86,6 +86,21 @@ class LoopThread:
         return read_recording(self.cfg.log.recording)
 
 
+def loop_on_slcan_pty(model_dir, tmp_path, **estimator):
+    """(adapter, loop): the simulated USB-CAN adapter on a pty (this process plays the node) and the vehicle loop
+    in a thread reading it as ``interface: slcan``, started once the loop has opened the port."""
+    from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
+
+    link = tmp_path / "slcan"
+    adapter = SlcanAdapter(link)
+    loop = LoopThread(runtime_config(model_dir, tmp_path, interface="slcan", channel=link, **estimator))
+    starter = threading.Thread(target=loop.start)  # start() waits for the connection, which needs the adapter polled
+    starter.start()
+    assert adapter.wait_open(20.0)
+    starter.join()
+    return adapter, loop
+
+
 def start_node(args: list[str], link: Path | None = None) -> subprocess.Popen:
     """``imuedge sim stream …`` in its own process; waits for its pty link to appear."""
     proc = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", *args], stdout=subprocess.PIPE,

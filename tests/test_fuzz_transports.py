@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
-from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, runtime_config  # noqa: E402
+from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, loop_on_slcan_pty, runtime_config  # noqa: E402
 
 # CI: 100,000 per transport with the fixed seeds below. A longer campaign: IMUEDGE_FUZZ_INPUTS=350000
 # IMUEDGE_FUZZ_SEED_OFFSET=1 (other inputs than CI's) — the same assertions hold for any count and seed.
@@ -99,16 +99,9 @@ def test_fuzzed_can_frames_through_the_loop(recording, clean_can, tmp_path):
 def test_fuzzed_slcan_lines_through_the_loop(recording, clean_can, tmp_path):
     """Random lines and bytes from the adapter (frame-like lines with random ids, DLCs and digits, random
     printable runs, lines with no terminator) between the good frames, over a real pty."""
-    from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
     from imuedge.firmware_sim.stream import CanSink, stream_recording
 
-    link = tmp_path / "slcan"
-    adapter = SlcanAdapter(link)
-    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, interface="slcan", channel=link, deadline_s=1.0))
-    starter = threading.Thread(target=loop.start)
-    starter.start()
-    assert adapter.wait_open(20.0)
-    starter.join()
+    adapter, loop = loop_on_slcan_pty(SHIPPED_AUV_MODEL, tmp_path, deadline_s=1.0)
     rng = np.random.default_rng(7 + SEED_OFFSET)
     alphabet = np.frombuffer(b"0123456789ABCDEFabcdef-+ tTrRxXdDbBzZ\x07\r", dtype=np.uint8)
 

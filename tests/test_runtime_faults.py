@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
-from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, runtime_config  # noqa: E402
+from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, loop_on_slcan_pty, runtime_config  # noqa: E402
 
 FAULT_START_S, FAULT_END_S = 25.0, 30.0
 RECOVERED_FROM_S = FAULT_END_S + 4.0  # receptive field (1.33 s) plus time for the LSTM's memory to fade
@@ -330,19 +330,10 @@ def test_malformed_slcan_lines_are_counted_and_skipped_without_reopening_the_por
     non-hex digits, a DLC over 8, data shorter than its DLC, an unknown command, binary noise): each is one
     malformed_line, the port is never closed, no sample is lost, and every output equals the clean run's —
     the BLF log included in the run (python-can took t-108… as id −16 and its BLF writer raised)."""
-    import threading as _threading
-
     from imuedge.firmware_sim.faults import FaultConfig
-    from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
     from imuedge.firmware_sim.stream import GARBAGE_SLCAN_LINES, CanSink, stream_recording
 
-    link = tmp_path / "slcan"
-    adapter = SlcanAdapter(link)
-    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, interface="slcan", channel=link, deadline_s=1.0))
-    starter = _threading.Thread(target=loop.start)
-    starter.start()
-    assert adapter.wait_open(20.0)
-    starter.join()
+    adapter, loop = loop_on_slcan_pty(SHIPPED_AUV_MODEL, tmp_path, deadline_s=1.0)
 
     stats = stream_recording(recording, CanSink(adapter), speed=4.0, faults=FaultConfig(garbage=0.02, seed=5))
     summary = loop.join()

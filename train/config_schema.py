@@ -6,24 +6,17 @@ Two tasks: ``gyro`` (UGDN, Gyros-Net: corrected rates under the rotation-increme
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from imuedge.core.config import check_number
 from imuedge.core.errors import ConfigError
 
 
 def _check(obj, low: float, *keys: str, above: bool = True, high: float | None = None) -> None:
     """Each of ``keys`` (None allowed: not set) a finite number > low (≥ low with ``above=False``), < high if given."""
     for key in keys:
-        value = getattr(obj, key)
-        if value is None:
-            continue
-        ok = (not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-              and (value > low if above else value >= low) and (high is None or value < high))
-        if not ok:
-            bound = f"{'>' if above else '≥'} {low:g}" + (f" and < {high:g}" if high is not None else "")
-            raise ConfigError(f"{key}: {value!r}, expected a finite number {bound}")
+        check_number(key, getattr(obj, key), low, above, high)
 
 
 @dataclass

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
 from imuedge.train.datasets.csv_table import check_finite_rows, check_increasing, read_csv_columns, read_header
 from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
