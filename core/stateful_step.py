@@ -1,8 +1,14 @@
 """A streaming step with its state fed back: the one copy of that loop (runtime, export and bench use it).
 
-The feed dict is built once: the frame input plus every state tensor under its ``X_in`` name. Each
-``run`` rebinds the state entries to the step's ``X_out`` results, so the state moves on only when
-the call succeeds; nothing else is allocated per call.
+Everything a call touches is allocated once, here, and bound to the session with onnxruntime's IOBinding:
+the frame input, every model output, and the state in two buffers, A and B. Binding 0 reads state A and
+writes state B, binding 1 the reverse; each successful call flips which is current. So a call allocates
+nothing, copies nothing and builds no feed dict (30 % cheaper than ``session.run`` per T = 1 step here:
+docs/bench_results.json), and the state moves on only when the call succeeds — a call that raises may
+have half-written the other buffer, which is not current and is overwritten by the next call.
+
+What ``run`` returns are those preallocated output arrays: valid until the next call, so a caller that
+keeps a value copies it (the runtime copies each sample's row out at once).
 """
 
 from __future__ import annotations
@@ -17,35 +23,59 @@ class StatefulStep:
         self.session = session
         self.chunk_frames = chunk_frames
         self.output_names = manifest.output_names
-        self._n_outputs = len(self.output_names)
         self._initial = manifest.initial_state()
-        self.state_names = list(self._initial)
+        self.state_names = list(self._initial)  # the graph's input names (X_in)
+        self._state_outputs = [spec.output_name for spec in manifest.state]  # X_out, in the same order
         self.frames = np.zeros((1, chunk_frames, IMU_CHANNELS), np.float32)  # written in place by callers
-        self.feed: dict[str, np.ndarray] = {IMU_INPUT: self.frames}
-        self.reset()
+        self._buffers = [{k: v.copy() for k, v in self._initial.items()} for _ in range(2)]
+        self.outputs = self._allocate_outputs()
+        self._bindings = [self._bind(reads=i, writes=1 - i) for i in range(2)]
+        self._current = 0
+
+    def _allocate_outputs(self) -> list[np.ndarray]:
+        """One plain run learns each output's shape and dtype (the manifest gives widths, not int8 graphs' types)."""
+        result = self.session.run(self.output_names, {IMU_INPUT: self.frames, **self._initial})
+        return [np.empty_like(value) for value in result]
+
+    def _bind(self, reads: int, writes: int):
+        binding = self.session.io_binding()
+        binding.bind_cpu_input(IMU_INPUT, self.frames)
+        for name in self.state_names:
+            binding.bind_cpu_input(name, self._buffers[reads][name])
+        for name, buffer in zip(self.output_names, self.outputs):
+            _bind_output(binding, name, buffer)
+        for name, output_name in zip(self.state_names, self._state_outputs):
+            _bind_output(binding, output_name, self._buffers[writes][name])
+        return binding
 
     def reset(self) -> None:
         """Back to the initial state (start, or after a gap longer than the receptive field)."""
         for name, value in self._initial.items():
-            self.feed[name] = value.copy()
+            self._buffers[self._current][name][...] = value
 
     def run(self, frames: np.ndarray | None = None) -> list[np.ndarray]:
         """Outputs [1, T, width] for ``frames`` [1, T, 6] (default: ``self.frames`` as written); state carried."""
-        self.feed[IMU_INPUT] = self.frames if frames is None else frames
-        result = self.session.run(None, self.feed)
-        for name, value in zip(self.state_names, result[self._n_outputs:]):
-            self.feed[name] = value
-        return result[:self._n_outputs]
+        if frames is not None:
+            self.frames[...] = frames
+        self.session.run_with_iobinding(self._bindings[self._current])
+        self._current ^= 1
+        return self.outputs
 
     def warm(self) -> None:
         """One run whose results are dropped (the state stays): brings this session's buffers and code back
         into the caches after another session ran for a while, so the next real step is not the slow one."""
-        self.session.run(None, self.feed)
+        self.session.run_with_iobinding(self._bindings[self._current])  # writes the other buffer: not current
 
     def take_state_from(self, other: StatefulStep) -> None:
-        """Continue from ``other``'s state (a chunked and a T = 1 step of one model share it)."""
+        """Continue from ``other``'s state (a chunked and a T = 1 step of one model share it): copied in."""
+        mine, theirs = self._buffers[self._current], other.state()
         for name in self.state_names:
-            self.feed[name] = other.feed[name]
+            mine[name][...] = theirs[name]
 
     def state(self) -> dict[str, np.ndarray]:
-        return {name: self.feed[name] for name in self.state_names}
+        """The current state arrays (overwritten by the call after next: copy what you keep)."""
+        return self._buffers[self._current]
+
+
+def _bind_output(binding, name: str, buffer: np.ndarray) -> None:
+    binding.bind_output(name, "cpu", 0, buffer.dtype, list(buffer.shape), buffer.ctypes.data)

@@ -24,7 +24,7 @@ def stream_outputs(session, manifest: Manifest, imu: np.ndarray, chunk_frames: i
     for index, start in enumerate(range(0, frames, chunk_frames)):
         block = imu[None, start:start + chunk_frames]
         if keep_feeds_every_frames and index % keep_every_chunks == 0:
-            feeds.append({**step.state(), IMU_INPUT: block})  # the state arrays are rebound, never written: no copy needed
+            feeds.append({**{k: v.copy() for k, v in step.state().items()}, IMU_INPUT: block})  # step's buffers are reused
         for name, value in zip(step.output_names, step.run(block)):
             outputs[name][start:start + chunk_frames] = value[0]
     return outputs, feeds
