@@ -22,8 +22,8 @@ The estimator counts faults and events in ``Health`` but never sets its mode (th
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
+from time import perf_counter_ns
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from imuedge.runtime.model_stepper import ModelStepper
 from imuedge.runtime.navigators import DpiNavigator, DvlNavigator, Navigator
 from imuedge.runtime.rest_calibrator import RestCalibrator
 from imuedge.runtime.runtime_config import EstimatorConfig
+from imuedge.runtime.stage_clock import ATTITUDE_POSITION, MODEL_STEP, RECORD, StageClock
 
 FAILURES_BEFORE_RESET = 10
 DEFAULT_DEADLINE_PERIODS = 0.8
@@ -79,9 +80,12 @@ class EstimatorState:
 
 
 class Estimator:
-    def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health, recorder=None):
+    def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health, recorder=None,
+                 stages: StageClock | None = None):
         self.cfg, self.health, self.recorder = cfg, health, recorder
+        self.stages = stages or StageClock()
         self.coefficients = c = EstimatorCoefficients.derive(directory, cfg)
+        self._deadline_ns = int(c.deadline_s * 1e9)
         self.stepper = ModelStepper(directory, cfg.precision)
         self.rest = RestCalibrator(c.rest_window_s, directory.sample_rate_hz, c.rest_calibration)
         self.gaps = GapPolicy(c.max_fill_frames)
@@ -240,7 +244,9 @@ class Estimator:
             s.rate_rad_s[:] = frame_outputs[0]
         else:  # the fallback, and DPI-LSTM (pose, not a rate): attitude from the calibrated gyro
             s.rate_rad_s[:] = self._model_in
+        started = perf_counter_ns()
         self.navigator.on_model_outputs(frame_outputs, s.quat, s.samples, self._model_in, self.last_acc_m_s2)
+        self.stages.add(ATTITUDE_POSITION, perf_counter_ns() - started)
         self.quat_out[:] = s.quat
         position = self.navigator.position_m
         self._position_known = position is not None
@@ -248,11 +254,15 @@ class Estimator:
             self._position_out[:] = position
         s.samples += 1
         if self.recorder is not None:
+            started = perf_counter_ns()
             try:
                 self.recorder.add(self, catching_up)
             except Exception as exc:  # noqa: BLE001 — contained: the recording is dropped, navigation goes on
                 self.drop_recorder(exc)
+            self.stages.add(RECORD, perf_counter_ns() - started)
+        started = perf_counter_ns()
         self._advance_attitude_and_position(self.coefficients.period_s)
+        self.stages.add(ATTITUDE_POSITION, perf_counter_ns() - started)
 
     def drop_recorder(self, exc: BaseException) -> None:
         """A recording that failed is closed and dropped (counted as log_error); outputs keep going out. What it
@@ -266,9 +276,10 @@ class Estimator:
 
     def _step(self, gyr, acc):
         s = self.state
-        started = time.perf_counter()
+        started_ns = perf_counter_ns()
         try:
             outputs = self.stepper.step(gyr, acc)
+            self.stages.add(MODEL_STEP, perf_counter_ns() - started_ns)
         except Exception as exc:  # noqa: BLE001 — any failure of the step falls back, counted and logged
             s.consecutive_failures += 1
             s.fallback = True
@@ -287,7 +298,7 @@ class Estimator:
             self.stepper.reset()  # a non-finite value in the carried state would stay there
             self.health.fault("state_reset", detail="non-finite model output")
             return None
-        if time.perf_counter() - started > self.coefficients.deadline_s:
+        if perf_counter_ns() - started_ns > self._deadline_ns:
             s.fallback = True
             self.health.fault("deadline_miss")
             self.health.event("fallback_steps")

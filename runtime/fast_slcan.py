@@ -88,6 +88,10 @@ class FastSlcanBus(slcanBus):
             self._buffer.extend(port.read(waiting))
         return self._take_line()
 
+    def has_complete_line(self) -> bool:
+        """Lines already read off the port (one read takes all that waits): the port may then not be readable."""
+        return b"\r" in self._buffer or b"\x07" in self._buffer
+
     def _take_line(self) -> Optional[str]:
         """The next complete, well-formed line in the buffer, or None; malformed ones are dropped and reported."""
         while True:

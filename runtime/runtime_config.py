@@ -13,6 +13,7 @@ from typing import Any, Literal, Optional
 from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import check_number, load_config
 from imuedge.core.errors import ConfigError
+from imuedge.runtime.realtime import RealtimeConfig
 
 # python-can interfaces the runtime refuses, and why. UDP multicast puts every frame on the network, off the
 # vehicle's own bus (on the project's shared machines its packets leave the host); in-process tests use
@@ -146,6 +147,7 @@ class RuntimeConfig:
     outputs: OutputConfig = field(default_factory=OutputConfig)
     log: LogConfig = field(default_factory=LogConfig)
     stop: StopConfig = field(default_factory=StopConfig)
+    realtime: RealtimeConfig = field(default_factory=RealtimeConfig)
     stale_after_s: float = 0.1
     reconnect_min_s: float = 0.05
     reconnect_max_s: float = 2.0

@@ -19,6 +19,7 @@ import logging
 import signal
 import sys
 import time
+from time import perf_counter_ns
 from typing import Any
 
 from imuedge.core.model_directory import open_model_directory
@@ -28,8 +29,10 @@ from imuedge.runtime.health import Health
 from imuedge.runtime.imu_decoders import DVL_MEASUREMENT, SAMPLE
 from imuedge.runtime.latency_histogram import LatencyHistogram
 from imuedge.runtime.links import open_link
+from imuedge.runtime.realtime import FrameWaiter, apply_realtime_options
 from imuedge.runtime.run_recorder import RunRecorder
 from imuedge.runtime.runtime_config import RuntimeConfig
+from imuedge.runtime.stage_clock import DECODE, ENCODE_SEND, StageClock
 from imuedge.runtime.status_file import StatusFile
 
 log = logging.getLogger("imuedge.runtime")
@@ -43,10 +46,15 @@ class VehicleLoop:
         self.health = Health()
         # owned by the estimator (which drops it if it fails); created now, so an unwritable path fails at start-up
         recorder = RunRecorder(cfg.log.recording, self.period_s, meta={"model": str(cfg.model)}) if cfg.log.recording else None
-        self.estimator = Estimator(self.directory, cfg.estimator, self.health, recorder)
+        self.stages = StageClock()
+        self.estimator = Estimator(self.directory, cfg.estimator, self.health, recorder, self.stages)
         self.link = open_link(cfg, self.health, self.period_s)
         self._stop = False
         self._stale = False
+        self._busy_poll_s = cfg.realtime.busy_poll_us * 1e-6
+        self._waiter: FrameWaiter | None = None
+        self._waiter_opens = 0
+        self.realtime_applied: dict[str, str] = {}
         self.latency = LatencyHistogram()  # fixed memory, however long the run
         self.status = (StatusFile(cfg.log.status, cfg.log.status_every_s, self._status_snapshot,
                                   lambda exc: self.health.contained("log_error", exc)) if cfg.log.status else None)
@@ -73,12 +81,16 @@ class VehicleLoop:
         if not ready:
             return
         if self.cfg.outputs.send:
+            started = perf_counter_ns()
             try:
                 self.link.send_outputs(s.counter, est.state.samples * self.period_s, est.rate_rad_s, s.acc_m_s2,
                                        est.quat_out, est.position_out_m)
             except Exception as exc:  # noqa: BLE001 — contained: an encoder or port failure loses this output only
                 self.health.contained("send_error", exc)
                 return
+            self.stages.add(ENCODE_SEND, perf_counter_ns() - started)
+        if self._waiter is not None:
+            self._waiter.next_due_s = arrival_s + self.period_s
         latency_s = time.perf_counter() - arrival_s
         if est.recorder is not None:
             try:
@@ -94,6 +106,7 @@ class VehicleLoop:
         cfg = self.cfg
         # Everything allocated so far (modules, model, buffers) lives for the whole run: move it out of the
         # collector's sight, so a collection during a step scans only what the loop itself allocates.
+        self.realtime_applied = apply_realtime_options(cfg.realtime)
         gc.collect()
         gc.freeze()
         self._loop_started = (time.monotonic(), time.process_time())
@@ -104,7 +117,7 @@ class VehicleLoop:
         next_health = started
         timeout_s = min(cfg.stale_after_s / 2, 1.0 / cfg.outputs.health_rate_hz)
         while not self._stop:
-            item = self.link.recv(timeout_s)
+            item = self._receive(timeout_s)
             now = time.monotonic()
             if item is not None:
                 arrival_s = time.perf_counter()
@@ -125,12 +138,34 @@ class VehicleLoop:
                 break
         return self.finish()
 
+    def _receive(self, timeout_s: float):
+        """The next item; with ``realtime.busy_poll_us`` the wait for it is the busy-poll waiter's."""
+        link = self.link
+        if self._busy_poll_s and link.connected:
+            if link.opens != self._waiter_opens:
+                self._bind_waiter()
+            if self._waiter is not None and not link.has_buffered() and not self._waiter.wait(timeout_s):
+                return None
+        return link.recv(timeout_s)
+
+    def _bind_waiter(self) -> None:
+        if self._waiter is not None:
+            self._waiter.close()
+        fd = self.link.fileno()
+        self._waiter = FrameWaiter(fd, self._busy_poll_s, self.period_s) if fd is not None else None
+        self._waiter_opens = self.link.opens
+        if fd is None:
+            log.warning("realtime.busy_poll_us not applied: this link has no file descriptor to poll; waiting as usual")
+            self.realtime_applied["busy_poll_us"] = "not applied: the link has no file descriptor to poll"
+
     def _handle(self, item, arrival_s: float) -> None:
+        started = perf_counter_ns()
         try:
             result = self.link.decode(item, arrival_s)
         except Exception as exc:  # noqa: BLE001 — contained: one frame the decoder cannot take is counted and skipped
             self.health.contained("decode_error", exc)
             return
+        self.stages.add(DECODE, perf_counter_ns() - started)
         if result == SAMPLE:
             self._on_sample(arrival_s)
         elif result == DVL_MEASUREMENT:
@@ -170,9 +205,12 @@ class VehicleLoop:
         summary = {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
-                   "rest_applied": self.estimator.state.rest_applied}
+                   "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied}
         if latency is not None:
             summary["latency_us"] = latency
+        stages = self.stages.summary(self.health.counts["samples_ok"], summary.get("loop_cpu_s"))
+        if stages is not None:
+            summary["cpu_us_per_sample"] = stages
         if self.status is not None:
             self.status.stop(summary)
         return summary

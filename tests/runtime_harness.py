@@ -39,14 +39,15 @@ def auv_recording(seconds: float, seed: int = 3):
 
 
 def runtime_config(model_dir, tmp_path, transport="can", interface="virtual", channel="imuedge-test", idle_exit_s=1.0,
-                   **estimator) -> RuntimeConfig:
+                   realtime=None, **estimator) -> RuntimeConfig:
     can_cfg = CanSourceConfig(interface=interface, channel=str(channel))
     if interface == "slcan":
         can_cfg.options = {"sleep_after_open": 0, "tty_baudrate": 3_000_000}
     return RuntimeConfig(model=str(model_dir),
                          source=SourceConfig(transport=transport, can=can_cfg, mavlink=MavlinkSourceConfig(device=str(channel))),
                          estimator=EstimatorConfig(**estimator), stop=StopConfig(idle_exit_s=idle_exit_s),
-                         log=LogConfig(recording=str(tmp_path / "runtime.imurec.npz"), can_log=str(tmp_path / "runtime.blf")))
+                         log=LogConfig(recording=str(tmp_path / "runtime.imurec.npz"), can_log=str(tmp_path / "runtime.blf")),
+                         **({"realtime": realtime} if realtime is not None else {}))
 
 
 class LoopThread:
@@ -86,14 +87,15 @@ class LoopThread:
         return read_recording(self.cfg.log.recording)
 
 
-def loop_on_slcan_pty(model_dir, tmp_path, **estimator):
+def loop_on_slcan_pty(model_dir, tmp_path, realtime=None, **estimator):
     """(adapter, loop): the simulated USB-CAN adapter on a pty (this process plays the node) and the vehicle loop
     in a thread reading it as ``interface: slcan``, started once the loop has opened the port."""
     from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
 
+    tmp_path.mkdir(parents=True, exist_ok=True)
     link = tmp_path / "slcan"
     adapter = SlcanAdapter(link)
-    loop = LoopThread(runtime_config(model_dir, tmp_path, interface="slcan", channel=link, **estimator))
+    loop = LoopThread(runtime_config(model_dir, tmp_path, interface="slcan", channel=link, realtime=realtime, **estimator))
     starter = threading.Thread(target=loop.start)  # start() waits for the connection, which needs the adapter polled
     starter.start()
     assert adapter.wait_open(20.0)

@@ -33,6 +33,7 @@ class Link:
         self._backoff_s = min_s
         self._retry_at = 0.0
         self.connected = False
+        self.opens = 0  # how many times the port was opened: a waiter bound to its descriptor rebinds when it changes
 
     # --- primitives of each link -----------------------------------------------------------
     def _open(self) -> None:
@@ -52,6 +53,14 @@ class Link:
 
     def send_health(self, health) -> None:
         raise NotImplementedError
+
+    def fileno(self) -> int | None:
+        """The open port's file descriptor where it has one (the busy-poll waiter polls it), else None."""
+        return None
+
+    def has_buffered(self) -> bool:
+        """Whether items are already read off the port and waiting (then the descriptor may not be readable)."""
+        return False
 
     # --- common ---------------------------------------------------------------------------
     @property
@@ -88,6 +97,7 @@ class Link:
         if self._retry_at:
             self.health.event("reconnects")
         self.connected, self._backoff_s = True, self.min_s
+        self.opens += 1
         return True
 
     def _failed(self, detail: str) -> None:

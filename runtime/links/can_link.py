@@ -62,6 +62,17 @@ class CanLink(Link):
             with as_transport_error(KNOWN_FAILURES):
                 bus.shutdown()
 
+    def fileno(self) -> int | None:
+        if self.bus is None or (self.cfg.interface == "slcan" and not self._fast_slcan):  # its buffer is not visible
+            return None
+        try:
+            return self.bus.fileno()
+        except (NotImplementedError, can.CanError, OSError):  # virtual and some vendor buses have none
+            return None
+
+    def has_buffered(self) -> bool:
+        return self._fast_slcan and self.bus is not None and self.bus.has_complete_line()
+
     def _read(self, timeout_s: float):
         try:
             msg = self.bus.recv(timeout_s)

@@ -40,6 +40,15 @@ class MavlinkLink(Link):
             with as_transport_error(KNOWN_FAILURES):
                 port.close()
 
+    def fileno(self) -> int | None:
+        try:
+            return self.port.fileno() if self.port is not None else None
+        except (AttributeError, OSError, ValueError):  # a URL port (socket://…) may have none
+            return None
+
+    def has_buffered(self) -> bool:
+        return bool(self._queue)
+
     def _read(self, timeout_s: float):
         if self._queue:
             return self._queue.popleft()
