@@ -38,14 +38,19 @@ def _stats_us(seconds: np.ndarray, frames_per_call: int) -> dict[str, float]:
             "frames_per_call": frames_per_call}
 
 
-def _time_calls(call, n: int, warmup: int = 50, idle_s: float = 0.0) -> np.ndarray:
+def _time_calls(call, n: int, warmup: int = 50, idle_s: float = 0.0, spin: bool = False) -> np.ndarray:
     """Seconds per call; with ``idle_s`` the thread sleeps that long before each call, as the runtime does
-    between frames (caches and the core go cold: on this VM a step after 2 ms idle costs 3–6× more)."""
+    between frames (caches and the core go cold: on this VM a step after 2 ms idle costs 3–6× more), or with
+    ``spin`` polls the clock that long instead (what ``realtime.busy_poll_us`` does before a frame is due)."""
     for _ in range(warmup):
         call()
     out = np.empty(n)
     for i in range(n):
-        if idle_s:
+        if idle_s and spin:
+            until = time.perf_counter() + idle_s
+            while time.perf_counter() < until:
+                pass
+        elif idle_s:
             time.sleep(idle_s)
         t = time.perf_counter()
         call()
@@ -53,10 +58,59 @@ def _time_calls(call, n: int, warmup: int = 50, idle_s: float = 0.0) -> np.ndarr
     return out
 
 
-def _onnx_stepper(path, directory, chunk: int):
-    step = StatefulStep(open_session(path), directory.manifest, chunk)
+def _onnx_stepper(path, directory, chunk: int, session=None):
+    step = StatefulStep(session or open_session(path), directory.manifest, chunk)
     step.frames[:] = np.random.default_rng(0).normal(size=step.frames.shape)
     return step.run
+
+
+def _session_run_stepper(path, directory):
+    """The step as it was before IOBinding: ``session.run`` with a feed dict, the state rebound from its results."""
+    session = open_session(path)
+    manifest = directory.manifest
+    feed = {"imu": np.random.default_rng(0).normal(size=(1, 1, 6)).astype(np.float32), **manifest.initial_state()}
+    n_out, names = len(manifest.output_names), list(manifest.initial_state())
+
+    def call():
+        result = session.run(None, feed)
+        for name, value in zip(names, result[n_out:]):
+            feed[name] = value
+    return call
+
+
+# onnxruntime session settings measured against the default (ORT_ENABLE_ALL, arena on, one thread each)
+SESSION_VARIANTS = {
+    "graph_basic": lambda o, ort: setattr(o, "graph_optimization_level", ort.GraphOptimizationLevel.ORT_ENABLE_BASIC),
+    "graph_extended": lambda o, ort: setattr(o, "graph_optimization_level", ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED),
+    "no_cpu_arena": lambda o, ort: setattr(o, "enable_cpu_mem_arena", False),
+    "no_mem_pattern": lambda o, ort: setattr(o, "enable_mem_pattern", False),
+    "denormal_as_zero": lambda o, ort: o.add_session_config_entry("session.set_denormal_as_zero", "1"),
+    "no_spinning": lambda o, ort: o.add_session_config_entry("session.intra_op.allow_spinning", "0"),
+}
+
+
+def _session_with(path, variant: str):
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    SESSION_VARIANTS[variant](options, ort)
+    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+def bench_session_options(models_dir: Path, calls: int, models=("dpi_lstm_stateful_sim_uav", "ugdn_sim_auv")) -> dict:
+    """p50 µs of the float T = 1 step under each session setting, interleaved with the default in one run."""
+    out: dict[str, dict[str, float]] = {}
+    for name in models:
+        directory = open_model_directory(models_dir / name / "onnx")
+        path = directory.step_file(1)
+        row = {"default": float(np.percentile(_time_calls(_onnx_stepper(path, directory, 1), calls), 50) * 1e6)}
+        for variant in SESSION_VARIANTS:
+            stepper = _onnx_stepper(path, directory, 1, session=_session_with(path, variant))
+            row[variant] = float(np.percentile(_time_calls(stepper, calls), 50) * 1e6)
+        row["default_again"] = float(np.percentile(_time_calls(_onnx_stepper(path, directory, 1), calls), 50) * 1e6)
+        out[name] = row
+    return out
 
 
 def _torch_stepper(model, checkpoint):
@@ -106,8 +160,13 @@ def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
             variants[label].update({"file_bytes": (directory.path / name).stat().st_size})
             if chunk == 1:
                 idle = 1.0 / directory.sample_rate_hz
+                path = directory.path / name
                 variants[f"{label}_after_idle"] = _stats_us(
-                    _time_calls(_onnx_stepper(directory.path / name, directory, 1), max(200, calls // 5), idle_s=idle), 1)
+                    _time_calls(_onnx_stepper(path, directory, 1), max(200, calls // 5), idle_s=idle), 1)
+                variants[f"{label}_after_busy_idle"] = _stats_us(
+                    _time_calls(_onnx_stepper(path, directory, 1), max(200, calls // 5), idle_s=idle, spin=True), 1)
+                if role == "onnx_float":
+                    variants[f"{label}_session_run"] = _stats_us(_time_calls(_session_run_stepper(path, directory), calls), 1)
             if role == "onnx_float":
                 floor = Path(tmp) / f"floor_T{chunk}.onnx"
                 write_floor_model(directory.manifest, chunk, floor)
@@ -120,6 +179,9 @@ def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
                             "onnx_float_T1_over_floor_T1": v["onnx_float_T1"] / v["onnx_floor_T1"]}
     if "onnx_int8_T1" in v:
         result["ratios_p50"]["int8_over_float_T1"] = v["onnx_int8_T1"] / v["onnx_float_T1"]
+    result["ratios_p50"]["after_idle_over_back_to_back"] = v["onnx_float_T1_after_idle"] / v["onnx_float_T1"]
+    result["ratios_p50"]["after_busy_idle_over_back_to_back"] = v["onnx_float_T1_after_busy_idle"] / v["onnx_float_T1"]
+    result["ratios_p50"]["session_run_over_iobinding"] = v["onnx_float_T1_session_run"] / v["onnx_float_T1"]
     return result
 
 
@@ -134,6 +196,8 @@ def bench_models(models_dir: str | Path = "models", calls: int = 5000, progress=
     for root in sorted(p.parent.parent for p in Path(models_dir).glob("*/onnx/manifest.json")):
         progress(f"bench step: {root.name}")
         result["models"][root.name] = bench_model(root, calls)
+    progress("bench step: onnxruntime session settings")
+    result["session_options_p50_us"] = bench_session_options(Path(models_dir), calls)
     window, stateful = result["models"].get("dpi_lstm_window_sim_uav"), result["models"].get("dpi_lstm_stateful_sim_uav")
     if window and stateful:
         result["dpi_window_over_stateful_per_output_p50"] = (window["variants"]["onnx_float_T1"]["p50_us"]

@@ -14,15 +14,20 @@ from typing import Any
 from imuedge.live_session import stream_into_runtime
 
 STEP_CORE, NODE_CORE = 1, 0  # the runtime on one core, the node on the other
+# the loop's real-time options as the bench turns them on (SCHED_FIFO and mlockall need root: refused otherwise,
+# and the row says so); busy-poll 150 µs of each 2-ms period at 500 Hz
+REALTIME_ON = {"cpu": STEP_CORE, "fifo_priority": 50, "lock_memory": True, "busy_poll_us": 150.0}
 
 
-def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path) -> dict[str, Any]:
+def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, realtime: dict | None = None) -> dict[str, Any]:
     """Node → slcan pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime process."""
     run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, preset,
-                              node_core=NODE_CORE, runtime_core=STEP_CORE)  # no recording: figures from the summary
+                              node_core=NODE_CORE, runtime_core=STEP_CORE,  # no recording: figures from the summary
+                              realtime=realtime)
     summary = run["runtime"]
     health = summary["health"]
     return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": health["samples_ok"],
+            "realtime": summary.get("realtime", {}), "cpu_us_per_sample": summary.get("cpu_us_per_sample"),
             "latency_us": summary["latency_us"],
             "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
             "total_faults_excluding_end_stale": health["total_faults"] - health["stale"],
@@ -34,18 +39,21 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path) -> d
 
 
 def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minutes: float = 10.0,
-              progress=print) -> dict[str, Any]:
-    """``imuedge bench``: every model's step (export.step_bench), then the runtime end to end."""
+              progress=print, steps: bool = True) -> dict[str, Any]:
+    """``imuedge bench``: every model's step (export.step_bench), then the runtime end to end, each with the
+    real-time options off and on, side by side."""
     from imuedge.export.step_bench import bench_models
 
     models_dir = Path(models_dir)
-    result = bench_models(models_dir, calls, progress)
+    result = bench_models(models_dir, calls, progress) if steps else {"models": {}, "machine": {}}
     if runtime_minutes > 0:
         with tempfile.TemporaryDirectory() as tmp:
             result["runtime"] = {}
             for preset, model in (("auv", "ugdn_sim_auv"), ("uav", "dpi_lstm_stateful_sim_uav")):
-                progress(f"bench runtime: {preset} ({runtime_minutes:g} min of frames in real time)")
-                result["runtime"][preset] = bench_runtime(models_dir / model / "onnx", preset, runtime_minutes, Path(tmp))
+                for label, realtime in (("", None), (" realtime", REALTIME_ON)):
+                    progress(f"bench runtime: {preset}{label} ({runtime_minutes:g} min of frames in real time)")
+                    result["runtime"][preset + label.replace(" ", "_")] = bench_runtime(
+                        models_dir / model / "onnx", preset, runtime_minutes, Path(tmp), realtime)
     return result
 
 
@@ -66,4 +74,8 @@ def format_bench(result: dict[str, Any]) -> str:
                      f"latency p50 {lat['p50']:.0f} p99 {lat['p99']:.0f} max {lat['max']:.0f} µs, "
                      f"deadline misses {r['deadline_miss']}, lost {r['lost_samples']}, CPU {r['cpu_percent_of_one_core']:.1f} % of a core, "
                      f"peak RSS {r['peak_rss_mb']:.0f} MB, torch loaded: {r['torch_loaded']}")
+        if r.get("realtime"):
+            lines.append("  realtime: " + ", ".join(f"{k} {v}" for k, v in r["realtime"].items()))
+        if r.get("cpu_us_per_sample"):
+            lines.append("  CPU µs per sample: " + ", ".join(f"{k} {v:.1f}" for k, v in r["cpu_us_per_sample"].items()))
     return "\n".join(lines)

@@ -41,7 +41,8 @@ def _wait_sampling_rss(proc: subprocess.Popen, every_s: float, until: subprocess
 
 def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, name: str, log: dict | None = None,
                         node_core: int | None = None, runtime_core: int | None = None, node_faults: str | None = None,
-                        rss_every_s: float | None = None, sigkill_after_node: bool = False) -> dict[str, Any]:
+                        rss_every_s: float | None = None, sigkill_after_node: bool = False,
+                        realtime: dict | None = None) -> dict[str, Any]:
     """``node_source``: ``["--replay", FILE]`` or ``["--preset", "auv", "--minutes", "10"]``. Returns the runtime's
     summary, the node's stats, the runtime's log lines and its CPU from start-up on; with ``rss_every_s`` also
     the runtime's resident set sampled that often (``rss_mb``: [(s, MB)]). ``sigkill_after_node``: once the node
@@ -52,7 +53,7 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     config.write_text(json.dumps({
         "model": str(model_dir),
         "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS}},
-        "log": log or {}, "stop": {"idle_exit_s": 3.0}}, indent=1))
+        "log": log or {}, "stop": {"idle_exit_s": 3.0}, **({"realtime": realtime} if realtime else {})}, indent=1))
     node = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", *node_source, "--interface", "slcan-pty",
                              "--link", str(link), "--speed", "1", "--linger-s", "1",
                              *(["--faults", node_faults] if node_faults else [])],

@@ -115,5 +115,21 @@ class FastSlcanBus(slcanBus):
         if self.on_malformed is not None:
             self.on_malformed(line)
 
+    def send_batch(self, messages, timeout: Optional[float]) -> None:
+        """Classic data frames in one write (the outputs of one sample: one system call instead of three);
+        anything else goes through python-can's ``send``."""
+        port = self.serialPortOrig
+        if timeout != port.write_timeout:
+            port.write_timeout = timeout
+        lines = []
+        for m in messages:
+            if m.is_remote_frame or m.is_fd:
+                self.send(m, timeout)
+                continue
+            head = f"T{m.arbitration_id:08X}{m.dlc:d}" if m.is_extended_id else f"t{m.arbitration_id:03X}{m.dlc:d}"
+            lines.append(head + m.data.hex().upper() + "\r")
+        if lines:
+            port.write("".join(lines).encode())
+
     def _write(self, string: str) -> None:
         self.serialPortOrig.write(string.encode() + self.LINE_TERMINATOR)

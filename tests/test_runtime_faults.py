@@ -137,19 +137,19 @@ def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording
     calls = {"n": 0}
     real_run = None
 
-    def flaky_run(self, output_names, feed):
-        if feed["imu"].shape[1] == 1:  # live T = 1 steps only (the rest window is caught up in T = 10 chunks)
+    def flaky_run(self, binding, run_options=None):
+        if str(self._model_path).endswith("model.onnx"):  # live T = 1 steps only (the rest window is caught up in T = 10 chunks)
             calls["n"] += 1
             if calls["n"] == 1100:  # 1 warm-up step at load, then live samples from 15 s: this is t ≈ 26 s
                 raise RuntimeError("injected step failure")
             if calls["n"] == 1200:
                 time.sleep(0.2)  # twenty 10-ms sample periods
-        return real_run(self, output_names, feed)
+        return real_run(self, binding, run_options)
 
     import onnxruntime
 
-    real_run = onnxruntime.InferenceSession.run
-    monkeypatch.setattr(onnxruntime.InferenceSession, "run", flaky_run)
+    real_run = onnxruntime.InferenceSession.run_with_iobinding
+    monkeypatch.setattr(onnxruntime.InferenceSession, "run_with_iobinding", flaky_run)
     # 100 ms: the injected 200-ms stall misses it, while a shared machine's own stalls (8 ms seen under load,
     # once > 15 ms on the first live step after the rest catch-up) do not
     summary, out, _ = _run_can(recording, tmp_path, "", "faults-step", deadline_s=0.1)
@@ -292,20 +292,20 @@ def _run_can_no_recording_read(recording, tmp_path, channel):
 def test_a_non_finite_model_output_falls_back_and_resets_the_state(recording, clean_run, tmp_path, monkeypatch):
     """The model returns NaN once (an input it cannot take, a poisoned state): that sample carries the flagged
     fallback, the state is reset, nothing non-finite reaches the attitude, and the outputs recover."""
-    import onnxruntime
+    from imuedge.core.stateful_step import StatefulStep
 
-    real_run = onnxruntime.InferenceSession.run
+    real_run = StatefulStep.run
     calls = {"n": 0}
 
-    def nan_once(self, output_names, feed):
-        result = real_run(self, output_names, feed)
-        if feed["imu"].shape[1] == 1:
+    def nan_once(self, frames=None):
+        result = real_run(self, frames)
+        if self.chunk_frames == 1:
             calls["n"] += 1
             if calls["n"] == 1100:
-                result[0] = np.full_like(result[0], np.nan)
+                result[0][...] = np.nan  # the step's own output buffer: what the runtime reads
         return result
 
-    monkeypatch.setattr(onnxruntime.InferenceSession, "run", nan_once)
+    monkeypatch.setattr(StatefulStep, "run", nan_once)
     summary, out, _ = _run_can(recording, tmp_path, "", "contained-nan")
     health = summary["health"]
     assert health["output_non_finite"] == 1 and health["state_reset"] == 1, health

@@ -76,3 +76,26 @@ def test_j1939_invalid_and_range_limits_come_from_the_dbc(codec):
     assert codec.j1939_rate_invalid_from_deg_s == pytest.approx(0xFB00 / 128 - 250)
     assert codec.j1939_accel_invalid_from_m_s2 == pytest.approx(0xFB00 * 0.01 - 320)
     assert (codec.pgn_ari, codec.pgn_accs) == (61482, 61485)
+
+
+def test_the_per_frame_packer_equals_cantools_bit_for_bit(codec):
+    """core/protocol/signal_packer.py packs and unpacks the hot-path frames with integer shifts: the bytes and
+    values must be cantools' own, for every message it handles, over random in-range values."""
+    from imuedge.core.protocol.signal_packer import SignalPacker
+
+    rng = np.random.default_rng(3)
+    for message in codec.db.messages:
+        packer = SignalPacker(message)
+        for _ in range(300):
+            values = {}
+            for s in message.signals:
+                low, high = (s.minimum, s.maximum)
+                raw = int(rng.integers(round((low - s.offset) / s.scale), round((high - s.offset) / s.scale) + 1))
+                values[s.name] = raw * s.scale + s.offset + float(rng.uniform(-0.49, 0.49)) * s.scale
+            ours = packer.encode([values[n] for n in packer.names])
+            assert ours == message.encode(values, strict=False, scaling=True), message.name
+            reference = message.decode(ours, decode_choices=False)
+            decoded = packer.decode(ours)
+            assert decoded.keys() == reference.keys()
+            for name in reference:
+                assert decoded[name] == pytest.approx(reference[name], abs=1e-12), (message.name, name)

@@ -22,6 +22,7 @@ import cantools.j1939
 import numpy as np
 
 from imuedge.core.errors import ProtocolError
+from imuedge.core.protocol.signal_packer import SignalPacker
 
 DBC_PATH = Path(__file__).with_name("imuedge.dbc")
 
@@ -60,6 +61,11 @@ def j1939_axis_names() -> tuple[list[str], list[str]]:
             [s.name for s in db.get_message_by_name("J1939_ACCS").signals])
 
 
+def _floats(values) -> list[float]:
+    """Python floats of a numpy array (one C call) or a sequence: min/max on numpy scalars cost 1 µs each."""
+    return values.tolist() if hasattr(values, "tolist") else [float(v) for v in values]
+
+
 class CanCodec:
     """Encode and decode every frame of ``imuedge.dbc``; every limit, resolution and PGN comes from it."""
 
@@ -90,6 +96,12 @@ class CanCodec:
         self._kind_by_id = {self.gyro.frame_id: GYRO, self.accel.frame_id: ACCEL, self.dvl.frame_id: DVL}
         self._output_ids = {x.frame_id for x in (self.rate, self.attitude, self.position, self.health)}
         self._kind_by_extended_id: dict[int, int | None] = {}
+        # the per-frame path packs and unpacks with integer shifts (signal_packer.py; equal to cantools' bytes)
+        self._pack_rate = SignalPacker(self.rate, ("counter", "gyr_x", "gyr_y", "gyr_z"))
+        self._pack_attitude = SignalPacker(self.attitude, ("q_w", "q_x", "q_y", "q_z"))
+        self._pack_position = SignalPacker(self.position, ("counter", "pos_e", "pos_n", "pos_u"))
+        self._unpack = {GYRO: SignalPacker(self.gyro), ACCEL: SignalPacker(self.accel), DVL: SignalPacker(self.dvl),
+                        J1939_RATE: SignalPacker(self.ari), J1939_ACCEL: SignalPacker(self.accs)}
 
     @staticmethod
     def _symmetric_limit(message, signal: str) -> float:
@@ -131,19 +143,20 @@ class CanCodec:
 
     # --- runtime outputs ------------------------------------------------------------------
     def encode_outputs(self, counter: int, rate_rad_s, quat_wxyz, position_m) -> list[can.Message]:
+        """The rate, attitude and (where known) position frames; values clipped to the DBC's ranges."""
         limit = self.gyro_limit_rad_s
-        r = [min(max(float(x), -limit), limit) for x in rate_rad_s]
+        r = [min(max(x, -limit), limit) for x in _floats(rate_rad_s)]
         c = counter % self.counter_modulo
         q_low, q_high = self.quat_range
-        q = [min(max(float(x), q_low), q_high) for x in quat_wxyz]
-        frames = [(self.rate, {"counter": c, "gyr_x": r[0], "gyr_y": r[1], "gyr_z": r[2]}),
-                  (self.attitude, {"q_w": q[0], "q_x": q[1], "q_y": q[2], "q_z": q[3]})]
+        q = [min(max(x, q_low), q_high) for x in _floats(quat_wxyz)]
+        frames = [can.Message(arbitration_id=self.rate.frame_id, data=self._pack_rate.encode((c, *r)), is_extended_id=False),
+                  can.Message(arbitration_id=self.attitude.frame_id, data=self._pack_attitude.encode(q), is_extended_id=False)]
         if position_m is not None:
             p_low, p_high = self.position_range_m
-            p = [min(max(float(x), p_low), p_high) for x in position_m]
-            frames.append((self.position, {"counter": c, "pos_e": p[0], "pos_n": p[1], "pos_u": p[2]}))
-        # values are clipped above, so cantools' per-signal range check (a third of the encode time) is skipped
-        return [can.Message(arbitration_id=m.frame_id, data=m.encode(v, strict=False), is_extended_id=False) for m, v in frames]
+            p = [min(max(x, p_low), p_high) for x in _floats(position_m)]
+            frames.append(can.Message(arbitration_id=self.position.frame_id, data=self._pack_position.encode((c, *p)),
+                                      is_extended_id=False))
+        return frames
 
     def encode_health(self, mode: str, last_fault: int, frames_ok: int, faults: int, latency_us: float,
                       state_resets: int) -> can.Message:
@@ -174,10 +187,10 @@ class CanCodec:
 
     def decode(self, kind: int, msg: can.Message) -> dict[str, float]:
         """Signals of a frame of known kind; ProtocolError on a wrong length."""
-        message = {GYRO: self.gyro, ACCEL: self.accel, DVL: self.dvl, J1939_RATE: self.ari, J1939_ACCEL: self.accs}[kind]
-        if msg.dlc != message.length or len(msg.data) != message.length:
-            raise ProtocolError(f"{message.name} (0x{msg.arbitration_id:X}): DLC {msg.dlc}, expected {message.length}")
-        return message.decode(bytes(msg.data), decode_choices=False)
+        packer = self._unpack[kind]
+        if msg.dlc != packer.length or len(msg.data) != packer.length:
+            raise ProtocolError(f"{packer.name} (0x{msg.arbitration_id:X}): DLC {msg.dlc}, expected {packer.length}")
+        return packer.decode(msg.data)
 
     def decode_output(self, msg: can.Message) -> tuple[str, dict[str, float]]:
         """(message name, signals) of a runtime output frame (for consumers and tests)."""

@@ -135,9 +135,11 @@ class CanLink(Link):
                     break
         if not self.connected:
             return
-        for m in messages:
-            try:
-                self.bus.send(m, timeout=SEND_TIMEOUT_S)
-            except KNOWN_FAILURES as exc:
-                self.health.fault("tx_overflow", detail=f"send: {exc}")
+        try:
+            if self._fast_slcan:
+                self.bus.send_batch(messages, SEND_TIMEOUT_S)
                 return
+            for m in messages:
+                self.bus.send(m, timeout=SEND_TIMEOUT_S)
+        except KNOWN_FAILURES as exc:
+            self.health.fault("tx_overflow", detail=f"send: {exc}")
