@@ -14,9 +14,9 @@ from typing import Any
 from imuedge.live_session import stream_into_runtime
 
 STEP_CORE, NODE_CORE = 1, 0  # the runtime on one core, the node on the other
-# the loop's real-time options as the bench turns them on (SCHED_FIFO and mlockall need root: refused otherwise,
+# the loop's real-time options as the bench turns them on (SCHED_FIFO needs root or CAP_SYS_NICE: refused otherwise,
 # and the row says so); busy-poll 150 µs of each 2-ms period at 500 Hz
-REALTIME_ON = {"cpu": STEP_CORE, "fifo_priority": 50, "lock_memory": True, "busy_poll_us": 150.0}
+REALTIME_ON = {"cpu": STEP_CORE, "fifo_priority": 50, "busy_poll_us": 150.0}  # lock_memory: see the README (RSS)
 
 
 def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, realtime: dict | None = None) -> dict[str, Any]:
@@ -39,7 +39,7 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
 
 
 def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minutes: float = 10.0,
-              progress=print, steps: bool = True) -> dict[str, Any]:
+              progress=print, steps: bool = True, presets: tuple[str, ...] = ("auv", "uav")) -> dict[str, Any]:
     """``imuedge bench``: every model's step (export.step_bench), then the runtime end to end, each with the
     real-time options off and on, side by side."""
     from imuedge.export.step_bench import bench_models
@@ -50,6 +50,8 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
         with tempfile.TemporaryDirectory() as tmp:
             result["runtime"] = {}
             for preset, model in (("auv", "ugdn_sim_auv"), ("uav", "dpi_lstm_stateful_sim_uav")):
+                if preset not in presets:
+                    continue
                 for label, realtime in (("", None), (" realtime", REALTIME_ON)):
                     progress(f"bench runtime: {preset}{label} ({runtime_minutes:g} min of frames in real time)")
                     result["runtime"][preset + label.replace(" ", "_")] = bench_runtime(
