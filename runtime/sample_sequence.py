@@ -35,6 +35,13 @@ class SampleSequence:
         self.last_clock_s = None
         self.last_arrival_s = None
         self.arrivals.reset()
+        self.quiet_since_last = False
+
+    def note_quiet(self) -> None:
+        """The loop waited on an empty port (a read timed out): the source itself was silent for a while. Only
+        then can an arrival gap longer than the clock's rollover be a silence: without it the loop was busy or
+        descheduled and read a backlog, whose read times say nothing of the sensor's clock."""
+        self.quiet_since_last = True
 
     def step(self, counter: int | None, clock_s: float | None, arrival_s: float) -> int:
         """Periods since the last accepted sample (≥ 1 accepted; DUPLICATE or OUT_OF_ORDER rejected)."""
@@ -61,9 +68,10 @@ class SampleSequence:
             if elapsed_s > self.clock_modulo_s / 2:  # the clock went backwards
                 elapsed_s -= self.clock_modulo_s
             # silent for longer than the clock's rollover: count the rollovers from the arrival time, but only
-            # where the arrival gap exceeds the clock's by 3/4 of a rollover (a stalled link delays frames)
+            # where the arrival gap exceeds the clock's by 3/4 of a rollover and the loop saw the port empty
+            # meanwhile (a loop that stalled reads a backlog: that is a late read, not a silent sensor)
             wraps = int(((arrival_s - self.last_arrival_s) - elapsed_s) / self.clock_modulo_s + 0.25)
-            if wraps > 0:
+            if wraps > 0 and self.quiet_since_last:
                 elapsed_s += wraps * self.clock_modulo_s
             if elapsed_s < -_LATE_LIMIT_PERIODS * self.period_s:  # reset (a sensor reboot), not a late frame
                 self.health.fault("time_jump", detail=f"sensor clock moved {elapsed_s * 1e3:.2f} ms: resynchronised on it")
@@ -94,3 +102,4 @@ class SampleSequence:
 
     def _accept(self, counter, clock_s, arrival_s) -> None:
         self.last_counter, self.last_clock_s, self.last_arrival_s = counter, clock_s, arrival_s
+        self.quiet_since_last = False

@@ -127,7 +127,9 @@ class VehicleLoop:
                     self._update_mode()
                     log.info("source back after silence")
                 self._handle(item, arrival_s)
-            elif not self._stale and now - last_frame > cfg.stale_after_s:
+            else:
+                self.link.note_quiet()
+            if item is None and not self._stale and now - last_frame > cfg.stale_after_s:
                 self._stale = True
                 self._update_mode()
                 self.health.fault("stale", detail=f"no frame for {cfg.stale_after_s} s")

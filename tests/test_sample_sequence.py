@@ -90,3 +90,17 @@ def test_j1939_lost_samples_are_counted_within_a_window_despite_bursts():
     for (i, _), lost_at in zip(losses, (5000, 12_000 - 7)):  # placed within two windows (2 × 0.5 s) of the loss
         assert 0 <= i - lost_at <= 2 * 0.5 / PERIOD_S
     assert sum(steps) == 20_000  # the timeline ends where the sensor's does
+
+
+def test_a_backlog_read_after_the_loop_stalled_is_not_a_silence_of_whole_clock_rollovers():
+    """slcan frames carry no receive time: a loop descheduled for 3 s reads the backlog with read times 3 s
+    late. Without having seen the port empty meanwhile, that is not a 3-s silence (6144 phantom samples), it is
+    the next sample; a real 3-s silence, with the loop waiting on an empty port, still counts its rollovers."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, 16, 1.024, health)
+    for k in range(10):
+        seq.step(k % 16, (k * PERIOD_S) % 1.024, k * PERIOD_S)
+    assert seq.step(10 % 16, (10 * PERIOD_S) % 1.024, 3.0) == 1  # stalled reader: the very next sample
+    k_after = 10 + 1500  # a real silence of 1500 samples (3 s): clock and counter moved on, the port was empty
+    seq.note_quiet()
+    assert seq.step(k_after % 16, (k_after * PERIOD_S) % 1.024, 3.0 + 1500 * PERIOD_S) == 1500

@@ -54,6 +54,10 @@ class Link:
     def send_health(self, health) -> None:
         raise NotImplementedError
 
+    def note_quiet(self) -> None:
+        """A read timed out on an empty port (the loop tells the sequencing: see SampleSequence.note_quiet)."""
+        self.decoder.sequence.note_quiet()
+
     def fileno(self) -> int | None:
         """The open port's file descriptor where it has one (the busy-poll waiter polls it), else None."""
         return None
