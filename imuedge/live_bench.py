@@ -81,3 +81,43 @@ def format_bench(result: dict[str, Any]) -> str:
         if r.get("cpu_us_per_sample"):
             lines.append("  CPU µs per sample: " + ", ".join(f"{k} {v:.1f}" for k, v in r["cpu_us_per_sample"].items()))
     return "\n".join(lines)
+
+
+def _pair(v: dict | None) -> str:
+    return "–" if not v else f"{v['p50_us']:.0f} / {v['p99_us']:.0f}"
+
+
+def format_bench_markdown(result: dict[str, Any]) -> str:
+    """The README's benchmark tables from one ``imuedge bench --json`` result."""
+    lines = ["| model | PyTorch eager T1 | ONNX float T1 | float T1 `session.run` | after 1 period asleep | after 1 period "
+             "busy-waiting | float T10 (per frame) | int8 T1 | floor T1 | eager / float | float / floor | asleep / back-to-back "
+             "| busy / back-to-back |", "|---|" + "---:|" * 13]
+    for name, m in result.get("models", {}).items():
+        v, r = m["variants"], m["ratios_p50"]
+        lines.append(f"| {name} | {_pair(v.get('pytorch_eager_T1'))} | {_pair(v.get('onnx_float_T1'))} | "
+                     f"{_pair(v.get('onnx_float_T1_session_run'))} | {_pair(v.get('onnx_float_T1_after_idle'))} | "
+                     f"{_pair(v.get('onnx_float_T1_after_busy_idle'))} | {_pair(v.get('onnx_float_T10'))} | "
+                     f"{_pair(v.get('onnx_int8_T1'))} | {_pair(v.get('onnx_floor_T1'))} | "
+                     f"{r['eager_over_onnx_float_T1']:.1f}× | {r['onnx_float_T1_over_floor_T1']:.2f}× | "
+                     f"{r['after_idle_over_back_to_back']:.2f}× | {r['after_busy_idle_over_back_to_back']:.2f}× |")
+    if "dpi_window_over_stateful_per_output_p50" in result:
+        lines += ["", f"DPI-LSTM window / stateful per output (p50, ONNX float T1): "
+                      f"{result['dpi_window_over_stateful_per_output_p50']:.1f}×"]
+    if result.get("session_options_p50_us"):
+        options = result["session_options_p50_us"]
+        names = list(next(iter(options.values())))
+        lines += ["", "| float T1 p50 µs | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+        lines += [f"| {model} | " + " | ".join(f"{row[n]:.0f}" for n in names) + " |" for model, row in options.items()]
+    runs = result.get("runtime", {})
+    if runs:
+        stages = ("decode", "model_step", "attitude_position", "record", "encode_send", "read_parse_and_loop", "total")
+        lines += ["", "| runtime run | samples | latency p50 / p99 / max (µs) | deadline misses | lost | CPU (% of one core) "
+                      "| peak RSS | real-time options | " + " | ".join(stages) + " |", "|---|" + "---:|" * (7 + len(stages))]
+        for label, r in runs.items():
+            lat, cpu = r["latency_us"], r.get("cpu_us_per_sample") or {}
+            options = ", ".join(f"{k} {v}" for k, v in (r.get("realtime") or {}).items()) or "off"
+            lines.append(f"| {label} ({Path(r['model']).parent.name}, {r['minutes_of_frames']:g} min) | {r['samples']:,} | "
+                         f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | {r['deadline_miss']} | {r['lost_samples']} | "
+                         f"{r['cpu_percent_of_one_core']:.1f} | {r['peak_rss_mb']:.0f} MB | {options} | "
+                         + " | ".join(f"{cpu[s]:.1f}" if s in cpu else "–" for s in stages) + " |")
+    return "\n".join(lines)
