@@ -65,7 +65,7 @@ def run_soak(model_dir: str | Path, preset: str, minutes: float, faults: str = D
     end = rss[-1][1] if rss else None
     health = final["health"]
     expected_samples = int(round(minutes * 60 * journal.rate_hz))
-    last_index = int(journal.extras["sample_index"][-1]) if journal.n_samples else -1
+    recorded_before_kill = int(final.get("samples_recorded", 0))  # the runtime's own count, ≤ one status period old
     return {"model": str(model_dir), "preset": preset, "minutes_of_frames": minutes, "faults": faults,
             "node_injected": run["node"].get("injected"), "log_disk_fill": not_filled or f"injected: {log_disk_mb} MB tmpfs",
             "killed_with_sigkill": run["killed"], "status_state_at_kill": final.get("state"),
@@ -73,7 +73,7 @@ def run_soak(model_dir: str | Path, preset: str, minutes: float, faults: str = D
             "peak_rss_mb": final.get("peak_rss_mb"), "samples_ok": health["samples_ok"],
             "samples_recorded_at_last_status": final.get("samples_recorded"), "lost_samples": health["lost_samples"],
             "journal_rows_recovered": journal.n_samples, "expected_samples": expected_samples,
-            "unrecorded_tail_s": (expected_samples - 1 - last_index) / journal.rate_hz,
+            "unrecorded_tail_s": (recorded_before_kill - journal.n_samples) / journal.rate_hz,
             "latency_us": final.get("latency_us"),
             "faults_counted": {k: v for k, v in health.items() if isinstance(v, int) and v and k != "total_faults"}}
 
@@ -86,8 +86,9 @@ def format_soak(result: dict[str, Any]) -> str:
              f"  resident set: {result['rss_mb_warm']:.1f} MB after {WARM_AFTER_S:g} s, {result['rss_mb_end']:.1f} MB at the end "
              f"(growth {result['rss_growth_mb']:+.1f} MB), peak {result['peak_rss_mb']:.1f} MB",
              f"  killed with SIGKILL after the last sample: {result['killed_with_sigkill']} (status file said "
-             f"{result['status_state_at_kill']!r}); journal recovered {result['journal_rows_recovered']:,} rows of "
-             f"{result['expected_samples']:,} samples, unrecorded tail {result['unrecorded_tail_s']:.2f} s",
+             f"{result['status_state_at_kill']!r}); journal recovered {result['journal_rows_recovered']:,} rows of the "
+             f"{result['samples_recorded_at_last_status']:,} the runtime had recorded (its last status; the node sent "
+             f"{result['expected_samples']:,} samples): unrecorded tail {result['unrecorded_tail_s']:.2f} s",
              f"  samples ok {result['samples_ok']:,}, lost {result['lost_samples']:,}",
              f"  latency µs p50 {lat['p50']:.0f} p99 {lat['p99']:.0f} max {lat['max']:.0f}",
              "  counted: " + ", ".join(f"{k} {v:,}" for k, v in result["faults_counted"].items())]
