@@ -78,11 +78,11 @@ def _session_run_stepper(path, directory):
     return call
 
 
-# onnxruntime session settings measured against the default (ORT_ENABLE_ALL, arena on, one thread each)
+# onnxruntime session settings measured against open_session's (ORT_ENABLE_ALL, no CPU arena, one thread each)
 SESSION_VARIANTS = {
     "graph_basic": lambda o, ort: setattr(o, "graph_optimization_level", ort.GraphOptimizationLevel.ORT_ENABLE_BASIC),
     "graph_extended": lambda o, ort: setattr(o, "graph_optimization_level", ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED),
-    "no_cpu_arena": lambda o, ort: setattr(o, "enable_cpu_mem_arena", False),
+    "cpu_arena_on": lambda o, ort: setattr(o, "enable_cpu_mem_arena", True),
     "no_mem_pattern": lambda o, ort: setattr(o, "enable_mem_pattern", False),
     "denormal_as_zero": lambda o, ort: o.add_session_config_entry("session.set_denormal_as_zero", "1"),
     "no_spinning": lambda o, ort: o.add_session_config_entry("session.intra_op.allow_spinning", "0"),
@@ -90,12 +90,7 @@ SESSION_VARIANTS = {
 
 
 def _session_with(path, variant: str):
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = options.inter_op_num_threads = 1
-    SESSION_VARIANTS[variant](options, ort)
-    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    return open_session(path, SESSION_VARIANTS[variant])
 
 
 def bench_session_options(models_dir: Path, calls: int, models=("dpi_lstm_stateful_sim_uav", "ugdn_sim_auv")) -> dict:
