@@ -1,5 +1,5 @@
-"""The loop's real-time options (``realtime:`` in the runtime config), each one optional and measured on and
-off by ``imuedge bench --realtime``:
+"""The loop's real-time options (``realtime:`` in the runtime config), each one optional; ``imuedge bench`` runs the
+loop with them off and on, side by side:
 
 - ``cpu``: pin the process to one core (give it one the kernel keeps free: ``isolcpus=``/``nohz_full=``);
 - ``fifo_priority``: SCHED_FIFO at this priority (1–99), so the autopilot's and the logger's threads do not
@@ -86,8 +86,8 @@ class FrameWaiter:
     due, then polling it without sleeping. For links that expose a file descriptor (slcan, socketcan,
     serial); anything else, or ``busy_poll_s`` 0, is a plain blocking read by the loop."""
 
-    def __init__(self, fd: int, busy_poll_s: float, period_s: float):
-        self.busy_poll_s, self.period_s = busy_poll_s, period_s
+    def __init__(self, fd: int, busy_poll_s: float):
+        self.busy_poll_s = busy_poll_s
         self._poll = select.epoll()
         self._poll.register(fd, select.EPOLLIN)
         self.next_due_s = None  # perf_counter time the next sample is due (set by the loop at each sample)

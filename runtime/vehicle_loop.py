@@ -154,7 +154,7 @@ class VehicleLoop:
         if self._waiter is not None:
             self._waiter.close()
         fd = self.link.fileno()
-        self._waiter = FrameWaiter(fd, self._busy_poll_s, self.period_s) if fd is not None else None
+        self._waiter = FrameWaiter(fd, self._busy_poll_s) if fd is not None else None
         self._waiter_opens = self.link.opens
         if fd is None:
             log.warning("realtime.busy_poll_us not applied: this link has no file descriptor to poll; waiting as usual")
