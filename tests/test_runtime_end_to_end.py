@@ -11,6 +11,7 @@ pytest.importorskip("onnx")
 from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, offline_rates, runtime_config, save, start_node, wired  # noqa: E402
 
 RATE_TOLERANCE_RAD_S = 1e-5
+CROSS_PROCESS_DEADLINE_S = 0.05  # these tests check the wire, not the step's speed (see _assert_matches_offline)
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +38,10 @@ def uav_recording_10s(tiny_uav_dir):
 
 def _assert_matches_offline(rec_runtime, reference_rates, expected_samples):
     """Every sample is there, in order; every model output equals the offline one. A step that missed its
-    deadline carries the flagged fallback instead: at most 1 % of samples (at 500 Hz the deadline is 1.6 ms;
-    a shared 2-core VM stalls a step that long for 0.2–0.4 % of samples, measured)."""
+    deadline carries the flagged fallback instead: at most 1 % of samples. The cross-process tests give the
+    step a 50-ms deadline: they check that nothing is lost or changed on the wire, not how fast the step is
+    (at 500 Hz's own 1.6-ms deadline a loaded 2-core CI machine missed 1.4 % once; the miss rate is a benchmark
+    number, ``imuedge bench``, and the deadline path has its own fault test)."""
     rates = rec_runtime.extras["rate_out_rad_s"]
     index = rec_runtime.extras["sample_index"].astype(int)
     assert len(rates) == expected_samples and np.array_equal(index, np.arange(expected_samples))
@@ -77,7 +80,8 @@ def test_slcan_on_a_pty_across_processes_at_500_hz_loses_nothing(uav_model_500hz
     replay = save(uav_recording_10s, tmp_path / "uav.imurec.npz")
     node = start_node(["--replay", str(replay), "--transport", "can", "--interface", "slcan-pty", "--link", str(link),
                        "--speed", "1", "--linger-s", "1.5"], link)
-    loop = LoopThread(runtime_config(uav_model_500hz, tmp_path, interface="slcan", channel=link)).start()
+    loop = LoopThread(runtime_config(uav_model_500hz, tmp_path, interface="slcan", channel=link,
+                                     deadline_s=CROSS_PROCESS_DEADLINE_S)).start()
     summary = loop.join()
     out, err = node.communicate(timeout=30)
     assert node.returncode == 0, err
@@ -94,7 +98,8 @@ def test_mavlink_on_a_pty_across_processes(uav_model_500hz, uav_recording_10s, t
     replay = save(uav_recording_10s, tmp_path / "uav.imurec.npz")
     node = start_node(["--replay", str(replay), "--transport", "serial", "--link", str(link), "--speed", "1",
                        "--linger-s", "1.5"], link)
-    loop = LoopThread(runtime_config(uav_model_500hz, tmp_path, transport="mavlink", channel=link)).start()
+    loop = LoopThread(runtime_config(uav_model_500hz, tmp_path, transport="mavlink", channel=link,
+                                     deadline_s=CROSS_PROCESS_DEADLINE_S)).start()
     summary = loop.join()
     out, err = node.communicate(timeout=30)
     assert node.returncode == 0, err
@@ -124,7 +129,7 @@ def test_python_can_log_replayed_by_can_player_into_slcan_is_processed(tmp_path)
                 writer(frame)
     bridge = SlcanBridge(tmp_path / "player", tmp_path / "runtime").start()
     loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, interface="slcan", channel=tmp_path / "runtime",
-                                     idle_exit_s=2.0)).start()
+                                     idle_exit_s=2.0, deadline_s=CROSS_PROCESS_DEADLINE_S)).start()
     player = subprocess.run([sys.executable, "-m", "can.player", "-i", "slcan", "-c", str(tmp_path / "player"),
                              "--bus-kwargs", "sleep_after_open=0", "--ignore-timestamps", "-g", "0.001", str(log_file)],
                             capture_output=True, text=True, timeout=120)
