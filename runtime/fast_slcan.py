@@ -4,9 +4,11 @@ python-can 4.6's ``slcanBus`` reads one byte per system call (44 calls per 500-H
 ``in_waiting`` ioctl each) and flushes (``tcdrain``) after every frame it writes, which waits for the
 far end to take the bytes. Measured on this machine through a pty at 500 Hz: 70 % of a core and a
 3-ms p99 frame-to-output latency, nearly all of it in those two paths. Here ``_read`` takes everything
-waiting in one call and ``_write`` hands the line to the kernel without draining; parsing, commands,
-bit rates and error handling stay python-can's. Selected with ``interface: slcan`` (``fast: false`` in
-the CAN source options gives python-can's own class).
+waiting in one ``os.read`` on the port's descriptor, classic data frames (every IMU frame) are parsed
+straight from the checked line, the outputs of a sample go out in one ``os.write``, and ``_write`` hands
+a command to the kernel without draining; remote and FD frames, commands, bit rates and error handling
+stay python-can's (pyserial finishes a write the kernel only partly took, with its timeout). Selected
+with ``interface: slcan`` (``fast: false`` in the CAN source options gives python-can's own class).
 
 Lines are checked before python-can parses them: a frame line that is not well formed (a sign or a
 non-hex digit in the id, a DLC beyond 8, data that does not match the DLC — python-can would raise, or
@@ -18,16 +20,22 @@ at ``MAX_LINE_BYTES``, so the buffer is bounded. A line that is neither a frame 
 
 from __future__ import annotations
 
+import os
 import re
+import select
+import time
 from collections.abc import Callable
 from typing import Optional
 
 import can
+import serial
+from can import Message
 from can.interfaces.slcan import slcanBus
 
 from imuedge.core.errors import TransportError
 
 _TERMINATORS = (b"\r", b"\x07")
+READ_BYTES = 4096  # one read takes everything a 500-Hz loop finds waiting (a sample is ~50 bytes)
 MAX_LINE_BYTES = 256  # the longest slcan line (CAN FD extended, 64 bytes) is 139 characters
 _HEX = "[0-9A-Fa-f]"
 _CLASSIC = re.compile(rf"(?:t{_HEX}{{3}}|[Tx]{_HEX}{{8}})([0-8])({_HEX}*)\r")  # x: CANDapter's T
@@ -56,7 +64,7 @@ TESTED_PYTHON_CAN = ((4, 3), (4, 7))  # [from, to)
 
 def _check_python_can() -> None:
     version = tuple(int(x) for x in can.__version__.split(".")[:2] if x.isdigit())
-    missing = [name for name in ("_read", "_write") if not hasattr(slcanBus, name)]
+    missing = [name for name in ("_read", "_write", "_recv_internal") if not hasattr(slcanBus, name)]
     if not (TESTED_PYTHON_CAN[0] <= version < TESTED_PYTHON_CAN[1]) or missing:
         raise TransportError(
             f"the slcan speed-up (runtime/fast_slcan.py) relies on python-can's private slcanBus._read/_write, tested "
@@ -69,24 +77,66 @@ def _check_python_can() -> None:
 _check_python_can()
 
 
+def _read_waiting(fd: int) -> bytes:
+    """What waits on the descriptor, or b"" for nothing: a tty in raw mode with VMIN = 0 returns an empty read
+    when nothing waits, with or without O_NONBLOCK (EAGAIN) — only ``select`` tells that from a hang-up."""
+    try:
+        return os.read(fd, READ_BYTES)
+    except BlockingIOError:
+        return b""
+
+
 class FastSlcanBus(slcanBus):
     on_malformed: Optional[Callable[[str], None]] = None  # set by the link: counts what was dropped
+    _nonblocking_fd: Optional[int] = None
+
+    def __init__(self, *args, **kwargs):
+        self._heads: dict[tuple[int, int], str] = {}  # "t<id><dlc>" per (id, length): formatted once
+        super().__init__(*args, **kwargs)
 
     def _read(self, timeout: Optional[float]) -> Optional[str]:
-        port = self.serialPortOrig
+        """The next line: from the buffer, else one ``os.read`` of all that waits on the descriptor, else one
+        ``select`` for up to ``timeout`` and that read (pyserial's ``read`` adds a ``Timeout`` object, a one-byte
+        read and an ``in_waiting`` ioctl)."""
         line = self._take_line()
         if line is not None:
             return line
-        if timeout is not None and port.timeout != timeout:
-            port.timeout = timeout
-        first = port.read(1)  # blocks until a byte arrives or the timeout passes
-        if not first:
-            return None
-        self._buffer.extend(first)
-        waiting = port.in_waiting
-        if waiting:
-            self._buffer.extend(port.read(waiting))
+        fd = self._fd
+        chunk = _read_waiting(fd)
+        if not chunk:
+            if not select.select((fd,), (), (), timeout)[0]:
+                return None
+            chunk = _read_waiting(fd)
+            if not chunk:  # readable yet empty: the far end hung up (pyserial raises the same; the link reconnects)
+                raise serial.SerialException("device reports readiness to read but returned no data (disconnected?)")
+        self._buffer.extend(chunk)
         return self._take_line()
+
+    def _recv_internal(self, timeout: Optional[float]):
+        """Classic data frames (every IMU frame) parsed here from the line already checked; any other line
+        (remote, FD, an adapter's response) goes through python-can's parser unchanged."""
+        line = self._queue.get_nowait() if self._queue.qsize() else self._read(timeout)
+        if not line:
+            return None, False
+        start = line[0]
+        if start == "t":
+            dlc = ord(line[4]) - 48
+            return Message(arbitration_id=int(line[1:4], 16), is_extended_id=False, timestamp=time.time(), dlc=dlc,
+                           data=bytes.fromhex(line[5:5 + 2 * dlc])), False
+        if start == "T" or start == "x":
+            dlc = ord(line[9]) - 48
+            return Message(arbitration_id=int(line[1:9], 16), is_extended_id=True, timestamp=time.time(), dlc=dlc,
+                           data=bytes.fromhex(line[10:10 + 2 * dlc])), False
+        self._queue.put_nowait(line)
+        return super()._recv_internal(0)
+
+    @property
+    def _fd(self) -> int:
+        fd = self.serialPortOrig.fd
+        if fd != self._nonblocking_fd:  # once per opened port: pyserial opens O_NONBLOCK; make sure of it
+            os.set_blocking(fd, False)
+            self._nonblocking_fd = fd
+        return fd
 
     def has_complete_line(self) -> bool:
         """Lines already read off the port (one read takes all that waits): the port may then not be readable."""
@@ -94,17 +144,19 @@ class FastSlcanBus(slcanBus):
 
     def _take_line(self) -> Optional[str]:
         """The next complete, well-formed line in the buffer, or None; malformed ones are dropped and reported."""
+        buffer = self._buffer
         while True:
-            ends = [i for i in (self._buffer.find(t) for t in _TERMINATORS) if i >= 0]
-            if not ends:
-                if len(self._buffer) > MAX_LINE_BYTES:
-                    self._malformed(self._buffer[:40].decode("ascii", "replace"))
-                    self._buffer.clear()
+            end = buffer.find(b"\r")
+            bell = buffer.find(b"\x07", 0, end if end >= 0 else len(buffer))  # an adapter's error answer
+            if bell >= 0:
+                end = bell
+            if end < 0:
+                if len(buffer) > MAX_LINE_BYTES:
+                    self._malformed(buffer[:40].decode("ascii", "replace"))
+                    buffer.clear()
                 return None
-            end = min(ends) + 1
-            raw = bytes(self._buffer[:end])
-            del self._buffer[:end]
-            line = raw.decode("ascii", "replace")
+            line = buffer[:end + 1].decode("ascii", "replace")
+            del buffer[:end + 1]
             if (line[0] not in _FRAME_STARTS and line[0] not in _RESPONSE_STARTS) or (
                     line[0] in _FRAME_STARTS and not well_formed_frame_line(line)):
                 self._malformed(line)
@@ -118,9 +170,6 @@ class FastSlcanBus(slcanBus):
     def send_batch(self, messages, timeout: Optional[float]) -> None:
         """Classic data frames in one write (the outputs of one sample: one system call instead of three);
         anything else goes through python-can's ``send``."""
-        port = self.serialPortOrig
-        if timeout != port.write_timeout:
-            port.write_timeout = timeout
         lines = []
         for m in messages:
             if m.is_remote_frame or m.is_fd:
@@ -129,7 +178,32 @@ class FastSlcanBus(slcanBus):
             head = f"T{m.arbitration_id:08X}{m.dlc:d}" if m.is_extended_id else f"t{m.arbitration_id:03X}{m.dlc:d}"
             lines.append(head + m.data.hex().upper() + "\r")
         if lines:
-            port.write("".join(lines).encode())
+            self.write_lines("".join(lines).encode(), timeout)
+
+    def send_standard_frames(self, payloads, timeout: Optional[float]) -> None:
+        """Classic standard-id data frames given as (id, data) pairs, in one write (``CanCodec.output_payloads``)."""
+        heads = self._heads
+        lines = []
+        for frame_id, data in payloads:
+            head = heads.get((frame_id, len(data)))
+            if head is None:
+                head = heads[(frame_id, len(data))] = f"t{frame_id:03X}{len(data):d}"
+            lines.append(head + data.hex().upper() + "\r")
+        self.write_lines("".join(lines).encode(), timeout)
+
+    def write_lines(self, data: bytes, timeout: Optional[float]) -> None:
+        """Whole lines to the adapter: one ``os.write`` when the kernel takes them all (the usual case); a
+        write the kernel takes only part of, or none of, is finished by pyserial's, which waits up to
+        ``timeout`` and raises ``SerialTimeoutException`` (the link counts tx_overflow) — never half a line."""
+        try:
+            written = os.write(self._fd, data)
+        except BlockingIOError:
+            written = 0
+        if written < len(data):
+            port = self.serialPortOrig
+            if timeout != port.write_timeout:
+                port.write_timeout = timeout
+            port.write(data[written:])
 
     def _write(self, string: str) -> None:
         self.serialPortOrig.write(string.encode() + self.LINE_TERMINATOR)

@@ -7,6 +7,7 @@ Fault codes match ``VAL_ 528 last_fault`` in protocol/imuedge.dbc, so the health
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 FAULT_CODES = {"unknown_id": 1, "bad_dlc": 2, "lost_samples": 3, "duplicate": 4, "out_of_order": 5, "time_jump": 6,
                "non_finite": 7, "saturated": 8, "missing_half": 9, "bus_error": 10, "stale": 11, "step_failed": 12,
@@ -32,12 +33,15 @@ class Health:
         self.last_fault = 0
         self.last_latency_us = 0.0
 
-    def fault(self, kind: str, amount: int = 1, detail: str = "") -> None:
+    def fault(self, kind: str, amount: int = 1, detail: str | Callable[[], str] = "") -> None:
+        """``detail``: text for the log line, or a function that makes it — called only when the line is
+        written (a fault that can repeat on every sample must not format a message on every sample)."""
         before = self.counts[kind]
         self.counts[kind] = before + amount
         self.last_fault = FAULT_CODES[kind]
         if _crosses_power_of_ten(before, before + amount):
-            log.warning("%s: %d so far%s", kind, before + amount, f" ({detail})" if detail else "")
+            text = detail() if callable(detail) else detail
+            log.warning("%s: %d so far%s", kind, before + amount, f" ({text})" if text else "")
 
     def contained(self, kind: str, exc: BaseException) -> None:
         """An exception caught at a stage boundary of the loop: counted as ``kind``, logged with its traceback

@@ -144,19 +144,24 @@ class CanCodec:
     # --- runtime outputs ------------------------------------------------------------------
     def encode_outputs(self, counter: int, rate_rad_s, quat_wxyz, position_m) -> list[can.Message]:
         """The rate, attitude and (where known) position frames; values clipped to the DBC's ranges."""
+        return [can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+                for frame_id, data in self.output_payloads(counter, rate_rad_s, quat_wxyz, position_m)]
+
+    def output_payloads(self, counter: int, rate_rad_s, quat_wxyz, position_m) -> list[tuple[int, bytes]]:
+        """``encode_outputs`` as (standard frame id, data) pairs: what the slcan path writes, with no
+        ``can.Message`` built per frame (three a sample at 500 Hz)."""
         limit = self.gyro_limit_rad_s
         r = [min(max(x, -limit), limit) for x in _floats(rate_rad_s)]
         c = counter % self.counter_modulo
         q_low, q_high = self.quat_range
         q = [min(max(x, q_low), q_high) for x in _floats(quat_wxyz)]
-        frames = [can.Message(arbitration_id=self.rate.frame_id, data=self._pack_rate.encode((c, *r)), is_extended_id=False),
-                  can.Message(arbitration_id=self.attitude.frame_id, data=self._pack_attitude.encode(q), is_extended_id=False)]
+        payloads = [(self.rate.frame_id, self._pack_rate.encode((c, *r))),
+                    (self.attitude.frame_id, self._pack_attitude.encode(q))]
         if position_m is not None:
             p_low, p_high = self.position_range_m
             p = [min(max(x, p_low), p_high) for x in _floats(position_m)]
-            frames.append(can.Message(arbitration_id=self.position.frame_id, data=self._pack_position.encode((c, *p)),
-                                      is_extended_id=False))
-        return frames
+            payloads.append((self.position.frame_id, self._pack_position.encode((c, *p))))
+        return payloads
 
     def encode_health(self, mode: str, last_fault: int, frames_ok: int, faults: int, latency_us: float,
                       state_resets: int) -> can.Message:

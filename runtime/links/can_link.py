@@ -109,7 +109,12 @@ class CanLink(Link):
             low, high = self.codec.position_range_m
             p0, p1, p2 = position_m
             if not (low <= p0 <= high and low <= p1 <= high and low <= p2 <= high):
-                self.health.fault("position_clipped", detail=f"{list(position_m)} m beyond the frame's ±{high:g} m")
+                self.health.fault("position_clipped", detail=lambda: f"{list(position_m)} m beyond the frame's ±{high:g} m")
+        if self._fast_slcan and self.logger is None:  # the per-sample path: no can.Message unless a log takes it
+            if self.connected:
+                self._transmit(self.bus.send_standard_frames,
+                               self.codec.output_payloads(counter, rate_rad_s, quat_wxyz, position_m))
+            return
         self._send(self.codec.encode_outputs(counter, rate_rad_s, quat_wxyz, position_m))
 
     def send_health(self, health) -> None:
@@ -135,11 +140,18 @@ class CanLink(Link):
                     break
         if not self.connected:
             return
-        try:
-            if self._fast_slcan:
-                self.bus.send_batch(messages, SEND_TIMEOUT_S)
+        if self._fast_slcan:
+            self._transmit(self.bus.send_batch, messages)
+            return
+        for m in messages:
+            if not self._transmit(self.bus.send, m):
                 return
-            for m in messages:
-                self.bus.send(m, timeout=SEND_TIMEOUT_S)
+
+    def _transmit(self, send, frames) -> bool:
+        """``send(frames, timeout)``; a frame the port cannot take in time is counted as tx_overflow (False)."""
+        try:
+            send(frames, SEND_TIMEOUT_S)
+            return True
         except KNOWN_FAILURES as exc:
             self.health.fault("tx_overflow", detail=f"send: {exc}")
+            return False
