@@ -70,6 +70,7 @@ class FileRole(str, Enum):
     STREAMING_STEP = "streaming_step"
     STREAMING_STEP_INT8 = "streaming_step_int8"
     SEQUENCE = "sequence"
+    GOLDEN = "golden_vectors"  # frames and PyTorch outputs for them (imuedge verify)
 
     @staticmethod
     def step_for(precision: Precision | str) -> FileRole:
@@ -183,6 +184,7 @@ class FileEntry:
     dynamic_ops: tuple[str, ...] | None = None
     size_ratio_vs_float: float | None = None
     parity_vs_float: dict[str, Any] | None = None
+    golden: dict[str, Any] | None = None  # golden vectors: frames, spans, tolerances (float_max_abs, int8_max_abs)
     sha256: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
@@ -433,11 +435,29 @@ def _file_entry(name: str, value: Any, where: str) -> FileEntry:
     parity = e.raw("parity_vs_float", None)
     if parity is not None and not isinstance(parity, dict):
         raise e.error("parity_vs_float", "an object")
+    golden = _golden_record(e)
     entry = FileEntry(role=e.choice("role", FileRole), chunk_frames=e.integer("chunk_frames", 1, optional=True),
                       note=e.text("note", optional=True), quantized_from=e.text("quantized_from", optional=True),
-                      size_ratio_vs_float=ratio, parity_vs_float=parity, sha256=e.text("sha256", optional=True), **ops)
+                      size_ratio_vs_float=ratio, parity_vs_float=parity, golden=golden,
+                      sha256=e.text("sha256", optional=True), **ops)
     e.done()
     return entry
+
+
+def _golden_record(e: _Fields) -> dict[str, Any] | None:
+    """The golden entry's record; its tolerances are what verify trusts, so their types are checked here."""
+    golden = e.raw("golden", None)
+    if golden is None:
+        return None
+    if not isinstance(golden, dict):
+        raise e.error("golden", "an object")
+    if type(golden.get("float_max_abs")) not in (int, float) or not golden["float_max_abs"] > 0:
+        raise e.error("golden.float_max_abs", "a positive number")
+    int8 = golden.get("int8_max_abs", {})
+    if not isinstance(int8, dict) or not all(
+            isinstance(per, dict) and all(type(t) in (int, float) and t > 0 for t in per.values()) for per in int8.values()):
+        raise e.error("golden.int8_max_abs", "an object {int8 file: {output: positive number}}")
+    return golden
 
 
 def _source_checkpoint(f: _Fields) -> SourceCheckpoint:
@@ -524,6 +544,10 @@ def _check_consistency(m: Manifest, where: str) -> None:
             raise ModelError(f"{where}: files.{name}: chunk_frames is required on streaming steps and only there")
         if entry.role is FileRole.STREAMING_STEP_INT8 and entry.quantized_from not in m.files:
             raise ModelError(f"{where}: files.{name}: quantized_from {entry.quantized_from!r} is not a file of this manifest")
+        if (entry.role is FileRole.GOLDEN) != (entry.golden is not None):
+            raise ModelError(f"{where}: files.{name}: the golden record is required on golden_vectors files and only there")
+    if sum(e.role is FileRole.GOLDEN for e in m.files.values()) > 1:
+        raise ModelError(f"{where}: more than one golden_vectors file")
 
 
 def write_manifest_hash(directory: str | Path) -> Path:

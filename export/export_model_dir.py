@@ -2,8 +2,8 @@
 
 ``model.onnx`` is the T = 1 step, ``model.T{n}.onnx`` the chunked steps, ``model.sequence.onnx``
 the whole-recording graph (dynamic frame axis, state starting at its initial value) for offline
-evaluation. Every file passes ``onnx.checker``. Gyro denoisers and DPI-LSTM (the checkpoint's form,
-stateful or window) are supported.
+evaluation, ``golden.npz`` the golden vectors ``imuedge verify`` checks on the vehicle. Every ONNX file
+passes ``onnx.checker``. Gyro denoisers and DPI-LSTM (the checkpoint's form, stateful or window) are supported.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import torch
 from imuedge.core.atomic_files import replacing_directory
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import (
+    MANIFEST_FILE,
     FileEntry,
     FileRole,
     IncrementForm,
@@ -29,10 +30,12 @@ from imuedge.core.manifest import (
     SourceCheckpoint,
     StateSpec,
     TensorSpec,
+    read_manifest,
 )
 from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
+from imuedge.export.golden_vectors import write_golden_vectors
 from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, trace_to_onnx
 from imuedge.train.checkpoint import load_model
 
@@ -111,4 +114,6 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
             deploy_gate=gate,
         )
         manifest.write(staging)
-    return manifest
+    # after the swap: the golden vectors are computed from the directory as the runtime will open it
+    write_golden_vectors(out, model_path)
+    return read_manifest(out / MANIFEST_FILE)

@@ -21,6 +21,7 @@ from imuedge.core.errors import ModelError
 from imuedge.core.manifest import FileEntry, FileRole, ModelKind
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
+from imuedge.export.golden_vectors import renew_int8_tolerances
 from imuedge.export.streaming_run import stream_outputs
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.training_data import model_input
@@ -133,4 +134,5 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
                                  "calibration_spread_over_frames": total_frames,
                                  "test_data": str(test_data)})
         manifest.with_files(added).write(staging)
+    renew_int8_tolerances(directory.path)  # what verify allows each int8 file, measured on the golden frames
     return added

@@ -114,6 +114,33 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from imuedge.runtime.verify_model import format_verify, verify_model
+
+    report = verify_model(args.model, args.save_outputs)
+    print(json.dumps(report, indent=1) if args.json else format_verify(report))
+    return 0 if report["passed"] else 1
+
+
+def _cmd_bundle(args: argparse.Namespace) -> int:
+    from imuedge.bundle import build_bundle
+
+    result = build_bundle(args.model, args.config, args.platform, args.out, args.python)
+    print(f"wrote {result['out']}: {result['bytes'] / 1e6:.1f} MB, {len(result['wheels'])} wheels for {result['platform']} / "
+          f"Python {result['python']}; on the vehicle: tar xzf {result['out']} && sudo imuedge-bundle/install.sh")
+    return 0
+
+
+def _cmd_golden(args: argparse.Namespace) -> int:
+    from imuedge.export.golden_vectors import write_golden_vectors
+
+    entry = write_golden_vectors(args.model)
+    g = entry.golden
+    print(f"wrote {args.model}/golden.npz: {g['frames']} frames ({g['source']}); int8 tolerances: "
+          + (", ".join(f"{f} {max(t.values()):.2e}" for f, t in g["int8_max_abs"].items()) or "no int8 files"))
+    return 0
+
+
 def _cmd_quantize(args: argparse.Namespace) -> int:
     from imuedge.export.quantize import quantize_model_dir
 
@@ -343,6 +370,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-worse", action="store_true",
                    help="export even if the model's test metric is worse than the no-model baseline (recorded in the manifest)")
     p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("verify", help="on the vehicle: stream the model's golden vectors through every step file, "
+                                      "check them against PyTorch's outputs, time each step (no torch needed)")
+    p.add_argument("--model", required=True, help="model directory (as shipped, or unpacked from `imuedge bundle`)")
+    p.add_argument("--save-outputs", default=None, metavar="FILE.npz", help="every file's outputs, to compare machines")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser("bundle", help="one archive that installs the runtime, a model and its config on a vehicle with no network")
+    p.add_argument("--model", required=True, help="model directory (models/*/onnx)")
+    p.add_argument("--config", required=True, help="runtime config (configs/runtime_*.yaml)")
+    p.add_argument("--platform", choices=["aarch64", "x86_64"], default="aarch64")
+    p.add_argument("--python", default="3.11", help="the vehicle's Python (major.minor), default 3.11 (Debian 12)")
+    p.add_argument("--out", required=True, help="the archive (.tar.gz)")
+    p.set_defaults(func=_cmd_bundle)
+
+    p = sub.add_parser("golden", help="add (or renew) a model directory's golden vectors (export does this itself)")
+    p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
+    p.set_defaults(func=_cmd_golden)
 
     p = sub.add_parser("quantize", help="add an int8 twin of every streaming step (static QDQ Conv, dynamic LSTM)")
     p.add_argument("--model", required=True, help="model directory written by `imuedge export`")

@@ -1,0 +1,115 @@
+"""Golden vectors: frames every model directory carries with the PyTorch float model's outputs for them, so
+``imuedge verify`` on the vehicle proves that the files and onnxruntime *there* compute what was trained here.
+
+The frames are the model's input (after its input conventions: rest-calibrated where it is), made by the
+project's simulator at the model's sample rate — a racing-quadrotor flight from the MPU-9250 error model,
+not the training data: BROAD and TUM-VI are not ours to ship, not even in pieces. They hold the three things
+a step must get right: a still start (the rest window), fast motion (the flight reaches several rad/s), and a
+gap of ``GAP_S`` in which the last frame is repeated, as the runtime fills a short gap. The PyTorch outputs
+are the reference for every step file (T = 1, chunked, float, int8); the tolerances are in the manifest's
+entry for ``golden.npz``: 1e-5 for float, and for int8 what quantization measured (see ``int8_tolerances``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imuedge.core.atomic_files import replacing_directory
+from imuedge.core.golden_file import GOLDEN_FILE, INPUT_KEY, output_key, read_golden
+from imuedge.core.manifest import FileEntry, FileRole
+from imuedge.core.model_directory import ModelDirectory, open_model_directory
+from imuedge.core.onnx_session import open_session
+from imuedge.export.streaming_run import stream_outputs
+
+GOLDEN_SEED = 20261215
+REST_S, FLIGHT_S = 2.0, 8.0  # the rest window is 1 s (REST_WINDOW_S); the quadrotor is at full speed after ~3 s
+MIN_FRAMES = 2000  # a slow model (100 Hz) flies longer
+GAP_S, GAP_AT = 0.1, 0.7  # 0.1 s held, 70 % of the way through (in fast flight)
+FLOAT_TOLERANCE = 1e-5
+INT8_MARGIN = 1.25  # over the largest int8 error measured at quantization: other CPUs' int8 kernels round differently
+
+
+def golden_frames(rate_hz: float, rest_calibration: bool, rest_window_s: float) -> tuple[np.ndarray, dict[str, Any]]:
+    """(frames [N, 6] float32, where the rest, the motion and the gap are) at ``rate_hz``."""
+    from imuedge.firmware_sim.generate import simulate_sequence
+    from imuedge.firmware_sim.imu_error_model import draw_unit
+    from imuedge.firmware_sim.scenarios import scenario
+    from imuedge.train.training_data import model_input
+
+    uav = scenario("uav")
+    spec = dataclasses.replace(uav.imu(), rate_hz=rate_hz)
+    at_rate = dataclasses.replace(uav, imu=lambda: spec, rest_s=REST_S)
+    seeds = np.random.SeedSequence(GOLDEN_SEED)
+    unit_seed, flight_seed = seeds.spawn(2)
+    unit = draw_unit(spec, np.random.default_rng(unit_seed))
+    duration_s = max(REST_S + FLIGHT_S, MIN_FRAMES / rate_hz)
+    recording = simulate_sequence(at_rate, duration_s / 60.0, flight_seed, unit, None, "golden")
+    imu = model_input(recording, rest_calibration, rest_window_s).imu.astype(np.float32)
+    gap_start, gap_frames = int(GAP_AT * len(imu)), max(1, int(round(GAP_S * rate_hz)))
+    imu[gap_start:gap_start + gap_frames] = imu[gap_start - 1]
+    spans = {"frames": len(imu), "rest_frames": int(REST_S * rate_hz), "gap_start_frame": gap_start,
+             "gap_frames": gap_frames, "peak_rate_rad_s": float(np.abs(imu[:, :3]).max()),
+             "source": f"imuedge simulator, uav flight at {rate_hz:g} Hz, seed {GOLDEN_SEED}"}
+    return imu, spans
+
+
+def int8_tolerances(directory: ModelDirectory, imu: np.ndarray, reference: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """{int8 file: {output: max |error| allowed against PyTorch float}}: the largest of what quantization measured
+    on its test frames and what the file gives on the golden frames here, times ``INT8_MARGIN``; never below
+    the float tolerance (a model whose int8 twin is as exact as float is not held to less than float)."""
+    manifest, out = directory.manifest, {}
+    for name, entry in manifest.files.items():
+        if entry.role is not FileRole.STREAMING_STEP_INT8:
+            continue
+        outputs = stream_outputs(open_session(directory.path / name), manifest, imu, entry.chunk_frames)[0]
+        measured = (entry.parity_vs_float or {}).get("outputs", {})
+        out[name] = {o: max(FLOAT_TOLERANCE, INT8_MARGIN * max(float(np.max(np.abs(v - reference[o][:len(v)]))),
+                                                               float(measured.get(o, {}).get("max_abs", 0.0))))
+                     for o, v in outputs.items()}
+    return out
+
+
+def golden_entry(directory: ModelDirectory, imu: np.ndarray, reference: dict[str, np.ndarray],
+                 spans: dict[str, Any]) -> FileEntry:
+    spans = {k: v for k, v in spans.items() if k not in ("float_max_abs", "int8_max_abs")}
+    return FileEntry(FileRole.GOLDEN, note="model-input frames and the PyTorch float outputs for them (imuedge verify)",
+                     golden={**spans, "float_max_abs": FLOAT_TOLERANCE,
+                             "int8_max_abs": int8_tolerances(directory, imu, reference)})
+
+
+def renew_int8_tolerances(model_dir: str | Path) -> FileEntry | None:
+    """After ``imuedge quantize`` replaced the int8 files: their tolerances measured again on the golden frames
+    (the frames and PyTorch outputs stay as exported; no torch needed). None where there are no golden vectors."""
+    directory = open_model_directory(model_dir)
+    golden = read_golden(directory)
+    if golden is None:
+        return None
+    imu, reference, record = golden
+    entry = golden_entry(directory, imu, reference, record)
+    name = next(n for n, e in directory.manifest.files.items() if e.role is FileRole.GOLDEN)
+    with replacing_directory(directory.path, keep_existing_files=True) as staging:
+        directory.manifest.with_files({name: entry}).write(staging)
+    return entry
+
+
+def write_golden_vectors(model_dir: str | Path, checkpoint_dir: str | Path | None = None) -> FileEntry:
+    """Add (or renew) ``golden.npz`` in a model directory and list it in the manifest; the directory is
+    swapped in whole, so a failure leaves it as it was."""
+    from imuedge.export.parity import pytorch_outputs, source_checkpoint
+    from imuedge.train.checkpoint import load_model
+
+    directory = open_model_directory(model_dir)
+    manifest = directory.manifest
+    model, checkpoint = load_model(checkpoint_dir or source_checkpoint(directory))
+    conventions = manifest.input_conventions
+    imu, spans = golden_frames(manifest.sample_rate_hz, conventions.rest_calibration, conventions.rest_window_s)
+    reference = {name: value.astype(np.float32) for name, value in pytorch_outputs(model, checkpoint, imu).items()}
+    entry = golden_entry(directory, imu, reference, spans)
+    with replacing_directory(directory.path, keep_existing_files=True) as staging:
+        np.savez(staging / GOLDEN_FILE, **{INPUT_KEY: imu}, **{output_key(n): v for n, v in reference.items()})
+        manifest.with_files({GOLDEN_FILE: entry}).write(staging)
+    return entry

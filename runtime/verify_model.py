@@ -1,0 +1,102 @@
+"""``imuedge verify --model DIR``: on the vehicle, before the first run — do this machine's onnxruntime and these
+files compute what was trained?
+
+The directory is opened as the runtime opens it (the manifest's own sha256, the sha256 of every file: a
+changed byte is refused naming the file). Its golden vectors (``golden.npz``: model-input frames with the
+PyTorch float outputs for them) are streamed through every step file — T = 1 and chunked, float and int8 —
+with the state carried, as the runtime steps. Each output is compared with PyTorch's over the valid frames
+(after ``warmup_frames``): float within the recorded ``float_max_abs`` (1e-5), int8 within the tolerance
+recorded for that file at quantization. Each call is timed (p50 / p99 on this machine). One verdict; any
+failure names the file and the output.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imuedge.core.errors import ModelError
+from imuedge.core.golden_file import read_golden
+from imuedge.core.manifest import FileRole
+from imuedge.core.model_directory import ModelDirectory, open_model_directory
+from imuedge.core.onnx_session import open_session
+from imuedge.core.stateful_step import StatefulStep
+
+_PRECISION = {FileRole.STREAMING_STEP: "float", FileRole.STREAMING_STEP_INT8: "int8"}
+
+
+def _stream_timed(directory: ModelDirectory, name: str, imu: np.ndarray, chunk: int
+                  ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """({output: [frames, width]}, µs per call) for ``imu`` streamed through one step file, state carried."""
+    manifest = directory.manifest
+    step = StatefulStep(open_session(directory.path / name), manifest, chunk)
+    frames = len(imu) - len(imu) % chunk
+    outputs = {o: np.empty((frames, s.width), np.float32) for o, s in manifest.outputs.items()}
+    call_us = np.empty(frames // chunk)
+    for index, start in enumerate(range(0, frames, chunk)):
+        began = time.perf_counter_ns()
+        values = step.run(imu[None, start:start + chunk])
+        call_us[index] = (time.perf_counter_ns() - began) / 1e3
+        for o, value in zip(step.output_names, values):
+            outputs[o][start:start + chunk] = value[0]
+    return outputs, call_us
+
+
+def _tolerances(name: str, role: FileRole, record: dict[str, Any], outputs: list[str]) -> dict[str, float]:
+    if role is FileRole.STREAMING_STEP:
+        return {o: float(record["float_max_abs"]) for o in outputs}
+    recorded = record.get("int8_max_abs", {}).get(name)
+    if recorded is None or set(recorded) != set(outputs):
+        raise ModelError(f"{name}: no int8 tolerance recorded for it in the golden entry (re-run `imuedge quantize`, "
+                         "which records one)")
+    return {o: float(recorded[o]) for o in outputs}
+
+
+def verify_model(model_dir: str | Path, outputs_to: str | Path | None = None) -> dict[str, Any]:
+    """The report; ``passed`` is the verdict. ModelError when the directory cannot be trusted at all (a file
+    altered or missing, no golden vectors). ``outputs_to``: every file's outputs saved as ``.npz`` (to compare
+    one machine's with another's)."""
+    directory = open_model_directory(model_dir)
+    golden = read_golden(directory)
+    if golden is None:
+        raise ModelError(f"{directory.path}: no golden vectors in the manifest (re-export with `imuedge export`, or add "
+                         "them with `imuedge golden --model DIR`)")
+    imu, reference, record = golden
+    warmup = directory.manifest.warmup_frames
+    rows, saved = [], {}
+    for name, entry in directory.manifest.files.items():
+        if entry.role not in _PRECISION:
+            continue
+        tolerance = _tolerances(name, entry.role, record, directory.manifest.output_names)
+        outputs, call_us = _stream_timed(directory, name, imu, entry.chunk_frames)
+        errors = {o: float(np.max(np.abs(v[warmup:].astype(np.float64) - reference[o][warmup:len(v)])))
+                  for o, v in outputs.items()}
+        failed = [o for o, e in errors.items() if not e <= tolerance[o]]  # NaN fails
+        rows.append({"file": name, "precision": _PRECISION[entry.role], "chunk_frames": entry.chunk_frames,
+                     "frames": len(next(iter(outputs.values()))) - warmup, "max_abs_error": errors,
+                     "tolerance": tolerance, "passed": not failed, "failed_outputs": failed,
+                     "call_p50_us": float(np.percentile(call_us, 50)), "call_p99_us": float(np.percentile(call_us, 99))})
+        saved.update({f"{name}:{o}": v for o, v in outputs.items()})
+    if outputs_to is not None:
+        np.savez(outputs_to, **saved)
+    return {"model": str(directory.path), "model_kind": directory.manifest.model_kind.value, "golden": record,
+            "files": rows, "passed": bool(rows) and all(r["passed"] for r in rows)}
+
+
+def format_verify(report: dict[str, Any]) -> str:
+    g = report["golden"]
+    lines = [f"{report['model']} ({report['model_kind']}): golden vectors {g.get('frames')} frames "
+             f"(rest {g.get('rest_frames')}, gap of {g.get('gap_frames')} at {g.get('gap_start_frame')}, "
+             f"peak {g.get('peak_rate_rad_s', float('nan')):.1f} rad/s)"]
+    for r in report["files"]:
+        errors = ", ".join(f"{o} {e:.2e} ≤ {r['tolerance'][o]:.1e}" if o not in r["failed_outputs"]
+                           else f"{o} {e:.2e} > {r['tolerance'][o]:.1e} FAILED" for o, e in r["max_abs_error"].items())
+        lines.append(f"  {'ok  ' if r['passed'] else 'FAIL'} {r['file']:22s} {r['precision']:5s} T{r['chunk_frames']:<3d} "
+                     f"step p50 {r['call_p50_us']:8.1f} µs p99 {r['call_p99_us']:8.1f} µs  max |error| vs PyTorch: {errors}")
+    failed = [r["file"] for r in report["files"] if not r["passed"]]
+    lines.append("VERIFIED: every step file computes what PyTorch computed, on this machine" if report["passed"]
+                 else f"FAILED: {', '.join(failed) or 'no step files'} — do not deploy this model on this machine")
+    return "\n".join(lines)
