@@ -117,7 +117,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_verify(args: argparse.Namespace) -> int:
     from imuedge.runtime.verify_model import format_verify, verify_model
 
-    report = verify_model(args.model, args.save_outputs)
+    report = verify_model(args.model, args.save_outputs, args.max_frames)
     print(json.dumps(report, indent=1) if args.json else format_verify(report))
     return 0 if report["passed"] else 1
 
@@ -375,6 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
                                       "check them against PyTorch's outputs, time each step (no torch needed)")
     p.add_argument("--model", required=True, help="model directory (as shipped, or unpacked from `imuedge bundle`)")
     p.add_argument("--save-outputs", default=None, metavar="FILE.npz", help="every file's outputs, to compare machines")
+    p.add_argument("--max-frames", type=POSITIVE_INT, default=None,
+                   help="only the first N golden frames (under emulation; default: all)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_verify)
 

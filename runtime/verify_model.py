@@ -55,16 +55,19 @@ def _tolerances(name: str, role: FileRole, record: dict[str, Any], outputs: list
     return {o: float(recorded[o]) for o in outputs}
 
 
-def verify_model(model_dir: str | Path, outputs_to: str | Path | None = None) -> dict[str, Any]:
+def verify_model(model_dir: str | Path, outputs_to: str | Path | None = None, max_frames: int | None = None) -> dict[str, Any]:
     """The report; ``passed`` is the verdict. ModelError when the directory cannot be trusted at all (a file
     altered or missing, no golden vectors). ``outputs_to``: every file's outputs saved as ``.npz`` (to compare
-    one machine's with another's)."""
+    one machine's with another's). ``max_frames``: only the first frames (under emulation, where a step costs
+    100× more; the reference of a prefix is the prefix of the reference, the state starting where it starts)."""
     directory = open_model_directory(model_dir)
     golden = read_golden(directory)
     if golden is None:
         raise ModelError(f"{directory.path}: no golden vectors in the manifest (re-export with `imuedge export`, or add "
                          "them with `imuedge golden --model DIR`)")
     imu, reference, record = golden
+    if max_frames is not None:
+        imu = imu[:max_frames]
     warmup = directory.manifest.warmup_frames
     rows, saved = [], {}
     for name, entry in directory.manifest.files.items():
@@ -83,12 +86,13 @@ def verify_model(model_dir: str | Path, outputs_to: str | Path | None = None) ->
     if outputs_to is not None:
         np.savez(outputs_to, **saved)
     return {"model": str(directory.path), "model_kind": directory.manifest.model_kind.value, "golden": record,
-            "files": rows, "passed": bool(rows) and all(r["passed"] for r in rows)}
+            "frames_checked": len(imu), "files": rows, "passed": bool(rows) and all(r["passed"] for r in rows)}
 
 
 def format_verify(report: dict[str, Any]) -> str:
     g = report["golden"]
-    lines = [f"{report['model']} ({report['model_kind']}): golden vectors {g.get('frames')} frames "
+    checked = "" if report["frames_checked"] == g.get("frames") else f", the first {report['frames_checked']} checked"
+    lines = [f"{report['model']} ({report['model_kind']}): golden vectors {g.get('frames')} frames{checked} "
              f"(rest {g.get('rest_frames')}, gap of {g.get('gap_frames')} at {g.get('gap_start_frame')}, "
              f"peak {g.get('peak_rate_rad_s', float('nan')):.1f} rad/s)"]
     for r in report["files"]:

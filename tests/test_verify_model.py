@@ -92,3 +92,10 @@ def test_saved_outputs_are_every_files_outputs(tmp_path):
     report = verify_model(MODELS / "ugdn_sim_auv" / "onnx", tmp_path / "out.npz")
     with np.load(tmp_path / "out.npz") as saved:
         assert sorted(saved.files) == sorted(f"{r['file']}:gyr_corrected_rad_s" for r in report["files"])
+
+
+def test_a_prefix_of_the_golden_frames_is_checked_against_the_prefix_of_the_reference():
+    """What the emulated aarch64 stage runs (a step costs 50-500x there): the state starts where it starts."""
+    report = verify_model(MODELS / "dpi_lstm_window_sim_uav" / "onnx", max_frames=200)
+    assert report["passed"] and report["frames_checked"] == 200
+    assert all(r["frames"] == 200 - 39 for r in report["files"] if r["chunk_frames"] == 1)  # after the 39 warm-up frames

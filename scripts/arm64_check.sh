@@ -1,0 +1,109 @@
+#!/usr/bin/env bash
+# The vehicle is 64-bit ARM: install the aarch64 bundle with no network in an arm64 Debian root under qemu-user,
+# run `imuedge verify` on every shipped model there, compare its outputs with this machine's, and run a short
+# `imuedge run` against a replayed recording over slcan on a pty — all inside the arm64 root.
+#
+# Needs root (apt, binfmt_misc, chroot). Not skippable: anything that cannot be set up fails with its reason.
+# The root is kept in $ARM64_ROOT and reused (debootstrap ~3 min the first time); wheels need the package index.
+# Usage: scripts/arm64_check.sh [.venv/bin/python]      Writes out/arm64/ (report.json, the outputs compared).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PYTHON=${1:-.venv/bin/python}
+ROOT=${ARM64_ROOT:-/var/tmp/imuedge-arm64root}
+OUT=out/arm64
+MIRROR=${DEBIAN_MIRROR:-$(grep -hoE 'https?://[^ ]*debian[^ ]*' /etc/apt/sources.list.d/* /etc/apt/sources.list 2>/dev/null | grep -v security | head -1 || true)}
+MIRROR=${MIRROR:-http://deb.debian.org/debian}
+# golden frames per model under qemu, where a step costs 50-500x what it does here (all of them: x86 and install.sh);
+# a window-form model recomputes 40 frames per step (700 us here, ~0.35 s emulated): fewer
+EMULATED_FRAMES=${EMULATED_FRAMES:-1000}
+EMULATED_WINDOW_FRAMES=${EMULATED_WINDOW_FRAMES:-200}
+started=$(date +%s)
+fail() { echo "arm64_check: FAILED: $*" >&2; exit 1; }
+step() { echo "arm64_check [$(( $(date +%s) - started )) s]: $*"; }
+
+[ "$(id -u)" = 0 ] || fail "needs root (apt-get, binfmt_misc, chroot); this is uid $(id -u)"
+[ "$(uname -m)" = x86_64 ] || step "host is $(uname -m)"
+
+# --- qemu-user + binfmt ---------------------------------------------------------------------------------
+if ! command -v qemu-aarch64-static >/dev/null || ! command -v debootstrap >/dev/null; then
+  step "installing qemu-user-static, binfmt-support, debootstrap (apt)"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get install -y -q qemu-user-static binfmt-support debootstrap >/dev/null 2>&1 \
+    || { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q qemu-user-static binfmt-support debootstrap >/dev/null; } \
+    || fail "apt-get could not install qemu-user-static / debootstrap"
+fi
+mountpoint -q /proc/sys/fs/binfmt_misc || mount binfmt_misc -t binfmt_misc /proc/sys/fs/binfmt_misc \
+  || fail "cannot mount binfmt_misc (a container without it cannot run arm64 binaries)"
+update-binfmts --enable qemu-aarch64 >/dev/null 2>&1 || true
+grep -q enabled /proc/sys/fs/binfmt_misc/qemu-aarch64 2>/dev/null || fail "binfmt handler qemu-aarch64 not enabled"
+
+# --- the arm64 root --------------------------------------------------------------------------------------
+if [ ! -x "$ROOT/usr/bin/python3" ] || [ ! -f "$ROOT/.imuedge-root-ok" ]; then
+  step "debootstrap arm64 bookworm into $ROOT ($MIRROR)"
+  rm -rf "$ROOT"
+  debootstrap --arch=arm64 --variant=minbase --include=python3,python3-venv,python3-pip bookworm "$ROOT" "$MIRROR" \
+    > /tmp/imuedge-debootstrap.log 2>&1 || { tail -20 /tmp/imuedge-debootstrap.log >&2; fail "debootstrap failed"; }
+  touch "$ROOT/.imuedge-root-ok"
+fi
+[ "$(chroot "$ROOT" uname -m)" = aarch64 ] || fail "the root does not run as aarch64"
+ROOT_PY=$(chroot "$ROOT" python3 -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+step "arm64 root ready: Python $ROOT_PY"
+
+mounted=()
+cleanup() { for m in "${mounted[@]}"; do umount -l "$m" 2>/dev/null || true; done; }
+trap cleanup EXIT
+for m in proc dev dev/pts; do  # not /sys: onnxruntime segfaults under qemu with it mounted
+  mountpoint -q "$ROOT/$m" || { mount --bind "/$m" "$ROOT/$m"; mounted+=("$ROOT/$m"); }
+done
+
+# --- bundle → offline install → verify every shipped model -------------------------------------------------
+rm -rf "$OUT" && mkdir -p "$OUT"
+step "building the aarch64 bundle (ugdn_sim_auv + configs/runtime_auv_slcan.yaml)"
+"$PYTHON" -m imuedge.cli bundle --model models/ugdn_sim_auv/onnx --config configs/runtime_auv_slcan.yaml \
+  --platform aarch64 --python "$ROOT_PY" --out "$OUT/imuedge-aarch64.tar.gz" | tee "$OUT/bundle.txt"
+rm -rf "$ROOT/work" "$ROOT/opt/imuedge" && mkdir -p "$ROOT/work"
+tar xzf "$OUT/imuedge-aarch64.tar.gz" -C "$ROOT/work"
+step "offline install in the arm64 root (network namespace with no interfaces: pip cannot reach out)"
+if command -v unshare >/dev/null && unshare --net true 2>/dev/null; then NONET=(unshare --net); else NONET=(); fi
+# a clean environment in the root: this machine's pip settings (PIP_FIND_LINKS …) mean nothing there
+in_root() { "${NONET[@]}" chroot "$ROOT" /usr/bin/env -i PATH=/usr/local/bin:/usr/bin:/bin HOME=/root LANG=C.UTF-8 "$@"; }
+in_root /work/imuedge-bundle/install.sh /opt/imuedge | tee "$OUT/install.txt" || fail "the offline install (install.sh) failed in the arm64 root"
+
+cp -R models "$ROOT/work/models"
+mkdir -p "$ROOT/work/outputs"
+for model in models/*/onnx; do
+  name=$(basename "$(dirname "$model")")
+  frames=$("$PYTHON" -c "import json, sys; m = json.load(open(sys.argv[1])); print($EMULATED_WINDOW_FRAMES if m['form'] == 'window' else $EMULATED_FRAMES)" "$model/manifest.json")
+  step "verify $name: aarch64 (emulated) and x86_64, the first $frames golden frames"
+  in_root /opt/imuedge/venv/bin/imuedge verify --model "/work/models/$name/onnx" --json --max-frames "$frames" \
+    --save-outputs "/work/outputs/$name.aarch64.npz" > "$OUT/verify_$name.aarch64.json" 2>"$OUT/verify_$name.aarch64.log" \
+    || fail "imuedge verify failed for $name on aarch64 (see $OUT/verify_$name.aarch64.json)"
+  "$PYTHON" -m imuedge.cli verify --model "$model" --json --max-frames "$frames" --save-outputs "$OUT/$name.x86_64.npz" \
+    > "$OUT/verify_$name.x86_64.json" \
+    || fail "imuedge verify failed for $name on x86_64"
+  cp "$ROOT/work/outputs/$name.aarch64.npz" "$OUT/"
+done
+"$PYTHON" scripts/compare_arch_outputs.py "$OUT" | tee "$OUT/compare.txt" || fail "aarch64 and x86_64 outputs differ beyond tolerance"
+
+# --- a short run on the vehicle install, against a replayed recording over slcan on a pty -------------------
+step "imuedge run in the arm64 root against a replayed recording (int8, at 0.5x real time)"
+"$PYTHON" -m imuedge.cli sim generate --preset auv --sequences 2 --test-sequences 1 --minutes 0.6 --seed 7 --out "$ROOT/work/replay" >/dev/null
+in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-slcan &&
+  (/opt/imuedge/venv/bin/imuedge sim stream --replay /work/replay/auv_000.imurec.npz --interface slcan-pty \
+     --link /tmp/imuedge-slcan --speed 0.5 --linger-s 2 > /work/node.json 2>/work/node.log &) &&
+  for i in $(seq 200); do [ -e /tmp/imuedge-slcan ] && break; sleep 0.1; done &&
+  /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set estimator.precision=int8 --set stop.idle_exit_s=3 \
+     --set log.can_log=null --set log.recording=null > /work/run.json 2>/work/run.log' \
+  || { tail -20 "$ROOT/work/run.log" >&2; fail "imuedge run failed in the arm64 root"; }
+cp "$ROOT/work/run.json" "$OUT/run.aarch64.json"
+"$PYTHON" - "$OUT/run.aarch64.json" <<'EOF' || fail "the arm64 run lost samples or did not run the model"
+import json, sys
+s = json.load(open(sys.argv[1]))
+h = s["health"]
+print(f"arm64 run: {h['samples_ok']} samples, lost {h['lost_samples']}, outputs sent {h['outputs_sent']}, "
+      f"fallback steps {h['fallback_steps']}, deadline misses {h['deadline_miss']}, torch loaded: {s['torch_loaded']}, "
+      f"latency p50 {s.get('latency_us', {}).get('p50', float('nan')):.0f} µs (emulated: means nothing for the vehicle)")
+assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] > 0 and not s["torch_loaded"], h
+EOF
+step "done in $(( $(date +%s) - started )) s"
+echo "{\"seconds\": $(( $(date +%s) - started )), \"root_python\": \"$ROOT_PY\"}" > "$OUT/stage.json"
