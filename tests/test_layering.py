@@ -1,5 +1,6 @@
 """The import direction of the stages, read from the source (every import, at module level or inside a
-function): core ← runtime, firmware_sim, train; train ← export; the application modules (imuedge.cli,
+function): core ← runtime, firmware_sim, train; train, firmware_sim ← export (its golden vectors are a simulated
+flight); the application modules (imuedge.cli,
 demo, live_session, live_bench) are imported by no stage. runtime/ and firmware_sim/ never import torch."""
 
 import ast
@@ -14,7 +15,7 @@ ALLOWED = {  # stage → the imuedge packages it may import
     "runtime": {"core", "runtime"},
     "firmware_sim": {"core", "firmware_sim"},
     "train": {"core", "train"},
-    "export": {"core", "train", "export"},
+    "export": {"core", "train", "firmware_sim", "export"},  # firmware_sim: the golden vectors' simulated flight
 }
 NEVER_TORCH = {"core", "runtime", "firmware_sim"}
 
