@@ -107,8 +107,12 @@ def _check_parity(result, out):
     manifest = json.loads((out / "manifest.json").read_text())
     import onnx
 
-    for name in manifest["files"]:  # float steps, sequence model and int8 twins alike
-        onnx.checker.check_model(str(out / name), full_check=True)
+    for name, entry in manifest["files"].items():  # float steps, sequence model and int8 twins alike
+        if entry["role"] != "golden_vectors":
+            onnx.checker.check_model(str(out / name), full_check=True)
+    from imuedge.runtime.verify_model import verify_model
+
+    assert verify_model(out)["passed"]  # the golden vectors export wrote, with the int8 tolerances quantize renewed
     return manifest
 
 

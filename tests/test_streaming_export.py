@@ -83,9 +83,11 @@ def test_export_command_writes_checked_onnx_and_a_manifest_with_hashes(miscalibr
     assert manifest["schema_version"] == 1 and manifest["model_kind"] == "ugdn"
     assert manifest["chunk_sizes"] == [1, 10] and manifest["receptive_field_frames"] == 133
     assert [s["shape"] for s in manifest["state"]] == [[1, 6, 6], [1, 16, 24], [1, 64, 96], [1, 128, 6], [2, 1, 3], [2, 1, 3]]
+    assert [n for n, e in manifest["files"].items() if e["role"] == "golden_vectors"] == ["golden.npz"]
     for name, entry in manifest["files"].items():
         assert entry["sha256"] == sha256_file(tmp_path / "dir" / name)
-        onnx.checker.check_model(str(tmp_path / "dir" / name), full_check=True)
+        if entry["role"] != "golden_vectors":
+            onnx.checker.check_model(str(tmp_path / "dir" / name), full_check=True)
 
 
 def _exported_dir(tmp_path):
