@@ -61,10 +61,9 @@ def main() -> None:
     print(f"{model}: {nodes:.0f} nodes run per step (after onnxruntime's graph optimisation)")
     print(f"  whole call, mean {plain_us:.1f} µs (profiling on: {profiled_us:.1f}); floor {floor_us:.1f} µs")
     print(f"  kernels {kernels:.1f} µs per step: " + ", ".join(f"{op} {us:.1f}" for op, us in per_run.items()))
-    lstm = per_run.get("LSTM", 0.0)
-    print(f"  LSTM + Conv kernels {lstm + per_run.get('Conv', 0.0):.1f} µs; every other kernel {kernels - lstm - per_run.get('Conv', 0.0):.1f} µs; "
+    heavy = per_run.get("LSTM", 0.0) + per_run.get("Conv", 0.0)
+    print(f"  LSTM + Conv kernels {heavy:.1f} µs; every other kernel {kernels - heavy:.1f} µs; "
           f"call minus kernels {profiled_us - kernels:.1f} µs")
-
 
 if __name__ == "__main__":
     main()
