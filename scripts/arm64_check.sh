@@ -11,7 +11,9 @@ cd "$(dirname "$0")/.."
 PYTHON=${1:-.venv/bin/python}
 ROOT=${ARM64_ROOT:-/var/tmp/imuedge-arm64root}
 OUT=out/arm64
-MIRROR=${DEBIAN_MIRROR:-$(grep -hoE 'https?://[^ ]*debian[^ ]*' /etc/apt/sources.list.d/* /etc/apt/sources.list 2>/dev/null | grep -v security | head -1 || true)}
+# the mirror apt uses here (deb822 "URIs:" or one-line "deb" entries; not comments, not the security archive)
+MIRROR=${DEBIAN_MIRROR:-$(grep -hE '^(URIs:|deb )' /etc/apt/sources.list.d/* /etc/apt/sources.list 2>/dev/null \
+  | grep -v security | grep -oE 'https?://[^ ]+' | head -1 || true)}
 MIRROR=${MIRROR:-http://deb.debian.org/debian}
 # golden frames per model under qemu, where a step costs 50-500x what it does here (all of them: x86 and install.sh);
 # a window-form model recomputes 40 frames per step (700 us here, ~0.35 s emulated): fewer
