@@ -7,7 +7,8 @@ model outputs the corrections to the runtime's own preintegration of those frame
 (``delta_p_correction_m``, ``delta_v_correction_m_s``, ``delta_rotvec_correction_rad``, each [1, T, 3];
 ``core.window_increments``): the preintegration stays outside the graph, one cheap float update a sample.
 
-- **stateful**: the encoder's h and c (each [layers, 1, hidden]) are the state; one LSTM step a frame.
+- **stateful**: each encoder layer's h and c (each [1, 1, hidden]) are the state; one LSTM step a frame.
+  Its steps are built from the weights (``compact_step``), not traced.
 - **window**: the last W−1 raw frames are the state (``window_buffer`` [1, W−1, 6]); every frame
   the W-frame window ending there is run from zero LSTM state (W LSTM steps a frame). The buffer
   starts as zeros, so the first W−1 outputs are warm-up (``warmup_frames``), not estimates.
@@ -19,6 +20,7 @@ import torch
 from torch import nn
 
 from imuedge.core.window_increments import ABSOLUTE_OUTPUTS, RESIDUAL_OUTPUTS
+from imuedge.export.compact_step import dpi_stateful_step_model, lstm_state_names
 from imuedge.export.streaming_onnx import Graph
 
 
@@ -29,16 +31,6 @@ def dpi_output_names(model) -> dict[str, int]:
 
 def _split(translation: torch.Tensor, rotation: torch.Tensor):
     return translation[..., :3], translation[..., 3:], rotation
-
-
-class _StatefulStep(nn.Module):
-    def __init__(self, model):
-        super().__init__()
-        self.model = model
-
-    def forward(self, imu, h, c):
-        translation, quat, _, (h, c) = self.model.forward_sequence(imu, (h, c))
-        return (*_split(translation, quat), h, c)
 
 
 class _StatefulSequence(nn.Module):
@@ -89,8 +81,8 @@ def dpi_graph(model, form: str, role: str) -> Graph:
     if form == "stateful":
         if role == "sequence":
             return Graph(_StatefulSequence(model), outputs)
-        h, c = model.initial_state(1)
-        return Graph(_StatefulStep(model), outputs, {"lstm_h": h, "lstm_c": c})
+        state = {name: torch.zeros(1, 1, model.hidden) for name in lstm_state_names(model.layers)}
+        return Graph(model, outputs, state, build=lambda frames: dpi_stateful_step_model(model, outputs, frames))
     warmup = model.window_frames - 1
     if role == "sequence":
         return Graph(_WindowSequence(model), outputs, warmup_frames=warmup)

@@ -36,7 +36,7 @@ from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.golden_vectors import write_golden_vectors
-from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, trace_to_onnx
+from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, write_onnx
 from imuedge.train.checkpoint import load_model
 
 DEFAULT_CHUNKS = (1, 10)
@@ -59,7 +59,7 @@ def _graph(model, checkpoint: dict, role: str) -> Graph:
 
 
 def _write_checked(graph: Graph, path: Path, frames: int, dynamic: bool = False) -> None:
-    trace_to_onnx(graph, path, frames, dynamic)
+    write_onnx(graph, path, frames, dynamic)
     onnx.checker.check_model(str(path), full_check=True)
 
 

@@ -13,7 +13,7 @@ pytest.importorskip("onnxruntime")
 
 from imuedge.cli import main  # noqa: E402
 from imuedge.export.dpi_onnx import dpi_graph  # noqa: E402
-from imuedge.export.streaming_onnx import trace_to_onnx  # noqa: E402
+from imuedge.export.streaming_onnx import write_onnx  # noqa: E402
 from imuedge.train.models.dpi_lstm import DpiLstm  # noqa: E402
 
 FLOAT_TOLERANCE = 1e-5
@@ -63,7 +63,7 @@ def _offline(model, imu, form):
 def test_dpi_streaming_step_matches_pytorch_offline(form, chunk, tmp_path):
     model = _random_dpi(form)
     graph = dpi_graph(model, form, "step")
-    trace_to_onnx(graph, tmp_path / "step.onnx", chunk)
+    write_onnx(graph, tmp_path / "step.onnx", chunk)
     imu = _imu(600)
     streamed, offline = _stream(tmp_path / "step.onnx", imu, chunk, graph.state), _offline(model, imu, form)
     valid = slice(graph.warmup_frames, None)
@@ -76,7 +76,7 @@ def test_dpi_sequence_model_takes_any_length(form, tmp_path):
     import onnxruntime as ort
 
     model = _random_dpi(form)
-    trace_to_onnx(dpi_graph(model, form, "sequence"), tmp_path / "seq.onnx", 64, dynamic_frames=True)
+    write_onnx(dpi_graph(model, form, "sequence"), tmp_path / "seq.onnx", 64, dynamic_frames=True)
     session = ort.InferenceSession(str(tmp_path / "seq.onnx"), providers=["CPUExecutionProvider"])
     imu = _imu(333)  # not the traced length
     out = np.concatenate(session.run(None, {"imu": imu[None]})[:3], axis=2)[0]

@@ -83,12 +83,12 @@ def test_residual_streaming_step_outputs_corrections_that_match_pytorch(form, tm
     import onnxruntime as ort
 
     from imuedge.export.dpi_onnx import dpi_graph
-    from imuedge.export.streaming_onnx import trace_to_onnx
+    from imuedge.export.streaming_onnx import write_onnx
 
     model = _residual_model(form)
     graph = dpi_graph(model, form, "step")
     assert graph.outputs == RESIDUAL_OUTPUTS
-    trace_to_onnx(graph, tmp_path / "step.onnx", 1)
+    write_onnx(graph, tmp_path / "step.onnx", 1)
     session = ort.InferenceSession(str(tmp_path / "step.onnx"), providers=["CPUExecutionProvider"])
     imu = _imu(200).astype(np.float32)
     state = {f"{n}_in": v.numpy() for n, v in graph.state.items()}

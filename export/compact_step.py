@@ -1,0 +1,214 @@
+"""Streaming steps built node by node from a model's weights instead of traced: the fewest nodes per call.
+
+Why not the tracer: it writes what the Python does. For DPI-LSTM's T = 1 step that is 65 nodes, 30 after
+onnxruntime's own fusion — the [layers, 1, H] state split per layer and concatenated back, a Transpose,
+Squeeze and Reshape around each LSTM (batch-first PyTorch against sequence-first ONNX), normalisation as
+Sub/Div, each head as Reshape/Gemm/Gelu/Gemm/Reshape with its output scale as a Mul — and measured here
+(scripts/step_node_profile.py) those small nodes cost about as much as both LSTM kernels. Built here:
+
+- each LSTM layer's h and c are state tensors of their own, in ONNX's layout [1, 1, H]: no Split/Concat;
+- at T = 1 a layer's ``Y_h`` [1, 1, H] is both the next layer's input (ONNX's [T, B, H] at T = B = 1) and
+  the features the heads read: no Squeeze/Transpose/Reshape (T > 1 keeps the Transpose/Squeeze it needs);
+- DPI-LSTM: the input normalisation folded into the first LSTM's input weights (W' = W/σ, b' = b − W'μ);
+  the two heads as one MatMul (their first layers side by side), one Gelu, one block-diagonal MatMul with
+  the output scales folded in, and one Split into the three outputs;
+- gyro denoisers: BatchNorm folded into each Conv (as before), the output Ĉω·ω + s·ω̃ as one MatMul of
+  [imu, ω̃] (no Slice, no Mul); the conv shift buffers stay one tensor per block (their shapes differ).
+
+The sequence graphs stay traced (no state, one call per recording). Parity against PyTorch is tested
+exactly as for the traced steps (tests/test_export_parity.py, tests/test_streaming_export.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import onnx
+import torch
+from onnx import TensorProto, helper, numpy_helper
+
+from imuedge.core.manifest import IMU_CHANNELS, IMU_INPUT, state_input_name, state_output_name
+
+ONNX_OPSET = 17
+
+
+def lstm_state_names(layers: int) -> list[str]:
+    """Per-layer h and c, in the order the step graphs take them."""
+    return [f"lstm{layer}_{part}" for layer in range(layers) for part in ("h", "c")]
+
+
+def _array(tensor) -> np.ndarray:
+    return tensor.detach().cpu().numpy().astype(np.float32) if isinstance(tensor, torch.Tensor) else np.asarray(tensor, np.float32)
+
+
+def _onnx_gate_order(weights: np.ndarray) -> np.ndarray:
+    """PyTorch stacks LSTM gates i, f, g, o; ONNX i, o, f, c (c = PyTorch's g)."""
+    i, f, g, o = np.split(weights, 4, axis=0)
+    return np.concatenate([i, o, f, g], axis=0)
+
+
+class _GraphBuilder:
+    """Nodes, initializers and I/O of one step graph, named as the manifest's contract says."""
+
+    def __init__(self, frames: int):
+        self.frames = frames
+        self.nodes: list[onnx.NodeProto] = []
+        self.initializers: list[onnx.TensorProto] = []
+        self.inputs = [helper.make_tensor_value_info(IMU_INPUT, TensorProto.FLOAT, [1, frames, IMU_CHANNELS])]
+        self.outputs: list[onnx.ValueInfoProto] = []
+        self.state_outputs: list[onnx.ValueInfoProto] = []
+        self._count = 0
+
+    def name(self, stem: str) -> str:
+        self._count += 1
+        return f"{stem}_{self._count}"
+
+    def constant(self, stem: str, value, dtype=np.float32) -> str:
+        name = self.name(stem)
+        self.initializers.append(numpy_helper.from_array(np.asarray(value, dtype), name))
+        return name
+
+    def node(self, op: str, inputs: list[str], outputs: int | list[str] = 1, **attributes) -> list[str]:
+        names = [self.name(op.lower()) for _ in range(outputs)] if isinstance(outputs, int) else outputs
+        self.nodes.append(helper.make_node(op, inputs, names, **attributes))
+        return names
+
+    def one(self, op: str, inputs: list[str], **attributes) -> str:
+        return self.node(op, inputs, 1, **attributes)[0]
+
+    def state(self, name: str, shape: list[int]) -> tuple[str, str]:
+        """Declares state ``name``; returns (graph input, graph output) names."""
+        self.inputs.append(helper.make_tensor_value_info(state_input_name(name), TensorProto.FLOAT, shape))
+        self.state_outputs.append(helper.make_tensor_value_info(state_output_name(name), TensorProto.FLOAT, shape))
+        return state_input_name(name), state_output_name(name)
+
+    def output(self, name: str, width: int) -> str:
+        self.outputs.append(helper.make_tensor_value_info(name, TensorProto.FLOAT, [1, self.frames, width]))
+        return name
+
+    def model(self, graph_name: str) -> onnx.ModelProto:
+        graph = helper.make_graph(self.nodes, graph_name, self.inputs, self.outputs + self.state_outputs, self.initializers)
+        model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)], producer_name="imuedge")
+        onnx.checker.check_model(model, full_check=True)
+        return model
+
+    def gelu(self, x: str) -> str:
+        """Exact (erf) GELU as PyTorch's exporter writes it: onnxruntime fuses this pattern into one Gelu."""
+        scaled = self.one("Div", [x, self.constant("sqrt2", math.sqrt(2.0))])
+        erf_plus_one = self.one("Add", [self.one("Erf", [scaled]), self.constant("one", 1.0)])
+        return self.one("Mul", [self.one("Mul", [x, erf_plus_one]), self.constant("half", 0.5)])
+
+    def lstm_layers(self, lstm: torch.nn.LSTM, x_sequence_first: str, input_weight_scale=None, input_bias_shift=None) -> str:
+        """Every layer of ``lstm`` over ``x`` [T, 1, in]; each layer's h/c its own state. Returns the top layer's
+        output, [T, 1, H] (T = 1: its Y_h, which has that shape already)."""
+        hidden = lstm.hidden_size
+        x = x_sequence_first
+        for layer in range(lstm.num_layers):
+            w_input = _array(getattr(lstm, f"weight_ih_l{layer}"))
+            bias_input = _array(getattr(lstm, f"bias_ih_l{layer}"))
+            if layer == 0 and input_weight_scale is not None:  # normalisation folded in: W(x−μ)/σ = (W/σ)x − (W/σ)μ
+                w_input = w_input * input_weight_scale[None, :]
+                bias_input = bias_input + w_input @ input_bias_shift
+            bias = np.concatenate([_onnx_gate_order(bias_input), _onnx_gate_order(_array(getattr(lstm, f"bias_hh_l{layer}")))])
+            h_in, h_out = self.state(f"lstm{layer}_h", [1, 1, hidden])
+            c_in, c_out = self.state(f"lstm{layer}_c", [1, 1, hidden])
+            sequence = self.name("lstm_y") if self.frames > 1 else ""
+            self.node("LSTM", [x, self.constant("W", _onnx_gate_order(w_input)[None]),
+                               self.constant("R", _onnx_gate_order(_array(getattr(lstm, f"weight_hh_l{layer}")))[None]),
+                               self.constant("B", bias[None]), "", h_in, c_in],
+                      [sequence, h_out, c_out], hidden_size=hidden)
+            x = h_out if self.frames == 1 else self.one("Squeeze", [sequence, self.constant("axes", [1], np.int64)])
+        return x
+
+    def batch_first(self, x_sequence_first: str) -> str:
+        """[T, 1, C] → [1, T, C] (at T = 1 the same array)."""
+        return x_sequence_first if self.frames == 1 else self.one("Transpose", [x_sequence_first], perm=[1, 0, 2])
+
+
+# ---------------------------------------------------------------------------------------------- DPI-LSTM
+
+
+def _dpi_head_weights(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The heads as two matrices: first layers side by side [H, Σh], second block-diagonal [Σh, outputs] with the
+    output scales (translation σ/μ; residual rotation σ) folded in. Columns: translation (6), rotation (3 or 4)."""
+    heads = [model.position_head, model.attitude_head] if model.dual_branch else [model.joint_head]
+    first_w = np.concatenate([_array(h[0].weight) for h in heads]).T
+    first_b = np.concatenate([_array(h[0].bias) for h in heads])
+    rows = [_array(h[2].weight).T for h in heads]
+    second_w = np.zeros((sum(r.shape[0] for r in rows), sum(r.shape[1] for r in rows)), np.float32)
+    row = col = 0
+    for block in rows:
+        second_w[row:row + block.shape[0], col:col + block.shape[1]] = block
+        row, col = row + block.shape[0], col + block.shape[1]
+    second_b = np.concatenate([_array(h[2].bias) for h in heads])
+    translation = len(_array(model.translation_std))
+    rotation_scale = _array(model.rotation_std) if model.residual else np.ones(second_w.shape[1] - translation, np.float32)
+    scale = np.concatenate([_array(model.translation_std), rotation_scale])
+    shift = np.concatenate([_array(model.translation_mean), np.zeros_like(rotation_scale)])
+    return first_w, first_b, second_w * scale[None, :], second_b * scale + shift
+
+
+def dpi_stateful_step_model(model, outputs: dict[str, int], frames: int) -> onnx.ModelProto:
+    """DPI-LSTM stateful: imu [1, T, 6] and per-layer h/c → ``outputs`` [1, T, width] (residual: the three
+    corrections; absolute: Δp, Δv and the unit quaternion) and the new h/c."""
+    b = _GraphBuilder(frames)
+    std = _array(model.input_std)
+    x = IMU_INPUT if frames == 1 else b.one("Transpose", [IMU_INPUT], perm=[1, 0, 2])
+    features = b.batch_first(b.lstm_layers(model.encoder, x, 1.0 / std, -_array(model.input_mean)))
+    first_w, first_b, second_w, second_b = _dpi_head_weights(model)
+    hidden = b.gelu(b.one("Add", [b.one("MatMul", [features, b.constant("heads_w1", first_w)]), b.constant("heads_b1", first_b)]))
+    heads = b.one("Add", [b.one("MatMul", [hidden, b.constant("heads_w2", second_w)]), b.constant("heads_b2", second_b)])
+    names, widths = list(outputs), list(outputs.values())
+    if model.residual:
+        b.node("Split", [heads, b.constant("widths", widths, np.int64)], [b.output(n, w) for n, w in outputs.items()], axis=2)
+    else:  # absolute: the quaternion normalised to unit length, as quat_normalize does
+        *translation, raw_quat = b.node("Split", [heads, b.constant("widths", widths, np.int64)],
+                                        [b.output(n, w) for n, w in list(outputs.items())[:2]] + [b.name("raw_quat")], axis=2)
+        norm = b.one("ReduceL2", [raw_quat], axes=[2], keepdims=1)  # opset 17: axes an attribute
+        b.node("Div", [raw_quat, norm], [b.output(names[2], widths[2])])
+    return b.model("dpi_lstm_stateful_step")
+
+
+# ---------------------------------------------------------------------------------------------- gyro denoisers
+
+
+def gyro_state_names(model) -> list[str]:
+    """Each block's shift buffer (a 1×1 block has none) and the LSTM's per-layer h/c."""
+    names = [f"conv{i}_buffer" for i, block in enumerate(model.blocks) if block.buffer_frames]
+    return names + (lstm_state_names(model.lstm.num_layers) if hasattr(model, "lstm") else [])
+
+
+def _conv_block(b: _GraphBuilder, block, index: int, x: str) -> str:
+    """One causal block on x [1, C_in, T]: the shift buffer in front, Conv (BatchNorm folded), GELU; the buffer
+    is the last (k−1)·d frames of what the Conv saw. A 1×1 block has no buffer."""
+    conv = block.conv
+    if block.buffer_frames:
+        buffer_in, buffer_out = b.state(f"conv{index}_buffer", [1, block.in_channels, block.buffer_frames])
+        x = b.one("Concat", [buffer_in, x], axis=2)
+        b.node("Slice", [x, b.constant("start", [b.frames], np.int64), b.constant("end", [b.frames + block.buffer_frames], np.int64),
+                         b.constant("axes", [2], np.int64)], [buffer_out])
+    out = b.one("Conv", [x, b.constant("conv_w", _array(conv.weight)), b.constant("conv_b", _array(conv.bias))],
+                dilations=[conv.dilation[0]], kernel_shape=[conv.kernel_size[0]])
+    return b.gelu(out) if isinstance(block.activation, torch.nn.GELU) else out
+
+
+def gyro_step_model(folded, outputs: dict[str, int], frames: int) -> onnx.ModelProto:
+    """UGDN / Gyros-Net (BatchNorm folded, eval mode): imu [1, T, 6], conv buffers and per-layer h/c → the
+    corrected rate [1, T, 3] and the new state."""
+    b = _GraphBuilder(frames)
+    normalised = b.one("Div", [b.one("Sub", [IMU_INPUT, b.constant("mean", _array(folded.input_mean))]),
+                               b.constant("std", _array(folded.input_std))])
+    x = b.one("Transpose", [normalised], perm=[0, 2, 1])  # [1, 6, T]
+    for index, block in enumerate(folded.blocks):
+        x = _conv_block(b, block, index, x)
+    if hasattr(folded, "lstm"):
+        correction = b.batch_first(b.lstm_layers(folded.lstm, b.one("Transpose", [x], perm=[2, 0, 1])))
+    else:
+        correction = b.one("Transpose", [x], perm=[0, 2, 1])
+    # ω̂ = Ĉω·ω_imu + s·ω̃ as [ω_imu, f_imu, ω̃] @ [[Ĉωᵀ]; [0]; [s·I]]
+    calibration = _array(folded.calibration_matrix())
+    combine = np.concatenate([calibration.T, np.zeros((3, 3), np.float32), folded.correction_scale_rad_s * np.eye(3, dtype=np.float32)])
+    (name, width), = outputs.items()
+    b.node("MatMul", [b.one("Concat", [IMU_INPUT, correction], axis=2), b.constant("combine", combine)], [b.output(name, width)])
+    return b.model(f"{folded.kind}_step")
