@@ -2,7 +2,8 @@
 
 A path may be: a BROAD folder (``NN_*.hdf5``), a TUM-VI folder (``dataset-*.csv`` + ``*_gt.csv``),
 an EuRoC/ASL folder (holding ``mav0/``) or a folder of them, a folder of project recordings
-(``*.imurec.npz``), or one file of any of these.
+(``*.imurec.npz``), ROS bags (ROS 1 ``.bag``; ROS 2 bag folders with ``metadata.yaml``, or one ``.mcap`` /
+``.db3``), or one file of any of these.
 """
 
 from __future__ import annotations
@@ -26,7 +27,15 @@ def _readers_for_file(path: Path) -> Callable[[Path], Recording] | None:
         from imuedge.train.datasets.tumvi import read_tumvi_room
 
         return read_tumvi_room
+    if path.suffix in (".bag", ".mcap", ".db3"):
+        from imuedge.train.datasets.rosbag import read_ros_bag
+
+        return read_ros_bag
     return None
+
+
+def _is_ros2_bag_folder(path: Path) -> bool:
+    return (path / "metadata.yaml").is_file()
 
 
 def find_recordings(path: str | Path) -> list[tuple[Path, Callable[[Path], Recording]]]:
@@ -37,16 +46,21 @@ def find_recordings(path: str | Path) -> list[tuple[Path, Callable[[Path], Recor
     if path.is_file():
         reader = _readers_for_file(path)
         if reader is None:
-            raise DataError(f"{path}: not a recognised recording (BROAD .hdf5, TUM-VI .csv, {SUFFIX})")
+            raise DataError(f"{path}: not a recognised recording (BROAD .hdf5, TUM-VI .csv, ROS .bag/.mcap/.db3, {SUFFIX})")
         return [(path, reader)]
+    if _is_ros2_bag_folder(path):
+        from imuedge.train.datasets.rosbag import read_ros_bag
+
+        return [(path, read_ros_bag)]
     if (path / "mav0").is_dir():
         from imuedge.train.datasets.euroc import read_euroc_folder
 
         return [(path, read_euroc_folder)]
     found = [(p, r) for p in sorted(path.iterdir()) if p.is_file() and (r := _readers_for_file(p))]
-    found += [entry for p in sorted(path.iterdir()) if p.is_dir() and (p / "mav0").is_dir() for entry in find_recordings(p)]
+    found += [entry for p in sorted(path.iterdir()) if p.is_dir() and ((p / "mav0").is_dir() or _is_ros2_bag_folder(p))
+              for entry in find_recordings(p)]
     if not found:
-        raise DataError(f"{path}: holds no recordings (BROAD .hdf5, TUM-VI .csv, EuRoC mav0/, {SUFFIX})")
+        raise DataError(f"{path}: holds no recordings (BROAD .hdf5, TUM-VI .csv, EuRoC mav0/, ROS bags, {SUFFIX})")
     return found
 
 

@@ -1,0 +1,222 @@
+"""Reader for ROS 1 bags (``.bag``) and ROS 2 bags (a folder with ``metadata.yaml``, or one ``.mcap`` / ``.db3``),
+through ``rosbags`` (pure Python: no ROS install).
+
+- **IMU**: a ``sensor_msgs/Imu`` topic — angular_velocity (rad/s), linear_acceleration (m/s²), in the IMU's
+  frame, which REP 103 makes forward-left-up: the project's body frame as it is. Time is each message's
+  ``header.stamp`` (the sensor's time, not when the bag recorder got it); stamps must strictly increase.
+- **Reference** (optional): orientation and position from ``geometry_msgs/PoseStamped``,
+  ``PoseWithCovarianceStamped``, ``TransformStamped`` (mocap bridges), ``nav_msgs/Odometry``, or an INS's
+  ``sensor_msgs/Imu`` orientation; slerped onto the IMU times and masked where the nearest reference
+  message is farther than ``max_gap_s`` (as the TUM-VI and EuRoC readers do). A reference frame named
+  ``*_ned`` (REP 105) is turned to ENU/FLU in ``core/frame_conventions``; others are taken as z-up.
+- **DVL** (optional): body-frame velocity from ``geometry_msgs/TwistStamped`` or
+  ``TwistWithCovarianceStamped``, put on the nearest IMU sample (``extras['dvl_vel_body_m_s']``,
+  ``extras['dvl_valid']``, as the simulator's AUV recordings carry it).
+
+Topics: given (``BagTopics``, or ``imuedge_topics.yaml`` beside the bag: ``imu:``, ``reference:``, ``dvl:``,
+and ``rate_hz:`` where the stamps do not tell the IMU's nominal rate), or chosen automatically when there is
+exactly one candidate; several candidates are an error listing them.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imuedge.core.errors import DataError
+from imuedge.core.frame_conventions import ned_to_enu, quat_frd_ned_to_flu_enu
+from imuedge.core.recording import Recording
+from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
+
+IMU_TYPE = "sensor_msgs/msg/Imu"
+POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
+              "geometry_msgs/msg/TransformStamped", "nav_msgs/msg/Odometry")
+TWIST_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/TwistWithCovarianceStamped")
+TOPICS_FILE = "imuedge_topics.yaml"
+# Output data rates MEMS IMUs are set to; a measured rate within 1 % of one is that one (TUM-VI's stamps
+# give 199.4 Hz for its 200-Hz BMI160: the sensor's clock, not a different setting)
+NOMINAL_RATES_HZ = (50.0, 100.0, 125.0, 200.0, 250.0, 400.0, 500.0, 800.0, 1000.0, 2000.0)
+ROS2_SUFFIXES = (".mcap", ".db3")
+
+
+@dataclass(frozen=True)
+class BagTopics:
+    imu: str | None = None
+    reference: str | None = None  # "" = no reference even if one is there
+    dvl: str | None = None
+    rate_hz: float | None = None  # the IMU's nominal rate, where nominal_rate_hz cannot tell it
+
+
+def nominal_rate_hz(t_s: np.ndarray) -> float:
+    """The rate the stamps say, snapped to a common IMU output data rate within 1 % (else to 0.1 Hz)."""
+    measured = 1.0 / float(np.median(np.diff(t_s)))
+    nearest = min(NOMINAL_RATES_HZ, key=lambda r: abs(r - measured))
+    return nearest if abs(nearest - measured) <= 0.01 * nearest else round(measured, 1)
+
+
+def is_ros_bag(path: Path) -> bool:
+    return (path.is_file() and path.suffix in (".bag", *ROS2_SUFFIXES)) or (path.is_dir() and (path / "metadata.yaml").is_file())
+
+
+def topics_beside(bag: Path) -> BagTopics:
+    """``imuedge_topics.yaml`` in the bag's folder (or inside a ROS 2 bag folder), if there is one."""
+    import yaml
+
+    for candidate in (bag / TOPICS_FILE, bag.parent / TOPICS_FILE):
+        if candidate.is_file():
+            values = yaml.safe_load(candidate.read_text()) or {}
+            unknown = set(values) - {"imu", "reference", "dvl", "rate_hz"} if isinstance(values, dict) else {"(not a mapping)"}
+            if unknown:
+                raise DataError(f"{candidate}: unknown keys {sorted(unknown)} (keys: imu, reference, dvl, rate_hz)")
+            rate = values.pop("rate_hz", None)
+            if rate is not None and (not isinstance(rate, (int, float)) or not 1.0 <= rate <= 10_000.0):
+                raise DataError(f"{candidate}: rate_hz must be a number of Hz in [1, 10000], got {rate!r}")
+            return BagTopics(**{k: (str(v) if v is not None else None) for k, v in values.items()},
+                             rate_hz=float(rate) if rate is not None else None)
+    return BagTopics()
+
+
+def _stamp_ns(header) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _choose(bag: Path, role: str, given: str | None, topics: dict[str, str], types: tuple[str, ...], required: bool) -> str | None:
+    if given == "":
+        return None
+    if given is not None:
+        if given not in topics:
+            raise DataError(f"{bag}: topic {given!r} ({role}) is not in the bag; its topics: {_listing(topics)}")
+        if topics[given] not in types:
+            raise DataError(f"{bag}: topic {given!r} ({role}) is {topics[given]}, not one of {list(types)}")
+        return given
+    candidates = sorted(t for t, kind in topics.items() if kind in types)
+    if len(candidates) == 1:
+        return candidates[0]
+    if len(candidates) > 1:
+        raise DataError(f"{bag}: several {role} topics {candidates}; choose one (--{role}-topic, or {TOPICS_FILE} beside the bag)")
+    if required:
+        raise DataError(f"{bag}: no {role} topic of type {list(types)}; its topics: {_listing(topics)}")
+    return None
+
+
+def _listing(topics: dict[str, str]) -> str:
+    return ", ".join(f"{t} ({k})" for t, k in sorted(topics.items())) or "none"
+
+
+def _bag_errors() -> tuple[type[BaseException], ...]:
+    """What rosbags raises for a truncated, damaged or foreign file (seen: AnyReaderError for a cut .bag, .mcap
+    or .db3; UnicodeDecodeError for random bytes named .bag) and for bytes that are not the declared type."""
+    from rosbags.highlevel import AnyReaderError
+
+    return AnyReaderError, ValueError, OSError, EOFError, struct.error, IndexError, KeyError
+
+
+def _read_topic(reader, bag: Path, topic: str) -> list[tuple[int, object]]:
+    """(header stamp ns, message) in bag order; a message that does not deserialise is an error naming it."""
+    connections = [c for c in reader.connections if c.topic == topic]
+    out = []
+    for index, (connection, _, raw) in enumerate(reader.messages(connections=connections)):
+        try:
+            message = reader.deserialize(raw, connection.msgtype)
+        except _bag_errors() as exc:
+            raise DataError(f"{bag}: message {index} on {topic!r} does not deserialise as {connection.msgtype}: {exc}") from None
+        out.append((_stamp_ns(message.header), message))
+    if not out:
+        raise DataError(f"{bag}: topic {topic!r} has no messages")
+    stamps = np.array([s for s, _ in out], np.int64)
+    steps = np.diff(stamps)
+    if np.any(steps <= 0):
+        k = int(np.flatnonzero(steps <= 0)[0])
+        raise DataError(f"{bag}: header stamps on {topic!r} do not increase at message {k + 1} "
+                        f"({stamps[k]} ns then {stamps[k + 1]} ns)")
+    return out
+
+
+def _xyz(v) -> list[float]:
+    return [v.x, v.y, v.z]
+
+
+def _pose_of(message) -> tuple[list[float], list[float], str]:
+    """(position xyz, quaternion wxyz, frame id) of any POSE_TYPES message or an INS's Imu."""
+    frame = message.header.frame_id
+    if hasattr(message, "transform"):
+        p, q = message.transform.translation, message.transform.rotation
+    elif hasattr(message, "orientation_covariance"):  # Imu from an INS: orientation only
+        return [np.nan] * 3, [message.orientation.w, message.orientation.x, message.orientation.y, message.orientation.z], frame
+    else:
+        pose = message.pose.pose if hasattr(message.pose, "pose") else message.pose
+        p, q = pose.position, pose.orientation
+    return _xyz(p), [q.w, q.x, q.y, q.z], frame
+
+
+def _twist_of(message) -> list[float]:
+    twist = message.twist.twist if hasattr(message.twist, "twist") else message.twist
+    return _xyz(twist.linear)
+
+
+def read_ros_bag(path: str | Path, topics: BagTopics | None = None, max_gap_s: float = DEFAULT_MAX_GAP_S) -> Recording:
+    """One recording from a ROS 1 or ROS 2 bag (see the module text for topics, frames and time)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    bag = Path(path)
+    topics = topics or topics_beside(bag)
+    try:
+        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            kinds = {c.topic: c.msgtype for c in reader.connections}
+            imu_topic = _choose(bag, "imu", topics.imu, kinds, (IMU_TYPE,), required=True)
+            reference_types = (*POSE_TYPES, IMU_TYPE) if topics.reference else POSE_TYPES  # an INS's Imu only when named
+            reference_topic = _choose(bag, "reference", topics.reference, kinds, reference_types, required=False)
+            dvl_topic = _choose(bag, "dvl", topics.dvl, kinds, TWIST_TYPES, required=False)
+            imu = _read_topic(reader, bag, imu_topic)
+            reference = _read_topic(reader, bag, reference_topic) if reference_topic else None
+            dvl = _read_topic(reader, bag, dvl_topic) if dvl_topic else None
+    except DataError:
+        raise
+    except _bag_errors() as exc:
+        raise DataError(f"{bag}: not a readable ROS bag: {type(exc).__name__}: {exc}") from None
+    return _recording(bag, topics.rate_hz, imu_topic, imu, reference_topic, reference, dvl_topic, dvl, max_gap_s)
+
+
+def _recording(bag, rate_hz, imu_topic, imu, reference_topic, reference, dvl_topic, dvl, max_gap_s) -> Recording:
+    stamps_ns = np.array([s for s, _ in imu], np.int64)
+    t0_ns = int(stamps_ns[0])
+    t_s = (stamps_ns - t0_ns) * 1e-9
+    gyr = np.array([_xyz(m.angular_velocity) for _, m in imu], float)
+    acc = np.array([_xyz(m.linear_acceleration) for _, m in imu], float)
+    meta = {"file": bag.name, "imu_topic": imu_topic, "t0_ns": t0_ns, "time": "header.stamp", "rest_at_start": False,
+            "body_frame": "FLU (REP 103) as the IMU publishes it"}
+    fields, world = {}, "none"
+    if reference is not None:
+        t_ref = (np.array([s for s, _ in reference], np.int64) - t0_ns) * 1e-9
+        poses = [_pose_of(m) for _, m in reference]
+        pos, quat, world = np.array([p for p, _, _ in poses]), np.array([q for _, q, _ in poses]), poses[0][2] or "unnamed"
+        if world.endswith("_ned"):
+            quat, pos, world = quat_frd_ned_to_flu_enu(quat), ned_to_enu(pos), f"ENU (from {world})"
+        quat_i, pos_i, valid = interpolate_reference(t_ref, quat, None if np.isnan(pos).all() else pos, t_s, max_gap_s)
+        fields = {"quat_ref": quat_i, "pos_ref_m": pos_i, "ref_valid": valid, "eval_mask": valid.copy()}
+        meta.update(reference_topic=reference_topic, max_ref_gap_s=max_gap_s)
+    extras = _dvl_on_imu_grid(stamps_ns, dvl) if dvl is not None else {}
+    if dvl is not None:
+        meta["dvl_topic"] = dvl_topic
+    recording = Recording(name=bag.stem if bag.is_file() else bag.name, source="ros_bag",
+                          rate_hz=rate_hz or nominal_rate_hz(t_s), t_s=t_s, gyr_rad_s=gyr, acc_m_s2=acc,
+                          world_frame=world, meta=meta, extras=extras, **fields)
+    return recording.validate(origin=str(bag))
+
+
+def _dvl_on_imu_grid(imu_stamps_ns: np.ndarray, dvl: list[tuple[int, object]]) -> dict[str, np.ndarray]:
+    """Each DVL message on the IMU sample nearest its stamp (NaN and not valid elsewhere)."""
+    n = len(imu_stamps_ns)
+    velocity, valid = np.full((n, 3), np.nan), np.zeros(n, bool)
+    stamps = np.array([s for s, _ in dvl], np.int64)
+    after = np.clip(np.searchsorted(imu_stamps_ns, stamps), 1, n - 1)
+    nearest = np.where(imu_stamps_ns[after] - stamps < stamps - imu_stamps_ns[after - 1], after, after - 1)
+    inside = (stamps >= imu_stamps_ns[0]) & (stamps <= imu_stamps_ns[-1])
+    for k, (_, message), keep in zip(nearest, dvl, inside):
+        if keep:
+            velocity[k], valid[k] = _twist_of(message), True
+    return {"dvl_vel_body_m_s": velocity, "dvl_valid": valid}
