@@ -21,4 +21,5 @@ outputs: {send: true, health_rate_hz: 10}
 log:
   can_log: out/runtime_auv.blf  # replay with `python -m can.player out/runtime_auv.blf`
   recording: out/runtime_auv.imurec.npz
+  mcap: out/runtime_auv.mcap  # open in Foxglove or PlotJuggler
 stale_after_s: 0.1

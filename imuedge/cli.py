@@ -8,7 +8,7 @@ import json
 import sys
 import time
 
-from imuedge.core.errors import ImuedgeError
+from imuedge.core.errors import DataError, ImuedgeError
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
@@ -188,6 +188,18 @@ def _cmd_soak(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from imuedge.convert import convert
+    from imuedge.train.datasets.rosbag import BagTopics
+
+    topics = None
+    if args.imu_topic or args.reference_topic is not None or args.dvl_topic:
+        topics = BagTopics(imu=args.imu_topic, reference=args.reference_topic, dvl=args.dvl_topic)
+    for name, path in convert(args.source, args.out, args.to, topics):
+        print(f"{name} -> {path}")
+    return 0
+
+
 def _cmd_recover(args: argparse.Namespace) -> int:
     from imuedge.core.recording_file import write_recording
     from imuedge.runtime.run_recorder import recording_from_journal
@@ -200,10 +212,14 @@ def _cmd_recover(args: argparse.Namespace) -> int:
 
 
 def _stream_recording_for(args: argparse.Namespace):
-    from imuedge.core.recording_file import read_recording
+    if args.replay:  # any one recording the readers know: a project file, a ROS bag, a dataset file
+        from imuedge.train.datasets.load import find_recordings
 
-    if args.replay:
-        return read_recording(args.replay)
+        found = find_recordings(args.replay)
+        if len(found) != 1:
+            raise DataError(f"--replay {args.replay}: holds {len(found)} recordings; give one")
+        path, reader = found[0]
+        return reader(path)
     import numpy as np
 
     from imuedge.firmware_sim.generate import simulate_sequence
@@ -428,11 +444,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="default: the journal's name with .imurec.npz")
     p.set_defaults(func=_cmd_recover)
 
+    p = sub.add_parser("convert", help="a recording (BROAD, TUM-VI, EuRoC, ROS 1/2 bag, runtime log) -> .imurec.npz or MCAP")
+    p.add_argument("source", help="a recording file or folder, as --data takes")
+    p.add_argument("--out", required=True, help="FILE.imurec.npz or FILE.mcap; a folder for a source of several recordings")
+    p.add_argument("--to", choices=["imurec", "mcap"], help="default: from --out's suffix (a folder: imurec)")
+    p.add_argument("--imu-topic", help="ROS bags: the sensor_msgs/Imu topic (default: the only one)")
+    p.add_argument("--reference-topic", help="ROS bags: the reference pose topic ('' for none; default: the only one)")
+    p.add_argument("--dvl-topic", help="ROS bags: a TwistStamped DVL velocity topic (default: the only one)")
+    p.set_defaults(func=_cmd_convert)
+
     sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
     p = sim.add_parser("stream", help="play the IMU (and DVL) node over CAN or serial, with optional faults")
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--preset", choices=["auv", "uav"], help="simulate a fresh sequence")
-    source.add_argument("--replay", help="an .imurec.npz recording to play")
+    source.add_argument("--replay", help="a recording to play (.imurec.npz, a ROS bag, a dataset file)")
     p.add_argument("--minutes", type=POSITIVE, default=2.0, help="length of a --preset sequence")
     p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
     p.add_argument("--transport", choices=["can", "serial"], default="can")

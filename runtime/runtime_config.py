@@ -116,11 +116,14 @@ class OutputConfig:
 class LogConfig:
     can_log: Optional[str] = None  # every frame in and out, through python-can's writer (.blf, .asc, .log)
     recording: Optional[str] = None  # inputs and outputs in the project format (.imurec.npz)
+    mcap: Optional[str] = None  # the same, and the health, streamed as MCAP for Foxglove / PlotJuggler (needs recording)
     status: Optional[str] = None  # a JSON file of the health counters, rewritten every status_every_s
     status_every_s: float = 1.0
 
     def __post_init__(self):
         _check_positive("log.status_every_s", self.status_every_s, allow_none=False)
+        if self.mcap is not None and self.recording is None:
+            raise ConfigError("log.mcap needs log.recording: the MCAP is written from the recording's chunks")
 
 
 def _check_positive(key: str, value, allow_none: bool = True) -> None:

@@ -45,7 +45,9 @@ class VehicleLoop:
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()
         # owned by the estimator (which drops it if it fails); created now, so an unwritable path fails at start-up
-        recorder = RunRecorder(cfg.log.recording, self.period_s, meta={"model": str(cfg.model)}) if cfg.log.recording else None
+        recorder = (RunRecorder(cfg.log.recording, self.period_s, meta={"model": str(cfg.model)}, mcap_path=cfg.log.mcap)
+                    if cfg.log.recording else None)
+        self._mcap_error_counted = False
         self.stages = StageClock()
         self.estimator = Estimator(self.directory, cfg.estimator, self.health, recorder, self.stages)
         self.link = open_link(cfg, self.health, self.period_s)
@@ -101,6 +103,17 @@ class VehicleLoop:
         self.health.event("outputs_sent")
         self.latency.add(latency_s)
 
+    def _health_to_mcap(self) -> None:
+        recorder = self.estimator.recorder
+        if recorder is None or (recorder.mcap is None and recorder.mcap_error is None):
+            return
+        if recorder.mcap_error is not None:
+            if not self._mcap_error_counted:  # the MCAP stopped (disk full, …); the journal and the loop go on
+                self._mcap_error_counted = True
+                self.health.contained("log_error", recorder.mcap_error)
+            return
+        recorder.note_health(self.health.mode, self.health.counts)
+
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         cfg = self.cfg
@@ -135,6 +148,7 @@ class VehicleLoop:
                 self.health.fault("stale", detail=f"no frame for {cfg.stale_after_s} s")
             if now >= next_health:
                 self._contained("send_error", self.link.send_health, self.health)
+                self._health_to_mcap()
                 next_health = now + 1.0 / cfg.outputs.health_rate_hz
             if self._should_stop(now, started, last_frame):
                 break

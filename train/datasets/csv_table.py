@@ -21,8 +21,14 @@ def read_header(path: Path) -> list[str]:
         raise DataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at byte offset {exc.start})") from None
 
 
-def read_csv_columns(path: Path, columns: list[str], header_aliases: dict[str, str] | None = None) -> dict[str, np.ndarray]:
-    """Columns of ``path`` by name (float64). ``header_aliases`` maps a file's header text to our name."""
+def _float_or_nan(text: str) -> float:
+    return float(text) if text.strip() else np.nan
+
+
+def read_csv_columns(path: Path, columns: list[str], header_aliases: dict[str, str] | None = None,
+                     empty_as_nan: bool = False) -> dict[str, np.ndarray]:
+    """Columns of ``path`` by name (float64). ``header_aliases`` maps a file's header text to our name;
+    ``empty_as_nan``: an empty cell is NaN (a CSV merging streams), text is still an error."""
     header = read_header(path)
     if header_aliases:
         header = [header_aliases.get(h, h) for h in header]
@@ -32,7 +38,8 @@ def read_csv_columns(path: Path, columns: list[str], header_aliases: dict[str, s
     try:
         with warnings.catch_warnings():  # an empty table is reported below, as an error naming the file
             warnings.simplefilter("ignore", UserWarning)
-            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float, encoding="utf-8")
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float, encoding="utf-8",
+                               converters=_float_or_nan if empty_as_nan else None)
     except UnicodeDecodeError as exc:
         raise DataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} in the data rows)") from None
     except ValueError as exc:

@@ -2,7 +2,8 @@
 
 A path may be: a BROAD folder (``NN_*.hdf5``), a TUM-VI folder (``dataset-*.csv`` + ``*_gt.csv``),
 an EuRoC/ASL folder (holding ``mav0/``) or a folder of them, a folder of project recordings
-(``*.imurec.npz``), ROS bags (ROS 1 ``.bag``; ROS 2 bag folders with ``metadata.yaml``, or one ``.mcap`` /
+(``*.imurec.npz``), CSVs with a column map (``NAME.columns.yaml`` beside ``NAME.csv``),
+ROS bags (ROS 1 ``.bag``; ROS 2 bag folders with ``metadata.yaml``, or one ``.mcap`` /
 ``.db3``), or one file of any of these.
 """
 
@@ -23,6 +24,10 @@ def _readers_for_file(path: Path) -> Callable[[Path], Recording] | None:
         from imuedge.train.datasets.broad import read_broad_trial
 
         return read_broad_trial
+    if path.suffix == ".csv" and path.with_name(path.stem + ".columns.yaml").is_file():  # a CSV with a column map
+        from imuedge.train.datasets.mapped_csv import read_mapped_csv
+
+        return read_mapped_csv
     if path.suffix == ".csv" and path.name.startswith("dataset-") and not path.stem.endswith("_gt"):
         from imuedge.train.datasets.tumvi import read_tumvi_room
 

@@ -29,6 +29,7 @@ import numpy as np
 from imuedge.core.errors import DataError
 from imuedge.core.frame_conventions import ned_to_enu, quat_frd_ned_to_flu_enu
 from imuedge.core.recording import Recording
+from imuedge.train.datasets.nominal_rate import nominal_rate_hz
 from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
@@ -36,9 +37,7 @@ POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovari
               "geometry_msgs/msg/TransformStamped", "nav_msgs/msg/Odometry")
 TWIST_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/TwistWithCovarianceStamped")
 TOPICS_FILE = "imuedge_topics.yaml"
-# Output data rates MEMS IMUs are set to; a measured rate within 1 % of one is that one (TUM-VI's stamps
-# give 199.4 Hz for its 200-Hz BMI160: the sensor's clock, not a different setting)
-NOMINAL_RATES_HZ = (50.0, 100.0, 125.0, 200.0, 250.0, 400.0, 500.0, 800.0, 1000.0, 2000.0)
+
 ROS2_SUFFIXES = (".mcap", ".db3")
 
 
@@ -48,13 +47,6 @@ class BagTopics:
     reference: str | None = None  # "" = no reference even if one is there
     dvl: str | None = None
     rate_hz: float | None = None  # the IMU's nominal rate, where nominal_rate_hz cannot tell it
-
-
-def nominal_rate_hz(t_s: np.ndarray) -> float:
-    """The rate the stamps say, snapped to a common IMU output data rate within 1 % (else to 0.1 Hz)."""
-    measured = 1.0 / float(np.median(np.diff(t_s)))
-    nearest = min(NOMINAL_RATES_HZ, key=lambda r: abs(r - measured))
-    return nearest if abs(nearest - measured) <= 0.01 * nearest else round(measured, 1)
 
 
 def is_ros_bag(path: Path) -> bool:

@@ -1,0 +1,157 @@
+"""MCAP out (the ``mcap`` library): what the runtime read and sent, and any recording, as a file Foxglove and
+PlotJuggler open.
+
+Messages are JSON with a JSON schema per channel (``message_encoding: json``): no ROS install and no message
+compiler on the vehicle, and both viewers plot any numeric field. Poses use the ``foxglove.PoseInFrame`` schema
+name and layout, so Foxglove's 3D panel draws them. Timestamps (``log_time``) are the sample times in ns since the
+recording's epoch start (``meta['t0_ns']`` / ``t0_unix_s`` where the source has one, else 0).
+
+Channels (only those the source has are written):
+
+| topic | schema | fields |
+|---|---|---|
+| ``/imu`` | ``imuedge.ImuSample`` | angular_velocity (rad/s), linear_acceleration (m/s²), body frame |
+| ``/imuedge/rate_corrected`` | ``imuedge.Vector3Stamped`` | x, y, z (rad/s): the corrected gyro rate sent |
+| ``/imuedge/pose`` | ``foxglove.PoseInFrame`` | the runtime's attitude (body → world) and position (m) |
+| ``/imuedge/sample_status`` | ``imuedge.SampleStatus`` | sample_index, sent, fallback, filled_or_catch_up, latency_ms |
+| ``/imuedge/health`` | ``imuedge.Health`` | mode and the count of each fault by name, once a second |
+| ``/reference/pose`` | ``foxglove.PoseInFrame`` | a dataset's reference orientation and position |
+
+Written in chunks of ``chunk_size`` bytes (zstd): memory stays one chunk and a small index per chunk, whatever
+the length of the run.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+_STAMP = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
+_XYZ = {"type": "object", "properties": {a: {"type": "number"} for a in "xyz"}}
+_QUAT = {"type": "object", "properties": {a: {"type": "number"} for a in "xyzw"}}
+SCHEMAS = {
+    "imuedge.ImuSample": {"type": "object",
+                          "properties": {"timestamp": _STAMP, "angular_velocity": _XYZ, "linear_acceleration": _XYZ}},
+    "imuedge.Vector3Stamped": {"type": "object", "properties": {"timestamp": _STAMP, **_XYZ["properties"]}},
+    "foxglove.PoseInFrame": {"type": "object", "properties": {
+        "timestamp": _STAMP, "frame_id": {"type": "string"},
+        "pose": {"type": "object", "properties": {"position": _XYZ, "orientation": _QUAT}}}},
+    "imuedge.SampleStatus": {"type": "object", "properties": {
+        "timestamp": _STAMP, "sample_index": {"type": "integer"}, "sent": {"type": "boolean"}, "fallback": {"type": "boolean"},
+        "filled_or_catch_up": {"type": "boolean"}, "latency_ms": {"type": "number"}}},
+    "imuedge.Health": {"type": "object", "properties": {
+        "timestamp": _STAMP, "mode": {"type": "string"}, "counts": {"type": "object", "additionalProperties": {"type": "integer"}}}},
+}
+CHANNELS = {"/imu": "imuedge.ImuSample", "/imuedge/rate_corrected": "imuedge.Vector3Stamped",
+            "/imuedge/pose": "foxglove.PoseInFrame", "/imuedge/sample_status": "imuedge.SampleStatus",
+            "/imuedge/health": "imuedge.Health", "/reference/pose": "foxglove.PoseInFrame"}
+# Formats filled per message: %-formatting of floats is several times cheaper than json.dumps of a dict.
+_STAMP_FMT = '"timestamp":{"sec":%d,"nsec":%d}'
+_FORMATS = {
+    "/imu": "{" + _STAMP_FMT + ',"angular_velocity":{"x":%.9g,"y":%.9g,"z":%.9g},"linear_acceleration":{"x":%.9g,"y":%.9g,"z":%.9g}}',
+    "/imuedge/rate_corrected": "{" + _STAMP_FMT + ',"x":%.9g,"y":%.9g,"z":%.9g}',
+    "/imuedge/pose": "{" + _STAMP_FMT + ',"frame_id":"world","pose":{"position":{"x":%.9g,"y":%.9g,"z":%.9g},'
+                     '"orientation":{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g}}}',
+    "/imuedge/sample_status": "{" + _STAMP_FMT + ',"sample_index":%d,"sent":%s,"fallback":%s,"filled_or_catch_up":%s,"latency_ms":%.6g}',
+}
+_FORMATS["/reference/pose"] = _FORMATS["/imuedge/pose"]
+_BOOL = ("false", "true")
+
+
+class McapLog:
+    """An MCAP file being written: channels registered on first use, messages from arrays of rows."""
+
+    def __init__(self, output, chunk_size: int = 1 << 20):
+        """``output``: a path (opened here, closed by ``close``) or a binary file the caller closes."""
+        from mcap.writer import CompressionType, Writer
+
+        self._owned = isinstance(output, (str, Path))
+        self._file = open(output, "wb") if self._owned else output  # noqa: SIM115 — open until close()
+        self._finished = False
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="imuedge")
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self.messages = 0
+
+    def _channel(self, topic: str) -> int:
+        if topic not in self._channels:
+            schema = CHANNELS[topic]
+            if schema not in self._schemas:
+                self._schemas[schema] = self._writer.register_schema(schema, "jsonschema", json.dumps(SCHEMAS[schema]).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", self._schemas[schema])
+        return self._channels[topic]
+
+    def _write(self, topic: str, stamps_ns: np.ndarray, rows) -> None:
+        """One message per row: ``rows`` yields the format's values after the stamp."""
+        channel, fmt, add = self._channel(topic), _FORMATS[topic], self._writer.add_message
+        for stamp, values in zip(stamps_ns.tolist(), rows):
+            add(channel, stamp, (fmt % (stamp // 1_000_000_000, stamp % 1_000_000_000, *values)).encode(), stamp)
+        self.messages += len(stamps_ns)
+
+    def imu(self, stamps_ns, gyr_rad_s, acc_m_s2) -> None:
+        self._write("/imu", stamps_ns, np.hstack([gyr_rad_s, acc_m_s2]).tolist())
+
+    def rate_corrected(self, stamps_ns, rate_rad_s) -> None:
+        self._write("/imuedge/rate_corrected", stamps_ns, np.asarray(rate_rad_s).tolist())
+
+    def pose(self, stamps_ns, quat_wxyz, position_m, topic: str = "/imuedge/pose") -> None:
+        """Poses (quaternion w, x, y, z; position NaN → 0: a viewer cannot draw NaN)."""
+        q = np.asarray(quat_wxyz)
+        position = np.nan_to_num(np.asarray(position_m, float)) if position_m is not None else np.zeros((len(q), 3))
+        self._write(topic, stamps_ns, np.hstack([position, q[:, 1:], q[:, :1]]).tolist())
+
+    def sample_status(self, stamps_ns, sample_index, sent, fallback, filled_or_catch_up, latency_s) -> None:
+        flags = [[_BOOL[v] for v in np.asarray(f, bool).tolist()] for f in (sent, fallback, filled_or_catch_up)]
+        rows = zip(np.asarray(sample_index, np.int64).tolist(), *flags, (np.asarray(latency_s, float) * 1e3).tolist())
+        self._write("/imuedge/sample_status", stamps_ns, rows)
+
+    def health(self, stamp_ns: int, mode: str, counts: dict[str, int]) -> None:
+        message = {"timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}, "mode": mode,
+                   "counts": {str(k): int(v) for k, v in counts.items()}}
+        self._writer.add_message(self._channel("/imuedge/health"), stamp_ns, json.dumps(message).encode(), stamp_ns)
+        self.messages += 1
+
+    def close(self) -> None:
+        """Write the summary (the file is complete after this) and close a file opened here."""
+        if not self._finished:
+            self._finished = True
+            self._writer.finish()
+        if self._owned and not self._file.closed:
+            self._file.close()
+
+
+def epoch_start_ns(meta: dict) -> int:
+    """The recording's first sample as ns since the Unix epoch, where the source says; else 0."""
+    if "t0_ns" in meta:
+        return int(meta["t0_ns"])
+    if "t0_unix_s" in meta:
+        return int(round(float(meta["t0_unix_s"]) * 1e9))
+    return 0
+
+
+def write_recording_mcap(recording, path: str | Path) -> Path:
+    """Any recording (a dataset's, the simulator's, the runtime's own) as MCAP: the IMU, its reference where it has
+    one, and the runtime's outputs and per-sample status where it is the runtime's recording."""
+    from imuedge.core.atomic_files import replacing_file
+
+    stamps = epoch_start_ns(recording.meta) + np.round(np.asarray(recording.t_s) * 1e9).astype(np.int64)
+    extras = recording.extras
+    with replacing_file(path, "wb") as staging:
+        log = McapLog(staging)
+        try:
+            log.imu(stamps, recording.gyr_rad_s, recording.acc_m_s2)
+            if recording.quat_ref is not None:
+                valid = np.asarray(recording.ref_valid, bool)
+                log.pose(stamps[valid], recording.quat_ref[valid],
+                         None if recording.pos_ref_m is None else recording.pos_ref_m[valid], topic="/reference/pose")
+            if "rate_out_rad_s" in extras:
+                log.rate_corrected(stamps, extras["rate_out_rad_s"])
+                log.pose(stamps, extras["quat_out"], extras.get("position_out_m"))
+                log.sample_status(stamps, extras["sample_index"], extras["sent"], extras["fallback"], extras["filled_or_catch_up"],
+                                  extras["latency_s"])
+        finally:
+            log.close()
+    return Path(path)

@@ -1,0 +1,50 @@
+"""``imuedge convert``: any recording the readers know (BROAD, TUM-VI, EuRoC, ROS 1/2 bags, project files, the
+runtime's own recording) → the project's ``.imurec.npz`` or MCAP (``core/mcap_log``) for Foxglove / PlotJuggler.
+
+One input recording → ``--out FILE``; a folder of several → ``--out FOLDER``, one file per recording, named as
+the recording with the format's suffix."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from imuedge.core.errors import DataError
+from imuedge.core.mcap_log import write_recording_mcap
+from imuedge.core.recording_file import SUFFIX, write_recording
+
+FORMATS = {"imurec": SUFFIX, "mcap": ".mcap"}
+
+
+def output_format(out: Path, to: str | None) -> str:
+    if to:
+        return to
+    for name, suffix in FORMATS.items():
+        if out.name.endswith(suffix):
+            return name
+    raise DataError(f"{out}: say --to {' or '.join(FORMATS)} (the name ends in neither {' nor '.join(FORMATS.values())})")
+
+
+def _write(recording, out: Path, fmt: str) -> Path:
+    return write_recording_mcap(recording, out) if fmt == "mcap" else write_recording(recording, out)
+
+
+def convert(source: str | Path, out: str | Path, to: str | None = None, bag_topics=None) -> list[tuple[str, Path]]:
+    """Converts every recording under ``source``; returns (recording name, written path) pairs."""
+    from imuedge.train.datasets.load import find_recordings
+    from imuedge.train.datasets.rosbag import read_ros_bag
+
+    found = find_recordings(source)
+    out = Path(out)
+    into_folder = out.is_dir() or len(found) > 1
+    if into_folder and out.exists() and not out.is_dir():
+        raise DataError(f"{source} holds {len(found)} recordings: --out must be a folder (got the file {out})")
+    written = []
+    for path, reader in found:
+        recording = read_ros_bag(path, bag_topics) if reader is read_ros_bag and bag_topics is not None else reader(path)
+        if into_folder:
+            fmt = to or "imurec"
+            target = out / f"{recording.name}{FORMATS[fmt]}"
+        else:
+            fmt, target = output_format(out, to), out
+        written.append((recording.name, _write(recording, target, fmt)))
+    return written

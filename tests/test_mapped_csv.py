@@ -1,0 +1,81 @@
+"""The column-map CSV reader: units (µs, deg/s, g, mm), FRD/NED to FLU/ENU, merged IMU and reference rows with empty
+cells, on files written with Python's csv module; each bad map or table is one DataError naming file and key."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from imuedge.core.errors import DataError
+from imuedge.core.rotations import quat_rotate
+from imuedge.train.datasets.load import find_recordings
+from imuedge.train.datasets.mapped_csv import read_mapped_csv
+
+MAP = """time: {column: t_us, unit: us}
+gyr: {columns: [gx, gy, gz], unit: deg/s}
+acc: {columns: [ax, ay, az], unit: g}
+quat_ref: {columns: [qw, qx, qy, qz]}
+pos_ref: {columns: [n_mm, e_mm, d_mm], unit: mm}
+frames: {body: FRD, world: NED}
+"""
+HEADER = ["t_us", "gx", "gy", "gz", "ax", "ay", "az", "qw", "qx", "qy", "qz", "n_mm", "e_mm", "d_mm"]
+
+
+def _write(tmp_path, rows, column_map=MAP, header=HEADER):
+    path = tmp_path / "flight.csv"
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        writer.writerows(rows)
+    (tmp_path / "flight.columns.yaml").write_text(column_map)
+    return path
+
+
+def _rows(samples=400, bad_row=None):
+    """IMU rows at 200 Hz; a reference row (IMU cells empty) every 4th sample, 1 ms after it."""
+    rows = []
+    for k in range(samples):
+        t_us = 5_000 * k
+        rows.append([t_us, 10.0, -20.0, 30.0, 0.0, 0.0, -1.0] + [""] * 7)
+        if k % 4 == 0:
+            yaw = 0.2 * (t_us + 1000) * 1e-6
+            rows.append([t_us + 1000] + [""] * 6 + [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2), 1000.0, 2000.0, -500.0])
+    if bad_row is not None:
+        rows[bad_row[0]][bad_row[1]] = bad_row[2]
+    return rows
+
+
+def test_units_and_frames_become_the_projects(tmp_path):
+    path = _write(tmp_path, _rows())
+    recording = read_mapped_csv(path)
+    assert recording.n_samples == 400 and recording.rate_hz == 200.0
+    np.testing.assert_allclose(recording.t_s, np.arange(400) * 0.005)
+    # FRD (10, −20, 30) deg/s → FLU (10, 20, −30) deg/s in rad/s; −1 g on FRD z (level, at rest) → +9.80665 m/s² up
+    np.testing.assert_allclose(recording.gyr_rad_s[0], np.radians([10.0, 20.0, -30.0]))
+    np.testing.assert_allclose(recording.acc_m_s2[0], [0.0, 0.0, 9.80665])
+    valid = recording.ref_valid
+    assert valid[2:-3].all()
+    # NED position (1 m north, 2 m east, 0.5 m up) → ENU (2, 1, 0.5)
+    np.testing.assert_allclose(recording.pos_ref_m[valid], np.tile([2.0, 1.0, 0.5], (valid.sum(), 1)), atol=1e-12)
+    # yaw about down, from north toward east: the nose in ENU is (sin yaw, cos yaw, 0)
+    k = 100
+    yaw = 0.2 * recording.t_s[k]
+    np.testing.assert_allclose(quat_rotate(recording.quat_ref[k], np.array([1.0, 0, 0])), [np.sin(yaw), np.cos(yaw), 0], atol=1e-9)
+    assert [p for p, _ in find_recordings(tmp_path)] == [path]  # found by --data through its map
+
+
+@pytest.mark.parametrize("column_map,rows,message", [
+    (MAP.replace("gz]", "gq]"), None, r"column 'gq' is missing"),
+    (MAP.replace("unit: g}", "unit: G}"), None, r"'acc.unit' is 'G'; one of \['m/s\^2', 'g'\]"),
+    (MAP + "colour: red\n", None, r"unknown keys \['colour'\]"),
+    (MAP.replace("frames: {body: FRD, world: NED}", "frames: {body: FRD, world: ENU}"), None, r"FLU/ENU or FRD/NED"),
+    (MAP, _rows(bad_row=(7, 2, "n/a")), r"not a numeric CSV table"),
+    (MAP, _rows(bad_row=(9, 0, 0)), r"column 't_us' is not strictly increasing"),
+    ("time: t_us\n", None, r"'time' must be a mapping"),
+])
+def test_bad_maps_and_tables_are_one_clear_error(column_map, rows, message, tmp_path):
+    path = _write(tmp_path, rows or _rows(), column_map)
+    with pytest.raises(DataError, match=message):
+        read_mapped_csv(path)

@@ -1,0 +1,109 @@
+"""MCAP out, read back by the ``mcap`` library's own reader: the runtime's streamed MCAP (a real run over virtual
+CAN) holds every channel with the same values as the project recording; ``imuedge convert`` writes MCAP and
+``.imurec.npz`` from a simulated recording and from a ROS bag."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mcap")
+
+from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, runtime_config  # noqa: E402
+
+from imuedge.cli import main  # noqa: E402
+from imuedge.core.mcap_log import CHANNELS  # noqa: E402
+from imuedge.core.recording_file import read_recording, write_recording  # noqa: E402
+
+
+def read_mcap(path) -> dict[str, list[tuple[int, dict]]]:
+    """topic → [(log_time ns, decoded JSON message)], checking each channel's schema name and encoding."""
+    from mcap.reader import make_reader
+
+    out: dict[str, list] = {}
+    with open(path, "rb") as fh:
+        for schema, channel, message in make_reader(fh).iter_messages():
+            assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+            assert schema.name == CHANNELS[channel.topic]
+            out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+    return out
+
+
+def _xyz(messages, key=None):
+    return np.array([[(m[key] if key else m)[a] for a in "xyz"] for _, m in messages])
+
+
+def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_path):
+    import can
+
+    from imuedge.firmware_sim.stream import CanSink, stream_recording
+
+    cfg = runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel="mcap-virtual", deadline_s=1.0)
+    cfg.log.mcap = str(tmp_path / "run.mcap")
+    loop = LoopThread(cfg).start()
+    bus = can.Bus(interface="virtual", channel="mcap-virtual")
+    stream_recording(auv_recording(20.0), CanSink(bus), speed=0)
+    loop.join()
+    bus.shutdown()
+    recorded = loop.recording()
+    topics = read_mcap(tmp_path / "run.mcap")
+    assert set(topics) == set(CHANNELS) - {"/reference/pose"}
+    n = recorded.n_samples
+    assert all(len(topics[t]) == n for t in ("/imu", "/imuedge/rate_corrected", "/imuedge/pose", "/imuedge/sample_status"))
+    assert len(topics["/imuedge/health"]) >= 2  # at the health rate (10 Hz) while frames came
+    np.testing.assert_allclose(_xyz(topics["/imu"], "angular_velocity"), recorded.gyr_rad_s, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(_xyz(topics["/imu"], "linear_acceleration"), recorded.acc_m_s2, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(_xyz(topics["/imuedge/rate_corrected"]), recorded.extras["rate_out_rad_s"], rtol=1e-8, atol=1e-12)
+    poses = [m["pose"] for _, m in topics["/imuedge/pose"]]
+    quat = np.array([[p["orientation"][a] for a in "wxyz"] for p in poses])
+    np.testing.assert_allclose(quat, recorded.extras["quat_out"], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose([[p["position"][a] for a in "xyz"] for p in poses], recorded.extras["position_out_m"], rtol=1e-8, atol=1e-9)
+    status = [m for _, m in topics["/imuedge/sample_status"]]
+    np.testing.assert_array_equal([s["sent"] for s in status], recorded.extras["sent"])
+    np.testing.assert_array_equal([s["sample_index"] for s in status], recorded.extras["sample_index"])
+    stamps = np.array([t for t, _ in topics["/imu"]])
+    np.testing.assert_allclose(np.diff(stamps), np.diff(recorded.extras["sample_index"]) * 10_000_000, atol=1)  # 100 Hz
+    last_health = topics["/imuedge/health"][-1][1]
+    assert last_health["counts"]["dvl_frames"] > 0 and last_health["mode"] in ("running", "stale")
+
+
+def test_convert_writes_mcap_and_imurec_from_a_simulated_recording(tmp_path):
+    source = write_recording(auv_recording(5.0), tmp_path / "dive.imurec.npz")
+    assert main(["convert", str(source), "--out", str(tmp_path / "dive.mcap")]) == 0
+    topics = read_mcap(tmp_path / "dive.mcap")
+    recording = read_recording(source)
+    assert set(topics) == {"/imu", "/reference/pose"}
+    np.testing.assert_allclose(_xyz(topics["/imu"], "angular_velocity"), recording.gyr_rad_s, rtol=1e-8, atol=1e-12)
+    valid = recording.ref_valid
+    quat = np.array([[m["pose"]["orientation"][a] for a in "wxyz"] for _, m in topics["/reference/pose"]])
+    np.testing.assert_allclose(quat, recording.quat_ref[valid], rtol=1e-8, atol=1e-12)
+    assert main(["convert", str(tmp_path / "dive.imurec.npz"), "--out", str(tmp_path / "again.imurec.npz")]) == 0
+    np.testing.assert_array_equal(read_recording(tmp_path / "again.imurec.npz").gyr_rad_s, recording.gyr_rad_s)
+
+
+def test_convert_takes_a_ros_bag_and_its_topics(tmp_path):
+    pytest.importorskip("rosbags")
+    from bag_files import typestore, write_bag
+    from test_rosbag_reader import _topics
+
+    from imuedge.train.datasets.rosbag import BagTopics, read_ros_bag
+
+    topics, _, _ = _topics(typestore(), extra_imu=True)
+    bag = write_bag(tmp_path / "two.bag", 1, topics)
+    assert main(["convert", str(bag), "--out", str(tmp_path / "x.imurec.npz")]) == 2  # two Imu topics: the error lists them
+    assert main(["convert", str(bag), "--out", str(tmp_path / "x.imurec.npz"), "--imu-topic", "/imu/raw"]) == 0
+    converted = read_recording(tmp_path / "x.imurec.npz")
+    direct = read_ros_bag(bag, BagTopics(imu="/imu/raw"))
+    np.testing.assert_array_equal(converted.gyr_rad_s, direct.gyr_rad_s)
+    np.testing.assert_array_equal(converted.extras["dvl_valid"], direct.extras["dvl_valid"])
+    assert main(["convert", str(bag), "--out", str(tmp_path / "x.parquet"), "--imu-topic", "/imu/raw"]) == 2  # unknown format
+
+
+def test_log_mcap_without_a_recording_is_refused():
+    from imuedge.core.errors import ConfigError
+    from imuedge.runtime.runtime_config import LogConfig
+
+    with pytest.raises(ConfigError, match="log.mcap needs log.recording"):
+        LogConfig(mcap="run.mcap")
