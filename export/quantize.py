@@ -118,7 +118,10 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
             float_path = directory.step_file(chunk)
             int8_path = staging / int8_file_name(float_path.name)
             float_session = open_session(float_path)
-            feeds = [f for x in calibration for f in stream_outputs(float_session, manifest, x, chunk, keep_every)[1]]
+            # dynamic quantization needs no ranges: with no static ops there is nothing to calibrate (streaming the
+            # window DPI-LSTM's 810k training frames for nothing took 10 minutes per step file)
+            feeds = ([f for x in calibration for f in stream_outputs(float_session, manifest, x, chunk, keep_every)[1]]
+                     if static_ops else [])
             _quantize_step(float_path, int8_path, feeds, static_ops)
             onnx.checker.check_model(str(int8_path), full_check=True)
             int8_session = open_session(int8_path)

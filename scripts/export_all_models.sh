@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Export, quantize and parity-check every model shipped in models/ into models/NAME/onnx/
+# Export, quantize and parity-check every model shipped in models/ (or the NAMEs given) into models/NAME/onnx/
 # (model directories the runtime loads without torch; parity.json beside each manifest).
+# Usage: scripts/export_all_models.sh [NAME ...]
 # Needs ../shared/data (BROAD, TUM-VI) and the simulated sets (scripts/train_all_models.sh makes them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,7 +16,8 @@ data_for() {
 # These lose to the no-model baseline on their own test split today (README, "deploy verdict"): exported for
 # comparison with --allow-worse, and their manifests say so (deploy_gate). Every other model must pass the gate.
 ALLOW_WORSE="ugdn_broad gyros_net_broad"
-for dir in models/*/; do
+if [ $# -gt 0 ]; then dirs=(); for n in "$@"; do dirs+=("models/$n/"); done; else dirs=(models/*/); fi
+for dir in "${dirs[@]}"; do
   name=$(basename "$dir")
   [ -f "$dir/checkpoint.pt" ] || continue
   data=$(data_for "$name")
