@@ -2,7 +2,8 @@
 
 A path may be: a BROAD folder (``NN_*.hdf5``), a TUM-VI folder (``dataset-*.csv`` + ``*_gt.csv``),
 an EuRoC/ASL folder (holding ``mav0/``) or a folder of them, a folder of project recordings
-(``*.imurec.npz``), PX4 logs (``.ulg``), CSVs with a column map (``NAME.columns.yaml`` beside ``NAME.csv``),
+(``*.imurec.npz``), PX4 logs (``.ulg``), ArduPilot DataFlash logs (``.bin``),
+CSVs with a column map (``NAME.columns.yaml`` beside ``NAME.csv``),
 ROS bags (ROS 1 ``.bag``; ROS 2 bag folders with ``metadata.yaml``, or one ``.mcap`` /
 ``.db3``), or one file of any of these.
 """
@@ -32,6 +33,10 @@ def _readers_for_file(path: Path) -> Callable[[Path], Recording] | None:
         from imuedge.train.datasets.tumvi import read_tumvi_room
 
         return read_tumvi_room
+    if path.suffix.lower() == ".bin":
+        from imuedge.train.datasets.ardupilot_dataflash import read_ardupilot_dataflash
+
+        return read_ardupilot_dataflash
     if path.suffix == ".ulg":
         from imuedge.train.datasets.px4_ulog import read_px4_ulog
 
