@@ -16,6 +16,7 @@ Channels (only those the source has are written):
 | ``/imuedge/sample_status`` | ``imuedge.SampleStatus`` | sample_index, sent, fallback, filled_or_catch_up, latency_ms |
 | ``/imuedge/health`` | ``imuedge.Health`` | mode and the count of each fault by name, once a second |
 | ``/reference/pose`` | ``foxglove.PoseInFrame`` | a dataset's reference orientation and position |
+| ``/eval/METHOD/pose`` | ``foxglove.PoseInFrame`` | ``imuedge eval --mcap``: each method's attitude (and DVL track) |
 
 Written in chunks of ``chunk_size`` bytes (zstd): memory stays one chunk and a small index per chunk, whatever
 the length of the run.
@@ -78,7 +79,7 @@ class McapLog:
 
     def _channel(self, topic: str) -> int:
         if topic not in self._channels:
-            schema = CHANNELS[topic]
+            schema = CHANNELS.get(topic, "foxglove.PoseInFrame")  # any other topic is a pose (pose() is the only way in)
             if schema not in self._schemas:
                 self._schemas[schema] = self._writer.register_schema(schema, "jsonschema", json.dumps(SCHEMAS[schema]).encode())
             self._channels[topic] = self._writer.register_channel(topic, "json", self._schemas[schema])
@@ -86,7 +87,7 @@ class McapLog:
 
     def _write(self, topic: str, stamps_ns: np.ndarray, rows) -> None:
         """One message per row: ``rows`` yields the format's values after the stamp."""
-        channel, fmt, add = self._channel(topic), _FORMATS[topic], self._writer.add_message
+        channel, fmt, add = self._channel(topic), _FORMATS.get(topic, _FORMATS["/imuedge/pose"]), self._writer.add_message
         for stamp, values in zip(stamps_ns.tolist(), rows):
             add(channel, stamp, (fmt % (stamp // 1_000_000_000, stamp % 1_000_000_000, *values)).encode(), stamp)
         self.messages += len(stamps_ns)
@@ -132,9 +133,10 @@ def epoch_start_ns(meta: dict) -> int:
     return 0
 
 
-def write_recording_mcap(recording, path: str | Path) -> Path:
+def write_recording_mcap(recording, path: str | Path, poses: dict[str, tuple] | None = None) -> Path:
     """Any recording (a dataset's, the simulator's, the runtime's own) as MCAP: the IMU, its reference where it has
-    one, and the runtime's outputs and per-sample status where it is the runtime's recording."""
+    one, and the runtime's outputs and per-sample status where it is the runtime's recording; ``poses``: more
+    pose channels, topic → (quaternions (N, 4), positions (N, 3) or None) on the recording's samples."""
     from imuedge.core.atomic_files import replacing_file
 
     stamps = epoch_start_ns(recording.meta) + np.round(np.asarray(recording.t_s) * 1e9).astype(np.int64)
@@ -152,6 +154,8 @@ def write_recording_mcap(recording, path: str | Path) -> Path:
                 log.pose(stamps, extras["quat_out"], extras.get("position_out_m"))
                 log.sample_status(stamps, extras["sample_index"], extras["sent"], extras["fallback"], extras["filled_or_catch_up"],
                                   extras["latency_s"])
+            for topic, (quat, position) in (poses or {}).items():
+                log.pose(stamps, quat, position, topic=topic)
         finally:
             log.close()
     return Path(path)

@@ -94,7 +94,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_eval(args: argparse.Namespace) -> int:
     from imuedge.train.evaluate_models import evaluate_models
 
-    report = evaluate_models(args.model, args.data, split=args.split, plots_dir=args.plots)
+    report = evaluate_models(args.model, args.data, split=args.split, plots_dir=args.plots, mcap_dir=args.mcap)
     if args.json:
         json.dump(report["data"], sys.stdout, indent=1, allow_nan=True)
         print()
@@ -376,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="recordings folder (the models' test split is used)")
     p.add_argument("--split", choices=["test", "train", "all"], default="test")
     p.add_argument("--plots", default=None, help="write PNG plots into this folder")
+    p.add_argument("--mcap", default=None, help="write each recording with every method's attitude as MCAP into this folder")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval)
 

@@ -26,7 +26,7 @@ def read_mcap(path) -> dict[str, list[tuple[int, dict]]]:
     with open(path, "rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
             assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
-            assert schema.name == CHANNELS[channel.topic]
+            assert schema.name == CHANNELS.get(channel.topic, "foxglove.PoseInFrame")  # /eval/METHOD/pose: poses
             out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
     return out
 
@@ -107,3 +107,19 @@ def test_log_mcap_without_a_recording_is_refused():
 
     with pytest.raises(ConfigError, match="log.mcap needs log.recording"):
         LogConfig(mcap="run.mcap")
+
+
+def test_eval_writes_each_methods_attitude_as_mcap(tiny_auv_dir, tmp_path, capsys):
+    pytest.importorskip("torch")
+    from imuedge.train.datasets.load import iter_recordings
+
+    model = SHIPPED_AUV_MODEL.parent
+    assert main(["eval", "--model", str(model), "--data", str(tiny_auv_dir), "--split", "all", "--mcap", str(tmp_path / "m"),
+                 "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    recording = next(iter(iter_recordings(tiny_auv_dir)))
+    topics = read_mcap(tmp_path / "m" / f"{recording.name}.mcap")
+    methods = {m for m, row in report["recordings"][0]["attitude"].items() if "note" not in row}
+    assert {f"/eval/{m}/pose" for m in methods} <= set(topics) and "/reference/pose" in topics
+    assert all(len(topics[f"/eval/{m}/pose"]) == recording.n_samples for m in methods)
+    assert "/eval/ugdn/pose" in topics

@@ -159,11 +159,21 @@ def dvl_rows(recording: Recording, attitudes: dict[str, np.ndarray | None]) -> t
     return rows, tracks
 
 
+def _write_eval_mcap(mcap_dir: str, recording: Recording, attitudes: dict[str, np.ndarray | None],
+                     tracks: dict[str, np.ndarray] | None) -> None:
+    """The recording, its reference and every method's attitude (with its DVL track where there is one) as MCAP."""
+    from imuedge.core.mcap_log import write_recording_mcap
+
+    poses = {f"/eval/{method}/pose": (q, (tracks or {}).get(method)) for method, q in attitudes.items() if q is not None}
+    write_recording_mcap(recording, Path(mcap_dir) / f"{recording.name}.mcap", poses)
+
+
 def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording], plots_dir: str | None,
-                         calibration: LinearCalibration | None = None) -> dict[str, Any]:
+                         calibration: LinearCalibration | None = None, mcap_dir: str | None = None) -> dict[str, Any]:
     results, per_recording_errors, dvl_results = [], {}, []
     for r in recordings:
         attitudes, notes = gyro_attitudes(models, r, calibration)
+        tracks = None
         mask = r.eval_mask & r.ref_valid
         results.append({"recording": r.name, "attitude": {
             m: orientation_errors_deg(q, r.quat_ref, mask) if q is not None else {"note": notes[m]} for m, q in attitudes.items()}})
@@ -176,6 +186,8 @@ def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording],
                 from imuedge.train.plots import plot_trajectories
 
                 plot_trajectories(Path(plots_dir) / f"trajectory_{r.name}.png", r.pos_ref_m, tracks, f"DVL dead reckoning, {r.name}")
+        if mcap_dir:
+            _write_eval_mcap(mcap_dir, r, attitudes, tracks)
         if plots_dir:
             from imuedge.train.plots import plot_error_over_time
 
@@ -220,7 +232,7 @@ def format_deploy_verdicts(verdicts: dict[str, dict], metric: str = "total_deg")
 
 
 def evaluate_models(model_paths: list[str], data: str, split: str = "test", plots_dir: str | None = None,
-                    classical_calibration: bool = True) -> dict[str, Any]:
+                    classical_calibration: bool = True, mcap_dir: str | None = None) -> dict[str, Any]:
     from imuedge.train.eval_report import format_dpi_report, format_gyro_report
 
     models = load_models(model_paths)
@@ -229,9 +241,11 @@ def evaluate_models(model_paths: list[str], data: str, split: str = "test", plot
         Path(plots_dir).mkdir(parents=True, exist_ok=True)
     if models[0].is_gyro:
         calibration = fit_classical_calibration(models[0], data) if classical_calibration else None
-        result = evaluate_gyro_models(models, recordings, plots_dir, calibration)
+        result = evaluate_gyro_models(models, recordings, plots_dir, calibration, mcap_dir)
         text = format_gyro_report(result) + "\n\n" + format_deploy_verdicts(result["deploy_verdicts"])
     else:
+        if mcap_dir:
+            raise ModelError("eval --mcap: gyro models only for now (DPI-LSTM poses are not written as MCAP yet)")
         from imuedge.train.dpi_evaluation import evaluate_dpi_on_recordings
 
         result = evaluate_dpi_on_recordings({m.name: (m.model, m.checkpoint["form"]) for m in models}, recordings,
