@@ -303,7 +303,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from imuedge.live_bench import format_bench, format_bench_markdown, run_bench
 
     result = run_bench(args.models, args.calls, args.runtime_minutes, progress=lambda t: print(t, file=sys.stderr, flush=True),
-                       steps=not args.skip_steps, presets=tuple(args.presets.split(",")))
+                       steps=not args.skip_steps, presets=tuple(args.presets.split(",")), log_variants=args.log_variants)
     print(json.dumps(result, indent=1) if args.json else format_bench_markdown(result) if args.markdown else format_bench(result))
     return 0
 
@@ -342,6 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skip-steps", action="store_true", help="only the runtime runs (each with the real-time options off and on)")
     p.add_argument("--markdown", action="store_true", help="print the README's tables")
     p.add_argument("--presets", default="auv,uav", choices=["auv", "uav", "auv,uav", "uav,auv"], help="which runtime runs")
+    p.add_argument("--log-variants", action="store_true",
+                   help="also run each preset with log.recording and with log.recording + log.mcap (what MCAP costs)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_bench)
 

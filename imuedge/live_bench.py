@@ -19,14 +19,16 @@ STEP_CORE, NODE_CORE = 1, 0  # the runtime on one core, the node on the other
 REALTIME_ON = {"cpu": STEP_CORE, "fifo_priority": 50, "busy_poll_us": 150.0}  # lock_memory: see the README (RSS)
 
 
-def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, realtime: dict | None = None) -> dict[str, Any]:
-    """Node → slcan pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime process."""
-    run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, preset,
-                              node_core=NODE_CORE, runtime_core=STEP_CORE,  # no recording: figures from the summary
-                              realtime=realtime)
+def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, realtime: dict | None = None,
+                  log: dict | None = None) -> dict[str, Any]:
+    """Node → slcan pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime process.
+    ``log``: the runtime's ``log:`` section (default none: the figures come from its summary)."""
+    run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, preset, log=log,
+                              node_core=NODE_CORE, runtime_core=STEP_CORE, realtime=realtime)
     summary = run["runtime"]
     health = summary["health"]
     return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": health["samples_ok"],
+            "log": sorted(log or {}),
             "realtime": summary.get("realtime", {}), "cpu_us_per_sample": summary.get("cpu_us_per_sample"),
             "latency_us": summary["latency_us"],
             "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
@@ -38,10 +40,22 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
                     "peak RSS is the runtime process's VmHWM"}
 
 
+def _variants(tmp: Path, preset: str, log_variants: bool):
+    """(row label, real-time options, log section): options off and on; with ``log_variants`` also the recording
+    alone and the recording with its MCAP (options off), so what MCAP costs is the difference of two rows."""
+    yield preset, None, None
+    yield f"{preset}_realtime", REALTIME_ON, None
+    if log_variants:
+        recording = str(tmp / f"{preset}.imurec.npz")
+        yield f"{preset}_recording", None, {"recording": recording}
+        yield f"{preset}_recording_mcap", None, {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}
+
+
 def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minutes: float = 10.0,
-              progress=print, steps: bool = True, presets: tuple[str, ...] = ("auv", "uav")) -> dict[str, Any]:
+              progress=print, steps: bool = True, presets: tuple[str, ...] = ("auv", "uav"),
+              log_variants: bool = False) -> dict[str, Any]:
     """``imuedge bench``: every model's step (export.step_bench), then the runtime end to end, each with the
-    real-time options off and on, side by side."""
+    real-time options off and on (and with ``log_variants`` the recording without and with MCAP), side by side."""
     from imuedge.export.step_bench import bench_models
 
     models_dir = Path(models_dir)
@@ -52,10 +66,10 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
             for preset, model in (("auv", "ugdn_sim_auv"), ("uav", "dpi_lstm_stateful_sim_uav")):
                 if preset not in presets:
                     continue
-                for label, realtime in (("", None), (" realtime", REALTIME_ON)):
-                    progress(f"bench runtime: {preset}{label} ({runtime_minutes:g} min of frames in real time)")
-                    result["runtime"][preset + label.replace(" ", "_")] = bench_runtime(
-                        models_dir / model / "onnx", preset, runtime_minutes, Path(tmp), realtime)
+                for label, realtime, log in _variants(Path(tmp), preset, log_variants):
+                    progress(f"bench runtime: {label} ({runtime_minutes:g} min of frames in real time)")
+                    result["runtime"][label] = bench_runtime(models_dir / model / "onnx", preset, runtime_minutes, Path(tmp),
+                                                             realtime, log)
     return result
 
 
