@@ -19,7 +19,7 @@ from imuedge.core.frame_conventions import frd_to_flu, ned_to_enu, quat_frd_ned_
 from imuedge.core.recording import Recording
 from imuedge.core.rotations import euler_rpy_to_quat
 from imuedge.train.datasets.nominal_rate import nominal_rate_hz
-from imuedge.train.datasets.reference_interp import interpolate_reference
+from imuedge.train.datasets.reference_interp import interpolate_inside, interpolate_reference
 
 REFERENCE_MAX_GAP_S = 0.1  # ATT at 10–50 Hz in default logs
 REFERENCE_NOTE = "ArduPilot EKF estimate (ATT, XKF1), not ground truth"
@@ -71,9 +71,7 @@ def read_ardupilot_dataflash(path: str | Path, max_gap_s: float = REFERENCE_MAX_
         if len(rows["XKF1"]) >= 2:
             xkf = np.array(rows["XKF1"], float)
             t_pos = _times_s(path, "XKF1", xkf)
-            ned = np.stack([np.interp(t_att, t_pos, xkf[:, i]) for i in (1, 2, 3)], 1)
-            ned[(t_att < t_pos[0]) | (t_att > t_pos[-1])] = np.nan  # not extrapolated
-            position = ned_to_enu(ned)
+            position = ned_to_enu(interpolate_inside(t_att, t_pos, xkf[:, 1:4]))
         q, p, valid = interpolate_reference(t_att - t0, quat, position, t - t0, max_gap_s)
         fields = {"quat_ref": q, "pos_ref_m": p, "ref_valid": valid, "eval_mask": valid.copy()}
     recording = Recording(name=path.stem, source="ardupilot_dataflash", rate_hz=nominal_rate_hz(t - t0), t_s=t - t0,

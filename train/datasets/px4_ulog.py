@@ -20,7 +20,7 @@ from imuedge.core.errors import DataError
 from imuedge.core.frame_conventions import frd_to_flu, ned_to_enu, quat_frd_ned_to_flu_enu
 from imuedge.core.recording import Recording
 from imuedge.train.datasets.nominal_rate import nominal_rate_hz
-from imuedge.train.datasets.reference_interp import interpolate_reference
+from imuedge.train.datasets.reference_interp import interpolate_inside, interpolate_reference
 
 TOPICS = ["sensor_combined", "sensor_gyro", "sensor_accel", "vehicle_attitude", "vehicle_local_position"]
 REFERENCE_MAX_GAP_S = 0.05  # EKF outputs at 50–100 Hz in logs: a gap over 50 ms is a dropout
@@ -92,9 +92,7 @@ def read_px4_ulog(path: str | Path, raw_imu: bool = False, max_gap_s: float = RE
         if any(d.name == "vehicle_local_position" for d in ulog.data_list):
             lpos = _dataset(ulog, path, "vehicle_local_position")
             t_pos = _times_s(lpos, path, "vehicle_local_position")
-            ned = np.stack([np.interp(t_att, t_pos, np.asarray(lpos[a], float)) for a in "xyz"], 1)
-            ned[(t_att < t_pos[0]) | (t_att > t_pos[-1])] = np.nan  # not extrapolated
-            position = ned_to_enu(ned)
+            position = ned_to_enu(interpolate_inside(t_att, t_pos, np.stack([np.asarray(lpos[a], float) for a in "xyz"], 1)))
         q, p, valid = interpolate_reference(t_att - t0, quat, position, t - t0, max_gap_s)
         fields = {"quat_ref": q, "pos_ref_m": p, "ref_valid": valid, "eval_mask": valid.copy()}
     recording = Recording(name=path.stem, source="px4_ulog", rate_hz=nominal_rate_hz(t - t0), t_s=t - t0,

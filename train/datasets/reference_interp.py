@@ -42,3 +42,11 @@ def interpolate_reference(
         pos = np.stack([np.interp(t_query_s, t_ref_s, pos_ref_m[:, i]) for i in range(3)], axis=1)
         pos[~valid] = np.nan
     return quat, pos, valid
+
+
+def interpolate_inside(t_query_s: np.ndarray, t_source_s: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(N, k) ``values`` linearly interpolated onto ``t_query_s``; NaN outside the source's span (not extrapolated).
+    For a position logged at another rate than the attitude it is paired with (PX4, ArduPilot EKF outputs)."""
+    out = np.stack([np.interp(t_query_s, t_source_s, values[:, i]) for i in range(values.shape[1])], axis=1)
+    out[(t_query_s < t_source_s[0]) | (t_query_s > t_source_s[-1])] = np.nan
+    return out
