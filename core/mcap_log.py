@@ -17,6 +17,8 @@ Channels (only those the source has are written):
 | ``/imuedge/health`` | ``imuedge.Health`` | mode and the count of each fault by name, once a second |
 | ``/reference/pose`` | ``foxglove.PoseInFrame`` | a dataset's reference orientation and position |
 | ``/eval/METHOD/pose`` | ``foxglove.PoseInFrame`` | ``imuedge eval --mcap``: each method's attitude (and DVL track) |
+| ``/can/frames`` | ``imuedge.CanFrame`` | a CAN log's frames (id, extended, rx, data bytes) |
+| ``/can/MESSAGE`` | ``imuedge.CanSignals.MESSAGE`` | the frames the DBC knows, decoded to their signals (physical units) |
 
 Written in chunks of ``chunk_size`` bytes (zstd): memory stays one chunk and a small index per chunk, whatever
 the length of the run.
@@ -44,10 +46,13 @@ SCHEMAS = {
         "filled_or_catch_up": {"type": "boolean"}, "latency_ms": {"type": "number"}}},
     "imuedge.Health": {"type": "object", "properties": {
         "timestamp": _STAMP, "mode": {"type": "string"}, "counts": {"type": "object", "additionalProperties": {"type": "integer"}}}},
+    "imuedge.CanFrame": {"type": "object", "properties": {
+        "timestamp": _STAMP, "arbitration_id": {"type": "integer"}, "is_extended_id": {"type": "boolean"},
+        "is_rx": {"type": "boolean"}, "data": {"type": "array", "items": {"type": "integer"}}}},
 }
 CHANNELS = {"/imu": "imuedge.ImuSample", "/imuedge/rate_corrected": "imuedge.Vector3Stamped",
             "/imuedge/pose": "foxglove.PoseInFrame", "/imuedge/sample_status": "imuedge.SampleStatus",
-            "/imuedge/health": "imuedge.Health", "/reference/pose": "foxglove.PoseInFrame"}
+            "/imuedge/health": "imuedge.Health", "/reference/pose": "foxglove.PoseInFrame", "/can/frames": "imuedge.CanFrame"}
 # Formats filled per message: %-formatting of floats is several times cheaper than json.dumps of a dict.
 _STAMP_FMT = '"timestamp":{"sec":%d,"nsec":%d}'
 _FORMATS = {
@@ -110,9 +115,17 @@ class McapLog:
         self._write("/imuedge/sample_status", stamps_ns, rows)
 
     def health(self, stamp_ns: int, mode: str, counts: dict[str, int]) -> None:
-        message = {"timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}, "mode": mode,
-                   "counts": {str(k): int(v) for k, v in counts.items()}}
-        self._writer.add_message(self._channel("/imuedge/health"), stamp_ns, json.dumps(message).encode(), stamp_ns)
+        self.json_message("/imuedge/health", stamp_ns, {"mode": mode, "counts": {str(k): int(v) for k, v in counts.items()}})
+
+    def json_message(self, topic: str, stamp_ns: int, fields: dict, schema: tuple[str, dict] | None = None) -> None:
+        """One message of ``fields`` (plus the timestamp); ``schema`` (name, JSON schema) for a topic not in CHANNELS."""
+        if topic not in self._channels and schema is not None:
+            name, body = schema
+            if name not in self._schemas:
+                self._schemas[name] = self._writer.register_schema(name, "jsonschema", json.dumps(body).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", self._schemas[name])
+        message = {"timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}, **fields}
+        self._writer.add_message(self._channel(topic), stamp_ns, json.dumps(message).encode(), stamp_ns)
         self.messages += 1
 
     def close(self) -> None:
@@ -159,3 +172,40 @@ def write_recording_mcap(recording, path: str | Path, poses: dict[str, tuple] | 
         finally:
             log.close()
     return Path(path)
+
+
+def write_can_log_mcap(can_log: str | Path, path: str | Path, dbc_path: str | Path | None = None) -> Path:
+    """A CAN log python-can reads (.blf, .asc, .log, .csv, .trc …: the runtime's ``log.can_log``) as MCAP: every frame
+    on ``/can/frames``, and each frame the DBC (default ``imuedge.dbc``) knows decoded to its signals on
+    ``/can/MESSAGE``, so a viewer plots gyro, accel, DVL and the runtime's outputs in physical units."""
+    import can
+
+    from imuedge.core.atomic_files import replacing_file
+    from imuedge.core.protocol.can_frames import DBC_PATH, load_database
+
+    database = load_database(str(dbc_path or DBC_PATH))
+    schemas: dict[str, tuple[str, dict]] = {}
+    with replacing_file(path, "wb") as staging:
+        log = McapLog(staging)
+        try:
+            for frame in can.LogReader(str(can_log)):
+                stamp = int(round(frame.timestamp * 1e9))
+                log.json_message("/can/frames", stamp, {"arbitration_id": frame.arbitration_id, "is_extended_id": frame.is_extended_id,
+                                                        "is_rx": frame.is_rx, "data": list(frame.data)})
+                _decoded(log, database, schemas, frame, stamp)
+        finally:
+            log.close()
+    return Path(path)
+
+
+def _decoded(log: McapLog, database, schemas: dict, frame, stamp_ns: int) -> None:
+    """The frame's signals where the DBC has its id (a frame that does not decode is left as raw only)."""
+    try:
+        message = database.get_message_by_frame_id(frame.arbitration_id)
+        signals = message.decode(bytes(frame.data), decode_choices=False)
+    except (KeyError, ValueError, IndexError):  # cantools: unknown id, wrong length, bad multiplexer
+        return
+    if message.name not in schemas:
+        schemas[message.name] = (f"imuedge.CanSignals.{message.name}", {"type": "object", "properties": {
+            "timestamp": _STAMP, **{s.name: {"type": "number"} for s in message.signals}}})
+    log.json_message(f"/can/{message.name}", stamp_ns, {k: float(v) for k, v in signals.items()}, schemas[message.name])

@@ -1,5 +1,6 @@
-"""``imuedge convert``: any recording the readers know (BROAD, TUM-VI, EuRoC, ROS 1/2 bags, project files, the
-runtime's own recording) → the project's ``.imurec.npz`` or MCAP (``core/mcap_log``) for Foxglove / PlotJuggler.
+"""``imuedge convert``: any recording the readers know (BROAD, TUM-VI, EuRoC, ROS 1/2 bags, PX4, ArduPilot, mapped
+CSVs, project files, the runtime's own recording) → the project's ``.imurec.npz`` or MCAP (``core/mcap_log``) for
+Foxglove / PlotJuggler; a CAN log (the runtime's ``log.can_log``: .blf, .asc, .log, .trc) → MCAP, raw and decoded.
 
 One input recording → ``--out FILE``; a folder of several → ``--out FOLDER``, one file per recording, named as
 the recording with the format's suffix."""
@@ -9,10 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from imuedge.core.errors import DataError
-from imuedge.core.mcap_log import write_recording_mcap
+from imuedge.core.mcap_log import write_can_log_mcap, write_recording_mcap
 from imuedge.core.recording_file import SUFFIX, write_recording
 
 FORMATS = {"imurec": SUFFIX, "mcap": ".mcap"}
+CAN_LOG_SUFFIXES = (".blf", ".asc", ".trc")  # python-can's log formats that are not also recordings here
 
 
 def output_format(out: Path, to: str | None) -> str:
@@ -30,6 +32,10 @@ def _write(recording, out: Path, fmt: str) -> Path:
 
 def convert(source: str | Path, out: str | Path, to: str | None = None, bag_topics=None) -> list[tuple[str, Path]]:
     """Converts every recording under ``source``; returns (recording name, written path) pairs."""
+    if Path(source).suffix.lower() in CAN_LOG_SUFFIXES:
+        if output_format(Path(out), to) != "mcap":
+            raise DataError(f"{source}: a CAN log converts to MCAP only (--out FILE.mcap)")
+        return [(Path(source).stem, write_can_log_mcap(source, out))]
     from imuedge.train.datasets.load import find_recordings
     from imuedge.train.datasets.rosbag import read_ros_bag
 

@@ -26,7 +26,9 @@ def read_mcap(path) -> dict[str, list[tuple[int, dict]]]:
     with open(path, "rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
             assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
-            assert schema.name == CHANNELS.get(channel.topic, "foxglove.PoseInFrame")  # /eval/METHOD/pose: poses
+            expected = (f"imuedge.CanSignals.{channel.topic[5:]}" if channel.topic.startswith("/can/") and channel.topic != "/can/frames"
+                        else CHANNELS.get(channel.topic, "foxglove.PoseInFrame"))  # /eval/METHOD/pose: poses
+            assert schema.name == expected
             out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
     return out
 
@@ -49,7 +51,7 @@ def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_pat
     bus.shutdown()
     recorded = loop.recording()
     topics = read_mcap(tmp_path / "run.mcap")
-    assert set(topics) == set(CHANNELS) - {"/reference/pose"}
+    assert set(topics) == set(CHANNELS) - {"/reference/pose", "/can/frames"}
     n = recorded.n_samples
     assert all(len(topics[t]) == n for t in ("/imu", "/imuedge/rate_corrected", "/imuedge/pose", "/imuedge/sample_status"))
     assert len(topics["/imuedge/health"]) >= 2  # at the health rate (10 Hz) while frames came
@@ -67,6 +69,13 @@ def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_pat
     np.testing.assert_allclose(np.diff(stamps), np.diff(recorded.extras["sample_index"]) * 10_000_000, atol=1)  # 100 Hz
     last_health = topics["/imuedge/health"][-1][1]
     assert last_health["counts"]["dvl_frames"] > 0 and last_health["mode"] in ("running", "stale")
+    # the same run's CAN log (.blf, python-can's writer) as MCAP: every frame raw, the DBC's frames decoded
+    assert main(["convert", cfg.log.can_log, "--out", str(tmp_path / "can.mcap")]) == 0
+    can_topics = read_mcap(tmp_path / "can.mcap")
+    assert len(can_topics["/can/frames"]) == sum(1 for _ in can.LogReader(cfg.log.can_log))
+    gyro = _xyz([(t, {a: m[f"gyr_{a}"] for a in "xyz"}) for t, m in can_topics["/can/IMU_GYRO"]])
+    np.testing.assert_allclose(gyro, recorded.gyr_rad_s, atol=1e-9)  # the runtime read what the node sent
+    assert {"/can/IMU_ACCEL", "/can/DVL_VELOCITY", "/can/IMUEDGE_RATE"} <= set(can_topics)
 
 
 def test_convert_writes_mcap_and_imurec_from_a_simulated_recording(tmp_path):
