@@ -1,0 +1,64 @@
+"""A runtime MCAP read back with the mcap library's own reader and plotted (what a viewer would show; this machine
+has no display for Foxglove): the gyro read beside the corrected rate sent, the attitude's yaw, the per-sample
+latency and the health mode.
+
+Usage: python scripts/plot_mcap.py RUN.mcap OUT.png
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import defaultdict
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+
+
+def read_topics(path: str) -> dict[str, tuple[np.ndarray, list[dict]]]:
+    rows: dict[str, list] = defaultdict(list)
+    with open(path, "rb") as fh:
+        for _, channel, message in make_reader(fh).iter_messages():
+            rows[channel.topic].append((message.log_time, json.loads(message.data)))
+    return {t: (np.array([s for s, _ in r], np.int64), [m for _, m in r]) for t, r in rows.items()}
+
+
+def main() -> None:
+    source, out = sys.argv[1], sys.argv[2]
+    topics = read_topics(source)
+    t0 = topics["/imu"][0][0]
+    seconds = {t: (stamps - t0) * 1e-9 for t, (stamps, _) in topics.items()}
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    gyr_z = [m["angular_velocity"]["z"] for m in topics["/imu"][1]]
+    rate_z = [m["z"] for m in topics["/imuedge/rate_corrected"][1]]
+    axes[0].plot(seconds["/imu"], np.degrees(gyr_z), lw=0.6, label="/imu angular_velocity.z (read)")
+    axes[0].plot(seconds["/imuedge/rate_corrected"], np.degrees(rate_z), lw=0.6, label="/imuedge/rate_corrected z (sent)")
+    axes[0].set_ylabel("°/s")
+    axes[0].legend(loc="upper right", fontsize=8)
+    q = np.array([[m["pose"]["orientation"][a] for a in "wxyz"] for m in topics["/imuedge/pose"][1]])
+    yaw = np.degrees(np.arctan2(2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2)))
+    axes[1].plot(seconds["/imuedge/pose"], yaw, lw=0.8)
+    axes[1].set_ylabel("yaw of /imuedge/pose (°)")
+    status = topics["/imuedge/sample_status"][1]
+    latency = np.array([s["latency_ms"] for s in status])
+    sent = np.array([s["sent"] for s in status])
+    axes[2].plot(seconds["/imuedge/sample_status"][sent], latency[sent], ".", ms=1)
+    axes[2].set_ylabel("latency (ms)")
+    health = topics["/imuedge/health"][1]
+    modes = sorted({h["mode"] for h in health})
+    axes[3].step(seconds["/imuedge/health"], [modes.index(h["mode"]) for h in health], where="post")
+    axes[3].set_yticks(range(len(modes)), modes)
+    axes[3].set_ylabel("/imuedge/health mode")
+    axes[3].set_xlabel("s since the first sample")
+    fig.suptitle(f"{source.rsplit('/', 1)[-1]}: {sum(len(m) for _, m in topics.values()):,} messages on {len(topics)} channels, read back with mcap")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    print(f"{out}: {', '.join(f'{t} {len(m)}' for t, (_, m) in sorted(topics.items()))}")
+
+
+if __name__ == "__main__":
+    main()
