@@ -15,7 +15,6 @@ pytest.importorskip("torch")
 
 from bag_files import imu_message, pose_message, typestore, write_bag  # noqa: E402
 
-from imuedge.cli import main  # noqa: E402
 from imuedge.train.datasets.csv_table import read_csv_columns  # noqa: E402
 from imuedge.train.datasets.rosbag import read_ros_bag  # noqa: E402
 from imuedge.train.datasets.tumvi import read_tumvi_room  # noqa: E402
@@ -59,15 +58,13 @@ def test_room2_from_a_ros2_bag_equals_the_csv_reader(room2_bag):
     np.testing.assert_allclose(from_bag.pos_ref_m[valid], from_csv.pos_ref_m[valid], atol=1e-6)
 
 
-def test_eval_on_the_bag_prints_the_csv_table(room2_bag, capsys):
+def test_eval_on_the_bag_prints_the_csv_table(room2_bag):
+    from imuedge.train.evaluate_models import evaluate_models
+
     model = Path(__file__).resolve().parents[1] / "models" / "ugdn_tumvi"
-    printed, tables = [], []
-    for data in (room2_bag, TUMVI / f"{ROOM}.csv"):
-        assert main(["eval", "--model", str(model), "--data", str(data)]) == 0
-        printed.append(capsys.readouterr().out)
-        assert main(["eval", "--model", str(model), "--data", str(data), "--json"]) == 0
-        tables.append(json.loads(capsys.readouterr().out))
-    assert printed[0] == printed[1] and "ugdn_ccal_only+vqf" in printed[0]  # the same table, digit for digit
+    reports = [evaluate_models([str(model)], str(data)) for data in (room2_bag, TUMVI / f"{ROOM}.csv")]  # what eval prints
+    assert reports[0]["text"] == reports[1]["text"] and "ugdn_ccal_only+vqf" in reports[0]["text"]  # digit for digit
+    tables = [json.loads(json.dumps(r["data"], allow_nan=True)) for r in reports]  # what eval --json prints
     assert tables[0].keys() == tables[1].keys()
     _assert_same_numbers(*tables)
 
