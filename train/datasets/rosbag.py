@@ -106,45 +106,54 @@ def _bag_errors() -> tuple[type[BaseException], ...]:
     return AnyReaderError, ValueError, OSError, EOFError, struct.error, IndexError, KeyError
 
 
-def _read_topic(reader, bag: Path, topic: str) -> list[tuple[int, object]]:
-    """(header stamp ns, message) in bag order; a message that does not deserialise is an error naming it."""
+def _read_topic(reader, bag: Path, topic: str, values) -> tuple[np.ndarray, np.ndarray, str]:
+    """(header stamps ns (N,), ``values(message)`` rows (N, k), the first message's frame id) in bag order: only
+    numbers are kept, so an hour-long bag costs its arrays, not its message objects. A message that does not
+    deserialise, or stamps that do not increase, are an error naming the message."""
     connections = [c for c in reader.connections if c.topic == topic]
-    out = []
+    stamps, rows, frame = [], [], ""
     for index, (connection, _, raw) in enumerate(reader.messages(connections=connections)):
         try:
             message = reader.deserialize(raw, connection.msgtype)
         except _bag_errors() as exc:
             raise DataError(f"{bag}: message {index} on {topic!r} does not deserialise as {connection.msgtype}: {exc}") from None
-        out.append((_stamp_ns(message.header), message))
-    if not out:
+        if not stamps:
+            frame = message.header.frame_id
+        stamps.append(_stamp_ns(message.header))
+        rows.append(values(message))
+    if not stamps:
         raise DataError(f"{bag}: topic {topic!r} has no messages")
-    stamps = np.array([s for s, _ in out], np.int64)
+    stamps = np.array(stamps, np.int64)
     steps = np.diff(stamps)
     if np.any(steps <= 0):
         k = int(np.flatnonzero(steps <= 0)[0])
         raise DataError(f"{bag}: header stamps on {topic!r} do not increase at message {k + 1} "
                         f"({stamps[k]} ns then {stamps[k + 1]} ns)")
-    return out
+    return stamps, np.array(rows, float), frame
 
 
 def _xyz(v) -> list[float]:
     return [v.x, v.y, v.z]
 
 
-def _pose_of(message) -> tuple[list[float], list[float], str]:
-    """(position xyz, quaternion wxyz, frame id) of any POSE_TYPES message or an INS's Imu."""
-    frame = message.header.frame_id
+def _imu_values(message) -> list[float]:
+    return [*_xyz(message.angular_velocity), *_xyz(message.linear_acceleration)]
+
+
+def _pose_values(message) -> list[float]:
+    """Position xyz (NaN for an INS's Imu: orientation only) and quaternion wxyz of any POSE_TYPES message."""
     if hasattr(message, "transform"):
         p, q = message.transform.translation, message.transform.rotation
-    elif hasattr(message, "orientation_covariance"):  # Imu from an INS: orientation only
-        return [np.nan] * 3, [message.orientation.w, message.orientation.x, message.orientation.y, message.orientation.z], frame
+    elif hasattr(message, "orientation_covariance"):
+        q = message.orientation
+        return [np.nan] * 3 + [q.w, q.x, q.y, q.z]
     else:
         pose = message.pose.pose if hasattr(message.pose, "pose") else message.pose
         p, q = pose.position, pose.orientation
-    return _xyz(p), [q.w, q.x, q.y, q.z], frame
+    return [*_xyz(p), q.w, q.x, q.y, q.z]
 
 
-def _twist_of(message) -> list[float]:
+def _twist_values(message) -> list[float]:
     twist = message.twist.twist if hasattr(message.twist, "twist") else message.twist
     return _xyz(twist.linear)
 
@@ -163,9 +172,9 @@ def read_ros_bag(path: str | Path, topics: BagTopics | None = None, max_gap_s: f
             reference_types = (*POSE_TYPES, IMU_TYPE) if topics.reference else POSE_TYPES  # an INS's Imu only when named
             reference_topic = _choose(bag, "reference", topics.reference, kinds, reference_types, required=False)
             dvl_topic = _choose(bag, "dvl", topics.dvl, kinds, TWIST_TYPES, required=False)
-            imu = _read_topic(reader, bag, imu_topic)
-            reference = _read_topic(reader, bag, reference_topic) if reference_topic else None
-            dvl = _read_topic(reader, bag, dvl_topic) if dvl_topic else None
+            imu = _read_topic(reader, bag, imu_topic, _imu_values)
+            reference = _read_topic(reader, bag, reference_topic, _pose_values) if reference_topic else None
+            dvl = _read_topic(reader, bag, dvl_topic, _twist_values) if dvl_topic else None
     except DataError:
         raise
     except _bag_errors() as exc:
@@ -174,18 +183,17 @@ def read_ros_bag(path: str | Path, topics: BagTopics | None = None, max_gap_s: f
 
 
 def _recording(bag, rate_hz, imu_topic, imu, reference_topic, reference, dvl_topic, dvl, max_gap_s) -> Recording:
-    stamps_ns = np.array([s for s, _ in imu], np.int64)
+    stamps_ns, imu_rows, _ = imu
     t0_ns = int(stamps_ns[0])
     t_s = (stamps_ns - t0_ns) * 1e-9
-    gyr = np.array([_xyz(m.angular_velocity) for _, m in imu], float)
-    acc = np.array([_xyz(m.linear_acceleration) for _, m in imu], float)
+    gyr, acc = imu_rows[:, :3], imu_rows[:, 3:]
     meta = {"file": bag.name, "imu_topic": imu_topic, "t0_ns": t0_ns, "time": "header.stamp", "rest_at_start": False,
             "body_frame": "FLU (REP 103) as the IMU publishes it"}
     fields, world = {}, "none"
     if reference is not None:
-        t_ref = (np.array([s for s, _ in reference], np.int64) - t0_ns) * 1e-9
-        poses = [_pose_of(m) for _, m in reference]
-        pos, quat, world = np.array([p for p, _, _ in poses]), np.array([q for _, q, _ in poses]), poses[0][2] or "unnamed"
+        ref_stamps, pose_rows, frame = reference
+        t_ref = (ref_stamps - t0_ns) * 1e-9
+        pos, quat, world = pose_rows[:, :3], pose_rows[:, 3:], frame or "unnamed"
         if world.endswith("_ned"):
             quat, pos, world = quat_frd_ned_to_flu_enu(quat), ned_to_enu(pos), f"ENU (from {world})"
         quat_i, pos_i, valid = interpolate_reference(t_ref, quat, None if np.isnan(pos).all() else pos, t_s, max_gap_s)
@@ -200,15 +208,13 @@ def _recording(bag, rate_hz, imu_topic, imu, reference_topic, reference, dvl_top
     return recording.validate(origin=str(bag))
 
 
-def _dvl_on_imu_grid(imu_stamps_ns: np.ndarray, dvl: list[tuple[int, object]]) -> dict[str, np.ndarray]:
+def _dvl_on_imu_grid(imu_stamps_ns: np.ndarray, dvl: tuple[np.ndarray, np.ndarray, str]) -> dict[str, np.ndarray]:
     """Each DVL message on the IMU sample nearest its stamp (NaN and not valid elsewhere)."""
+    stamps, velocities, _ = dvl
     n = len(imu_stamps_ns)
     velocity, valid = np.full((n, 3), np.nan), np.zeros(n, bool)
-    stamps = np.array([s for s, _ in dvl], np.int64)
     after = np.clip(np.searchsorted(imu_stamps_ns, stamps), 1, n - 1)
     nearest = np.where(imu_stamps_ns[after] - stamps < stamps - imu_stamps_ns[after - 1], after, after - 1)
     inside = (stamps >= imu_stamps_ns[0]) & (stamps <= imu_stamps_ns[-1])
-    for k, (_, message), keep in zip(nearest, dvl, inside):
-        if keep:
-            velocity[k], valid[k] = _twist_of(message), True
+    velocity[nearest[inside]], valid[nearest[inside]] = velocities[inside], True
     return {"dvl_vel_body_m_s": velocity, "dvl_valid": valid}
