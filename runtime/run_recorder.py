@@ -10,10 +10,9 @@ Memory is those buffers, whatever the run's length. ``finish`` turns the journal
 The journal file is created when the recorder is made (at start-up), so a path that cannot be written
 is an error before the first frame, not at the end of the run.
 
-With ``log.mcap`` the same writer thread also writes each chunk as MCAP messages (``core/mcap_log``: IMU in,
-corrected rate, pose, per-sample status) and the health counts the loop hands it (``note_health``), so the
-MCAP is streamed with the journal — memory one MCAP chunk — and complete after ``finish``. Its times are the
-run's start (wall clock) plus sample_index × period.
+With ``log.mcap`` each chunk the journal holds is also handed (copied) to ``runtime/mcap_stream.py``, which
+writes it as MCAP on a thread of its own (IMU in, corrected rate, pose, per-sample status, and the health the
+loop hands over with ``note_health``); the MCAP is complete after ``finish``.
 """
 
 from __future__ import annotations
@@ -30,6 +29,7 @@ from imuedge.core.errors import ConfigError
 from imuedge.core.recording import Recording
 from imuedge.core.recording_file import write_recording
 from imuedge.core.recording_journal import ROW_DTYPE, journal_header, journal_path_for, read_journal
+from imuedge.runtime.mcap_stream import McapStream
 
 _FIELDS = {"sample_index": 1, "gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
            "latency_s": 1, "sent": 1, "filled_or_catch_up": 1, "fallback": 1}
@@ -51,7 +51,9 @@ class RunRecorder:
         self.path, self.period_s, self.name = Path(path), period_s, name
         self.rate_hz = 1.0 / period_s
         self.journal_path = journal_path_for(self.path)
-        self.mcap = _open_mcap(mcap_path) if mcap_path else None  # before the journal: a bad path leaves no file
+        start_ns = time.time_ns()
+        # before the journal: a bad path leaves no file
+        self.mcap = McapStream(mcap_path, period_s, _COLUMN, start_ns) if mcap_path else None
         try:
             self.journal_path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.journal_path, "wb")  # noqa: SIM115 — open for the whole run, closed in finish
@@ -65,12 +67,10 @@ class RunRecorder:
         for i in range(1, CHUNK_BUFFERS):
             self._free.put(i)
         self._full: queue.SimpleQueue[tuple | None] = queue.SimpleQueue()
-        self.start_ns = time.time_ns()  # the MCAP's clock: sample k is at start_ns + k × period
         self._current, self._row = 0, 0
         self.n = 0  # rows recorded so far
         self.dropped_rows = 0  # rows lost because the disk could not keep up (every buffer waiting to be written)
         self.error: BaseException | None = None
-        self.mcap_error: BaseException | None = None
         self._writer = threading.Thread(target=self._write_chunks, name="imuedge-recorder", daemon=True)
         self._writer.start()
 
@@ -118,7 +118,7 @@ class RunRecorder:
     def note_health(self, mode: str, counts: dict[str, int]) -> None:
         """Health for the MCAP (the loop calls this at its health rate; a copy of the counts is queued)."""
         if self.mcap is not None:
-            self._full.put(("health", time.time_ns(), mode, dict(counts)))
+            self.mcap.add_health(mode, counts)
 
     # --- the writer thread ----------------------------------------------------------------
     def _write_chunks(self) -> None:
@@ -126,9 +126,6 @@ class RunRecorder:
             item = self._full.get()
             if item is None:
                 return
-            if item[0] == "health":
-                self._write_mcap(self._mcap_health, item[1:])
-                continue
             index, rows = item
             chunk = self._buffers[index][:rows]
             try:
@@ -138,29 +135,8 @@ class RunRecorder:
             except (OSError, ValueError) as exc:
                 self.error = exc
             if self.mcap is not None:
-                self._write_mcap(self._mcap_rows, (chunk,))
+                self.mcap.add_chunk(chunk)
             self._free.put(index)
-
-    def _mcap_rows(self, chunk: np.ndarray) -> None:
-        column = {k: chunk[:, c] for k, c in _COLUMN.items()}
-        stamps = self.start_ns + np.round(column["sample_index"][:, 0] * self.period_s * 1e9).astype(np.int64)
-        log = self.mcap
-        log.imu(stamps, column["gyr_in_rad_s"], column["acc_in_m_s2"])
-        log.rate_corrected(stamps, column["rate_out_rad_s"])
-        log.pose(stamps, column["quat_out"], column["position_out_m"])
-        log.sample_status(stamps, column["sample_index"][:, 0], column["sent"][:, 0] > 0, column["fallback"][:, 0] > 0,
-                          column["filled_or_catch_up"][:, 0] > 0, np.nan_to_num(column["latency_s"][:, 0], nan=-1e-3))
-
-    def _mcap_health(self, stamp_ns: int, mode: str, counts: dict[str, int]) -> None:
-        self.mcap.health(stamp_ns, mode, counts)
-
-    def _write_mcap(self, write, args=()) -> None:
-        """An MCAP write that fails (disk full, …) ends the MCAP only: the journal and the run go on."""
-        try:
-            write(*args)
-        except (OSError, ValueError) as exc:
-            self.mcap_error = exc
-            self.mcap = None
 
     # --- the end --------------------------------------------------------------------------
     def close_journal(self) -> None:
@@ -174,7 +150,7 @@ class RunRecorder:
         if not self._file.closed:
             self._file.close()
         if self.mcap is not None:
-            self._write_mcap(self.mcap.close)
+            self.mcap.close()
         if self.error is not None:
             raise self.error
 
@@ -195,16 +171,6 @@ class RunRecorder:
         in_hand = self._buffers[self._current][: self._row]
         return {k: np.concatenate([v.reshape(len(v), -1), in_hand[:, _COLUMN[k]]]).squeeze(-1) if _FIELDS[k] == 1
                 else np.concatenate([v, in_hand[:, _COLUMN[k]]]) for k, v in written.items()}
-
-
-def _open_mcap(path: str | Path):
-    from imuedge.core.mcap_log import McapLog
-
-    try:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        return McapLog(path)
-    except OSError as exc:
-        raise ConfigError(f"log.mcap: cannot write {path} ({exc.strerror or exc})") from None
 
 
 def recording_from_journal(journal_path: str | Path, meta: dict | None = None) -> Recording:

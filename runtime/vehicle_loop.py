@@ -105,12 +105,12 @@ class VehicleLoop:
 
     def _health_to_mcap(self) -> None:
         recorder = self.estimator.recorder
-        if recorder is None or (recorder.mcap is None and recorder.mcap_error is None):
+        if recorder is None or recorder.mcap is None:
             return
-        if recorder.mcap_error is not None:
+        if recorder.mcap.error is not None:
             if not self._mcap_error_counted:  # the MCAP stopped (disk full, …); the journal and the loop go on
                 self._mcap_error_counted = True
-                self.health.contained("log_error", recorder.mcap_error)
+                self.health.contained("log_error", recorder.mcap.error)
             return
         recorder.note_health(self.health.mode, self.health.counts)
 
@@ -224,6 +224,8 @@ class VehicleLoop:
                    "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied}
         if latency is not None:
             summary["latency_us"] = latency
+        if recorder is not None and recorder.mcap is not None:  # rows the MCAP left out when it fell behind (the journal has them)
+            summary["mcap_dropped_rows"] = recorder.mcap.dropped_rows
         stages = self.stages.summary(self.health.counts["samples_ok"], summary.get("loop_cpu_s"))
         if stages is not None:
             summary["cpu_us_per_sample"] = stages

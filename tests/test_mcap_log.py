@@ -47,9 +47,10 @@ def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_pat
     loop = LoopThread(cfg).start()
     bus = can.Bus(interface="virtual", channel="mcap-virtual")
     stream_recording(auv_recording(20.0), CanSink(bus), speed=0)
-    loop.join()
+    summary = loop.join()
     bus.shutdown()
     recorded = loop.recording()
+    assert summary["mcap_dropped_rows"] == 0  # streamed as fast as the node can: the MCAP kept up
     topics = read_mcap(tmp_path / "run.mcap")
     assert set(topics) == set(CHANNELS) - {"/reference/pose", "/can/frames"}
     n = recorded.n_samples
