@@ -10,18 +10,21 @@ Channels (only those the source has are written):
 
 | topic | schema | fields |
 |---|---|---|
-| ``/imu`` | ``imuedge.ImuSample`` | angular_velocity (rad/s), linear_acceleration (m/s²), body frame |
-| ``/imuedge/rate_corrected`` | ``imuedge.Vector3Stamped`` | x, y, z (rad/s): the corrected gyro rate sent |
-| ``/imuedge/pose`` | ``foxglove.PoseInFrame`` | the runtime's attitude (body → world) and position (m) |
-| ``/imuedge/sample_status`` | ``imuedge.SampleStatus`` | sample_index, sent, fallback, filled_or_catch_up, latency_ms |
+| ``/imu`` | ``imuedge.ImuSample`` | a dataset's IMU: angular_velocity (rad/s), linear_acceleration (m/s²), body frame |
+| ``/imuedge/sample`` | ``imuedge.RuntimeSample`` | the runtime, every sample: read, sent, attitude, position, status (*) |
+| ``/imuedge/pose`` | ``foxglove.PoseInFrame`` | the runtime's attitude and position every ``POSE_EVERY`` samples, for the 3D panel |
 | ``/imuedge/health`` | ``imuedge.Health`` | mode and the count of each fault by name, once a second |
 | ``/reference/pose`` | ``foxglove.PoseInFrame`` | a dataset's reference orientation and position |
 | ``/eval/METHOD/pose`` | ``foxglove.PoseInFrame`` | ``imuedge eval --mcap``: each method's attitude (and DVL track) |
 | ``/can/frames`` | ``imuedge.CanFrame`` | a CAN log's frames (id, extended, rx, data bytes) |
 | ``/can/MESSAGE`` | ``imuedge.CanSignals.MESSAGE`` | the frames the DBC knows, decoded to their signals (physical units) |
 
+(*) gyr_in, acc_in (what it read), rate_corrected (rad/s, sent), orientation (body → world, xyzw), position (m),
+sample_index, sent, fallback, filled_or_catch_up, latency_ms.
+
 Written in chunks of ``chunk_size`` bytes (zstd): memory stays one chunk and a small index per chunk, whatever
-the length of the run.
+the length of the run. One message per runtime sample, not one per quantity: mcap's Python writer costs ≈ 15 µs a
+message here (the JSON text 2.5 µs), and four messages a sample cost the 500 Hz loop 9 points of a core.
 """
 
 from __future__ import annotations
@@ -41,8 +44,9 @@ SCHEMAS = {
     "foxglove.PoseInFrame": {"type": "object", "properties": {
         "timestamp": _STAMP, "frame_id": {"type": "string"},
         "pose": {"type": "object", "properties": {"position": _XYZ, "orientation": _QUAT}}}},
-    "imuedge.SampleStatus": {"type": "object", "properties": {
-        "timestamp": _STAMP, "sample_index": {"type": "integer"}, "sent": {"type": "boolean"}, "fallback": {"type": "boolean"},
+    "imuedge.RuntimeSample": {"type": "object", "properties": {
+        "timestamp": _STAMP, "sample_index": {"type": "integer"}, "gyr_in": _XYZ, "acc_in": _XYZ, "rate_corrected": _XYZ,
+        "orientation": _QUAT, "position": _XYZ, "sent": {"type": "boolean"}, "fallback": {"type": "boolean"},
         "filled_or_catch_up": {"type": "boolean"}, "latency_ms": {"type": "number"}}},
     "imuedge.Health": {"type": "object", "properties": {
         "timestamp": _STAMP, "mode": {"type": "string"}, "counts": {"type": "object", "additionalProperties": {"type": "integer"}}}},
@@ -50,18 +54,21 @@ SCHEMAS = {
         "timestamp": _STAMP, "arbitration_id": {"type": "integer"}, "is_extended_id": {"type": "boolean"},
         "is_rx": {"type": "boolean"}, "data": {"type": "array", "items": {"type": "integer"}}}},
 }
-CHANNELS = {"/imu": "imuedge.ImuSample", "/imuedge/rate_corrected": "imuedge.Vector3Stamped",
-            "/imuedge/pose": "foxglove.PoseInFrame", "/imuedge/sample_status": "imuedge.SampleStatus",
+CHANNELS = {"/imu": "imuedge.ImuSample", "/imuedge/sample": "imuedge.RuntimeSample",
+            "/imuedge/pose": "foxglove.PoseInFrame",
             "/imuedge/health": "imuedge.Health", "/reference/pose": "foxglove.PoseInFrame", "/can/frames": "imuedge.CanFrame"}
 # Formats filled per message: %-formatting of floats is several times cheaper than json.dumps of a dict.
 _STAMP_FMT = '"timestamp":{"sec":%d,"nsec":%d}'
 _FORMATS = {
     "/imu": "{" + _STAMP_FMT + ',"angular_velocity":{"x":%.9g,"y":%.9g,"z":%.9g},"linear_acceleration":{"x":%.9g,"y":%.9g,"z":%.9g}}',
-    "/imuedge/rate_corrected": "{" + _STAMP_FMT + ',"x":%.9g,"y":%.9g,"z":%.9g}',
     "/imuedge/pose": "{" + _STAMP_FMT + ',"frame_id":"world","pose":{"position":{"x":%.9g,"y":%.9g,"z":%.9g},'
                      '"orientation":{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g}}}',
-    "/imuedge/sample_status": "{" + _STAMP_FMT + ',"sample_index":%d,"sent":%s,"fallback":%s,"filled_or_catch_up":%s,"latency_ms":%.6g}',
+    "/imuedge/sample": "{" + _STAMP_FMT + ',"sample_index":%d,"gyr_in":{"x":%.9g,"y":%.9g,"z":%.9g},'
+                       '"acc_in":{"x":%.9g,"y":%.9g,"z":%.9g},"rate_corrected":{"x":%.9g,"y":%.9g,"z":%.9g},'
+                       '"orientation":{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g},"position":{"x":%.9g,"y":%.9g,"z":%.9g},'
+                       '"sent":%s,"fallback":%s,"filled_or_catch_up":%s,"latency_ms":%.6g}',
 }
+POSE_EVERY = 10  # /imuedge/pose at 50 Hz for a 500 Hz run: enough for a 3D view; every sample is in /imuedge/sample
 _FORMATS["/reference/pose"] = _FORMATS["/imuedge/pose"]
 _BOOL = ("false", "true")
 
@@ -100,19 +107,25 @@ class McapLog:
     def imu(self, stamps_ns, gyr_rad_s, acc_m_s2) -> None:
         self._write("/imu", stamps_ns, np.hstack([gyr_rad_s, acc_m_s2]).tolist())
 
-    def rate_corrected(self, stamps_ns, rate_rad_s) -> None:
-        self._write("/imuedge/rate_corrected", stamps_ns, np.asarray(rate_rad_s).tolist())
-
     def pose(self, stamps_ns, quat_wxyz, position_m, topic: str = "/imuedge/pose") -> None:
         """Poses (quaternion w, x, y, z; position NaN → 0: a viewer cannot draw NaN)."""
         q = np.asarray(quat_wxyz)
         position = np.nan_to_num(np.asarray(position_m, float)) if position_m is not None else np.zeros((len(q), 3))
         self._write(topic, stamps_ns, np.hstack([position, q[:, 1:], q[:, :1]]).tolist())
 
-    def sample_status(self, stamps_ns, sample_index, sent, fallback, filled_or_catch_up, latency_s) -> None:
+    def runtime_samples(self, stamps_ns, sample_index, gyr_in, acc_in, rate_rad_s, quat_wxyz, position_m, sent, fallback,
+                        filled_or_catch_up, latency_s) -> None:
+        """The runtime's rows: one /imuedge/sample message each, and /imuedge/pose every POSE_EVERY-th sample."""
+        q = np.asarray(quat_wxyz)
+        position = np.nan_to_num(np.asarray(position_m, float))
         flags = [[_BOOL[v] for v in np.asarray(f, bool).tolist()] for f in (sent, fallback, filled_or_catch_up)]
-        rows = zip(np.asarray(sample_index, np.int64).tolist(), *flags, (np.asarray(latency_s, float) * 1e3).tolist())
-        self._write("/imuedge/sample_status", stamps_ns, rows)
+        index = np.asarray(sample_index, np.int64)
+        numbers = np.hstack([gyr_in, acc_in, rate_rad_s, q[:, 1:], q[:, :1], position]).tolist()
+        rows = ([i, *v, *f, lat] for i, v, *f, lat in zip(index.tolist(), numbers, *flags, (np.asarray(latency_s, float) * 1e3).tolist()))
+        self._write("/imuedge/sample", stamps_ns, rows)
+        keep = index % POSE_EVERY == 0
+        if keep.any():
+            self.pose(np.asarray(stamps_ns)[keep], q[keep], position[keep])
 
     def health(self, stamp_ns: int, mode: str, counts: dict[str, int]) -> None:
         self.json_message("/imuedge/health", stamp_ns, {"mode": mode, "counts": {str(k): int(v) for k, v in counts.items()}})
@@ -157,16 +170,16 @@ def write_recording_mcap(recording, path: str | Path, poses: dict[str, tuple] | 
     with replacing_file(path, "wb") as staging:
         log = McapLog(staging)
         try:
-            log.imu(stamps, recording.gyr_rad_s, recording.acc_m_s2)
+            if "rate_out_rad_s" not in extras:  # a dataset's IMU (the runtime's is inside /imuedge/sample)
+                log.imu(stamps, recording.gyr_rad_s, recording.acc_m_s2)
             if recording.quat_ref is not None:
                 valid = np.asarray(recording.ref_valid, bool)
                 log.pose(stamps[valid], recording.quat_ref[valid],
                          None if recording.pos_ref_m is None else recording.pos_ref_m[valid], topic="/reference/pose")
-            if "rate_out_rad_s" in extras:
-                log.rate_corrected(stamps, extras["rate_out_rad_s"])
-                log.pose(stamps, extras["quat_out"], extras.get("position_out_m"))
-                log.sample_status(stamps, extras["sample_index"], extras["sent"], extras["fallback"], extras["filled_or_catch_up"],
-                                  extras["latency_s"])
+            if "rate_out_rad_s" in extras:  # the runtime's own recording: as log.mcap writes it
+                log.runtime_samples(stamps, extras["sample_index"], recording.gyr_rad_s, recording.acc_m_s2, extras["rate_out_rad_s"],
+                                    extras["quat_out"], extras["position_out_m"], extras["sent"], extras["fallback"],
+                                    extras["filled_or_catch_up"], extras["latency_s"])
             for topic, (quat, position) in (poses or {}).items():
                 log.pose(stamps, quat, position, topic=topic)
         finally:

@@ -81,12 +81,10 @@ class McapStream:
     def _rows(self, chunk: np.ndarray) -> None:
         column = {k: chunk[:, c] for k, c in self._columns.items()}
         stamps = self.start_ns + np.round(column["sample_index"][:, 0] * self.period_s * 1e9).astype(np.int64)
-        log = self._log
-        log.imu(stamps, column["gyr_in_rad_s"], column["acc_in_m_s2"])
-        log.rate_corrected(stamps, column["rate_out_rad_s"])
-        log.pose(stamps, column["quat_out"], column["position_out_m"])
-        log.sample_status(stamps, column["sample_index"][:, 0], column["sent"][:, 0] > 0, column["fallback"][:, 0] > 0,
-                          column["filled_or_catch_up"][:, 0] > 0, np.nan_to_num(column["latency_s"][:, 0], nan=-1e-3))
+        self._log.runtime_samples(stamps, column["sample_index"][:, 0], column["gyr_in_rad_s"], column["acc_in_m_s2"],
+                                  column["rate_out_rad_s"], column["quat_out"], column["position_out_m"], column["sent"][:, 0] > 0,
+                                  column["fallback"][:, 0] > 0, column["filled_or_catch_up"][:, 0] > 0,
+                                  np.nan_to_num(column["latency_s"][:, 0], nan=-1e-3))
 
     def _guarded(self, write, *args) -> None:
         if self.error is not None:

@@ -30,23 +30,22 @@ def read_topics(path: str) -> dict[str, tuple[np.ndarray, list[dict]]]:
 def main() -> None:
     source, out = sys.argv[1], sys.argv[2]
     topics = read_topics(source)
-    t0 = topics["/imu"][0][0]
+    t0 = topics["/imuedge/sample"][0][0]
     seconds = {t: (stamps - t0) * 1e-9 for t, (stamps, _) in topics.items()}
     fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
-    gyr_z = [m["angular_velocity"]["z"] for m in topics["/imu"][1]]
-    rate_z = [m["z"] for m in topics["/imuedge/rate_corrected"][1]]
-    axes[0].plot(seconds["/imu"], np.degrees(gyr_z), lw=0.6, label="/imu angular_velocity.z (read)")
-    axes[0].plot(seconds["/imuedge/rate_corrected"], np.degrees(rate_z), lw=0.6, label="/imuedge/rate_corrected z (sent)")
+    samples = topics["/imuedge/sample"][1]
+    t = seconds["/imuedge/sample"]
+    axes[0].plot(t, np.degrees([m["gyr_in"]["z"] for m in samples]), lw=0.6, label="/imuedge/sample gyr_in.z (read)")
+    axes[0].plot(t, np.degrees([m["rate_corrected"]["z"] for m in samples]), lw=0.6, label="/imuedge/sample rate_corrected.z (sent)")
     axes[0].set_ylabel("°/s")
     axes[0].legend(loc="upper right", fontsize=8)
     q = np.array([[m["pose"]["orientation"][a] for a in "wxyz"] for m in topics["/imuedge/pose"][1]])
     yaw = np.degrees(np.arctan2(2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2)))
     axes[1].plot(seconds["/imuedge/pose"], yaw, lw=0.8)
-    axes[1].set_ylabel("yaw of /imuedge/pose (°)")
-    status = topics["/imuedge/sample_status"][1]
-    latency = np.array([s["latency_ms"] for s in status])
-    sent = np.array([s["sent"] for s in status])
-    axes[2].plot(seconds["/imuedge/sample_status"][sent], latency[sent], ".", ms=1)
+    axes[1].set_ylabel("yaw, /imuedge/pose (°)")
+    latency = np.array([s["latency_ms"] for s in samples])
+    sent = np.array([s["sent"] for s in samples])
+    axes[2].plot(t[sent], latency[sent], ".", ms=1)
     axes[2].set_ylabel("latency (ms)")
     health = topics["/imuedge/health"][1]
     modes = sorted({h["mode"] for h in health})

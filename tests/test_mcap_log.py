@@ -14,7 +14,7 @@ pytest.importorskip("mcap")
 from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, runtime_config  # noqa: E402
 
 from imuedge.cli import main  # noqa: E402
-from imuedge.core.mcap_log import CHANNELS  # noqa: E402
+from imuedge.core.mcap_log import CHANNELS, POSE_EVERY  # noqa: E402
 from imuedge.core.recording_file import read_recording, write_recording  # noqa: E402
 
 
@@ -52,22 +52,28 @@ def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_pat
     recorded = loop.recording()
     assert summary["mcap_dropped_rows"] == 0  # streamed as fast as the node can: the MCAP kept up
     topics = read_mcap(tmp_path / "run.mcap")
-    assert set(topics) == set(CHANNELS) - {"/reference/pose", "/can/frames"}
+    assert set(topics) == {"/imuedge/sample", "/imuedge/pose", "/imuedge/health"}
     n = recorded.n_samples
-    assert all(len(topics[t]) == n for t in ("/imu", "/imuedge/rate_corrected", "/imuedge/pose", "/imuedge/sample_status"))
+    samples = [m for _, m in topics["/imuedge/sample"]]
+    assert len(samples) == n
     assert len(topics["/imuedge/health"]) >= 2  # at the health rate (10 Hz) while frames came
-    np.testing.assert_allclose(_xyz(topics["/imu"], "angular_velocity"), recorded.gyr_rad_s, rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(_xyz(topics["/imu"], "linear_acceleration"), recorded.acc_m_s2, rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(_xyz(topics["/imuedge/rate_corrected"]), recorded.extras["rate_out_rad_s"], rtol=1e-8, atol=1e-12)
-    poses = [m["pose"] for _, m in topics["/imuedge/pose"]]
-    quat = np.array([[p["orientation"][a] for a in "wxyz"] for p in poses])
+    np.testing.assert_allclose(_xyz(topics["/imuedge/sample"], "gyr_in"), recorded.gyr_rad_s, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(_xyz(topics["/imuedge/sample"], "acc_in"), recorded.acc_m_s2, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(_xyz(topics["/imuedge/sample"], "rate_corrected"), recorded.extras["rate_out_rad_s"], rtol=1e-8,
+                               atol=1e-12)
+    quat = np.array([[m["orientation"][a] for a in "wxyz"] for m in samples])
     np.testing.assert_allclose(quat, recorded.extras["quat_out"], rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose([[p["position"][a] for a in "xyz"] for p in poses], recorded.extras["position_out_m"], rtol=1e-8, atol=1e-9)
-    status = [m for _, m in topics["/imuedge/sample_status"]]
-    np.testing.assert_array_equal([s["sent"] for s in status], recorded.extras["sent"])
-    np.testing.assert_array_equal([s["sample_index"] for s in status], recorded.extras["sample_index"])
-    stamps = np.array([t for t, _ in topics["/imu"]])
+    np.testing.assert_allclose(_xyz(topics["/imuedge/sample"], "position"), recorded.extras["position_out_m"], rtol=1e-8, atol=1e-9)
+    np.testing.assert_array_equal([s["sent"] for s in samples], recorded.extras["sent"])
+    np.testing.assert_array_equal([s["sample_index"] for s in samples], recorded.extras["sample_index"])
+    np.testing.assert_array_equal([s["fallback"] for s in samples], recorded.extras["fallback"])
+    stamps = np.array([t for t, _ in topics["/imuedge/sample"]])
     np.testing.assert_allclose(np.diff(stamps), np.diff(recorded.extras["sample_index"]) * 10_000_000, atol=1)  # 100 Hz
+    # the 3D panel's pose: every POSE_EVERY-th sample, the same attitude
+    every = recorded.extras["sample_index"] % POSE_EVERY == 0
+    poses = [m["pose"] for _, m in topics["/imuedge/pose"]]
+    assert len(poses) == every.sum()
+    np.testing.assert_allclose([[p["orientation"][a] for a in "wxyz"] for p in poses], recorded.extras["quat_out"][every], atol=1e-12)
     last_health = topics["/imuedge/health"][-1][1]
     assert last_health["counts"]["dvl_frames"] > 0 and last_health["mode"] in ("running", "stale")
     # the same run's CAN log (.blf, python-can's writer) as MCAP: every frame raw, the DBC's frames decoded
