@@ -123,7 +123,7 @@ class LogConfig:
     def __post_init__(self):
         _check_positive("log.status_every_s", self.status_every_s, allow_none=False)
         if self.mcap is not None and self.recording is None:
-            raise ConfigError("log.mcap needs log.recording: the MCAP is written from the recording's chunks")
+            raise ConfigError("mcap needs log.recording: the MCAP is written from the recording's chunks")
 
 
 def _check_positive(key: str, value, allow_none: bool = True) -> None:

@@ -95,7 +95,7 @@ in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-slcan &&
      --link /tmp/imuedge-slcan --speed 0.5 --linger-s 2 > /work/node.json 2>/work/node.log &) &&
   for i in $(seq 200); do [ -e /tmp/imuedge-slcan ] && break; sleep 0.1; done &&
   /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set estimator.precision=int8 --set stop.idle_exit_s=3 \
-     --set log.can_log=null --set log.recording=null > /work/run.json 2>/work/run.log' \
+     --set log.can_log=null --set log.recording=null --set log.mcap=null > /work/run.json 2>/work/run.log' \
   || { tail -20 "$ROOT/work/run.log" >&2; fail "imuedge run failed in the arm64 root"; }
 cp "$ROOT/work/run.json" "$OUT/run.aarch64.json"
 "$PYTHON" - "$OUT/run.aarch64.json" <<'EOF' || fail "the arm64 run lost samples or did not run the model"

@@ -121,7 +121,7 @@ def test_log_mcap_without_a_recording_is_refused():
     from imuedge.core.errors import ConfigError
     from imuedge.runtime.runtime_config import LogConfig
 
-    with pytest.raises(ConfigError, match="log.mcap needs log.recording"):
+    with pytest.raises(ConfigError, match="mcap needs log.recording"):
         LogConfig(mcap="run.mcap")
 
 
