@@ -89,12 +89,15 @@ class McapLog:
         self._schemas: dict[str, int] = {}
         self.messages = 0
 
-    def _channel(self, topic: str) -> int:
+    def _channel(self, topic: str, schema: tuple[str, dict] | None = None) -> int:
+        """The topic's channel, registered on first use with ``schema`` (name, JSON schema) or its CHANNELS schema
+        (a topic in neither is a pose: pose() is the only other way in)."""
         if topic not in self._channels:
-            schema = CHANNELS.get(topic, "foxglove.PoseInFrame")  # any other topic is a pose (pose() is the only way in)
-            if schema not in self._schemas:
-                self._schemas[schema] = self._writer.register_schema(schema, "jsonschema", json.dumps(SCHEMAS[schema]).encode())
-            self._channels[topic] = self._writer.register_channel(topic, "json", self._schemas[schema])
+            name = schema[0] if schema else CHANNELS.get(topic, "foxglove.PoseInFrame")
+            if name not in self._schemas:
+                body = schema[1] if schema else SCHEMAS[name]
+                self._schemas[name] = self._writer.register_schema(name, "jsonschema", json.dumps(body).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", self._schemas[name])
         return self._channels[topic]
 
     def _write(self, topic: str, stamps_ns: np.ndarray, rows) -> None:
@@ -132,13 +135,8 @@ class McapLog:
 
     def json_message(self, topic: str, stamp_ns: int, fields: dict, schema: tuple[str, dict] | None = None) -> None:
         """One message of ``fields`` (plus the timestamp); ``schema`` (name, JSON schema) for a topic not in CHANNELS."""
-        if topic not in self._channels and schema is not None:
-            name, body = schema
-            if name not in self._schemas:
-                self._schemas[name] = self._writer.register_schema(name, "jsonschema", json.dumps(body).encode())
-            self._channels[topic] = self._writer.register_channel(topic, "json", self._schemas[name])
         message = {"timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}, **fields}
-        self._writer.add_message(self._channel(topic), stamp_ns, json.dumps(message).encode(), stamp_ns)
+        self._writer.add_message(self._channel(topic, schema), stamp_ns, json.dumps(message).encode(), stamp_ns)
         self.messages += 1
 
     def close(self) -> None:
