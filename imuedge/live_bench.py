@@ -35,6 +35,7 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
             "total_faults_excluding_end_stale": health["total_faults"] - health["stale"],
             "cpu_percent_of_one_core": summary["loop_cpu_percent_of_one_core"],
             "cpu_percent_including_startup": run["cpu_percent_including_startup"],
+            "mcap_writer_cpu_percent_of_one_core": summary.get("mcap_writer_cpu_percent_of_one_core"),
             "peak_rss_mb": summary["peak_rss_mb"], "torch_loaded": summary.get("torch_loaded"),
             "note": "CPU % over the loop (from the first read to the last, the rest-calibration catch-up included); "
                     "peak RSS is the runtime process's VmHWM"}
@@ -90,11 +91,19 @@ def format_bench(result: dict[str, Any]) -> str:
                      f"latency p50 {lat['p50']:.0f} p99 {lat['p99']:.0f} max {lat['max']:.0f} µs, "
                      f"deadline misses {r['deadline_miss']}, lost {r['lost_samples']}, CPU {r['cpu_percent_of_one_core']:.1f} % of a core, "
                      f"peak RSS {r['peak_rss_mb']:.0f} MB, torch loaded: {r['torch_loaded']}")
+        if r.get("mcap_writer_cpu_percent_of_one_core") is not None:
+            lines.append(f"  MCAP writer process: {r['mcap_writer_cpu_percent_of_one_core']:.1f} % of a core (beside the loop's)")
         if r.get("realtime"):
             lines.append("  realtime: " + ", ".join(f"{k} {v}" for k, v in r["realtime"].items()))
         if r.get("cpu_us_per_sample"):
             lines.append("  CPU µs per sample: " + ", ".join(f"{k} {v:.1f}" for k, v in r["cpu_us_per_sample"].items()))
     return "\n".join(lines)
+
+
+def _cpu(r: dict) -> str:
+    """The loop's CPU, and the MCAP writer process's beside it where the run had one."""
+    writer = r.get("mcap_writer_cpu_percent_of_one_core")
+    return f"{r['cpu_percent_of_one_core']:.1f}" + ("" if writer is None else f" + {writer:.1f} writer")
 
 
 def _pair(v: dict | None) -> str:
@@ -132,6 +141,6 @@ def format_bench_markdown(result: dict[str, Any]) -> str:
             options = ", ".join(f"{k} {v}" for k, v in (r.get("realtime") or {}).items()) or "off"
             lines.append(f"| {label} ({Path(r['model']).parent.name}, {r['minutes_of_frames']:g} min) | {r['samples']:,} | "
                          f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | {r['deadline_miss']} | {r['lost_samples']} | "
-                         f"{r['cpu_percent_of_one_core']:.1f} | {r['peak_rss_mb']:.0f} MB | {options} | "
+                         f"{_cpu(r)} | {r['peak_rss_mb']:.0f} MB | {options} | "
                          + " | ".join(f"{cpu[s]:.1f}" if s in cpu else "–" for s in stages) + " |")
     return "\n".join(lines)

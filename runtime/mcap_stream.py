@@ -1,18 +1,27 @@
-"""The run as MCAP, written by a thread of its own from copies of the recorder's chunks (``log.mcap``).
+"""The run as MCAP (``log.mcap``), written by a process of its own from the recorder's chunks.
 
-Its own thread and a bounded queue, so MCAP can never hold up the crash-safe journal: the recorder's writer
-hands over a copy of each chunk it has written and returns the buffer at once; when MCAP falls behind (a
-replay faster than real time, a slow disk) whole chunks are left out of the MCAP and counted
-(``dropped_rows``), never out of the journal. Messages are formatted a few rows at a time with the GIL given
-back in between: formatting is pure Python, and one thread holding the GIL for a whole chunk (≈ 2,500 messages
-at 500 Hz) made the loop wait for it — 243 deadline misses in 3 minutes against 5 with the recording alone.
-Sample k is at ``start_ns`` + k × period (the run's wall-clock start). An MCAP write that fails (disk full, …)
-ends the MCAP only (``error``: the loop counts it as log_error); the journal and the run go on.
+mcap's writer is pure Python; on a thread of the runtime it held the GIL the 500 Hz loop needs, and the loop
+missed deadlines while it formatted (45 → 358 misses in 2 minutes). So the formatting runs in
+``runtime/mcap_writer_process.py``, a child process (niced, never SCHED_FIFO, kept off the loop's pinned
+cores), and this side only copies bytes: the recorder's writer hands over each chunk the journal holds, a
+sender thread writes it down the child's stdin (a pipe write releases the GIL).
+
+Memory is bounded: when the child falls behind (a replay faster than real time, a slow disk) and
+``BACKLOG_CHUNKS`` chunks wait, further chunks are left out of the MCAP and counted (``dropped_rows``), never
+out of the journal. The MCAP file is opened here, before the run (an unwritable path is an error at start-up)
+and handed to the child as an open descriptor. A child that fails (disk full, …) ends the MCAP only
+(``error``: the loop counts it as log_error); the journal and the run go on. ``cpu_s``: the child's CPU,
+known after ``close``, for the run's summary (it is not in the loop process's own CPU clock).
 """
 
 from __future__ import annotations
 
+import json
+import os
 import queue
+import resource
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -20,37 +29,58 @@ from pathlib import Path
 import numpy as np
 
 from imuedge.core.errors import ConfigError
+from imuedge.runtime.mcap_writer_process import END, HEADER, HEALTH, ROWS, frame
 
-BACKLOG_CHUNKS = 8  # chunks waiting for MCAP before further ones are left out (8 s of samples)
-ROWS_PER_SLICE = 10  # rows formatted between two releases of the GIL (≈ 50 messages, well under 1 ms)
-PAUSE_S = 0.0002  # off the GIL this long: sleep(0) drops and re-takes it at once, and a waiting loop thread loses
+BACKLOG_CHUNKS = 8  # chunks waiting for the child before further ones are left out (8 s of samples)
+CLOSE_TIMEOUT_S = 60.0  # the child writes at most the backlog and the summary after the end frame
 
 
 class McapStream:
     def __init__(self, path: str | Path, period_s: float, columns: dict[str, slice], start_ns: int):
-        from imuedge.core.mcap_log import McapLog
-
         try:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            self._log = McapLog(path)
+            out_fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         except OSError as exc:
             raise ConfigError(f"log.mcap: cannot write {path} ({exc.strerror or exc})") from None
-        self.period_s, self.start_ns, self._columns = period_s, start_ns, columns
+        try:
+            self._child = subprocess.Popen([sys.executable, "-m", "imuedge.runtime.mcap_writer_process", str(out_fd)],
+                                           stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                           pass_fds=(out_fd,))
+        except OSError as exc:
+            raise ConfigError(f"log.mcap: cannot start the MCAP writer process ({exc})") from None
+        finally:
+            os.close(out_fd)  # the child holds it now
+        self._children_cpu_before = _children_cpu_s()
+        width = max(s.stop for s in columns.values())
+        header = {"period_s": period_s, "start_ns": start_ns, "row_width": width,
+                  "columns": {k: [s.start, s.stop] for k, s in columns.items()}}
         self._queue: queue.Queue = queue.Queue(maxsize=BACKLOG_CHUNKS)
+        self._queue.put(frame(HEADER, json.dumps(header).encode()))
         self.dropped_rows = 0
         self.error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="imuedge-mcap", daemon=True)
+        self.cpu_s: float | None = None
+        self._thread = threading.Thread(target=self._send, name="imuedge-mcap-sender", daemon=True)
         self._thread.start()
 
     # --- the recorder's and the loop's side ---------------------------------------------------
     def add_chunk(self, rows: np.ndarray) -> None:
-        """A copy of rows the journal holds now (the caller's buffer is free again when this returns)."""
-        self._put(("rows", rows.copy()), len(rows))
+        """Rows the journal holds now, as bytes (the caller's buffer is free again when this returns)."""
+        self._put(frame(ROWS, np.ascontiguousarray(rows, "<f8").tobytes()), len(rows))
 
     def add_health(self, mode: str, counts: dict[str, int]) -> None:
-        self._put(("health", time.time_ns(), mode, dict(counts)), 0)
+        self._put(frame(HEALTH, json.dumps({"stamp_ns": time.time_ns(), "mode": mode, "counts": counts}).encode()), 0)
 
-    def _put(self, item, rows: int) -> None:
+    def keep_off_loop_cores(self) -> None:
+        """Move the writer off the cores the loop is pinned to (``realtime.cpu``, or a pin from outside such as
+        ``taskset``; the child inherited it), onto the others where there are any."""
+        try:
+            others = set(range(os.cpu_count() or 1)) - os.sched_getaffinity(0)
+            if others:
+                os.sched_setaffinity(self._child.pid, others)
+        except (AttributeError, OSError):  # not Linux, a cpuset without those cores, the child gone: left where it is
+            pass
+
+    def _put(self, item: bytes, rows: int) -> None:
         if self.error is not None:
             return
         try:
@@ -59,37 +89,61 @@ class McapStream:
             self.dropped_rows += rows
 
     def close(self) -> None:
-        """Write what is queued, then the MCAP's summary (complete after this)."""
+        """Send what is queued and the end, wait for the child to finish the MCAP (complete after this)."""
         if self._thread.is_alive():
             self._queue.put(None)
             self._thread.join()
-        if self.error is None:
-            self._guarded(self._log.close)
+        self._close_pipe()
+        try:
+            status = self._child.wait(timeout=CLOSE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self._child.kill()
+            status = self._child.wait()
+            self._fail(f"the MCAP writer did not finish within {CLOSE_TIMEOUT_S:.0f} s: killed")
+        self.cpu_s = _children_cpu_s() - self._children_cpu_before
+        if status != 0:
+            self._fail(self._child_error(status))
+        self._child.stderr.close()
 
-    # --- the thread -------------------------------------------------------------------------
-    def _run(self) -> None:
+    # --- the sender thread ------------------------------------------------------------------
+    def _send(self) -> None:
+        pipe = self._child.stdin
         while (item := self._queue.get()) is not None:
             if self.error is not None:
                 continue  # drain: the MCAP has ended
-            if item[0] == "health":
-                self._guarded(self._log.health, *item[1:])
-            else:
-                for start in range(0, len(item[1]), ROWS_PER_SLICE):
-                    self._guarded(self._rows, item[1][start:start + ROWS_PER_SLICE])
-                    time.sleep(PAUSE_S)
+            try:
+                pipe.write(item)
+                pipe.flush()
+            except (OSError, ValueError):  # the child has gone: its last words say why
+                self._fail(self._child_gone())
+        if self.error is None:
+            try:
+                pipe.write(frame(END, b""))
+                pipe.flush()
+            except (OSError, ValueError):
+                self._fail(self._child_gone())
 
-    def _rows(self, chunk: np.ndarray) -> None:
-        column = {k: chunk[:, c] for k, c in self._columns.items()}
-        stamps = self.start_ns + np.round(column["sample_index"][:, 0] * self.period_s * 1e9).astype(np.int64)
-        self._log.runtime_samples(stamps, column["sample_index"][:, 0], column["gyr_in_rad_s"], column["acc_in_m_s2"],
-                                  column["rate_out_rad_s"], column["quat_out"], column["position_out_m"], column["sent"][:, 0] > 0,
-                                  column["fallback"][:, 0] > 0, column["filled_or_catch_up"][:, 0] > 0,
-                                  np.nan_to_num(column["latency_s"][:, 0], nan=-1e-3))
-
-    def _guarded(self, write, *args) -> None:
-        if self.error is not None:
-            return
+    def _close_pipe(self) -> None:
         try:
-            write(*args)
-        except (OSError, ValueError) as exc:
-            self.error = exc
+            self._child.stdin.close()
+        except OSError:  # a broken pipe's last flush: the child's status says why
+            pass
+
+    def _fail(self, why: str) -> None:
+        if self.error is None:
+            self.error = OSError(f"log.mcap: {why}")
+
+    def _child_gone(self) -> str:
+        try:
+            return self._child_error(self._child.wait(timeout=5.0))
+        except subprocess.TimeoutExpired:
+            return "the MCAP writer process stopped reading"
+
+    def _child_error(self, status: int) -> str:
+        said = self._child.stderr.read().decode(errors="replace").strip()
+        return said or f"the MCAP writer process exited with status {status}"
+
+
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime

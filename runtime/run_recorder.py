@@ -11,8 +11,8 @@ The journal file is created when the recorder is made (at start-up), so a path t
 is an error before the first frame, not at the end of the run.
 
 With ``log.mcap`` each chunk the journal holds is also handed (copied) to ``runtime/mcap_stream.py``, which
-writes it as MCAP on a thread of its own (IMU in, corrected rate, pose, per-sample status, and the health the
-loop hands over with ``note_health``); the MCAP is complete after ``finish``.
+has it written as MCAP by a process of its own (IMU in, corrected rate, pose, per-sample status, and the health
+the loop hands over with ``note_health``); the MCAP is complete after ``finish``.
 """
 
 from __future__ import annotations

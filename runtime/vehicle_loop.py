@@ -105,14 +105,16 @@ class VehicleLoop:
 
     def _health_to_mcap(self) -> None:
         recorder = self.estimator.recorder
-        if recorder is None or recorder.mcap is None:
-            return
-        if recorder.mcap.error is not None:
-            if not self._mcap_error_counted:  # the MCAP stopped (disk full, …); the journal and the loop go on
-                self._mcap_error_counted = True
-                self.health.contained("log_error", recorder.mcap.error)
+        if recorder is None or recorder.mcap is None or self._mcap_failed(recorder.mcap):
             return
         recorder.note_health(self.health.mode, self.health.counts)
+
+    def _mcap_failed(self, mcap) -> bool:
+        """The MCAP stopped (disk full, …): counted once as log_error; the journal and the loop go on."""
+        if mcap.error is not None and not self._mcap_error_counted:
+            self._mcap_error_counted = True
+            self.health.contained("log_error", mcap.error)
+        return mcap.error is not None
 
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -120,6 +122,9 @@ class VehicleLoop:
         # Everything allocated so far (modules, model, buffers) lives for the whole run: move it out of the
         # collector's sight, so a collection during a step scans only what the loop itself allocates.
         self.realtime_applied = apply_realtime_options(cfg.realtime)
+        recorder = self.estimator.recorder
+        if recorder is not None and recorder.mcap is not None:
+            recorder.mcap.keep_off_loop_cores()
         gc.collect()
         gc.freeze()
         self._loop_started = (time.monotonic(), time.process_time())
@@ -217,6 +222,8 @@ class VehicleLoop:
         recorder = self.estimator.recorder
         if recorder is not None:
             self._contained("log_error", recorder.finish, {"model": str(self.cfg.model), "health": self.health.summary()})
+            if recorder.mcap is not None:
+                self._mcap_failed(recorder.mcap)  # a failure found only at the end (the last chunk, the summary)
         latency = self.latency.summary()
         summary = {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
@@ -226,6 +233,7 @@ class VehicleLoop:
             summary["latency_us"] = latency
         if recorder is not None and recorder.mcap is not None:  # rows the MCAP left out when it fell behind (the journal has them)
             summary["mcap_dropped_rows"] = recorder.mcap.dropped_rows
+            summary.update(_writer_cpu(recorder.mcap.cpu_s, summary.get("loop_wall_s")))
         stages = self.stages.summary(self.health.counts["samples_ok"], summary.get("loop_cpu_s"))
         if stages is not None:
             summary["cpu_us_per_sample"] = stages
@@ -238,6 +246,16 @@ class VehicleLoop:
         recorder = self.estimator.recorder
         return {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                 "latency_us": self.latency.summary(), **self._resource_use()}
+
+
+def _writer_cpu(cpu_s: float | None, loop_wall_s: float | None) -> dict[str, float]:
+    """The MCAP writer process's CPU (not in the loop's own clock): the run's whole cost is the sum."""
+    if cpu_s is None:
+        return {}
+    out = {"mcap_writer_cpu_s": cpu_s}
+    if loop_wall_s:
+        out["mcap_writer_cpu_percent_of_one_core"] = 100.0 * cpu_s / loop_wall_s
+    return out
 
 
 def run_vehicle_loop(cfg: RuntimeConfig) -> dict[str, Any]:

@@ -51,6 +51,8 @@ def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_pat
     bus.shutdown()
     recorded = loop.recording()
     assert summary["mcap_dropped_rows"] == 0  # streamed as fast as the node can: the MCAP kept up
+    assert summary["mcap_writer_cpu_s"] > 0  # written by its own process, whose CPU the summary adds
+    assert summary["health"]["log_error"] == 0
     topics = read_mcap(tmp_path / "run.mcap")
     assert set(topics) == {"/imuedge/sample", "/imuedge/pose", "/imuedge/health"}
     n = recorded.n_samples
@@ -83,6 +85,96 @@ def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_pat
     gyro = _xyz([(t, {a: m[f"gyr_{a}"] for a in "xyz"}) for t, m in can_topics["/can/IMU_GYRO"]])
     np.testing.assert_allclose(gyro, recorded.gyr_rad_s, atol=1e-9)  # the runtime read what the node sent
     assert {"/can/IMU_ACCEL", "/can/DVL_VELOCITY", "/can/IMUEDGE_RATE"} <= set(can_topics)
+
+
+def _columns():
+    from imuedge.runtime.run_recorder import _COLUMN, ROW_WIDTH
+
+    return _COLUMN, ROW_WIDTH
+
+
+def _rows(n: int, start: int = 0) -> np.ndarray:
+    columns, width = _columns()
+    rows = np.random.default_rng(start).normal(size=(n, width))
+    rows[:, columns["sample_index"]] = np.arange(start, start + n)[:, None]
+    for flag in ("sent", "fallback", "filled_or_catch_up"):
+        rows[:, columns[flag]] = 1.0
+    return rows
+
+
+def test_the_mcap_writer_completes_the_file_when_the_runtime_dies_mid_run(tmp_path):
+    """The runtime killed (its end of the pipe closes, no end frame): the writer still finishes a valid MCAP
+    with every row it was sent."""
+    import os
+    import subprocess
+    import sys
+
+    from imuedge.runtime.mcap_writer_process import HEADER, ROWS, frame
+
+    columns, width = _columns()
+    fd = os.open(tmp_path / "cut.mcap", os.O_WRONLY | os.O_CREAT, 0o644)
+    child = subprocess.Popen([sys.executable, "-m", "imuedge.runtime.mcap_writer_process", str(fd)], stdin=subprocess.PIPE,
+                             pass_fds=(fd,))
+    os.close(fd)
+    header = {"period_s": 0.002, "start_ns": 10**18, "row_width": width, "columns": {k: [c.start, c.stop] for k, c in columns.items()}}
+    child.stdin.write(frame(HEADER, json.dumps(header).encode()))
+    rows = _rows(700)
+    child.stdin.write(frame(ROWS, rows[:500].tobytes()) + frame(ROWS, rows[500:].tobytes()))
+    child.stdin.write(frame(ROWS, rows[:10].tobytes())[:-7])  # cut mid-frame, as a killed process leaves it
+    child.stdin.close()
+    assert child.wait(timeout=30) == 0
+    samples = read_mcap(tmp_path / "cut.mcap")["/imuedge/sample"]
+    assert [m["sample_index"] for _, m in samples] == list(range(700))
+    assert samples[1][0] - samples[0][0] == 2_000_000 and samples[0][0] == 10**18
+    np.testing.assert_allclose(_xyz(samples, "rate_corrected"), rows[:, columns["rate_out_rad_s"]], rtol=1e-8)
+
+
+def test_a_full_disk_ends_the_mcap_only_counted_as_a_log_error(tmp_path):
+    """log.mcap on a device that is always full: the run and its recording go on, the failure is one log_error
+    with the writer's reason."""
+    from imuedge.runtime.mcap_stream import McapStream
+
+    stream = McapStream("/dev/full", 0.002, *_columns()[:1], start_ns=0)
+    for k in range(4):
+        stream.add_chunk(_rows(500, 500 * k))
+    stream.close()
+    assert "No space left on device" in str(stream.error)
+
+    import can
+
+    from imuedge.firmware_sim.stream import CanSink, stream_recording
+
+    cfg = runtime_config(SHIPPED_AUV_MODEL, tmp_path, channel="mcap-full", deadline_s=1.0)
+    cfg.log.mcap = "/dev/full"
+    loop = LoopThread(cfg).start()
+    bus = can.Bus(interface="virtual", channel="mcap-full")
+    stream_recording(auv_recording(20.0), CanSink(bus), speed=0)
+    summary = loop.join()
+    bus.shutdown()
+    assert summary["health"]["log_error"] == 1
+    assert loop.recording().n_samples == summary["samples_recorded"] > 0
+
+
+def test_the_mcap_writer_keeps_off_the_loops_pinned_core(tmp_path):
+    """The loop pinned to one core (its child, the writer, inherits the pin): the writer moves to the others."""
+    import os
+
+    from imuedge.runtime.mcap_stream import McapStream
+
+    everything = os.sched_getaffinity(0)
+    if len(everything) < 2 or everything != set(range(os.cpu_count())):
+        pytest.skip("needs two cores and every online core usable here")
+    core = min(everything)
+    os.sched_setaffinity(0, {core})
+    try:
+        stream = McapStream(tmp_path / "x.mcap", 0.002, _columns()[0], start_ns=0)
+        assert os.sched_getaffinity(stream._child.pid) == {core}  # inherited
+        stream.keep_off_loop_cores()
+        assert os.sched_getaffinity(stream._child.pid) == everything - {core}
+    finally:
+        os.sched_setaffinity(0, everything)
+    stream.close()
+    assert stream.error is None and read_mcap(tmp_path / "x.mcap") == {}
 
 
 def test_convert_writes_mcap_and_imurec_from_a_simulated_recording(tmp_path):
