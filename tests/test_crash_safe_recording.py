@@ -1,6 +1,7 @@
 """The runtime recording survives the process: ``imuedge run`` (its own process, slcan on a pty from the
 firmware node in another) is killed with SIGKILL mid-run; its journal holds every sample up to the last
-second, ``imuedge recover`` turns it into a recording, and memory does not hold the run."""
+second, ``imuedge recover`` turns it into a recording, its MCAP is finished by the writer process, and memory
+does not hold the run."""
 
 import json
 import os
@@ -26,7 +27,8 @@ source:
   transport: can
   can: {{interface: slcan, channel: {link}, options: {{sleep_after_open: 0, tty_baudrate: 3000000}}}}
 estimator: {{deadline_s: 1.0}}
-log: {{recording: {tmp_path / "run.imurec.npz"}, status: {tmp_path / "status.json"}, status_every_s: 0.5}}
+log: {{recording: {tmp_path / "run.imurec.npz"}, mcap: {tmp_path / "run.mcap"}, status: {tmp_path / "status.json"},
+  status_every_s: 0.5}}
 stop: {{idle_exit_s: 30}}
 """)
     return config
@@ -75,6 +77,23 @@ def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp
     assert np.all(np.diff(recovered.extras["sample_index"]) >= 1)
     # real IMU values, the wire's quantisation apart (a loaded machine may hold-fill some: every row is one of them)
     assert np.max(np.abs(recovered.gyr_rad_s)) <= np.max(np.abs(recording.gyr_rad_s)) + 2e-4
+    # the MCAP: the writer process outlived the runtime and finished the file with the rows handed to it, the
+    # journal's first rows (at most the two chunks in flight at the kill are missing: 100 rows each at 100 Hz)
+    mcap_rows = _finished_mcap_sample_indices(tmp_path / "run.mcap")
+    assert n - 200 <= len(mcap_rows) <= n
+    assert np.array_equal(mcap_rows, rows["sample_index"][: len(mcap_rows)])
+
+
+def _finished_mcap_sample_indices(path, wait_s: float = 30.0) -> np.ndarray:
+    """/imuedge/sample's sample indices, once the file ends with MCAP's closing magic (the orphaned writer
+    finishes it when its pipe closes)."""
+    from mcap.reader import make_reader
+
+    deadline = time.monotonic() + wait_s
+    while not (path.is_file() and path.read_bytes().endswith(b"\x89MCAP0\r\n")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    with open(path, "rb") as fh:
+        return np.array([json.loads(m.data)["sample_index"] for _, c, m in make_reader(fh).iter_messages(topics=["/imuedge/sample"])])
 
 
 def test_a_journal_cut_mid_row_is_read_up_to_its_last_whole_row(tmp_path):
