@@ -95,7 +95,8 @@ in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-slcan &&
      --link /tmp/imuedge-slcan --speed 0.5 --linger-s 2 > /work/node.json 2>/work/node.log &) &&
   for i in $(seq 200); do [ -e /tmp/imuedge-slcan ] && break; sleep 0.1; done &&
   /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set estimator.precision=int8 --set stop.idle_exit_s=3 \
-     --set log.can_log=null --set log.recording=null --set log.mcap=null > /work/run.json 2>/work/run.log' \
+     --set log.can_log=null --set log.recording=/work/run.imurec.npz --set log.mcap=/work/run.mcap \
+     > /work/run.json 2>/work/run.log' \
   || { tail -20 "$ROOT/work/run.log" >&2; fail "imuedge run failed in the arm64 root"; }
 cp "$ROOT/work/run.json" "$OUT/run.aarch64.json"
 "$PYTHON" - "$OUT/run.aarch64.json" <<'EOF' || fail "the arm64 run lost samples or did not run the model"
@@ -106,6 +107,20 @@ print(f"arm64 run: {h['samples_ok']} samples, lost {h['lost_samples']}, outputs 
       f"fallback steps {h['fallback_steps']}, deadline misses {h['deadline_miss']}, torch loaded: {s['torch_loaded']}, "
       f"latency p50 {s.get('latency_us', {}).get('p50', float('nan')):.0f} µs (emulated: means nothing for the vehicle)")
 assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] > 0 and not s["torch_loaded"], h
+EOF
+# the MCAP its writer process wrote (mcap and zstandard from the bundle's aarch64 wheels), read by mcap's reader there
+in_root /opt/imuedge/venv/bin/python - /work/run.mcap /work/run.json <<'EOF' | tee "$OUT/mcap.aarch64.txt" \
+  || fail "the arm64 run's MCAP is missing or does not hold its samples"
+import json, sys
+from mcap.reader import make_reader
+run = json.load(open(sys.argv[2]))
+with open(sys.argv[1], "rb") as fh:
+    index = make_reader(fh).get_summary()
+counts = {index.channels[i].topic: n for i, n in index.statistics.channel_message_counts.items()}
+print(f"arm64 MCAP: {counts}, rows left out {run['mcap_dropped_rows']}, "
+      f"writer CPU {run.get('mcap_writer_cpu_percent_of_one_core', float('nan')):.1f} % of a core (emulated)")
+assert counts.get("/imuedge/sample", 0) + run["mcap_dropped_rows"] == run["samples_recorded"] > 0, counts
+assert run["health"]["log_error"] == 0, run["health"]
 EOF
 step "done in $(( $(date +%s) - started )) s"
 echo "{\"seconds\": $(( $(date +%s) - started )), \"root_python\": \"$ROOT_PY\"}" > "$OUT/stage.json"
