@@ -89,17 +89,27 @@ class McapStream:
             self.dropped_rows += rows
 
     def close(self) -> None:
-        """Send what is queued and the end, wait for the child to finish the MCAP (complete after this)."""
+        """Send what is queued and the end, wait for the child to finish the MCAP (complete after this). A child
+        that does not finish within CLOSE_TIMEOUT_S (a stalled disk) is killed: the run's exit never hangs on it."""
+        deadline = time.monotonic() + CLOSE_TIMEOUT_S
         if self._thread.is_alive():
-            self._queue.put(None)
-            self._thread.join()
+            try:
+                self._queue.put(None, timeout=CLOSE_TIMEOUT_S)
+            except queue.Full:
+                pass
+            self._thread.join(timeout=max(0.0, deadline - time.monotonic()))
+        if self._thread.is_alive():  # blocked on a pipe the child no longer reads (it holds the pipe's lock)
+            self._give_up()  # the write fails now, the thread drains the queue …
+            try:
+                self._queue.put(None, timeout=5.0)  # … and ends at this, if the first end did not fit
+            except queue.Full:
+                pass
+            self._thread.join(timeout=10.0)
         self._close_pipe()
         try:
-            status = self._child.wait(timeout=CLOSE_TIMEOUT_S)
+            status = self._child.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            self._child.kill()
-            status = self._child.wait()
-            self._fail(f"the MCAP writer did not finish within {CLOSE_TIMEOUT_S:.0f} s: killed")
+            status = self._give_up()
         self.cpu_s = _children_cpu_s() - self._children_cpu_before
         if status != 0:
             self._fail(self._child_error(status))
@@ -129,6 +139,11 @@ class McapStream:
         except OSError:  # a broken pipe's last flush: the child's status says why
             pass
 
+    def _give_up(self) -> int:
+        self._fail(f"the MCAP writer did not finish within {CLOSE_TIMEOUT_S:.0f} s: killed")
+        self._child.kill()
+        return self._child.wait()
+
     def _fail(self, why: str) -> None:
         if self.error is None:
             self.error = OSError(f"log.mcap: {why}")
@@ -140,8 +155,8 @@ class McapStream:
             return "the MCAP writer process stopped reading"
 
     def _child_error(self, status: int) -> str:
-        said = self._child.stderr.read().decode(errors="replace").strip()
-        return said or f"the MCAP writer process exited with status {status}"
+        said = self._child.stderr.read().decode(errors="replace").strip().splitlines()
+        return said[-1] if said else f"the MCAP writer process exited with status {status}"  # a traceback's last line
 
 
 def _children_cpu_s() -> float:

@@ -155,6 +155,28 @@ def test_a_full_disk_ends_the_mcap_only_counted_as_a_log_error(tmp_path):
     assert loop.recording().n_samples == summary["samples_recorded"] > 0
 
 
+def test_a_writer_that_stops_reading_is_killed_at_close_and_the_run_still_ends(tmp_path, monkeypatch):
+    """A stalled writer (SIGSTOP: as a hung disk leaves it) with a full pipe and queue: the chunks beyond the
+    backlog are counted as left out, and close() gives up after its timeout instead of hanging the exit."""
+    import os
+    import signal
+    import time
+
+    from imuedge.runtime import mcap_stream
+
+    monkeypatch.setattr(mcap_stream, "CLOSE_TIMEOUT_S", 2.0)
+    stream = mcap_stream.McapStream(tmp_path / "x.mcap", 0.002, _columns()[0], start_ns=0)
+    os.kill(stream._child.pid, signal.SIGSTOP)
+    for k in range(40):  # 40 chunks of 500 rows: far more than the pipe and the 8-chunk backlog hold
+        stream.add_chunk(_rows(500, 500 * k))
+    time.sleep(0.5)
+    assert stream.dropped_rows > 0
+    started = time.monotonic()
+    stream.close()
+    assert time.monotonic() - started < 20
+    assert "did not finish within 2 s" in str(stream.error)
+
+
 def test_the_mcap_writer_keeps_off_the_loops_pinned_core(tmp_path):
     """The loop pinned to one core (its child, the writer, inherits the pin): the writer moves to the others."""
     import os
