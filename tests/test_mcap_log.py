@@ -76,6 +76,15 @@ def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_pat
     poses = [m["pose"] for _, m in topics["/imuedge/pose"]]
     assert len(poses) == every.sum()
     np.testing.assert_allclose([[p["orientation"][a] for a in "wxyz"] for p in poses], recorded.extras["quat_out"][every], atol=1e-12)
+    # and read back as a recording (--data, convert): the project recording's rows and times
+    from imuedge.train.datasets.load import iter_recordings
+
+    (back,) = iter_recordings(tmp_path / "run.mcap")
+    assert back.n_samples == n and back.rate_hz == pytest.approx(recorded.rate_hz, rel=1e-9)
+    np.testing.assert_allclose(back.t_s, recorded.t_s, atol=1e-9)
+    np.testing.assert_allclose(back.gyr_rad_s, recorded.gyr_rad_s, rtol=1e-8, atol=1e-12)
+    for key in ("rate_out_rad_s", "quat_out", "sample_index", "sent", "fallback", "filled_or_catch_up"):
+        np.testing.assert_allclose(back.extras[key], recorded.extras[key], rtol=1e-8, atol=1e-9, err_msg=key)
     last_health = topics["/imuedge/health"][-1][1]
     assert last_health["counts"]["dvl_frames"] > 0 and last_health["mode"] in ("running", "stale")
     # the same run's CAN log (.blf, python-can's writer) as MCAP: every frame raw, the DBC's frames decoded
@@ -211,6 +220,33 @@ def test_convert_writes_mcap_and_imurec_from_a_simulated_recording(tmp_path):
     np.testing.assert_allclose(quat, recording.quat_ref[valid], rtol=1e-8, atol=1e-12)
     assert main(["convert", str(tmp_path / "dive.imurec.npz"), "--out", str(tmp_path / "again.imurec.npz")]) == 0
     np.testing.assert_array_equal(read_recording(tmp_path / "again.imurec.npz").gyr_rad_s, recording.gyr_rad_s)
+    # the MCAP back to a recording: IMU and reference on the samples it was valid on
+    assert main(["convert", str(tmp_path / "dive.mcap"), "--out", str(tmp_path / "back.imurec.npz")]) == 0
+    back = read_recording(tmp_path / "back.imurec.npz")
+    np.testing.assert_allclose(back.t_s, recording.t_s - recording.t_s[0], atol=1e-9)
+    np.testing.assert_allclose(back.gyr_rad_s, recording.gyr_rad_s, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(back.acc_m_s2, recording.acc_m_s2, rtol=1e-8, atol=1e-12)
+    np.testing.assert_array_equal(back.ref_valid, valid)
+    np.testing.assert_allclose(back.quat_ref[valid], recording.quat_ref[valid], rtol=1e-8, atol=1e-12)
+    assert back.rate_hz == recording.rate_hz
+
+
+def test_a_cut_or_empty_imuedge_mcap_is_a_clear_error(tmp_path):
+    from imuedge.core.errors import DataError
+    from imuedge.core.mcap_log import McapLog
+    from imuedge.train.datasets.load import iter_recordings
+
+    source = write_recording(auv_recording(5.0), tmp_path / "dive.imurec.npz")
+    assert main(["convert", str(source), "--out", str(tmp_path / "dive.mcap")]) == 0
+    data = (tmp_path / "dive.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
+    with pytest.raises(DataError, match="cut.mcap: cannot read this MCAP"):
+        list(iter_recordings(tmp_path / "cut.mcap"))
+    log = McapLog(tmp_path / "empty.mcap")
+    log.health(0, "running", {})
+    log.close()
+    with pytest.raises(DataError, match="neither /imuedge/sample nor /imu"):
+        list(iter_recordings(tmp_path / "empty.mcap"))
 
 
 def test_convert_takes_a_ros_bag_and_its_topics(tmp_path):

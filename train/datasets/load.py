@@ -5,7 +5,7 @@ an EuRoC/ASL folder (holding ``mav0/``) or a folder of them, a folder of project
 (``*.imurec.npz``), PX4 logs (``.ulg``), ArduPilot DataFlash logs (``.bin``),
 CSVs with a column map (``NAME.columns.yaml`` beside ``NAME.csv``),
 ROS bags (ROS 1 ``.bag``; ROS 2 bag folders with ``metadata.yaml``, or one ``.mcap`` /
-``.db3``), or one file of any of these.
+``.db3``), the MCAP files imuedge itself writes, or one file of any of these.
 """
 
 from __future__ import annotations
@@ -41,6 +41,11 @@ def _readers_for_file(path: Path) -> Callable[[Path], Recording] | None:
         from imuedge.train.datasets.px4_ulog import read_px4_ulog
 
         return read_px4_ulog
+    if path.suffix == ".mcap":
+        from imuedge.train.datasets.imuedge_mcap import is_imuedge_mcap, read_imuedge_mcap
+
+        if is_imuedge_mcap(path):  # written by imuedge (the runtime's log.mcap, convert): not a ROS 2 bag
+            return read_imuedge_mcap
     if path.suffix in (".bag", ".mcap", ".db3"):
         from imuedge.train.datasets.rosbag import read_ros_bag
 
