@@ -160,7 +160,8 @@ def epoch_start_ns(meta: dict) -> int:
 def write_recording_mcap(recording, path: str | Path, poses: dict[str, tuple] | None = None) -> Path:
     """Any recording (a dataset's, the simulator's, the runtime's own) as MCAP: the IMU, its reference where it has
     one, and the runtime's outputs and per-sample status where it is the runtime's recording; ``poses``: more
-    pose channels, topic → (quaternions (N, 4), positions (N, 3) or None) on the recording's samples."""
+    pose channels, topic → (quaternions, positions or None) on every sample of the recording, or (quaternions,
+    positions or None, sample rows) on those rows only (DPI-LSTM's poses at its window ends)."""
     from imuedge.core.atomic_files import replacing_file
 
     stamps = epoch_start_ns(recording.meta) + np.round(np.asarray(recording.t_s) * 1e9).astype(np.int64)
@@ -178,8 +179,8 @@ def write_recording_mcap(recording, path: str | Path, poses: dict[str, tuple] | 
                 log.runtime_samples(stamps, extras["sample_index"], recording.gyr_rad_s, recording.acc_m_s2, extras["rate_out_rad_s"],
                                     extras["quat_out"], extras["position_out_m"], extras["sent"], extras["fallback"],
                                     extras["filled_or_catch_up"], extras["latency_s"])
-            for topic, (quat, position) in (poses or {}).items():
-                log.pose(stamps, quat, position, topic=topic)
+            for topic, (quat, position, *rows) in (poses or {}).items():
+                log.pose(stamps[rows[0]] if rows else stamps, quat, position, topic=topic)
         finally:
             log.close()
     return Path(path)

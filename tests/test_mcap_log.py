@@ -289,3 +289,27 @@ def test_eval_writes_each_methods_attitude_as_mcap(tiny_auv_dir, tmp_path, capsy
     assert {f"/eval/{m}/pose" for m in methods} <= set(topics) and "/reference/pose" in topics
     assert all(len(topics[f"/eval/{m}/pose"]) == recording.n_samples for m in methods)
     assert "/eval/ugdn/pose" in topics
+
+
+def test_eval_of_a_dpi_model_writes_each_methods_pose_at_the_window_ends(tiny_uav_dir, tmp_path, capsys):
+    pytest.importorskip("torch")
+    from imuedge.train.datasets.load import iter_recordings
+
+    model = SHIPPED_AUV_MODEL.parents[1] / "dpi_lstm_stateful_sim_uav"
+    assert main(["eval", "--model", str(model), "--data", str(tiny_uav_dir), "--split", "all", "--mcap", str(tmp_path / "m"),
+                 "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    first = report["recordings"][0]
+    recording = next(r for r in iter_recordings(tiny_uav_dir) if r.name == first["recording"])
+    topics = read_mcap(tmp_path / "m" / f"{recording.name}.mcap")
+    methods = {m for m, row in first["attitude"].items() if "note" not in row}
+    assert {"direct_ins", "mahony_ins"} <= methods and any("dpi_lstm" in m for m in methods)
+    assert {f"/eval/{m}/pose" for m in methods} <= set(topics) and "/reference/pose" in topics
+    stamps = {t for t, _ in topics["/imu"]}
+    for m in methods:  # one pose a window end (40 samples apart), on the IMU's stamps, finite
+        poses = topics[f"/eval/{m}/pose"]
+        assert 0.5 * first["n_windows"] <= len(poses) <= recording.n_samples // 40
+        assert all(t in stamps for t, _ in poses)
+        gaps = np.diff([t for t, _ in poses])
+        assert np.min(gaps) == pytest.approx(40 / recording.rate_hz * 1e9, abs=10)
+        assert all(np.isfinite(p["pose"]["position"]["x"]) for _, p in poses)

@@ -67,8 +67,9 @@ def baseline_increments(recording: Recording, starts: np.ndarray, ends: np.ndarr
 
 def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Recording, rest_calibration: bool,
                            rest_window_s: float = REST_WINDOW_S, segment_s: float = DEFAULT_SEGMENT_S,
-                           plots_dir: str | None = None) -> dict[str, Any]:
-    """{"position": {method: metrics}, "attitude": {method: metrics}} for one recording."""
+                           plots_dir: str | None = None, mcap_dir: str | None = None) -> dict[str, Any]:
+    """{"position": {method: metrics}, "attitude": {method: metrics}} for one recording; with ``mcap_dir`` also the
+    recording and every method's composed pose at the window ends as MCAP (``/eval/METHOD/pose``)."""
     w = next(iter(models.values()))[0].window_frames if models else 40
     k0 = max(recording.first_valid_index(), w)
     ends = np.arange(k0 + w, recording.n_samples, w)
@@ -82,7 +83,7 @@ def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Record
     mask = recording.ref_valid[ends] & recording.eval_mask[ends]
     result: dict[str, Any] = {"recording": recording.name, "position": {}, "attitude": {}, "segment_s": segment_s,
                               "n_windows": int(mask.sum())}
-    tracks = {}
+    tracks, poses = {}, {}
     for name, inc in increments.items():
         if inc is None:
             result["position"][name] = result["attitude"][name] = {"note": "no rest at the start to calibrate from"}
@@ -92,6 +93,14 @@ def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Record
         result["position"][name] = {"ape_rmse_m": ape["rmse"], **position_metrics_m(p, recording.pos_ref_m[ends], mask)}
         result["attitude"][name] = attitude_metrics_deg(q, recording.quat_ref[ends], mask)
         tracks[name] = p
+        composed = np.all(np.isfinite(q), axis=1)  # a segment with no reference at its start is not composed
+        poses[f"/eval/{name}/pose"] = (q[composed], p[composed], ends[composed])
+    if mcap_dir:
+        from pathlib import Path
+
+        from imuedge.core.mcap_log import write_recording_mcap
+
+        write_recording_mcap(recording, Path(mcap_dir) / f"{recording.name}.mcap", poses)
     if plots_dir:
         from pathlib import Path
 
@@ -104,10 +113,11 @@ def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Record
 
 def evaluate_dpi_on_recordings(models, recordings: list[Recording], rest_calibration: bool,
                                rest_window_s: float = REST_WINDOW_S, segment_s: float = DEFAULT_SEGMENT_S,
-                               plots_dir: str | None = None) -> dict[str, Any]:
+                               plots_dir: str | None = None, mcap_dir: str | None = None) -> dict[str, Any]:
     from imuedge.train.baselines.evaluate import mean_over_recordings
 
-    rows = [evaluate_dpi_recording(models, r, rest_calibration, rest_window_s, segment_s, plots_dir) for r in recordings]
+    rows = [evaluate_dpi_recording(models, r, rest_calibration, rest_window_s, segment_s, plots_dir, mcap_dir)
+            for r in recordings]
     position = mean_over_recordings(rows, "position")
     attitude = mean_over_recordings(rows, "attitude")
     mean = {m: {"position": position[m], "attitude": attitude[m]} for m in position}

@@ -244,12 +244,11 @@ def evaluate_models(model_paths: list[str], data: str, split: str = "test", plot
         result = evaluate_gyro_models(models, recordings, plots_dir, calibration, mcap_dir)
         text = format_gyro_report(result) + "\n\n" + format_deploy_verdicts(result["deploy_verdicts"])
     else:
-        if mcap_dir:
-            raise ModelError("eval --mcap: gyro models only for now (DPI-LSTM poses are not written as MCAP yet)")
         from imuedge.train.dpi_evaluation import evaluate_dpi_on_recordings
 
         result = evaluate_dpi_on_recordings({m.name: (m.model, m.checkpoint["form"]) for m in models}, recordings,
-                                            models[0].rest_calibration, models[0].rest_window_s, plots_dir=plots_dir)
+                                            models[0].rest_calibration, models[0].rest_window_s, plots_dir=plots_dir,
+                                            mcap_dir=mcap_dir)
         text = format_dpi_report(result)
     result.update({"models": {m.name: str(p) for m, p in zip(models, model_paths)}, "data": str(data), "split": split})
     return {"data": result, "text": text}
