@@ -249,6 +249,10 @@ def _cmd_sim_stream(args: argparse.Namespace) -> int:
     from imuedge.firmware_sim.faults import FaultConfig
     from imuedge.firmware_sim.stream import CanSink, MavlinkSink, stream_recording
 
+    if args.transport != "serial" and args.interface != "slcan-pty":  # a python-can bus: one on this computer only
+        from imuedge.core.protocol.can_interfaces import check_can_interface
+
+        check_can_interface(args.interface, "--interface")
     recording = _stream_recording_for(args)
     faults = FaultConfig.parse(args.faults)
     port = None

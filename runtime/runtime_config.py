@@ -13,13 +13,8 @@ from typing import Any, Literal, Optional
 from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import check_number, load_config
 from imuedge.core.errors import ConfigError
+from imuedge.core.protocol.can_interfaces import check_can_interface
 from imuedge.runtime.realtime import RealtimeConfig
-
-# python-can interfaces the runtime refuses, and why. UDP multicast puts every frame on the network, off the
-# vehicle's own bus (on the project's shared machines its packets leave the host); in-process tests use
-# `virtual`, cross-process ones slcan or MAVLink over a pty.
-REFUSED_CAN_INTERFACES = {"udp_multicast": "sends the vehicle's frames off the host onto the network; use socketcan, a "
-                                           "USB-CAN adapter (slcan, gs_usb, pcan …), or `virtual` to test in one process"}
 
 
 def _check_vector(key: str, value, length: int) -> None:
@@ -39,7 +34,7 @@ def _check_signs(key: str, signs: list[float]) -> None:
 
 @dataclass
 class CanSourceConfig:
-    interface: str = "socketcan"  # any python-can interface: socketcan, slcan, pcan, kvaser, virtual …
+    interface: str = "socketcan"  # a python-can interface to a bus on this computer (core/protocol/can_interfaces.py)
     channel: str = "can0"
     bitrate: Optional[int] = None  # None: leave the adapter's setting alone (socketcan sets it with `ip link`)
     protocol: Literal["imuedge", "j1939"] = "imuedge"  # imuedge (protocol/imuedge.dbc) | j1939 (ARI + ACCS)
@@ -50,13 +45,7 @@ class CanSourceConfig:
     options: dict[str, Any] = field(default_factory=dict)  # passed to can.Bus (e.g. sleep_after_open: 0 for slcan)
 
     def __post_init__(self):
-        import can
-
-        if self.interface not in can.interfaces.VALID_INTERFACES:
-            raise ConfigError(f"interface: {self.interface!r} is not a python-can interface; allowed: "
-                              f"{sorted(can.interfaces.VALID_INTERFACES)}")
-        if self.interface in REFUSED_CAN_INTERFACES:  # refused at load: never opened, not even once
-            raise ConfigError(f"interface: {self.interface!r} {REFUSED_CAN_INTERFACES[self.interface]}")
+        check_can_interface(self.interface)  # refused at load: never opened, not even once
         from imuedge.core.protocol.can_frames import j1939_axis_names
 
         rate_axes, accel_axes = j1939_axis_names()

@@ -44,7 +44,6 @@ def test_unquoted_yaml_on_and_off_mean_on_and_off():
     ("source.can.j1939_gyro_axes=[roll_rate, pitch_rate, yaw_rat]", "j1939_gyro_axes"),
     ("source.can.j1939_accel_axes=[lateral_acc, vertical_acc]", "j1939_accel_axes"),
     ("source.can.j1939_gyro_signs=[1, 1, 2]", "j1939_gyro_signs"),
-    ("source.can.interface=udp_multicast", "interface: 'udp_multicast' sends the vehicle's frames off the host"),
     ("source.can.interface=sockcan", "interface"),
     ("estimator.initial_position_m=[0, 0]", "initial_position_m"),
     ("estimator.initial_quat_wxyz=[0, 0, 0, 0]", "initial_quat_wxyz"),
@@ -87,3 +86,23 @@ def test_j1939_config_decodes_ari_and_accs_with_its_axis_order():
     assert decoder.on_frame(ari, 0.0) != SAMPLE and decoder.on_frame(accs, 0.0) == SAMPLE
     np.testing.assert_allclose(decoder.sample.gyr_rad_s, np.deg2rad([10.0, -20.0, 30.0]), atol=np.deg2rad(1 / 128))
     np.testing.assert_allclose(decoder.sample.acc_m_s2, [1.0, -2.0, 9.81], atol=0.01)
+
+
+def test_only_interfaces_to_a_bus_on_this_computer_are_opened(capsys):
+    """Every name on the list is a python-can interface; each python-can interface off it (those that carry
+    frames over an IP network) is refused at load by the runtime and by ``sim stream``, before any bus opens."""
+    import can
+
+    from imuedge.cli import main
+    from imuedge.core.protocol.can_interfaces import LOCAL_CAN_INTERFACES
+
+    assert LOCAL_CAN_INTERFACES <= set(can.interfaces.VALID_INTERFACES)
+    off_the_list = sorted(set(can.interfaces.VALID_INTERFACES) - LOCAL_CAN_INTERFACES)
+    path = REPO / "configs" / "runtime_j1939_socketcan.yaml"
+    for name in off_the_list:
+        with pytest.raises(ConfigError, match=f"interface: '{name}' is not a python-can interface to a CAN bus on this computer"):
+            load_runtime_config(path, [f"source.can.interface={name}"])
+        assert main(["sim", "stream", "--preset", "auv", "--minutes", "0.01", "--interface", name]) == 2
+        assert f"--interface: '{name}' is not a python-can interface to a CAN bus on this computer" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="'sockcan' is not a python-can interface"):
+        load_runtime_config(path, ["source.can.interface=sockcan"])

@@ -1,4 +1,4 @@
-"""CAN: any python-can interface by configuration (``can.Bus(interface=…, channel=…)``), the project's
+"""CAN: any python-can interface to a bus on this computer by configuration (``can.Bus(interface=…, channel=…)``), the project's
 frames or J1939 through ``CanImuDecoder``, outputs and health as ``imuedge.dbc`` frames, and every frame
 in and out through python-can's log writer when ``log.can_log`` is set."""
 
