@@ -148,6 +148,18 @@ class McapLog:
             self._file.close()
 
 
+def read_json_messages(path: str | Path) -> dict[str, list[tuple[int, dict]]]:
+    """What an MCAP of JSON messages holds (this module's files): topic → [(log_time ns, message)], in log-time
+    order. The mcap library's errors pass through (readers turn them into their own)."""
+    from mcap.reader import make_reader
+
+    out: dict[str, list] = {}
+    with open(path, "rb") as fh:
+        for _, channel, message in make_reader(fh).iter_messages(log_time_order=True):
+            out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+    return out
+
+
 def epoch_start_ns(meta: dict) -> int:
     """The recording's first sample as ns since the Unix epoch, where the source says; else 0."""
     if "t0_ns" in meta:

@@ -7,24 +7,20 @@ Usage: python scripts/plot_mcap.py RUN.mcap OUT.png
 
 from __future__ import annotations
 
-import json
 import sys
-from collections import defaultdict
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from mcap.reader import make_reader  # noqa: E402
+
+from imuedge.core.mcap_log import read_json_messages  # noqa: E402
 
 
 def read_topics(path: str) -> dict[str, tuple[np.ndarray, list[dict]]]:
-    rows: dict[str, list] = defaultdict(list)
-    with open(path, "rb") as fh:
-        for _, channel, message in make_reader(fh).iter_messages():
-            rows[channel.topic].append((message.log_time, json.loads(message.data)))
-    return {t: (np.array([s for s, _ in r], np.int64), [m for _, m in r]) for t, r in rows.items()}
+    """topic → (log times ns, messages)."""
+    return {t: (np.array([s for s, _ in r], np.int64), [m for _, m in r]) for t, r in read_json_messages(path).items()}
 
 
 def main() -> None:

@@ -11,7 +11,6 @@ Everything is read from the messages (JSON); DVL rows and the ``eval`` poses are
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -49,16 +48,13 @@ def read_imuedge_mcap(path: str | Path) -> Recording:
 
 def _messages(path: Path) -> dict[str, list[tuple[int, dict]]]:
     from mcap.exceptions import McapError
-    from mcap.reader import make_reader
 
-    out: dict[str, list] = {}
+    from imuedge.core.mcap_log import read_json_messages
+
     try:
-        with open(path, "rb") as fh:
-            for _, channel, message in make_reader(fh).iter_messages(log_time_order=True):
-                out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+        return read_json_messages(path)
     except (McapError, ValueError, EOFError, OSError) as exc:
         raise DataError(f"{path}: cannot read this MCAP ({type(exc).__name__}: {exc})") from None
-    return out
 
 
 def _xyz(messages, key: str) -> np.ndarray:
