@@ -36,6 +36,7 @@ FRAMES_AXIS = "T"  # the symbolic frame axis in shapes
 class ModelKind(str, Enum):
     UGDN = "ugdn"
     GYROS_NET = "gyros_net"
+    GYRO_CALIBRATION = "gyro_calibration"  # Ĉω·ω alone: a learned scale/misalignment matrix, no network
     DPI_LSTM = "dpi_lstm"
 
     @property
@@ -44,7 +45,8 @@ class ModelKind(str, Enum):
         return self in GYRO_KINDS
 
 
-GYRO_KINDS = frozenset({ModelKind.UGDN, ModelKind.GYROS_NET})
+GYRO_KINDS = frozenset({ModelKind.UGDN, ModelKind.GYROS_NET, ModelKind.GYRO_CALIBRATION})
+GYRO_DENOISER_KINDS = frozenset({ModelKind.UGDN, ModelKind.GYROS_NET})  # the ones with a network correction ω̃
 
 
 class ModelForm(str, Enum):
@@ -173,6 +175,21 @@ class DeployGate:
 
 
 @dataclass(frozen=True)
+class ShippedPipeline:
+    """What the directory is one stage of, and what chose it: ``name`` is the evaluation row it ships (e.g.
+    ``model+vqf``, ``model_ccal_only+vqf``, ``rest_calibrated+vqf``), ``attitude_filter`` the stage the runtime
+    should feed its rates to (``estimator.attitude.filter``), ``chosen_by`` the cross-validated figures behind the
+    choice (metric, value, std, runs, the cv.json, every candidate's mean) — None where no cross-validation chose it."""
+
+    name: str
+    attitude_filter: str
+    chosen_by: dict[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
 class FileEntry:
     """One file of the directory; ``sha256`` is None until the manifest is written."""
 
@@ -214,6 +231,7 @@ class Manifest:
     increment_window_frames: int | None = None  # DPI-LSTM: frames each pose increment spans
     increment_form: IncrementForm | None = None  # DPI-LSTM: absent in manifests written before residual models = absolute
     deploy_gate: DeployGate | None = None  # written by export since the gate exists
+    pipeline: ShippedPipeline | None = None  # gyro models exported with a cross-validation behind them
     inputs: dict[str, TensorSpec] = field(default_factory=lambda: {
         IMU_INPUT: TensorSpec((1, FRAMES_AXIS, IMU_CHANNELS), "float32", IMU_INPUT_UNITS)})
     state_io: str = STATE_IO
@@ -269,6 +287,8 @@ class Manifest:
                     "source_checkpoint": self.source_checkpoint.to_dict(), "exported_with": dict(self.exported_with)})
         if self.deploy_gate is not None:
             out["deploy_gate"] = self.deploy_gate.to_dict()
+        if self.pipeline is not None:
+            out["pipeline"] = self.pipeline.to_dict()
         out["files"] = {n: e.to_dict() for n, e in self.files.items()}
         return out
 
@@ -489,6 +509,18 @@ def _deploy_gate(f: _Fields) -> DeployGate | None:
     return gate
 
 
+def _pipeline(f: _Fields) -> ShippedPipeline | None:
+    p = f.obj("pipeline", optional=True)
+    if p is None:
+        return None
+    chosen_by = p.raw("chosen_by", None)
+    if chosen_by is not None and not isinstance(chosen_by, dict):
+        raise p.error("chosen_by", "an object or null")
+    pipeline = ShippedPipeline(p.text("name"), p.text("attitude_filter"), chosen_by)
+    p.done()
+    return pipeline
+
+
 def _parse_manifest(f: _Fields) -> Manifest:
     version = f.raw("schema_version", None)
     if version != SCHEMA_VERSION:
@@ -506,7 +538,7 @@ def _parse_manifest(f: _Fields) -> Manifest:
         input_conventions=InputConventions(conventions.boolean("rest_calibration"),
                                            conventions.number("rest_window_s", positive=True)),
         source_checkpoint=_source_checkpoint(f), exported_with=f.mapping("exported_with"), deploy_gate=_deploy_gate(f),
-        files={name: _file_entry(name, value, f.where) for name, value in f.mapping("files").items()})
+        pipeline=_pipeline(f), files={name: _file_entry(name, value, f.where) for name, value in f.mapping("files").items()})
     conventions.done()
     f.done()
     _check_consistency(manifest, f.where)

@@ -212,3 +212,13 @@ def gyro_step_model(folded, outputs: dict[str, int], frames: int) -> onnx.ModelP
     (name, width), = outputs.items()
     b.node("MatMul", [b.one("Concat", [IMU_INPUT, correction], axis=2), b.constant("combine", combine)], [b.output(name, width)])
     return b.model(f"{folded.kind}_step")
+
+
+def calibration_step_model(model, outputs: dict[str, int], frames: int) -> onnx.ModelProto:
+    """The learned calibration alone: imu [1, T, 6] → Ĉω·ω [1, T, 3] as one MatMul of the imu by [[Ĉωᵀ]; [0]]
+    (no state, no normalisation: there is no network to feed)."""
+    b = _GraphBuilder(frames)
+    weights = np.concatenate([_array(model.calibration_matrix()).T, np.zeros((3, 3), np.float32)])
+    (name, width), = outputs.items()
+    b.node("MatMul", [IMU_INPUT, b.constant("calibration", weights)], [b.output(name, width)])
+    return b.model(f"{model.kind}_step")

@@ -3,7 +3,9 @@
 ``model.onnx`` is the T = 1 step, ``model.T{n}.onnx`` the chunked steps, ``model.sequence.onnx``
 the whole-recording graph (dynamic frame axis, state starting at its initial value) for offline
 evaluation, ``golden.npz`` the golden vectors ``imuedge verify`` checks on the vehicle. Every ONNX file
-passes ``onnx.checker``. Gyro denoisers and DPI-LSTM (the checkpoint's form, stateful or window) are supported.
+passes ``onnx.checker``. Gyro denoisers and DPI-LSTM (the checkpoint's form, stateful or window) are supported;
+a gyro denoiser can also ship its learned calibration alone (``--form calibration``), and with a cross-validation
+(``--cv``) the pipeline that scored best there is shipped and named in the manifest (``export.pipeline_choice``).
 """
 
 from __future__ import annotations
@@ -19,7 +21,10 @@ import torch
 from imuedge.core.atomic_files import replacing_directory
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import (
+    GYRO_DENOISER_KINDS,
+    GYRO_KINDS,
     MANIFEST_FILE,
+    DeployGate,
     FileEntry,
     FileRole,
     IncrementForm,
@@ -27,6 +32,7 @@ from imuedge.core.manifest import (
     Manifest,
     ModelForm,
     ModelKind,
+    ShippedPipeline,
     SourceCheckpoint,
     StateSpec,
     TensorSpec,
@@ -36,6 +42,7 @@ from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.golden_vectors import write_golden_vectors
+from imuedge.export.pipeline_choice import choose_pipeline, read_cv
 from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, write_onnx
 from imuedge.train.checkpoint import load_model
 
@@ -67,7 +74,7 @@ def _receptive_field_frames(model, checkpoint: dict) -> int | None:
     """Frames an output depends on; None where it is unbounded (an LSTM carrying state)."""
     if checkpoint["kind"] == ModelKind.DPI_LSTM:
         return model.window_frames if checkpoint["form"] == ModelForm.WINDOW else None
-    return checkpoint["inputs"]["receptive_field_frames"]
+    return model.receptive_field_frames
 
 
 def _source(model_path: Path, out: Path, checkpoint: dict) -> SourceCheckpoint:
@@ -77,12 +84,52 @@ def _source(model_path: Path, out: Path, checkpoint: dict) -> SourceCheckpoint:
                             split={k: list(v) for k, v in checkpoint["split"].items()})
 
 
+EXPORT_FORMS = ("model", "calibration")  # without a cross-validation; with one, its "identity" rows too
+
+
+def _model_of_form(model, checkpoint: dict, form: str):
+    """The checkpoint as trained, its learned calibration alone (network off), or the identity Ĉω = I."""
+    from imuedge.train.models.gyro_calibration import GyroCalibration
+
+    if form == "model" or (form == "calibration" and checkpoint["kind"] == ModelKind.GYRO_CALIBRATION):
+        return model
+    if checkpoint["kind"] not in GYRO_DENOISER_KINDS:
+        raise ModelError(f"--form {form}: only a gyro model's checkpoint has a calibration to ship, not {checkpoint['kind']}")
+    return GyroCalibration.from_denoiser(model) if form == "calibration" else GyroCalibration().eval()
+
+
+def _choose(checkpoint: dict, form: str | None, cv_path: str | Path | None, allow_worse: bool
+            ) -> tuple[str, bool, ShippedPipeline | None, DeployGate]:
+    """(form, rest-calibrated input, the pipeline record, the gate): by cross-validation where one is given."""
+    rest_calibration = bool(checkpoint["inputs"]["rest_calibration"])
+    if cv_path is not None:
+        if checkpoint["kind"] not in GYRO_KINDS:
+            raise ModelError("--cv chooses among gyro pipelines; a DPI-LSTM checkpoint is judged on its test split")
+        _, shipped, pipeline, gate = choose_pipeline(read_cv(cv_path), str(cv_path), checkpoint["kind"], form, allow_worse)
+        rest = rest_calibration if shipped.rest_calibration is None else shipped.rest_calibration
+        return shipped.form, rest, pipeline, gate
+    form = form or "model"
+    if form not in EXPORT_FORMS:
+        raise ModelError(f"--form {form!r} without --cv: expected one of {list(EXPORT_FORMS)}")
+    if form == "model":
+        return form, rest_calibration, None, deploy_gate(checkpoint, allow_worse)
+    if not allow_worse:  # the checkpoint's test metric is the network's: nothing here judges the calibration alone
+        raise ModelError("--form calibration: the checkpoint records no metric of its calibration alone; give the "
+                         "cross-validation that scored it (--cv CV.json), or export with --allow-worse (recorded)")
+    pipeline = ShippedPipeline("model_ccal_only+vqf", "vqf", None)
+    return form, rest_calibration, pipeline, DeployGate("none", None, "none", None, passes=False, exported_anyway=True)
+
+
 def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[int, ...] = DEFAULT_CHUNKS,
-                     allow_worse: bool = False) -> Manifest:
+                     allow_worse: bool = False, form: str | None = None, cv_path: str | Path | None = None) -> Manifest:
+    """``form``: "model" (as trained), "calibration" (its Ĉω alone); with ``cv_path`` (a cv.json) the best
+    pipeline of that cross-validation is shipped (of ``form`` where given) and recorded in the manifest."""
     model, checkpoint = load_model(model_path)
     if 1 not in chunks:
         raise ModelError("chunk sizes must include 1 (model.onnx, the step the runtime loads by default)")
-    gate = deploy_gate(checkpoint, allow_worse)  # before writing anything: a refused model leaves no directory
+    # before writing anything: a refused model leaves no directory
+    form, rest_calibration, pipeline, gate = _choose(checkpoint, form, cv_path, allow_worse)
+    model = _model_of_form(model, checkpoint, form)
     out = Path(out_dir)
     # built beside the target and swapped in whole: a failure leaves the previous model directory as it was
     with replacing_directory(out) as staging:
@@ -93,7 +140,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
             files[step_file_name(chunk)] = FileEntry(FileRole.STREAMING_STEP, chunk_frames=chunk)
         _write_checked(_graph(model, checkpoint, "sequence"), staging / SEQUENCE_FILE, _SEQUENCE_TRACE_FRAMES, dynamic=True)
         files[SEQUENCE_FILE] = FileEntry(FileRole.SEQUENCE, note="whole recording in one call, no state inputs (initial state)")
-        kind = ModelKind(checkpoint["kind"])
+        kind = ModelKind(model.kind)
         manifest = Manifest(
             model_kind=kind,
             form=ModelForm(checkpoint.get("form", ModelForm.STREAMING)),
@@ -105,13 +152,14 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
             increment_form=(IncrementForm.RESIDUAL if model.residual else IncrementForm.ABSOLUTE) if kind is ModelKind.DPI_LSTM else None,
             chunk_sizes=tuple(sorted(chunks)),
             receptive_field_frames=_receptive_field_frames(model, checkpoint),
-            input_conventions=InputConventions(bool(checkpoint["inputs"]["rest_calibration"]),
+            input_conventions=InputConventions(rest_calibration,
                                                float(checkpoint["inputs"].get("rest_window_s", REST_WINDOW_S))),
             source_checkpoint=_source(Path(model_path), out, checkpoint),
             exported_with={"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
                            "opset": ONNX_OPSET, "python": platform.python_version()},
             files=files,
             deploy_gate=gate,
+            pipeline=pipeline,
         )
         manifest.write(staging)
     # after the swap: the golden vectors are computed from the directory as the runtime will open it

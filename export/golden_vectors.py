@@ -99,12 +99,11 @@ def renew_int8_tolerances(model_dir: str | Path) -> FileEntry | None:
 def write_golden_vectors(model_dir: str | Path, checkpoint_dir: str | Path | None = None) -> FileEntry:
     """Add (or renew) ``golden.npz`` in a model directory and list it in the manifest; the directory is
     swapped in whole, so a failure leaves it as it was."""
-    from imuedge.export.parity import pytorch_outputs, source_checkpoint
-    from imuedge.train.checkpoint import load_model
+    from imuedge.export.parity import pytorch_outputs, source_model
 
     directory = open_model_directory(model_dir)
     manifest = directory.manifest
-    model, checkpoint = load_model(checkpoint_dir or source_checkpoint(directory))
+    model, checkpoint = source_model(directory, checkpoint_dir)
     conventions = manifest.input_conventions
     imu, spans = golden_frames(manifest.sample_rate_hz, conventions.rest_calibration, conventions.rest_window_s)
     reference = {name: value.astype(np.float32) for name, value in pytorch_outputs(model, checkpoint, imu).items()}

@@ -54,6 +54,20 @@ def source_checkpoint(directory: ModelDirectory) -> Path:
     raise ModelError(f"{directory.path}: source checkpoint not found at {[str(c) for c in candidates]}")
 
 
+def source_model(directory: ModelDirectory, checkpoint_path: str | Path | None = None) -> tuple[torch.nn.Module, dict]:
+    """The PyTorch model the directory's steps were exported from: the checkpoint as trained, its calibration alone,
+    or the identity (the pipeline it ships says which) — the reference for golden vectors and parity."""
+    from imuedge.export.pipeline_choice import SHIPPABLE
+    from imuedge.train.models.gyro_calibration import GyroCalibration
+
+    manifest = directory.manifest
+    model, checkpoint = load_model(checkpoint_path or source_checkpoint(directory), as_kind=manifest.model_kind.value)
+    shipped = SHIPPABLE.get(manifest.pipeline.name) if manifest.pipeline else None
+    if shipped is not None and shipped.form == "identity":
+        model = GyroCalibration().eval()
+    return model, checkpoint
+
+
 def _split_dpi(model, translation: torch.Tensor, rotation: torch.Tensor) -> dict[str, np.ndarray]:
     t, r = translation[0].double().numpy(), rotation[0].double().numpy()
     return dict(zip(dpi_output_names(model), (t[:, :3], t[:, 3:], r)))
@@ -181,7 +195,7 @@ def parity_report(model_dir: str | Path, data: str | Path, split: str = "test", 
                   progress=None) -> dict[str, Any]:
     directory = open_model_directory(model_dir)
     checkpoint_path = source_checkpoint(directory)
-    model, checkpoint = load_model(checkpoint_path)
+    model, checkpoint = source_model(directory, checkpoint_path)
     recordings = select_recordings([LoadedModel("model", model, checkpoint)], str(data), split)
     variants = onnx_variants(directory)
     sessions = {label: (open_session(directory.path / file), chunk) for label, (file, chunk) in variants.items()}

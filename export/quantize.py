@@ -32,7 +32,10 @@ from imuedge.train.training_data import model_input
 #   Conv static: no measurable change (< 1e-7 rad/s).
 # - DPI-LSTM: static QDQ on the heads' MatMuls raised the Δv error from 0.014 to 0.77 m/s (the
 #   output layer carries the gravity term) → heads kept float; the LSTM holds 92 % of the weights.
-STATIC_OPS_BY_KIND = {ModelKind.UGDN: ["Conv"], ModelKind.GYROS_NET: ["Conv"], ModelKind.DPI_LSTM: []}
+# - the calibration alone: one MatMul of the raw rate by Ĉω (≈ I + 0.01): the same uint8-activation step as above
+#   on the output, and nine weights to save → nothing quantized; its int8 file is the float graph, said in parity.
+STATIC_OPS_BY_KIND = {ModelKind.UGDN: ["Conv"], ModelKind.GYROS_NET: ["Conv"], ModelKind.DPI_LSTM: [],
+                      ModelKind.GYRO_CALIBRATION: []}
 DYNAMIC_OPS = ["LSTM"]
 _CALIBRATION_EVERY_FRAMES = 10  # keep one streamed feed in ten frames as a calibration sample
 

@@ -136,10 +136,10 @@ def _torch_stepper(model, checkpoint):
 
 
 def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
-    from imuedge.train.checkpoint import load_model
+    from imuedge.export.parity import source_model
 
     directory = open_model_directory(model_root / "onnx")
-    model, checkpoint = load_model(model_root)
+    model, checkpoint = source_model(directory, model_root)
     result: dict[str, Any] = {"model_kind": checkpoint["kind"], "form": directory.manifest.form.value,
                               "sample_rate_hz": directory.sample_rate_hz, "variants": {}}
     variants = result["variants"]

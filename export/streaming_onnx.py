@@ -8,7 +8,7 @@ tracer writes); the sequence graphs are traced with torch's legacy exporter (``d
 keeps LSTM weights as initializers, which onnxruntime's dynamic LSTM quantization needs
 (docs/architecture.md). The full-sequence graph has no state and a dynamic frame axis.
 
-This file holds the gyro denoisers' graphs (UGDN, Gyros-Net); DPI-LSTM's are in ``dpi_onnx``.
+This file holds the gyro models' graphs (UGDN, Gyros-Net, the calibration alone); DPI-LSTM's are in ``dpi_onnx``.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ import torch
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-from imuedge.core.manifest import IMU_CHANNELS, IMU_INPUT, state_input_name, state_output_name
-from imuedge.export.compact_step import ONNX_OPSET, gyro_state_names, gyro_step_model
+from imuedge.core.manifest import IMU_CHANNELS, IMU_INPUT, ModelKind, state_input_name, state_output_name
+from imuedge.export.compact_step import ONNX_OPSET, calibration_step_model, gyro_state_names, gyro_step_model
 
 GYRO_OUTPUTS = {"gyr_corrected_rad_s": 3}
 
@@ -63,6 +63,8 @@ def gyro_graph(model: nn.Module, role: str) -> Graph:
     folded = fold_batchnorm(model)
     if role == "sequence":
         return Graph(folded, GYRO_OUTPUTS)
+    if folded.kind == ModelKind.GYRO_CALIBRATION:
+        return Graph(folded, GYRO_OUTPUTS, build=lambda frames: calibration_step_model(folded, GYRO_OUTPUTS, frames))
     return Graph(folded, GYRO_OUTPUTS, gyro_initial_state(folded),
                  build=lambda frames: gyro_step_model(folded, GYRO_OUTPUTS, frames))
 

@@ -106,11 +106,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from imuedge.export.export_model_dir import export_model_dir
 
-    manifest = export_model_dir(args.model, args.out, tuple(args.chunks), args.allow_worse)
+    manifest = export_model_dir(args.model, args.out, tuple(args.chunks), args.allow_worse, args.form, args.cv)
     print(f"exported {manifest.model_kind.value} -> {args.out}: {', '.join(manifest.files)} + manifest.json")
-    g = manifest.deploy_gate
+    g, p = manifest.deploy_gate, manifest.pipeline
+    if p is not None:
+        figure = f", cross-validated {p.chosen_by['metric']} {p.chosen_by['value']:.3f}" if p.chosen_by else ""
+        print(f"pipeline: {p.name} (attitude filter: {p.attitude_filter}{figure})")
     verdict = "passes" if g.passes else "FAILS (exported with --allow-worse)"
-    print(f"deploy gate {verdict}: test {g.metric} {g.model_value} vs {g.baseline} {g.baseline_value}")
+    print(f"deploy gate {verdict}: {g.metric} {g.model_value} vs {g.baseline} {g.baseline_value}")
     return 0
 
 
@@ -392,6 +395,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunks", type=POSITIVE_INT, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
     p.add_argument("--allow-worse", action="store_true",
                    help="export even if the model's test metric is worse than the no-model baseline (recorded in the manifest)")
+    p.add_argument("--cv", default=None, metavar="CV.json",
+                   help="a cross-validation of this model's config (`imuedge cv`): ship the pipeline that scored best "
+                        "there (network, calibration alone, or rest calibration, with its attitude filter)")
+    p.add_argument("--form", choices=["model", "calibration", "identity"], default=None,
+                   help="model: as trained; calibration: its learned calibration alone (network off); identity "
+                        "(with --cv): the rest-calibrated or raw gyro. With --cv: the best row of this form")
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("verify", help="on the vehicle: stream the model's golden vectors through every step file, "

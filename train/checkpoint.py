@@ -72,11 +72,19 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return checkpoint
 
 
-def load_model(path: str | Path) -> tuple[torch.nn.Module, dict[str, Any]]:
-    """(model in eval mode, checkpoint dict)."""
+def load_model(path: str | Path, as_kind: str | None = None) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """(model in eval mode, checkpoint dict). ``as_kind="gyro_calibration"`` on a gyro denoiser's checkpoint: its
+    learned calibration Ĉω alone, network off (what ``imuedge export --form calibration`` ships)."""
+    from imuedge.core.manifest import GYRO_DENOISER_KINDS, ModelKind
     from imuedge.train.models import build_model
+    from imuedge.train.models.gyro_calibration import GyroCalibration
 
     checkpoint = load_checkpoint(path)
     model = build_model(checkpoint["kind"], checkpoint["model_args"])
     model.load_state_dict(checkpoint["state_dict"])
-    return model.eval(), checkpoint
+    if as_kind is None or as_kind == checkpoint["kind"]:
+        return model.eval(), checkpoint
+    if as_kind == ModelKind.GYRO_CALIBRATION and checkpoint["kind"] in GYRO_DENOISER_KINDS:
+        return GyroCalibration.from_denoiser(model), checkpoint
+    raise ModelError(f"{path}: a {checkpoint['kind']} checkpoint cannot be loaded as {as_kind!r} (only a gyro "
+                     "denoiser's checkpoint gives its calibration alone)")

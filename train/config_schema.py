@@ -48,7 +48,7 @@ class AugmentConfig:
 
 @dataclass
 class GyroModelConfig:
-    kind: Literal["ugdn", "gyros_net"]  # the gyro denoisers of core.manifest.GYRO_KINDS
+    kind: Literal["ugdn", "gyros_net", "gyro_calibration"]  # core.manifest.GYRO_KINDS (gyro_calibration: Ĉω alone)
     dropout: float = 0.1
     correction_scale_rad_s: float = 0.05
 

@@ -18,7 +18,7 @@ import numpy as np
 from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.dvl_dead_reckoning import dvl_dead_reckoning_m
 from imuedge.core.errors import ConfigError, ModelError
-from imuedge.core.manifest import GYRO_KINDS
+from imuedge.core.manifest import GYRO_DENOISER_KINDS, GYRO_KINDS
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest
 from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
@@ -134,8 +134,9 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording,
         attitudes[m.name] = integrate_from_reference(recording, rates, k0)
         for filter_name, cfg in FUSED_ROWS.items():
             attitudes[f"{m.name}+{filter_name}"] = fused_from_reference(recording, rates, cfg)
-        calibrated = calibration_only_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
-        attitudes[f"{m.name}_ccal_only+vqf"] = fused_from_reference(recording, calibrated, FUSED_ROWS["vqf"])
+        if m.checkpoint["kind"] in GYRO_DENOISER_KINDS:  # a calibration-only model is its own Ĉω row already
+            calibrated = calibration_only_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
+            attitudes[f"{m.name}_ccal_only+vqf"] = fused_from_reference(recording, calibrated, FUSED_ROWS["vqf"])
     if _has_dvl(recording):
         attitudes["sins_fog"] = integrate_from_reference(recording, recording.extras["ref_gyr_rad_s"], k0)
     return attitudes, notes

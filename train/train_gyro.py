@@ -18,7 +18,7 @@ import torch
 from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import config_to_dict
 from imuedge.core.errors import ConfigError
-from imuedge.core.manifest import GYRO_KINDS
+from imuedge.core.manifest import GYRO_KINDS, ModelKind
 from imuedge.train.baseline_scores import gyro_baseline_scores
 from imuedge.train.baselines.evaluate import fused_from_reference, integrate_from_reference
 from imuedge.train.checkpoint import save_model_dir
@@ -35,6 +35,8 @@ from imuedge.train.training_loop import WeightAverage, run_training_loop, seed_e
 def _model_args(cfg: GyroTrainConfig) -> dict[str, Any]:
     if cfg.model.kind not in GYRO_KINDS:  # a config built in code skips the loader's Literal check
         raise ConfigError(f"model.kind: {cfg.model.kind!r} is not a gyro model {sorted(k.value for k in GYRO_KINDS)}")
+    if cfg.model.kind == ModelKind.GYRO_CALIBRATION:  # nine numbers, no network: nothing to configure
+        return {}
     return {"dropout": cfg.model.dropout, "correction_scale_rad_s": cfg.model.correction_scale_rad_s}
 
 

@@ -1,0 +1,88 @@
+"""Which gyro pipeline ``imuedge export --cv`` ships: the best one by cross-validation, from every one there is.
+
+A cross-validation (``imuedge cv``, its ``cv.json``) scores, on recordings each fold never trained on, the
+network → filter, its calibration Ĉω alone → filter, rest calibration → filter, the raw gyro → VQF, and the open-loop
+rows. Each row that a model directory can carry maps to a form of the export: the checkpoint as trained
+(``model``), its calibration alone (``calibration``: the network switched off), or the identity (``identity``: the
+rate the runtime's own rest calibration leaves, Ĉω = I) — with the attitude stage the runtime should feed it to
+and whether its input is rest-calibrated. Rows no model directory can carry (the classical calibration fitted by
+``eval``) are listed beside the choice, never chosen.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from imuedge.core.errors import ModelError
+from imuedge.core.manifest import DeployGate, ShippedPipeline
+
+CLASSICAL_PIPELINES = ("raw", "rest_calibrated", "mahony", "vqf_6d", "rest_calibrated+vqf")
+
+
+@dataclass(frozen=True)
+class PipelineForm:
+    form: str  # "model" | "calibration" | "identity"
+    attitude_filter: str  # the runtime's estimator.attitude.filter ("vqf+bias_estimation": VQF with its own bias estimate)
+    rest_calibration: bool | None  # None: the checkpoint's own input convention
+
+
+# evaluation row (cv.json's names) → what the model directory holds
+SHIPPABLE = {
+    "model": PipelineForm("model", "integrate", None),
+    "model+vqf": PipelineForm("model", "vqf", None),
+    "model+mahony": PipelineForm("model", "mahony", None),
+    "model_ccal_only+vqf": PipelineForm("calibration", "vqf", None),
+    "rest_calibrated": PipelineForm("identity", "integrate", True),
+    "rest_calibrated+vqf": PipelineForm("identity", "vqf", True),
+    "raw": PipelineForm("identity", "integrate", False),
+    "vqf_6d": PipelineForm("identity", "vqf+bias_estimation", False),
+    "mahony": PipelineForm("identity", "mahony", False),
+}
+
+
+def read_cv(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        cv = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ModelError(f"{path}: cannot read the cross-validation ({exc})") from None
+    if not isinstance(cv, dict) or not isinstance(cv.get("summary"), dict) or "metric" not in cv:
+        raise ModelError(f"{path}: not a cv.json written by `imuedge cv` (no summary/metric)")
+    return cv
+
+
+def choose_pipeline(cv: dict[str, Any], cv_path: str, checkpoint_kind: str, form: str | None,
+                    allow_worse: bool) -> tuple[str, PipelineForm, ShippedPipeline, DeployGate]:
+    """(row, its form, the manifest's pipeline record, the gate) — the best shippable row, or the row of ``form``."""
+    if cv.get("model_kind") not in (None, checkpoint_kind):
+        raise ModelError(f"{cv_path}: a cross-validation of {cv['model_kind']} models, but the checkpoint is {checkpoint_kind}")
+    metric, summary = cv["metric"], cv["summary"]
+    scored = {row: s for row, s in summary.items() if row in SHIPPABLE and s.get("runs")}
+    if not scored:
+        raise ModelError(f"{cv_path}: no row of a shippable pipeline ({sorted(SHIPPABLE)}) in its summary")
+    classical = {row: s["mean"] for row, s in scored.items() if row in CLASSICAL_PIPELINES}
+    if form is None:
+        row = min(scored, key=lambda r: scored[r]["mean"])
+    else:
+        rows = [r for r in scored if SHIPPABLE[r].form == form]
+        if not rows:
+            raise ModelError(f"{cv_path}: no row of form {form!r} was cross-validated")
+        row = min(rows, key=lambda r: scored[r]["mean"])
+    best_classical = min(classical, key=classical.get) if classical else None
+    value = scored[row]["mean"]
+    baseline_value = classical[best_classical] if best_classical else None
+    passes = baseline_value is not None and value <= baseline_value
+    if not passes and not allow_worse:
+        raise ModelError(f"deploy gate: cross-validated {metric} of {row} {value:.4g} is worse than {best_classical} "
+                         f"{baseline_value} on the same folds; refusing to export (--allow-worse to export it anyway, recorded)")
+    chosen_by = {"metric": metric, "value": value, "std": scored[row].get("std"), "runs": scored[row]["runs"],
+                 "cv": str(cv_path), "config": cv.get("config"), "folds": [f["name"] for f in cv.get("folds", [])],
+                 "seeds": cv.get("seeds"),
+                 "candidates": {r: {"mean": s["mean"], "std": s.get("std"), "shippable": r in SHIPPABLE}
+                                for r, s in sorted(summary.items(), key=lambda kv: kv[1].get("mean", float("inf")))}}
+    pipeline = ShippedPipeline(row, SHIPPABLE[row].attitude_filter, chosen_by)
+    gate = DeployGate(f"cv_{metric}", value, best_classical or "none", baseline_value, passes, exported_anyway=not passes)
+    return row, SHIPPABLE[row], pipeline, gate
