@@ -63,7 +63,7 @@ class MahonyAttitude:
 
 
 class VqfAttitude:
-    """VQF keeps its own attitude (initialised from its first accelerometer sample); its sample time is fixed."""
+    """VQF keeps its own attitude, started from the attitude it is reset to; its sample time is fixed."""
 
     def __init__(self, cfg: AttitudeConfig, sample_time_s: float):
         try:
@@ -77,9 +77,14 @@ class VqfAttitude:
         self.reset(None)
 
     def reset(self, q0) -> None:
+        """Fresh state; from ``q0`` (w, x, y, z, heading included) where given, else from VQF's own start."""
         self._vqf.resetState()
         self._vqf.setMotionBiasEstEnabled(self._bias_estimation)
         self._vqf.setRestBiasEstEnabled(self._bias_estimation)
+        if q0 is not None:  # VQF's 6D attitude is accQuat ⊗ gyrQuat, accQuat starting at identity
+            state = self._vqf.state
+            state["gyrQuat"] = np.asarray(q0, float)
+            self._vqf.state = state
 
     def advance(self, q: list[float], gx, gy, gz, ax, ay, az, dt_s: float) -> None:
         g, a = self._gyr, self._acc

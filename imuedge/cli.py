@@ -72,7 +72,8 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     folds = make_folds(args.folds, cfg.data.path, cfg.data.rest_window_s)
     if args.max_folds:
         folds = folds[: args.max_folds]
-    result = cross_validate(cfg, folds, args.seeds, args.out, progress=lambda t: print(t, file=sys.stderr, flush=True))
+    result = cross_validate(cfg, folds, args.seeds, args.out, progress=lambda t: print(t, file=sys.stderr, flush=True),
+                            workers=args.workers, threads_per_task=args.threads_per_task)
     print(json.dumps(result, indent=1) if args.json else format_cv(result))
     return 0
 
@@ -375,7 +376,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=NON_NEGATIVE_INT, nargs="+", default=[0, 1, 2])
     p.add_argument("--max-folds", type=POSITIVE_INT, default=None, help="only the first N folds (smoke runs)")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
-    p.add_argument("--out", required=True, help="folder for the fold models and cv.json")
+    p.add_argument("--out", required=True, help="folder for the fold models and cv.json (a rerun resumes there)")
+    p.add_argument("--workers", type=POSITIVE_INT, default=1, help="tasks (fold × seed) run at once, in worker processes")
+    p.add_argument("--threads-per-task", type=POSITIVE_INT, default=1,
+                   help="training threads of each task (default 1: the same results however many workers run)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_cv)
 

@@ -6,6 +6,11 @@ other group except its validation group, which is a *different* group again (the
 stopping never sees the fold's test. Per fold and seed: the model alone, the model's rates through the
 attitude filter, its learned calibration Ĉω alone through the filter, and the classical rows on the same
 recordings, all from ``imuedge eval``'s code; then the mean and spread over folds and seeds.
+
+Each (fold, seed) is a task: run in this process or in worker processes (``--workers``, one training thread
+each, so results do not depend on how many run at once), its ``result.json`` written atomically when it ends,
+so a rerun on the same output folder runs only what has no result yet. A task that raises is reported in
+the table as failed, with its error; the summary is over the tasks that finished.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from imuedge.core.rest_calibration import check_rest
 from imuedge.train.config_schema import GyroTrainConfig
 from imuedge.train.datasets.load import iter_recordings
 
+RESULT_FILE = "result.json"  # per task, written last: its presence means the task is done
 CLUSTER_DISTANCE_RAD_S = np.deg2rad(0.08)  # BROAD's power-ups differ by ≥ 0.15 °/s, trials of one by ≤ 0.05 °/s
 METRIC = "total_deg"
 
@@ -84,29 +90,108 @@ def _fold_config(cfg: GyroTrainConfig, fold: Fold, all_names: list[str], seed: i
     return dataclasses.replace(cfg, data=data, seed=seed, out=str(out), name=f"{cfg.name}_{fold.name}_s{seed}")
 
 
-def cross_validate(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: str | Path,
-                   progress=print) -> dict[str, Any]:
+@dataclasses.dataclass(frozen=True)
+class CvTask:
+    """One training and its evaluation: the unit ``--workers`` spreads and a rerun skips once it has a result."""
+
+    cfg: GyroTrainConfig
+    fold: Fold
+    seed: int
+    model_dir: str
+
+    @property
+    def result_file(self) -> Path:
+        return Path(self.model_dir) / RESULT_FILE
+
+    @property
+    def label(self) -> str:
+        return f"{self.fold.name} seed {self.seed}"
+
+
+def run_task(task: CvTask) -> dict[str, Any]:
+    """Train, score on the fold's held-out recordings, write ``result.json`` atomically (the resume marker)."""
     from imuedge.train.evaluate_models import evaluate_models
     from imuedge.train.train_gyro import train_gyro
 
-    out_dir = Path(out_dir)
+    started = time.perf_counter()
+    train_gyro(task.cfg, progress=False)
+    train_s = time.perf_counter() - started
+    means = evaluate_models([task.model_dir], task.cfg.data.path, "test")["data"]["mean"]["attitude"]
+    rows = {_generic(method, task.cfg.model.kind): v[METRIC] for method, v in means.items() if METRIC in v}
+    result = {"fold": task.fold.name, "seed": task.seed, "test": list(task.fold.test),
+              "validation": list(task.fold.validation), "train_s": train_s,
+              "task_s": time.perf_counter() - started, METRIC: rows}
+    write_text_atomic(task.result_file, json.dumps(result, indent=1))
+    return result
+
+
+def _run_task_safely(task: CvTask) -> dict[str, Any]:
+    """run_task, with an exception turned into a failed row (a worker never takes the whole run down)."""
+    try:
+        return run_task(task)
+    except Exception as exc:  # noqa: BLE001 — reported in the table as failed, with its error
+        return {"fold": task.fold.name, "seed": task.seed, "failed": f"{type(exc).__name__}: {exc}", METRIC: {}}
+
+
+def make_tasks(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: Path, threads_per_task: int) -> list[CvTask]:
     all_names = [r.name for r in iter_recordings(cfg.data.path)]
-    runs = []
+    tasks = []
     for fold in folds:
         for seed in seeds:
             model_dir = out_dir / fold.name / f"seed{seed}"
-            started = time.perf_counter()
-            train_gyro(_fold_config(cfg, fold, all_names, seed, model_dir), progress=False)
-            train_s = time.perf_counter() - started
-            means = evaluate_models([str(model_dir)], cfg.data.path, "test")["data"]["mean"]["attitude"]
-            rows = {_generic(method, cfg.model.kind): v[METRIC] for method, v in means.items() if METRIC in v}
-            runs.append({"fold": fold.name, "seed": seed, "test": list(fold.test), "validation": list(fold.validation),
-                         "train_s": train_s, METRIC: rows})
-            progress(f"{fold.name} seed {seed}: " + ", ".join(f"{k} {v:.2f}" for k, v in rows.items()) + f" ({train_s:.0f} s)")
-    result = {"config": cfg.name, "metric": METRIC, "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds,
-              "runs": runs, "summary": summarize(runs)}
+            fold_cfg = dataclasses.replace(_fold_config(cfg, fold, all_names, seed, model_dir), threads=threads_per_task)
+            tasks.append(CvTask(fold_cfg, fold, seed, str(model_dir)))
+    return tasks
+
+
+def _finished(task: CvTask) -> dict[str, Any] | None:
+    try:
+        result = json.loads(task.result_file.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None  # absent or torn: run it again
+    return result if result.get("fold") == task.fold.name and result.get("seed") == task.seed else None
+
+
+def cross_validate(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: str | Path,
+                   progress=print, workers: int = 1, threads_per_task: int = 1) -> dict[str, Any]:
+    """Every (fold, seed) trained and scored — in ``workers`` processes, ``threads_per_task`` training threads
+    each — skipping those with a result already under ``out_dir``; then the summary, written as cv.json."""
+    out_dir = Path(out_dir)
+    tasks = make_tasks(cfg, folds, seeds, out_dir, threads_per_task)
+    done = {t.label: r for t in tasks if (r := _finished(t)) is not None}
+    todo = [t for t in tasks if t.label not in done]
+    if done:
+        progress(f"resuming: {len(done)} of {len(tasks)} tasks already have a result under {out_dir}")
+    started = time.perf_counter()
+    for count, result in enumerate(_execute(todo, workers), 1):
+        done[f"{result['fold']} seed {result['seed']}"] = result
+        elapsed = time.perf_counter() - started
+        left_s = elapsed / count * (len(todo) - count)
+        what = (f"FAILED {result['failed']}" if "failed" in result else
+                ", ".join(f"{k} {v:.2f}" for k, v in result[METRIC].items()) + f" ({result['train_s']:.0f} s training)")
+        progress(f"[{len(done)}/{len(tasks)}] {result['fold']} seed {result['seed']}: {what}; about {left_s / 60:.0f} min left")
+    runs = [done[t.label] for t in tasks]
+    result = {"config": cfg.name, "model_kind": cfg.model.kind, "metric": METRIC,
+              "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds, "runs": runs,
+              "failed": [{"fold": r["fold"], "seed": r["seed"], "error": r["failed"]} for r in runs if "failed" in r],
+              "summary": summarize([r for r in runs if "failed" not in r])}
     write_text_atomic(out_dir / "cv.json", json.dumps(result, indent=1))
     return result
+
+
+def _execute(tasks: list[CvTask], workers: int):
+    """Results as tasks finish: in this process (``workers`` = 1) or in worker processes (spawned: a forked
+    child of a process that has started torch's threads can deadlock)."""
+    if workers <= 1 or len(tasks) <= 1:
+        yield from map(_run_task_safely, tasks)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(_run_task_safely, t) for t in tasks]
+        for future in as_completed(futures):
+            yield future.result()
 
 
 def _generic(method: str, kind: str) -> str:
@@ -116,7 +201,7 @@ def _generic(method: str, kind: str) -> str:
 
 def summarize(runs: list[dict]) -> dict[str, dict[str, float]]:
     """Per method: mean and std over all runs (folds × seeds), the mean of the per-fold means, and per fold."""
-    methods = sorted({m for r in runs for m in r[METRIC]})
+    methods = sorted({m for r in runs for m in r[METRIC]}, key=lambda m: float(np.mean([r[METRIC][m] for r in runs if m in r[METRIC]])))
     out = {}
     for m in methods:
         values = [r[METRIC][m] for r in runs if m in r[METRIC]]
@@ -147,4 +232,6 @@ def format_cv(result: dict[str, Any]) -> str:
     for method, s in summary.items():
         cells = " ".join(f"{s['per_fold_mean'].get(f, float('nan')):14.3f}" for f in folds)
         lines.append(f"{method:26s} {s['mean']:7.3f} {s['std']:6.3f}  {cells}")
+    for failed in result.get("failed", []):
+        lines.append(f"FAILED {failed['fold']} seed {failed['seed']}: {failed['error']}")
     return "\n".join(lines)

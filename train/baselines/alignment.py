@@ -1,9 +1,10 @@
 """How every baseline is started and aligned, so that methods are compared on equal terms.
 
 Every estimate starts from the reference orientation at the first sample with a valid reference
-(k0). A 6D filter (gyro + accelerometer) cannot know heading, so its whole estimate is rotated
-once about the world vertical such that its heading matches the reference at k0 — and nowhere
-else: later heading drift is the filter's own.
+(k0), fused rows included: the attitude filter's state is set to it (heading too), so open-loop and
+fused rows start from the same state and later heading drift is each method's own.
+``align_heading_at`` is for an estimate that cannot be started there (DPI-LSTM's Mahony INS, started
+levelled from the accelerometer): rotated once about the world vertical to match the reference at k0.
 """
 
 from __future__ import annotations

@@ -16,8 +16,8 @@ import numpy as np
 from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
-from imuedge.core.rotations import integrate_rates, level_from_accelerometer
-from imuedge.train.baselines.alignment import align_heading_at, start_from_reference
+from imuedge.core.rotations import integrate_rates
+from imuedge.train.baselines.alignment import start_from_reference
 from imuedge.train.baselines.strapdown import strapdown_positions_m
 from imuedge.train.baselines.vqf_filter import vqf_6d
 from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
@@ -33,11 +33,11 @@ def integrate_from_reference(recording: Recording, gyr_rad_s: np.ndarray, k0: in
 
 
 def fused_from_reference(recording: Recording, rates_rad_s: np.ndarray, cfg: AttitudeConfig) -> np.ndarray:
-    """The attitude stage (the vehicle's code) over the whole recording, levelled from the first sample, heading
-    aligned to the reference at k0 (a 6D filter cannot know the heading)."""
-    q = fused_attitude(cfg, rates_rad_s, recording.acc_m_s2, 1.0 / recording.rate_hz,
-                       level_from_accelerometer(recording.acc_m_s2[0]))
-    return align_heading_at(q, recording.quat_ref, recording.first_valid_index())
+    """The attitude stage (the vehicle's code) from the reference orientation at k0, as the open-loop rows start,
+    over the recording's own time steps (VQF: their mean as its fixed sample time; NaN before k0)."""
+    k0 = recording.first_valid_index()
+    q = fused_attitude(cfg, rates_rad_s[k0:], recording.acc_m_s2[k0:], np.diff(recording.t_s[k0:]), recording.quat_ref[k0])
+    return start_from_reference(q, recording.n_samples, k0)
 
 
 def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_S
@@ -55,10 +55,8 @@ def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_
         notes["rest_calibrated"] = (
             f"not at rest over the first {rest.window_s:g} s (gyro std {rest.gyro_std_rad_s:.3f} rad/s)"
         )
-    q_mahony = fused_attitude(MAHONY, recording.gyr_rad_s, recording.acc_m_s2, recording.dt_s,
-                              level_from_accelerometer(recording.acc_m_s2[0]))
-    estimates["mahony"] = align_heading_at(q_mahony, recording.quat_ref, k0)
-    estimates["vqf_6d"] = align_heading_at(vqf_6d(recording), recording.quat_ref, k0)
+    estimates["mahony"] = fused_from_reference(recording, recording.gyr_rad_s, MAHONY)
+    estimates["vqf_6d"] = start_from_reference(vqf_6d(recording, k0), recording.n_samples, k0)
     return estimates, notes
 
 

@@ -7,14 +7,19 @@ import numpy as np
 from imuedge.core.recording import Recording
 
 
-def vqf_6d(recording: Recording) -> np.ndarray:
-    """VQF's 6D orientation (N, 4), w,x,y,z body → world (z up), heading arbitrary."""
+def vqf_6d(recording: Recording, k0: int = 0) -> np.ndarray:
+    """VQF's 6D orientation (N − k0, 4), w,x,y,z body → world (z up), from the reference orientation at ``k0``.
+
+    The sample time is the mean step of the recording's own clock, not its nominal rate: TUM-VI's 200 Hz IMU
+    runs at 199.37 Hz, and 1/200 s made every rotation 0.32 % too large (heading 4–12° off in 2 minutes)."""
     from vqf import VQF  # train extra
 
-    sample_time_s = 1.0 / recording.rate_hz
-    vqf = VQF(sample_time_s)
+    vqf = VQF(float(np.mean(np.diff(recording.t_s[k0:]))))
+    state = vqf.state
+    state["gyrQuat"] = np.asarray(recording.quat_ref[k0], float)  # accQuat starts at identity: q6D = q_ref[k0]
+    vqf.state = state
     out = vqf.updateBatch(
-        np.ascontiguousarray(recording.gyr_rad_s, dtype=np.float64),
-        np.ascontiguousarray(recording.acc_m_s2, dtype=np.float64),
+        np.ascontiguousarray(recording.gyr_rad_s[k0:], dtype=np.float64),
+        np.ascontiguousarray(recording.acc_m_s2[k0:], dtype=np.float64),
     )
     return np.asarray(out["quat6D"], float)
