@@ -126,11 +126,10 @@ def wired(recording, transport: str):
 def offline_rates(model_dir: Path, recording) -> np.ndarray:
     """The source checkpoint's corrected rates over the whole recording, as ``imuedge eval`` computes them."""
     from imuedge.core.model_directory import open_model_directory
-    from imuedge.export.parity import source_checkpoint
-    from imuedge.train.checkpoint import load_model
+    from imuedge.export.parity import source_model
     from imuedge.train.gyro_inference import corrected_rates_rad_s
 
-    model, checkpoint = load_model(source_checkpoint(open_model_directory(model_dir)))
+    model, checkpoint = source_model(open_model_directory(model_dir))
     return corrected_rates_rad_s(model, recording, checkpoint["inputs"]["rest_calibration"],
                                  checkpoint["inputs"].get("rest_window_s", 2.0))
 

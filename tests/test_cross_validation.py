@@ -53,3 +53,53 @@ def test_a_tiny_cross_validation_trains_each_fold_and_prints_its_table(miscalibr
         split = json.loads((tmp_path / "cv" / run["fold"] / "seed0" / "metrics.json").read_text())["split"]
         assert split["test"] == run["test"] and split["validation"] == run["validation"]
         assert not set(run["test"]) & (set(split["train"]) | set(split["validation"]))
+
+
+def _tiny_cv_config(data_dir, kind: str = "gyro_calibration"):
+    from imuedge.train.config_schema import DataConfig, GyroLossConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
+
+    return GyroTrainConfig(task="gyro", name="cv_tasks", data=DataConfig(path=str(data_dir), rest_window_s=2.0),
+                           model=GyroModelConfig(kind=kind), loss=GyroLossConfig(scales_frames=[16, 32]),
+                           optim=OptimConfig(steps=3, batch_sequences=2, sequence_frames=1024, validate_every_steps=1))
+
+
+def test_worker_processes_give_the_serial_metrics_and_a_rerun_resumes_only_what_is_missing(miscalibrated_gyro_dir, tmp_path):
+    from imuedge.train.cross_validation import cross_validate, make_folds
+
+    cfg = _tiny_cv_config(miscalibrated_gyro_dir, "ugdn")
+    folds = make_folds("recordings", cfg.data.path, cfg.data.rest_window_s)[:2]
+    serial = cross_validate(cfg, folds, [0, 1], tmp_path / "serial", progress=lambda _: None)
+    lines = []
+    parallel = cross_validate(cfg, folds, [0, 1], tmp_path / "workers", progress=lines.append, workers=2)
+    for a, b in zip(serial["runs"], parallel["runs"]):  # same order, same numbers, whatever ran them
+        assert (a["fold"], a["seed"]) == (b["fold"], b["seed"])
+        assert a["total_deg"].keys() == b["total_deg"].keys()
+        for row in a["total_deg"]:
+            assert abs(a["total_deg"][row] - b["total_deg"][row]) <= 1e-9, row
+    assert len([line for line in lines if line.startswith("[")]) == 4 and "min left" in lines[-1]
+    # half-finished folder: two results removed, one torn; the rerun runs exactly those three
+    (tmp_path / "workers" / folds[0].name / "seed0" / "result.json").unlink()
+    (tmp_path / "workers" / folds[1].name / "seed1" / "result.json").unlink()
+    (tmp_path / "workers" / folds[1].name / "seed0" / "result.json").write_text('{"fold": ')
+    kept = tmp_path / "workers" / folds[0].name / "seed1" / "result.json"
+    kept_before = kept.stat().st_mtime_ns
+    lines.clear()
+    resumed = cross_validate(cfg, folds, [0, 1], tmp_path / "workers", progress=lines.append)
+    assert lines[0].startswith("resuming: 1 of 4 tasks") and len([x for x in lines if x.startswith("[")]) == 3
+    assert kept.stat().st_mtime_ns == kept_before
+    assert resumed["summary"] == parallel["summary"]
+
+
+def test_a_task_that_fails_is_reported_with_its_error_and_the_rest_still_summarised(miscalibrated_gyro_dir, tmp_path):
+    import dataclasses
+
+    from imuedge.train.cross_validation import Fold, cross_validate, format_cv, make_folds
+
+    cfg = _tiny_cv_config(miscalibrated_gyro_dir)
+    good = make_folds("recordings", cfg.data.path, cfg.data.rest_window_s)[0]
+    bad = dataclasses.replace(good, name="9_missing", test=("no_such_recording",))
+    result = cross_validate(cfg, [good, bad], [0], tmp_path / "cv", progress=lambda _: None)
+    assert [f["fold"] for f in result["failed"]] == ["9_missing"] and "no_such_recording" in result["failed"][0]["error"]
+    assert result["summary"]["rest_calibrated"]["runs"] == 1
+    assert "FAILED 9_missing seed 0" in format_cv(result)
+    assert isinstance(bad, Fold)
