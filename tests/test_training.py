@@ -140,3 +140,20 @@ def test_an_unwritable_out_is_refused_before_training_and_a_nan_loss_stops_it(tm
     with pytest.raises(TrainingError, match="the loss is nan"):
         train_gyro(cfg, progress=False)
     assert not (tmp_path / "m" / "checkpoint.pt").exists()
+
+
+def test_the_correction_mean_penalty_is_the_rotation_a_constant_correction_integrates_to():
+    """A network correction that is a constant b over a crop of T seconds pays ‖b·T‖²; Ĉω alone pays nothing."""
+    import torch
+
+    from imuedge.train.models import build_model
+    from imuedge.train.train_gyro import correction_mean_penalty_rad2
+
+    model = build_model("ugdn", {})
+    imu = torch.randn(2, 100, 6)
+    dt = torch.full((2, 100), 0.01, dtype=torch.float64)
+    calibrated = imu[..., :3] @ model.calibration_matrix().T
+    assert correction_mean_penalty_rad2(model, imu, calibrated, dt).item() == pytest.approx(0.0, abs=1e-12)
+    bias = torch.tensor([1e-3, 0.0, -2e-3])
+    penalty = correction_mean_penalty_rad2(model, imu, calibrated + bias, dt).item()
+    assert penalty == pytest.approx(float((bias.double() * 1.0).pow(2).sum()), rel=1e-5)  # T = 100 × 10 ms

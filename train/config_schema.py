@@ -62,9 +62,13 @@ class GyroLossConfig:
     scales_frames: list[int] = field(default_factory=lambda: [16, 32])  # rotation increments (powers of 2)
     huber_delta_rad: float = 0.005
     loss_scale: float = 1.0e6  # Brossard's w: keeps the loss gradient above Adam's coupled weight decay
+    # weight of the rotation the network correction's mean integrates to over a crop (rad²): a constant ω̃ is a
+    # turn-on bias of the training power-ups, which does not transfer to another power-up; 0 = off
+    correction_mean_weight: float = 0.0
 
     def __post_init__(self):
         _check(self, 0, "huber_delta_rad", "loss_scale")
+        _check(self, 0, "correction_mean_weight", above=False)
         if not self.scales_frames or not all(isinstance(f, int) and f > 0 for f in self.scales_frames):
             raise ConfigError(f"scales_frames: {self.scales_frames!r}, expected positive integers")
 

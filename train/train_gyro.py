@@ -91,6 +91,14 @@ class _Best:
             model.load_state_dict(self.state)
 
 
+def correction_mean_penalty_rad2(model, imu: torch.Tensor, rates: torch.Tensor, dt_s: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of ‖mean_t(s·ω̃)·T_crop‖²: the rotation a constant part of the network correction
+    integrates to over a crop — what a correction that learned the training power-ups' residual bias pays."""
+    correction = rates - imu[..., :3] @ model.calibration_matrix().T
+    drift_rad = correction.mean(dim=1).double() * dt_s.sum(dim=1, keepdim=True)
+    return drift_rad.pow(2).sum(-1).mean()
+
+
 def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     seed_everything(cfg.seed, cfg.threads)
     started = time.perf_counter()
@@ -114,8 +122,11 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
 
     def loss_step():
         imu, dt, dq_ref, valid = sampler.batch(cfg.optim.batch_sequences)
+        rates = model(imu)
         loss = cfg.loss.loss_scale * rotation_increment_loss(
-            model(imu), dt, dq_ref, valid, cfg.loss.scales_frames, cfg.loss.huber_delta_rad, skip_blocks)
+            rates, dt, dq_ref, valid, cfg.loss.scales_frames, cfg.loss.huber_delta_rad, skip_blocks)
+        if cfg.loss.correction_mean_weight:
+            loss = loss + cfg.loss.loss_scale * cfg.loss.correction_mean_weight * correction_mean_penalty_rad2(model, imu, rates, dt)
         return loss, {"lr": f"{scheduler.get_last_lr()[0]:.2g}"}
 
     def validate(step: int) -> None:
