@@ -19,7 +19,7 @@ from typing import Any
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import DeployGate, ShippedPipeline
 
-CLASSICAL_PIPELINES = ("raw", "rest_calibrated", "mahony", "vqf_6d", "rest_calibrated+vqf")
+CLASSICAL_PIPELINES = ("raw", "rest_calibrated", "mahony", "vqf_6d", "raw+vqf", "rest_calibrated+vqf")
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,7 @@ SHIPPABLE = {
     "rest_calibrated+vqf": PipelineForm("identity", "vqf", True),
     "raw": PipelineForm("identity", "integrate", False),
     "vqf_6d": PipelineForm("identity", "vqf+bias_estimation", False),
+    "raw+vqf": PipelineForm("identity", "vqf", False),
     "mahony": PipelineForm("identity", "mahony", False),
 }
 

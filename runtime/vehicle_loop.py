@@ -225,7 +225,12 @@ class VehicleLoop:
             if recorder.mcap is not None:
                 self._mcap_failed(recorder.mcap)  # a failure found only at the end (the last chunk, the summary)
         latency = self.latency.summary()
-        summary = {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
+        # rows the recorder left out when the disk fell behind by every buffer are not in the file: said here
+        dropped = recorder.dropped_rows if recorder else 0
+        if dropped:
+            log.warning("log.recording: %d rows left out (the disk fell behind by every buffer)", dropped)
+        summary = {"health": self.health.summary(), "samples_recorded": recorder.n - dropped if recorder else 0,
+                   "recording_dropped_rows": dropped,
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
                    "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied}

@@ -106,7 +106,8 @@ def test_export_cv_ships_the_best_pipeline_and_names_it(tmp_path):
 
 
 @pytest.mark.parametrize("best, rest_calibration, attitude_filter", [
-    ("rest_calibrated+vqf", True, "vqf"), ("vqf_6d", False, "vqf+bias_estimation"), ("raw", False, "integrate")])
+    ("rest_calibrated+vqf", True, "vqf"), ("vqf_6d", False, "vqf+bias_estimation"), ("raw", False, "integrate"),
+    ("raw+vqf", False, "vqf")])
 def test_where_a_classical_row_wins_the_identity_ships_with_its_input_and_filter(tmp_path, best, rest_calibration,
                                                                                 attitude_filter):
     import onnxruntime
@@ -114,7 +115,7 @@ def test_where_a_classical_row_wins_the_identity_ships_with_its_input_and_filter
     from imuedge.export.export_model_dir import export_model_dir
 
     checkpoint, _ = _checkpoint_with_delta(tmp_path)
-    means = {"model+vqf": 3.0, "model_ccal_only+vqf": 2.9, "rest_calibrated+vqf": 2.5, "vqf_6d": 2.8, "raw": 2.7}
+    means = {"model+vqf": 3.0, "model_ccal_only+vqf": 2.9, "rest_calibrated+vqf": 2.5, "vqf_6d": 2.8, "raw": 2.7, "raw+vqf": 2.6}
     means[best] = 1.0
     manifest = export_model_dir(checkpoint, tmp_path / "out", cv_path=_cv_file(tmp_path, means))
     assert manifest.pipeline.name == best and manifest.pipeline.attitude_filter == attitude_filter
@@ -153,7 +154,9 @@ def test_the_runtime_runs_a_calibration_directory_and_equals_the_offline_calibra
     bus.shutdown()
     assert summary["health"]["samples_ok"] == recording.n_samples
     out = loop.recording()
-    reference = offline_rates(tmp_path / "cal", wired(recording, "can"))
+    # streamed as fast as it goes: on a loaded machine the recorder may leave whole chunks out — counted, never hidden
+    assert out.n_samples == summary["samples_recorded"] == recording.n_samples - summary["recording_dropped_rows"]
+    reference = offline_rates(tmp_path / "cal", wired(recording, "can"))[out.extras["sample_index"].astype(int)]
     rows = ~out.extras["fallback"]
     assert rows.mean() >= 0.99
     np.testing.assert_allclose(out.extras["rate_out_rad_s"][rows], reference[rows], atol=1e-5)

@@ -97,7 +97,7 @@ def _has_dvl(recording: Recording) -> bool:
 # The filter the models' rates are fed to in the "+vqf" rows (bias estimation off: the model owns the bias), and
 # the portable one (mahony, which the aarch64 vehicle install runs)
 FUSED_ROWS = {"vqf": AttitudeConfig(filter="vqf", vqf_bias_estimation=False), "mahony": AttitudeConfig(filter="mahony")}
-CLASSICAL_ROWS = ("raw", "rest_calibrated", "mahony", "vqf_6d", "rest_calibrated+vqf", "classical_calibration",
+CLASSICAL_ROWS = ("raw", "rest_calibrated", "mahony", "vqf_6d", "raw+vqf", "rest_calibrated+vqf", "classical_calibration",
                   "classical_calibration+vqf")
 
 
@@ -120,6 +120,8 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording,
     attitudes, notes = attitude_estimates(recording, models[0].rest_window_s)
     k0 = recording.first_valid_index()
     rest = check_rest(recording, models[0].rest_window_s)
+    # the raw gyro through the same filter as the model rows (VQF's bias estimation off): vqf_6d with it on
+    attitudes["raw+vqf"] = fused_from_reference(recording, recording.gyr_rad_s, FUSED_ROWS["vqf"])
     if rest.at_rest:
         attitudes["rest_calibrated+vqf"] = fused_from_reference(recording, recording.gyr_rad_s - rest.gyro_bias_rad_s,
                                                                  FUSED_ROWS["vqf"])
