@@ -99,7 +99,8 @@ def test_export_cv_ships_the_best_pipeline_and_names_it(tmp_path):
     p, gate = manifest.pipeline, manifest.deploy_gate
     # the classical calibration is fitted by eval, not carried by a model directory: listed, never chosen
     assert p.name == "model_ccal_only+vqf" and p.attitude_filter == "vqf" and manifest.model_kind.value == "gyro_calibration"
-    assert p.chosen_by["value"] == 1.5 and p.chosen_by["runs"] == 3 and not p.chosen_by["candidates"]["classical_calibration+vqf"]["shippable"]
+    assert p.chosen_by["value"] == 1.5 and p.chosen_by["runs"] == 3
+    assert not p.chosen_by["candidates"]["classical_calibration+vqf"]["shippable"]
     assert gate.passes and gate.baseline == "rest_calibrated+vqf" and gate.baseline_value == 2.5
     reread = open_model_directory(tmp_path / "out").manifest  # the manifest round-trips its pipeline
     assert reread.pipeline == p
