@@ -38,10 +38,25 @@ from imuedge.runtime.status_file import StatusFile
 log = logging.getLogger("imuedge.runtime")
 
 
+def attitude_filter_name(cfg) -> str:
+    """The config's attitude stage in the manifest's ``pipeline.attitude_filter`` words."""
+    return "vqf+bias_estimation" if cfg.filter == "vqf" and cfg.vqf_bias_estimation else cfg.filter
+
+
+def _warn_if_not_the_shipped_pipeline(manifest, attitude_cfg) -> None:
+    """A model directory chosen by cross-validation names the attitude stage its figure was measured with; another
+    one runs (the user's choice), but not silently."""
+    pipeline = manifest.pipeline
+    if pipeline is not None and attitude_filter_name(attitude_cfg) != pipeline.attitude_filter:
+        log.warning("the model ships pipeline %s, measured with estimator.attitude.filter %s; this config runs %s",
+                    pipeline.name, pipeline.attitude_filter, attitude_filter_name(attitude_cfg))
+
+
 class VehicleLoop:
     def __init__(self, cfg: RuntimeConfig):
         self.cfg = cfg
         self.directory = open_model_directory(cfg.model)
+        _warn_if_not_the_shipped_pipeline(self.directory.manifest, cfg.estimator.attitude)
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()
         # owned by the estimator (which drops it if it fails); created now, so an unwritable path fails at start-up

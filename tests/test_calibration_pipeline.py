@@ -178,3 +178,18 @@ def test_a_calibration_trained_alone_learns_the_miscalibration(miscalibrated_gyr
     scale = np.diag(model.calibration_matrix().detach().numpy())
     assert payload["parameters"] == 9
     np.testing.assert_allclose(scale, 1 / 1.05, atol=0.01)  # C·(1.05·ω) ≈ ω
+
+
+def test_the_runtime_says_when_its_attitude_filter_is_not_the_one_the_pipeline_was_chosen_with(tmp_path, caplog):
+    from imuedge.core.attitude_filter import AttitudeConfig
+    from imuedge.export.export_model_dir import export_model_dir
+    from imuedge.runtime.vehicle_loop import VehicleLoop
+
+    checkpoint, _ = _checkpoint_with_delta(tmp_path)
+    export_model_dir(checkpoint, tmp_path / "out", cv_path=_cv_file(tmp_path, {"model_ccal_only+vqf": 1.0, "rest_calibrated": 2.0}))
+    for attitude, warned in ((AttitudeConfig(filter="integrate"), True), (AttitudeConfig(filter="vqf"), False)):
+        caplog.clear()
+        loop = VehicleLoop(runtime_config(tmp_path / "out", tmp_path, channel="warn-virtual", attitude=attitude))
+        loop.link.close()
+        assert ("ships pipeline model_ccal_only+vqf, measured with estimator.attitude.filter vqf; this config runs "
+                "integrate" in caplog.text) is warned
