@@ -13,9 +13,10 @@ data_for() {
     *_sim_uav) echo data/sim_uav ;;
   esac
 }
-# These lose to the no-model baseline on their own test split today (README, "deploy verdict"): exported for
-# comparison with --allow-worse, and their manifests say so (deploy_gate). Every other model must pass the gate.
-ALLOW_WORSE="ugdn_broad gyros_net_broad"
+# A model with a cross-validation in docs/cv/NAME.json ships the pipeline that scored best there (`export --cv`:
+# the network, its calibration alone, or rest calibration, named in the manifest); every other model must pass the
+# deploy gate on its own test split.
+ALLOW_WORSE=""
 if [ $# -gt 0 ]; then dirs=(); for n in "$@"; do dirs+=("models/$n/"); done; else dirs=(models/*/); fi
 for dir in "${dirs[@]}"; do
   name=$(basename "$dir")
@@ -25,7 +26,9 @@ for dir in "${dirs[@]}"; do
   rm -rf "$out"
   allow=""
   case " $ALLOW_WORSE " in *" $name "*) allow="--allow-worse" ;; esac
-  .venv/bin/imuedge export --model "$dir" --out "$out" $allow
+  cv=""
+  [ -f "docs/cv/$name.json" ] && cv="--cv docs/cv/$name.json"
+  .venv/bin/imuedge export --model "$dir" --out "$out" $allow $cv
   .venv/bin/imuedge quantize --model "$out" --calibration-data "$data" --test-data "$data"
   .venv/bin/imuedge parity --model "$out" --data "$data" --json > "$out/parity.json"
   .venv/bin/python -c "import json,sys; from imuedge.export.parity import format_parity_report as f; print(f(json.load(open(sys.argv[1]))))" "$out/parity.json"

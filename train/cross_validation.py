@@ -189,9 +189,14 @@ def _execute(tasks: list[CvTask], workers: int):
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_run_task_safely, t) for t in tasks]
+        futures = {pool.submit(_run_task_safely, t): t for t in tasks}
         for future in as_completed(futures):
-            yield future.result()
+            try:
+                yield future.result()
+            except Exception as exc:  # noqa: BLE001 — a worker killed (out of memory, a signal): its tasks failed
+                task = futures[future]
+                yield {"fold": task.fold.name, "seed": task.seed, "failed": f"worker died: {type(exc).__name__}: {exc}",
+                       METRIC: {}}
 
 
 def _generic(method: str, kind: str) -> str:
