@@ -58,8 +58,10 @@ def read_cv(path: str | Path) -> dict[str, Any]:
 def choose_pipeline(cv: dict[str, Any], cv_path: str, checkpoint_kind: str, form: str | None,
                     allow_worse: bool) -> tuple[str, PipelineForm, ShippedPipeline, DeployGate]:
     """(row, its form, the manifest's pipeline record, the gate) — the best shippable row, or the row of ``form``."""
-    if cv.get("model_kind") not in (None, checkpoint_kind):
-        raise ModelError(f"{cv_path}: a cross-validation of {cv['model_kind']} models, but the checkpoint is {checkpoint_kind}")
+    if cv.get("model_kind") not in (None, checkpoint_kind) and form != "identity":
+        # the classical rows do not depend on the model: another model's cross-validation can choose among them
+        raise ModelError(f"{cv_path}: a cross-validation of {cv['model_kind']} models, but the checkpoint is "
+                         f"{checkpoint_kind} (only --form identity, a classical row, can be chosen from it)")
     metric, summary = cv["metric"], cv["summary"]
     scored = {row: s for row, s in summary.items() if row in SHIPPABLE and s.get("runs")}
     if not scored:

@@ -28,6 +28,9 @@ for dir in "${dirs[@]}"; do
   case " $ALLOW_WORSE " in *" $name "*) allow="--allow-worse" ;; esac
   cv=""
   [ -f "docs/cv/$name.json" ] && cv="--cv docs/cv/$name.json"
+  # Gyros-Net's own network rows were not cross-validated; the model-free rows of UGDN's BROAD cross-validation
+  # (same folds, same recordings) choose its classical pipeline
+  [ "$name" = gyros_net_broad ] && cv="--cv docs/cv/ugdn_broad.json --form identity"
   .venv/bin/imuedge export --model "$dir" --out "$out" $allow $cv
   .venv/bin/imuedge quantize --model "$out" --calibration-data "$data" --test-data "$data"
   .venv/bin/imuedge parity --model "$out" --data "$data" --json > "$out/parity.json"

@@ -136,8 +136,11 @@ def test_a_form_worse_than_the_best_classical_row_is_refused_and_a_foreign_cv_to
     assert not (tmp_path / "out").exists()
     manifest = export_model_dir(checkpoint, tmp_path / "out", cv_path=cv, form="model", allow_worse=True)
     assert manifest.pipeline.name == "model+vqf" and not manifest.deploy_gate.passes and manifest.deploy_gate.exported_anyway
+    foreign = _cv_file(tmp_path, {"model+vqf": 1.0, "rest_calibrated+vqf": 2.5, "vqf_6d": 2.8}, kind="gyros_net")
     with pytest.raises(ModelError, match="gyros_net models, but the checkpoint is ugdn"):
-        export_model_dir(checkpoint, tmp_path / "other", cv_path=_cv_file(tmp_path, {"model+vqf": 1.0}, kind="gyros_net"))
+        export_model_dir(checkpoint, tmp_path / "other", cv_path=foreign)
+    manifest = export_model_dir(checkpoint, tmp_path / "other", cv_path=foreign, form="identity")  # model-free rows
+    assert manifest.pipeline.name == "rest_calibrated+vqf" and manifest.pipeline.chosen_by["value"] == 2.5
 
 
 def test_the_runtime_runs_a_calibration_directory_and_equals_the_offline_calibration(tmp_path):
