@@ -93,9 +93,11 @@ def _model_of_form(model, checkpoint: dict, form: str):
 
     if form == "model" or (form == "calibration" and checkpoint["kind"] == ModelKind.GYRO_CALIBRATION):
         return model
+    if form == "identity" and checkpoint["kind"] in GYRO_KINDS:
+        return GyroCalibration().eval()
     if checkpoint["kind"] not in GYRO_DENOISER_KINDS:
         raise ModelError(f"--form {form}: only a gyro model's checkpoint has a calibration to ship, not {checkpoint['kind']}")
-    return GyroCalibration.from_denoiser(model) if form == "calibration" else GyroCalibration().eval()
+    return GyroCalibration.from_denoiser(model)
 
 
 def _choose(checkpoint: dict, form: str | None, cv_path: str | Path | None, allow_worse: bool

@@ -196,3 +196,30 @@ def test_the_runtime_says_when_its_attitude_filter_is_not_the_one_the_pipeline_w
         loop.link.close()
         assert ("ships pipeline model_ccal_only+vqf, measured with estimator.attitude.filter vqf; this config runs "
                 "integrate" in caplog.text) is warned
+
+
+def test_a_calibration_checkpoint_ships_its_own_calibration_or_the_identity(tmp_path):
+    import torch
+
+    from imuedge.export.export_model_dir import export_model_dir
+    from imuedge.train.checkpoint import save_model_dir
+    from imuedge.train.models import build_model
+
+    model = build_model("gyro_calibration", {})
+    with torch.no_grad():
+        model.calibration_delta.fill_(0.01)
+    save_model_dir(tmp_path / "m", model, {}, {
+        "config": {"data": {}}, "split": {"test": ["a"]},
+        "inputs": {"rate_hz": 100.0, "rest_calibration": True, "receptive_field_frames": 1},
+        "metrics": {"test": {"aoe_deg": 1.0}, "test_baselines": {"rest_calibrated_or_raw": {"aoe_deg": 2.0}}}})
+    for best, delta in (("model+vqf", 0.01), ("rest_calibrated+vqf", 0.0)):
+        means = {"model+vqf": 2.0, "rest_calibrated+vqf": 2.0, "vqf_6d": 3.0}
+        means[best] = 1.0
+        out = tmp_path / best
+        manifest = export_model_dir(tmp_path / "m", out, cv_path=_cv_file(tmp_path, means, kind="gyro_calibration"))
+        assert manifest.pipeline.name == best and manifest.model_kind.value == "gyro_calibration"
+        import onnx
+        from onnx import numpy_helper
+
+        weights = numpy_helper.to_array(onnx.load(str(out / "model.onnx")).graph.initializer[0])
+        np.testing.assert_allclose(weights[:3] - np.eye(3), delta, atol=1e-7)
