@@ -43,6 +43,9 @@ for _name, _width in _FIELDS.items():
     _start += _width
 ROW_WIDTH = _start
 CHUNK_BUFFERS = 4  # one being filled, the rest queued for (or being written by) the writer thread
+# when the disk falls behind by every buffer (an fsync stalled), more are allocated up to this many — about a
+# minute of rows (≤ 6 MB at 500 Hz) — before a chunk is left out and counted: a stall costs memory, not rows
+MAX_CHUNK_BUFFERS = 64
 
 
 class RunRecorder:
@@ -108,10 +111,13 @@ class RunRecorder:
     def _hand_over(self) -> None:
         try:
             spare = self._free.get_nowait()
-        except queue.Empty:  # the disk is behind by every buffer: this chunk's rows are lost, counted
-            self.dropped_rows += self._row
-            self._row = 0
-            return
+        except queue.Empty:
+            if len(self._buffers) >= MAX_CHUNK_BUFFERS:  # the disk is behind by every buffer: rows lost, counted
+                self.dropped_rows += self._row
+                self._row = 0
+                return
+            self._buffers.append(np.full((self.chunk_rows, ROW_WIDTH), np.nan))  # only while the disk is behind
+            spare = len(self._buffers) - 1
         self._full.put((self._current, self._row))
         self._current, self._row = spare, 0
 

@@ -144,3 +144,37 @@ def test_the_status_file_ends_with_the_run_summary_and_an_unwritable_one_is_refu
     status.stop({"health": {"samples_ok": 123}})
     assert json.loads((tmp_path / "status.json").read_text()) == {"state": "finished", "health": {"samples_ok": 123}}
     assert calls == []  # no write failed
+
+
+def test_a_stalled_disk_costs_buffers_not_rows_until_the_bound_then_rows_are_counted(tmp_path, monkeypatch):
+    """fsync blocked: the recorder allocates more chunk buffers (no row lost) up to MAX_CHUNK_BUFFERS, then leaves
+    whole chunks out and counts them; once the disk moves again every kept row is in the recording."""
+    import threading
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    import imuedge.runtime.run_recorder as rr
+    from imuedge.core.recording_file import read_recording
+
+    released = threading.Event()
+    real_fsync = rr.os.fsync
+    monkeypatch.setattr(rr.os, "fsync", lambda fd: (released.wait(30), real_fsync(fd)))
+    monkeypatch.setattr(rr, "MAX_CHUNK_BUFFERS", 8)
+    recorder = rr.RunRecorder(tmp_path / "run.imurec.npz", period_s=0.01)
+    sample = SimpleNamespace(state=SimpleNamespace(sample_index=0), last_gyr_rad_s=np.zeros(3), last_acc_m_s2=np.zeros(3),
+                             rate_rad_s=np.zeros(3), quat_out=np.array([1.0, 0, 0, 0]), position_out_m=None, fallback=False)
+    rows = recorder.chunk_rows
+    for i in range(6 * rows):  # more chunks than CHUNK_BUFFERS, fewer than the bound: nothing lost
+        sample.state.sample_index = i
+        recorder.add(sample, False)
+    assert recorder.dropped_rows == 0 and len(recorder._buffers) > rr.CHUNK_BUFFERS
+    for i in range(6 * rows, 12 * rows):  # past the bound: whole chunks left out, counted
+        sample.state.sample_index = i
+        recorder.add(sample, False)
+    assert recorder.dropped_rows > 0 and recorder.dropped_rows % rows == 0 and len(recorder._buffers) == 8
+    released.set()
+    recorder.finish({})
+    kept = read_recording(tmp_path / "run.imurec.npz")
+    assert kept.n_samples == 12 * rows - recorder.dropped_rows
+    assert np.array_equal(kept.extras["sample_index"][: 6 * rows], np.arange(6 * rows))
