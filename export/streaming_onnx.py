@@ -89,7 +89,3 @@ def write_onnx(graph: Graph, path: str | Path, frames: int, dynamic_frames: bool
                           dynamic_axes=axes)
     return description
 
-
-def export_gyro_step(model: nn.Module, path: str | Path, chunk_frames: int) -> dict:
-    """Write the T = ``chunk_frames`` streaming step of a gyro denoiser; returns its I/O description."""
-    return write_onnx(gyro_graph(model, "step"), path, chunk_frames)

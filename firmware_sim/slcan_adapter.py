@@ -12,14 +12,12 @@ import time
 
 import can
 
+from imuedge.core.protocol.slcan_lines import slcan_data_line
 from imuedge.firmware_sim.pty_link import PtyLink
 
 
 def slcan_line(msg: can.Message) -> bytes:
-    data = bytes(msg.data).hex().upper()
-    if msg.is_extended_id:
-        return f"T{msg.arbitration_id:08X}{msg.dlc:d}{data}\r".encode()
-    return f"t{msg.arbitration_id:03X}{msg.dlc:d}{data}\r".encode()
+    return slcan_data_line(msg.arbitration_id, bytes(msg.data[:msg.dlc]), msg.is_extended_id).encode()
 
 
 def parse_slcan_line(line: str) -> can.Message | None:

@@ -34,7 +34,7 @@ class ArrivalSchedule:
         self._window_start_s = 0.0
         self._window_lowest_s = math.inf
 
-    def step(self, arrival_s: float) -> int:
+    def place(self, arrival_s: float) -> int:
         """Periods since the last sample: 1, or 1 + n where a window has shown n samples lost."""
         if self._origin_s is None:
             self._origin_s, self._k = arrival_s, 0

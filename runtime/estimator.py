@@ -31,11 +31,13 @@ from imuedge.core.attitude_filter import make_attitude_filter
 from imuedge.core.model_directory import ModelDirectory
 from imuedge.core.rotations import level_from_accelerometer
 from imuedge.runtime.gap_policy import FILL, GapPolicy
+from imuedge.runtime.imu_decoders import DvlMeasurement, ImuSample
 from imuedge.runtime.model_stepper import ModelStepper
 from imuedge.runtime.navigators import DpiNavigator, DvlNavigator, Navigator
 from imuedge.runtime.rest_calibrator import RestCalibrator
 from imuedge.runtime.runtime_config import EstimatorConfig
-from imuedge.runtime.stage_clock import ATTITUDE_POSITION, MODEL_STEP, RECORD, StageClock
+from imuedge.runtime.sample_output import SampleOutputs
+from imuedge.runtime.stage_clock import ATTITUDE_POSITION, MODEL_STEP, StageClock
 
 FAILURES_BEFORE_RESET = 10
 DEFAULT_DEADLINE_PERIODS = 0.8
@@ -71,18 +73,21 @@ class EstimatorState:
     quat: np.ndarray | None  # attitude at the current sample, wxyz body → world (None until levelled)
     rate_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))  # this sample's rate out
     gyro_bias_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    # the sample in hand (a held fill repeats it) and the model's input made from it (the rest bias taken off)
+    last_gyr_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    last_acc_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    model_in_rad_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rest_applied: bool = False
     rest_rejected: bool = False  # a rest calibration was configured and the rest window was not still
-    samples: int = 0  # samples handed to the model since calibration (filled ones included)
-    sample_index: int = -1  # sample periods since the first sample, lost ones included
+    attitude_started: bool = False  # the attitude filter has been started from the first attitude
+    sample_index: int = -1  # the one clock: sample periods since the first sample, lost ones included
     fallback: bool = False  # this sample's rate is the calibrated raw gyro, not the model's
     consecutive_failures: int = 0
 
 
 class Estimator:
-    def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health, recorder=None,
-                 stages: StageClock | None = None):
-        self.cfg, self.health, self.recorder = cfg, health, recorder
+    def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health, stages: StageClock | None = None):
+        self.cfg, self.health = cfg, health
         self.stages = stages or StageClock()
         self.coefficients = c = EstimatorCoefficients.derive(directory, cfg)
         self._deadline_ns = int(c.deadline_s * 1e9)
@@ -94,14 +99,8 @@ class Estimator:
         self.navigator: Navigator = (DpiNavigator(cfg.initial_position_m, manifest.increment_window_frames, c.period_s,
                                                   manifest.is_residual)
                                      if manifest.is_dpi else DvlNavigator(cfg.initial_position_m))
-        # the sample in hand, public: the recorder reads it, held-fill repeats it
-        self.last_gyr_rad_s, self.last_acc_m_s2 = np.zeros(3), np.zeros(3)
-        self._model_in = np.zeros(3)
+        self.outputs = SampleOutputs()  # what the sample in hand produced (reused: no allocation per sample)
         self._quat_floats = [1.0, 0.0, 0.0, 0.0]
-        # this sample's attitude and position, as recorded and as sent (the state moves on to the next sample)
-        self.quat_out = np.array([1.0, 0.0, 0.0, 0.0])
-        self._position_out = np.zeros(3)
-        self._position_known = False
         self.reset()
 
     def reset(self) -> None:
@@ -111,39 +110,25 @@ class Estimator:
         self.rest.reset()
         self.stepper.reset()
         self.navigator.reset()
-        self._attitude_started = False
 
-    # --- read-outs (the loop, the recorder and the output encoders use these) --------------------
+    # --- read-outs for the loop's mode -----------------------------------------------------
     @property
     def calibrated(self) -> bool:
         return self.rest.done
-
-    @property
-    def quat(self) -> np.ndarray | None:
-        return self.state.quat
-
-    @property
-    def rate_rad_s(self) -> np.ndarray:
-        return self.state.rate_rad_s
-
-    @property
-    def position_m(self) -> np.ndarray | None:
-        return self.navigator.position_m
-
-    @property
-    def position_out_m(self) -> np.ndarray | None:
-        """This sample's position (None until one is known), as recorded and sent."""
-        return self._position_out if self._position_known else None
 
     @property
     def fallback(self) -> bool:
         return self.state.fallback
 
     # --- the pipeline ---------------------------------------------------------------------
-    def on_sample(self, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, steps: int) -> bool:
-        """Process one accepted sample; True when an output for it is ready (False while calibrating)."""
+    def on_sample(self, sample: ImuSample) -> SampleOutputs:
+        """Process one accepted sample: its outputs, with those of the samples it caught up on before it (a
+        bridged gap, the rest window); none while calibrating. If it raises, ``self.outputs`` holds the outputs
+        completed before the failure."""
+        self.outputs.clear()
+        gyr_rad_s, acc_m_s2, periods = sample.gyr_rad_s, sample.acc_m_s2, sample.periods_since_last
         if not self.rest.done:
-            lost = steps - 1
+            lost = periods - 1
             while lost > 0 and not self.rest.done:  # samples lost in the rest window: held, as a live gap would be
                 lost -= 1
                 self.health.event("samples_filled")
@@ -152,22 +137,22 @@ class Estimator:
             if not self.rest.done:
                 if self.rest.add(gyr_rad_s, acc_m_s2):
                     self._finish_calibration()
-                return False
-            steps = lost + 1  # the window filled up inside the gap: the rest of it is bridged live, below
+                return self.outputs
+            periods = lost + 1  # the window filled up inside the gap: the rest of it is bridged live, below
         s = self.state
-        index_before, samples_before = s.sample_index, s.samples
+        index_before = s.sample_index
         try:
-            if steps > 1:
-                self._bridge_gap(steps - 1)
+            if periods > 1:
+                self._bridge_gap(periods - 1)
             self._process(gyr_rad_s, acc_m_s2)
         except Exception:
             # the loop contains it; the sample still takes its place in time, so later samples keep their index
-            s.sample_index, s.samples = index_before + steps, samples_before + steps
+            s.sample_index = index_before + periods
             raise
-        return True
+        return self.outputs
 
-    def on_dvl(self, vel_body_m_s: np.ndarray, valid: bool) -> None:
-        self.navigator.on_dvl(vel_body_m_s, valid)
+    def on_dvl(self, dvl: DvlMeasurement) -> None:
+        self.navigator.on_dvl(dvl.vel_body_m_s, dvl.valid)
 
     def _finish_calibration(self) -> None:
         s, rest = self.state, self.rest.result
@@ -186,7 +171,8 @@ class Estimator:
     def _bridge_gap(self, lost: int) -> None:
         if self.gaps.decide(lost) == FILL:
             self.health.event("samples_filled", lost)
-            self._process_block(np.tile(np.concatenate([self.last_gyr_rad_s, self.last_acc_m_s2]), (lost, 1)))
+            s = self.state
+            self._process_block(np.tile(np.concatenate([s.last_gyr_rad_s, s.last_acc_m_s2]), (lost, 1)))
             return
         self.health.fault("state_reset", detail=f"gap of {lost} samples > {self.gaps.max_fill_frames}")
         self.stepper.reset()
@@ -195,7 +181,7 @@ class Estimator:
 
     def _process(self, gyr, acc, catching_up: bool = False) -> None:
         self._begin(gyr, acc)
-        outputs = self._step(self._model_in, acc)
+        outputs = self._step(self.state.model_in_rad_s, acc)
         self._finish(None if outputs is None else [o[0, 0] for o in outputs], catching_up)
 
     def _process_block(self, rows: np.ndarray) -> None:
@@ -231,10 +217,10 @@ class Estimator:
         s = self.state
         if s.quat is None:
             s.quat = level_from_accelerometer(acc)
-        self._model_in[:] = gyr
-        self._model_in -= s.gyro_bias_rad_s
-        self.last_gyr_rad_s[:] = gyr
-        self.last_acc_m_s2[:] = acc
+        s.model_in_rad_s[:] = gyr
+        s.model_in_rad_s -= s.gyro_bias_rad_s
+        s.last_gyr_rad_s[:] = gyr
+        s.last_acc_m_s2[:] = acc
         s.sample_index += 1
 
     def _finish(self, frame_outputs, catching_up: bool) -> None:
@@ -243,36 +229,29 @@ class Estimator:
         if self.coefficients.corrects_gyro and frame_outputs is not None:
             s.rate_rad_s[:] = frame_outputs[0]
         else:  # the fallback, and DPI-LSTM (pose, not a rate): attitude from the calibrated gyro
-            s.rate_rad_s[:] = self._model_in
+            s.rate_rad_s[:] = s.model_in_rad_s
         started = perf_counter_ns()
-        self.navigator.on_model_outputs(frame_outputs, s.quat, s.samples, self._model_in, self.last_acc_m_s2)
+        self.navigator.on_model_outputs(frame_outputs, s.quat, s.model_in_rad_s, s.last_acc_m_s2)
         self.stages.add(ATTITUDE_POSITION, perf_counter_ns() - started)
-        self.quat_out[:] = s.quat
-        position = self.navigator.position_m
-        self._position_known = position is not None
-        if self._position_known:
-            self._position_out[:] = position
-        s.samples += 1
-        if self.recorder is not None:
-            started = perf_counter_ns()
-            try:
-                self.recorder.add(self, catching_up)
-            except Exception as exc:  # noqa: BLE001 — contained: the recording is dropped, navigation goes on
-                self.drop_recorder(exc)
-            self.stages.add(RECORD, perf_counter_ns() - started)
+        self._emit(catching_up)
         started = perf_counter_ns()
         self._advance_attitude_and_position(self.coefficients.period_s)
         self.stages.add(ATTITUDE_POSITION, perf_counter_ns() - started)
 
-    def drop_recorder(self, exc: BaseException) -> None:
-        """A recording that failed is closed and dropped (counted as log_error); outputs keep going out. What it
-        had written stays in its journal (``imuedge recover``)."""
-        self.health.contained("log_error", exc)
-        recorder, self.recorder = self.recorder, None
-        try:
-            recorder.close_journal()
-        except Exception:  # noqa: BLE001, S110 — the failure is already counted; the journal keeps what reached it
-            pass
+    def _emit(self, catching_up: bool) -> None:
+        """This sample's output, before the state moves on to the next sample."""
+        s, out = self.state, self.outputs.next_slot()
+        out.sample_index = s.sample_index
+        out.gyr_in_rad_s[:] = s.last_gyr_rad_s
+        out.acc_in_m_s2[:] = s.last_acc_m_s2
+        out.rate_rad_s[:] = s.rate_rad_s
+        out.quat_wxyz[:] = s.quat
+        position = self.navigator.position_m
+        out.position_known = position is not None
+        if out.position_known:
+            out.position_m[:] = position
+        out.fallback = s.fallback
+        out.catching_up = catching_up
 
     def _step(self, gyr, acc):
         s = self.state
@@ -310,11 +289,11 @@ class Estimator:
         s = self.state
         q = self._quat_floats
         q[:] = s.quat  # the attitude at this sample stays in state.quat until it is recorded and sent
-        if not self._attitude_started:  # the filter starts from the first attitude (levelled, or from the config)
+        if not s.attitude_started:  # the filter starts from the first attitude (levelled, or from the config)
             self.attitude.reset(q)
-            self._attitude_started = True
+            s.attitude_started = True
         self.navigator.advance(q, dt_s)
-        r, a = s.rate_rad_s, self.last_acc_m_s2
+        r, a = s.rate_rad_s, s.last_acc_m_s2
         self.attitude.advance(q, float(r[0]), float(r[1]), float(r[2]), float(a[0]), float(a[1]), float(a[2]), dt_s)
         s.quat[:] = q
 

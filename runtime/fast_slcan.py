@@ -33,8 +33,8 @@ from can import Message
 from can.interfaces.slcan import slcanBus
 
 from imuedge.core.errors import TransportError
+from imuedge.core.protocol.slcan_lines import slcan_data_line
 
-_TERMINATORS = (b"\r", b"\x07")
 READ_BYTES = 4096  # one read takes everything a 500-Hz loop finds waiting (a sample is ~50 bytes)
 MAX_LINE_BYTES = 256  # the longest slcan line (CAN FD extended, 64 bytes) is 139 characters
 _HEX = "[0-9A-Fa-f]"
@@ -89,10 +89,6 @@ def _read_waiting(fd: int) -> bytes:
 class FastSlcanBus(slcanBus):
     on_malformed: Optional[Callable[[str], None]] = None  # set by the link: counts what was dropped
     _nonblocking_fd: Optional[int] = None
-
-    def __init__(self, *args, **kwargs):
-        self._heads: dict[tuple[int, int], str] = {}  # "t<id><dlc>" per (id, length): formatted once
-        super().__init__(*args, **kwargs)
 
     def _read(self, timeout: Optional[float]) -> Optional[str]:
         """The next line: from the buffer, else one ``os.read`` of all that waits on the descriptor, else one
@@ -167,29 +163,10 @@ class FastSlcanBus(slcanBus):
         if self.on_malformed is not None:
             self.on_malformed(line)
 
-    def send_batch(self, messages, timeout: Optional[float]) -> None:
-        """Classic data frames in one write (the outputs of one sample: one system call instead of three);
-        anything else goes through python-can's ``send``."""
-        lines = []
-        for m in messages:
-            if m.is_remote_frame or m.is_fd:
-                self.send(m, timeout)
-                continue
-            head = f"T{m.arbitration_id:08X}{m.dlc:d}" if m.is_extended_id else f"t{m.arbitration_id:03X}{m.dlc:d}"
-            lines.append(head + m.data.hex().upper() + "\r")
-        if lines:
-            self.write_lines("".join(lines).encode(), timeout)
-
     def send_standard_frames(self, payloads, timeout: Optional[float]) -> None:
-        """Classic standard-id data frames given as (id, data) pairs, in one write (``CanCodec.output_payloads``)."""
-        heads = self._heads
-        lines = []
-        for frame_id, data in payloads:
-            head = heads.get((frame_id, len(data)))
-            if head is None:
-                head = heads[(frame_id, len(data))] = f"t{frame_id:03X}{len(data):d}"
-            lines.append(head + data.hex().upper() + "\r")
-        self.write_lines("".join(lines).encode(), timeout)
+        """Classic standard-id data frames given as (id, data) pairs (``CanCodec.output_payloads``), in one write:
+        the outputs of a sample cost one system call, and no ``can.Message`` is built per frame."""
+        self.write_lines("".join([slcan_data_line(frame_id, data) for frame_id, data in payloads]).encode(), timeout)
 
     def write_lines(self, data: bytes, timeout: Optional[float]) -> None:
         """Whole lines to the adapter: one ``os.write`` when the kernel takes them all (the usual case); a

@@ -1,7 +1,7 @@
 """Frames in, whole IMU samples out: pair the halves, place the sample in the sequence, check its values.
 
-One decoder per wire protocol; each fills the same preallocated ``ImuSample`` and answers what the
-frame completed (nothing, an IMU sample, a DVL measurement). Faults are counted in ``Health``;
+One decoder per wire protocol; each fills the same preallocated ``ImuSample`` / ``DvlMeasurement`` and
+returns what the frame completed: that sample, that measurement, or None. Faults are counted in ``Health``;
 rejected frames never reach the model.
 """
 
@@ -14,7 +14,7 @@ from imuedge.core.protocol import can_frames as cf
 from imuedge.core.protocol.mavlink_frames import CORRECTED_IMU_ID, frd_to_flu
 from imuedge.runtime.sample_sequence import DUPLICATE, SampleSequence
 
-NOTHING, SAMPLE, DVL_MEASUREMENT = range(3)
+NOTHING = None  # the frame completed nothing (half a sample, a rejected or foreign frame)
 
 
 class ImuSample:
@@ -23,7 +23,7 @@ class ImuSample:
     def __init__(self):
         self.gyr_rad_s = np.zeros(3)
         self.acc_m_s2 = np.zeros(3)
-        self.steps = 1  # periods since the previous accepted sample (> 1: samples were lost)
+        self.periods_since_last = 1  # sample periods since the previous accepted sample (> 1: samples were lost)
         self.counter = 0
         self.arrival_s = 0.0
 
@@ -34,16 +34,16 @@ class DvlMeasurement:
         self.valid = False
 
 
-def _accept(sample: ImuSample, sequence: SampleSequence, health, counter, clock_s, arrival_s) -> int:
-    steps = sequence.step(counter, clock_s, arrival_s)
-    if steps <= 0:
-        health.fault("duplicate" if steps == DUPLICATE else "out_of_order")
+def _accept(sample: ImuSample, sequence: SampleSequence, health, counter, clock_s, arrival_s) -> ImuSample | None:
+    periods = sequence.place(counter, clock_s, arrival_s)
+    if periods <= 0:
+        health.fault("duplicate" if periods == DUPLICATE else "out_of_order")
         return NOTHING
-    if steps > 1:
-        health.fault("lost_samples", steps - 1)
-    sample.steps, sample.counter, sample.arrival_s = steps, counter if counter is not None else 0, arrival_s
+    if periods > 1:
+        health.fault("lost_samples", periods - 1)
+    sample.periods_since_last, sample.counter, sample.arrival_s = periods, counter if counter is not None else 0, arrival_s
     health.event("samples_ok")
-    return SAMPLE
+    return sample
 
 
 class CanImuDecoder:
@@ -68,7 +68,7 @@ class CanImuDecoder:
         self._j1939 = (list(j1939_gyro_axes), np.asarray(j1939_gyro_signs, float), list(j1939_accel_axes),
                        np.asarray(j1939_accel_signs, float))
 
-    def on_frame(self, msg, arrival_s: float) -> int:
+    def on_frame(self, msg, arrival_s: float) -> ImuSample | DvlMeasurement | None:
         # Sequence by the bus's receive timestamp where the interface gives one (socketcan: the kernel's; virtual:
         # the send time), not by when this loop got round to reading it: a loop that was busy for most of a clock
         # rollover then reads a backlog, and read times would make a phantom gap of one rollover out of it.
@@ -97,14 +97,14 @@ class CanImuDecoder:
             return NOTHING
         return self._on_j1939(kind, signals, arrival_s)
 
-    def _on_gyro(self, s) -> int:
+    def _on_gyro(self, s) -> None:
         if self._pending_gyro is not None:
             self.health.fault("missing_half", detail=f"no IMU_ACCEL for counter {self._pending_gyro}")
         self._pending_gyro = int(s["counter"])
         self._pending[:] = (s["gyr_x"], s["gyr_y"], s["gyr_z"])
         return NOTHING
 
-    def _on_accel(self, s, arrival_s: float) -> int:
+    def _on_accel(self, s, arrival_s: float) -> ImuSample | None:
         counter = int(s["counter"])
         if self._pending_gyro != counter:
             self.health.fault("missing_half", detail=f"no IMU_GYRO for counter {counter}")
@@ -112,7 +112,7 @@ class CanImuDecoder:
             return NOTHING
         self._pending_gyro = None
         result = _accept(self.sample, self.sequence, self.health, counter, s["sample_time"] / 1000.0, arrival_s)
-        if result == SAMPLE:
+        if result is not None:
             g, ax, ay, az = self._pending, s["acc_x"], s["acc_y"], s["acc_z"]
             if (max(abs(g[0]), abs(g[1]), abs(g[2])) >= self._gyro_saturation
                     or max(abs(ax), abs(ay), abs(az)) >= self._accel_saturation):
@@ -122,13 +122,13 @@ class CanImuDecoder:
             self.sample.acc_m_s2[:] = (ax, ay, az)
         return result
 
-    def _on_dvl(self, s) -> int:
+    def _on_dvl(self, s) -> DvlMeasurement:
         self.health.event("dvl_frames")
         self.dvl.valid = bool(s["valid"])
         self.dvl.vel_body_m_s[:] = (s["vel_x"], s["vel_y"], s["vel_z"])
-        return DVL_MEASUREMENT
+        return self.dvl
 
-    def _on_j1939(self, kind: int, s, arrival_s: float) -> int:
+    def _on_j1939(self, kind: int, s, arrival_s: float) -> ImuSample | None:
         gyro_axes, gyro_signs, accel_axes, accel_signs = self._j1939
         if kind == cf.J1939_RATE:
             values = np.array([s[a] for a in gyro_axes])
@@ -148,7 +148,7 @@ class CanImuDecoder:
             return NOTHING
         self._pending_gyro = None
         result = _accept(self.sample, self.sequence, self.health, None, None, arrival_s)
-        if result == SAMPLE:
+        if result is not None:
             self.sample.gyr_rad_s[:] = self._pending
             self.sample.acc_m_s2[:] = values * accel_signs
         return result
@@ -164,7 +164,7 @@ class MavlinkImuDecoder:
         self._gyro_range, self._accel_range = gyro_range_rad_s, accel_range_m_s2
         self._values = np.zeros(6)
 
-    def on_message(self, msg, arrival_s: float) -> int:
+    def on_message(self, msg, arrival_s: float) -> ImuSample | None:
         self.health.event("frames_in")
         if msg.get_type() != "HIGHRES_IMU":
             if msg.get_type() == "BAD_DATA":
@@ -179,7 +179,7 @@ class MavlinkImuDecoder:
             self.health.fault("non_finite", detail=f"HIGHRES_IMU at {msg.time_usec} us")
             return NOTHING
         result = _accept(self.sample, self.sequence, self.health, None, msg.time_usec * 1e-6, arrival_s)
-        if result == SAMPLE:
+        if result is not None:
             if np.max(np.abs(v[:3])) >= self._gyro_range or np.max(np.abs(v[3:])) >= self._accel_range:
                 self.health.fault("saturated")  # beyond the configured range: the last sample is held instead
                 return result

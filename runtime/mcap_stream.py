@@ -31,7 +31,9 @@ import numpy as np
 from imuedge.core.errors import ConfigError
 from imuedge.runtime.mcap_writer_process import END, HEADER, HEALTH, ROWS, frame
 
-BACKLOG_CHUNKS = 8  # chunks waiting for the child before further ones are left out (8 s of samples)
+# chunks waiting for the child before further ones are left out: 32 s of samples (≤ 3 MB at 500 Hz), more than the
+# longest rest window, whose catch-up hands every chunk of it over at once
+BACKLOG_CHUNKS = 32
 CLOSE_TIMEOUT_S = 60.0  # the child writes at most the backlog and the summary after the end frame
 
 

@@ -33,7 +33,7 @@ class Navigator:
     def set_specific_force_bias(self, bias_m_s2: np.ndarray) -> None:
         """The start-up rest's specific-force error (ignored by navigators that do not preintegrate)."""
 
-    def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, samples_done: int, gyr_in_rad_s: np.ndarray,
+    def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, gyr_in_rad_s: np.ndarray,
                          acc_m_s2: np.ndarray) -> None:
         """This sample's model outputs (None: a fallback step) and model input (ignored by navigators that do
         not use them)."""
@@ -75,21 +75,23 @@ class DpiNavigator(Navigator):
     def reset(self) -> None:
         super().reset()
         self.pose: DpiPose | None = None
+        self.samples_in_model = 0  # samples the model has been given since the start (windows end every window_frames)
         self.preintegrator.reset()
         self.acc_bias_m_s2 = (0.0, 0.0, 0.0)
 
     def set_specific_force_bias(self, bias_m_s2: np.ndarray) -> None:
         self.acc_bias_m_s2 = tuple(float(b) for b in bias_m_s2)
 
-    def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, samples_done: int, gyr_in_rad_s: np.ndarray,
+    def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, gyr_in_rad_s: np.ndarray,
                          acc_m_s2: np.ndarray) -> None:
-        """The output at the last frame of each window spans that window: compose it."""
+        """The output at the last sample of each window spans that window: compose it."""
         if self.pose is None:
             self.pose = DpiPose(quat_wxyz, position_m=self.initial_position_m)
         g, a, b = gyr_in_rad_s, acc_m_s2, self.acc_bias_m_s2
         self.preintegrator.add(float(g[0]), float(g[1]), float(g[2]), float(a[0]) - b[0], float(a[1]) - b[1],
                                float(a[2]) - b[2], self.period_s)
-        if (samples_done + 1) % self.window_frames == 0:
+        self.samples_in_model += 1
+        if self.samples_in_model % self.window_frames == 0:
             self.pose.compose(*self._window_increments(frame_outputs), self.window_s)
             self.position_m = self.pose.position_m
             self.preintegrator.reset()

@@ -30,6 +30,7 @@ from imuedge.core.recording import Recording
 from imuedge.core.recording_file import write_recording
 from imuedge.core.recording_journal import ROW_DTYPE, journal_header, journal_path_for, read_journal
 from imuedge.runtime.mcap_stream import McapStream
+from imuedge.runtime.sample_output import SampleOutput
 
 _FIELDS = {"sample_index": 1, "gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
            "latency_s": 1, "sent": 1, "filled_or_catch_up": 1, "fallback": 1}
@@ -78,35 +79,25 @@ class RunRecorder:
         self._writer.start()
 
     # --- the loop's side ------------------------------------------------------------------
-    def add(self, estimator, catching_up: bool) -> int:
-        """Store the sample the estimator just processed (its public last input and its outputs); returns its
-        row number (the loop marks it sent later, while it is still in the buffer in hand)."""
+    def add(self, output: SampleOutput, latency_s: float | None) -> None:
+        """Store one sample's output; ``latency_s`` is None for an output that was not sent."""
         if self.error is not None:
-            raise self.error  # the writer failed: the estimator drops this recorder (counted as log_error)
+            raise self.error  # the writer failed: the loop drops this recorder (counted as log_error)
         if self._row == self.chunk_rows:
             self._hand_over()
         row = self._buffers[self._current][self._row]
-        row[_COLUMN["sample_index"]] = estimator.state.sample_index
-        row[_COLUMN["gyr_in_rad_s"]] = estimator.last_gyr_rad_s
-        row[_COLUMN["acc_in_m_s2"]] = estimator.last_acc_m_s2
-        row[_COLUMN["rate_out_rad_s"]] = estimator.rate_rad_s
-        row[_COLUMN["quat_out"]] = estimator.quat_out
-        position = estimator.position_out_m
-        row[_COLUMN["position_out_m"]] = np.nan if position is None else position
-        row[_COLUMN["latency_s"]] = np.nan
-        row[_COLUMN["sent"]] = 0.0
-        row[_COLUMN["filled_or_catch_up"]] = catching_up
-        row[_COLUMN["fallback"]] = estimator.fallback
+        row[_COLUMN["sample_index"]] = output.sample_index
+        row[_COLUMN["gyr_in_rad_s"]] = output.gyr_in_rad_s
+        row[_COLUMN["acc_in_m_s2"]] = output.acc_in_m_s2
+        row[_COLUMN["rate_out_rad_s"]] = output.rate_rad_s
+        row[_COLUMN["quat_out"]] = output.quat_wxyz
+        row[_COLUMN["position_out_m"]] = output.position_m if output.position_known else np.nan
+        row[_COLUMN["latency_s"]] = np.nan if latency_s is None else latency_s
+        row[_COLUMN["sent"]] = latency_s is not None
+        row[_COLUMN["filled_or_catch_up"]] = output.catching_up
+        row[_COLUMN["fallback"]] = output.fallback
         self._row += 1
         self.n += 1
-        return self.n - 1
-
-    def mark_sent(self, row: int, latency_s: float) -> None:
-        """Mark the last row added as sent (rows already handed to the writer cannot change)."""
-        if row == self.n - 1 and self._row > 0:
-            r = self._buffers[self._current][self._row - 1]
-            r[_COLUMN["sent"]] = 1.0
-            r[_COLUMN["latency_s"]] = latency_s
 
     def _hand_over(self) -> None:
         try:
@@ -123,8 +114,26 @@ class RunRecorder:
 
     def note_health(self, mode: str, counts: dict[str, int]) -> None:
         """Health for the MCAP (the loop calls this at its health rate; a copy of the counts is queued)."""
-        if self.mcap is not None:
+        if self.mcap is not None and self.mcap.error is None:
             self.mcap.add_health(mode, counts)
+
+    def keep_mcap_off_loop_cores(self) -> None:
+        if self.mcap is not None:
+            self.mcap.keep_off_loop_cores()
+
+    @property
+    def mcap_error(self) -> BaseException | None:
+        """Why the MCAP stopped (disk full, …), or None; the journal goes on either way."""
+        return self.mcap.error if self.mcap is not None else None
+
+    def mcap_summary(self) -> dict:
+        """Rows the MCAP left out when it fell behind (the journal has them) and its writer's CPU."""
+        if self.mcap is None:
+            return {}
+        out = {"mcap_dropped_rows": self.mcap.dropped_rows}
+        if self.mcap.cpu_s is not None:
+            out["mcap_writer_cpu_s"] = self.mcap.cpu_s
+        return out
 
     # --- the writer thread ----------------------------------------------------------------
     def _write_chunks(self) -> None:

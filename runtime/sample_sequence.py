@@ -1,7 +1,7 @@
 """Where a new IMU sample sits in the sequence: the next one, after lost ones, a duplicate, or late.
 
 From a rolling counter and/or the sensor clock (CAN: 4-bit counter + clock modulo 1024 ms;
-MAVLink: time_usec), or from arrival times where the sensor sends neither (J1939, ``ArrivalSchedule``). The step is the
+MAVLink: time_usec), or from arrival times where the sensor sends neither (J1939, ``ArrivalSchedule``). The placement is the
 number of sample periods since the last accepted sample: 1 is the next sample, k > 1 means k − 1
 were lost, 0 a duplicate, −1 an older sample arriving late.
 """
@@ -43,25 +43,25 @@ class SampleSequence:
         descheduled and read a backlog, whose read times say nothing of the sensor's clock."""
         self.quiet_since_last = True
 
-    def step(self, counter: int | None, clock_s: float | None, arrival_s: float) -> int:
+    def place(self, counter: int | None, clock_s: float | None, arrival_s: float) -> int:
         """Periods since the last accepted sample (≥ 1 accepted; DUPLICATE or OUT_OF_ORDER rejected)."""
         if clock_s is None and counter is None:
-            return self.arrivals.step(arrival_s)
+            return self.arrivals.place(arrival_s)
         if self.last_arrival_s is None:
             self._accept(counter, clock_s, arrival_s)
             return 1
         if clock_s is not None:
-            steps = self._steps_from_clock(clock_s, arrival_s)
+            periods = self._periods_from_clock(clock_s, arrival_s)
         else:
-            steps = max(1, round((arrival_s - self.last_arrival_s) / self.period_s))
-        if counter is not None and self.counter_modulo and steps > 0:
-            steps = self._agree_with_counter(steps, counter)
-        if steps <= 0:
-            return steps
+            periods = max(1, round((arrival_s - self.last_arrival_s) / self.period_s))
+        if counter is not None and self.counter_modulo and periods > 0:
+            periods = self._agree_with_counter(periods, counter)
+        if periods <= 0:
+            return periods
         self._accept(counter, clock_s, arrival_s)
-        return steps
+        return periods
 
-    def _steps_from_clock(self, clock_s: float, arrival_s: float) -> int:
+    def _periods_from_clock(self, clock_s: float, arrival_s: float) -> int:
         elapsed_s = clock_s - self.last_clock_s
         if self.clock_modulo_s:
             elapsed_s %= self.clock_modulo_s
@@ -86,18 +86,18 @@ class SampleSequence:
             return DUPLICATE
         if elapsed_s < 0:
             return OUT_OF_ORDER
-        steps = round(elapsed_s / self.period_s)
-        if abs(elapsed_s - steps * self.period_s) > _JITTER_FRACTION * self.period_s:
+        periods = round(elapsed_s / self.period_s)
+        if abs(elapsed_s - periods * self.period_s) > _JITTER_FRACTION * self.period_s:
             self.health.fault("time_jump", detail=f"sensor clock moved {elapsed_s * 1e3:.2f} ms")
-        return max(1, steps)
+        return max(1, periods)
 
-    def _agree_with_counter(self, steps: int, counter: int) -> int:
+    def _agree_with_counter(self, periods: int, counter: int) -> int:
         advance = (counter - self.last_counter) % self.counter_modulo
-        if steps % self.counter_modulo == advance:
-            return steps
+        if periods % self.counter_modulo == advance:
+            return periods
         if advance == 0:
             return DUPLICATE
-        self.health.fault("time_jump", detail=f"counter advanced {advance}, clock {steps} periods")
+        self.health.fault("time_jump", detail=f"counter advanced {advance}, clock {periods} periods")
         return advance  # the counter is the stronger evidence for a short step
 
     def _accept(self, counter, clock_s, arrival_s) -> None:

@@ -1,7 +1,9 @@
 """``imuedge run``: the loop on the vehicle computer.
 
-Per frame: read → decode → pair halves / place in sequence → model step with carried state →
-attitude and position → send the output frames → log. A health frame goes out at ``health_rate_hz``
+Per frame: read → decode (the link's decoder pairs halves and places the sample in sequence, and returns
+the ``ImuSample`` or ``DvlMeasurement`` the frame completed) → the estimator (model step with carried state,
+attitude and position) returns the sample's ``SampleOutputs`` → this loop hands each output to its sinks:
+the link (live outputs only) and the run recorder (every output; it feeds the MCAP). A health frame goes out at ``health_rate_hz``
 whatever happens, so a consumer sees "stale" when the source goes silent and never mistakes old
 outputs for fresh ones. Each sample's latency is measured from the moment its last frame was read
 to the moment its outputs were handed to the bus or port.
@@ -26,13 +28,14 @@ from imuedge.core.model_directory import open_model_directory
 from imuedge.core.proc_status import proc_status_mb
 from imuedge.runtime.estimator import Estimator
 from imuedge.runtime.health import Health
-from imuedge.runtime.imu_decoders import DVL_MEASUREMENT, SAMPLE
+from imuedge.runtime.imu_decoders import ImuSample
 from imuedge.runtime.latency_histogram import LatencyHistogram
 from imuedge.runtime.links import open_link
 from imuedge.runtime.realtime import FrameWaiter, apply_realtime_options
 from imuedge.runtime.run_recorder import RunRecorder
 from imuedge.runtime.runtime_config import RuntimeConfig
-from imuedge.runtime.stage_clock import DECODE, ENCODE_SEND, StageClock
+from imuedge.runtime.sample_output import SampleOutput
+from imuedge.runtime.stage_clock import DECODE, ENCODE_SEND, RECORD, StageClock
 from imuedge.runtime.status_file import StatusFile
 
 log = logging.getLogger("imuedge.runtime")
@@ -59,12 +62,12 @@ class VehicleLoop:
         _warn_if_not_the_shipped_pipeline(self.directory.manifest, cfg.estimator.attitude)
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()
-        # owned by the estimator (which drops it if it fails); created now, so an unwritable path fails at start-up
-        recorder = (RunRecorder(cfg.log.recording, self.period_s, meta={"model": str(cfg.model)}, mcap_path=cfg.log.mcap)
-                    if cfg.log.recording else None)
+        # created now, so an unwritable path fails at start-up; dropped by this loop if it fails
+        self.recorder = (RunRecorder(cfg.log.recording, self.period_s, meta={"model": str(cfg.model)}, mcap_path=cfg.log.mcap)
+                         if cfg.log.recording else None)
         self._mcap_error_counted = False
         self.stages = StageClock()
-        self.estimator = Estimator(self.directory, cfg.estimator, self.health, recorder, self.stages)
+        self.estimator = Estimator(self.directory, cfg.estimator, self.health, self.stages)
         self.link = open_link(cfg, self.health, self.period_s)
         self._stop = False
         self._stale = False
@@ -86,50 +89,76 @@ class VehicleLoop:
                             else "fallback" if est.fallback else "uncalibrated" if est.state.rest_rejected else "running")
 
     # --- one iteration ----------------------------------------------------------------------
-    def _on_sample(self, arrival_s: float) -> None:
-        s = self.link.sample
+    def _on_sample(self, sample: ImuSample, arrival_s: float) -> None:
         est = self.estimator
         try:
-            ready = est.on_sample(s.gyr_rad_s, s.acc_m_s2, s.steps)
+            outputs = est.on_sample(sample)
         except Exception as exc:  # noqa: BLE001 — contained: this sample is lost, counted, the next one goes on
             self.health.contained("estimate_error", exc)
-            ready = False
-        self._update_mode()
-        if not ready:
+            self._update_mode()
+            self._record_all(est.outputs)  # what it completed before the failure is recorded, not sent
             return
+        self._update_mode()
+        for output in outputs:
+            latency_s = None
+            if not output.catching_up:
+                latency_s = self._send(sample, output, arrival_s)
+            self._record(output, latency_s)
+
+    def _send(self, sample: ImuSample, output: SampleOutput, arrival_s: float) -> float | None:
+        """A live output to the link (contained: an encoder or port failure loses this output only); its
+        latency from the frame's arrival, or None when it did not go out."""
         if self.cfg.outputs.send:
             started = perf_counter_ns()
             try:
-                self.link.send_outputs(s.counter, est.state.samples * self.period_s, est.rate_rad_s, s.acc_m_s2,
-                                       est.quat_out, est.position_out_m)
-            except Exception as exc:  # noqa: BLE001 — contained: an encoder or port failure loses this output only
+                self.link.send_output(sample.counter, output.sample_index * self.period_s, output)
+            except Exception as exc:  # noqa: BLE001 — counted as send_error, logged; the loop goes on
                 self.health.contained("send_error", exc)
-                return
+                return None
             self.stages.add(ENCODE_SEND, perf_counter_ns() - started)
         if self._waiter is not None:
             self._waiter.next_due_s = arrival_s + self.period_s
         latency_s = time.perf_counter() - arrival_s
-        if est.recorder is not None:
-            try:
-                est.recorder.mark_sent(est.recorder.n - 1, latency_s)
-            except Exception as exc:  # noqa: BLE001 — contained: the recording is dropped, navigation goes on
-                est.drop_recorder(exc)
         self.health.last_latency_us = latency_s * 1e6
         self.health.event("outputs_sent")
         self.latency.add(latency_s)
+        return latency_s
+
+    def _record(self, output: SampleOutput, latency_s: float | None) -> None:
+        if self.recorder is None:
+            return
+        started = perf_counter_ns()
+        try:
+            self.recorder.add(output, latency_s)
+        except Exception as exc:  # noqa: BLE001 — contained: the recording is dropped, navigation goes on
+            self._drop_recorder(exc)
+        self.stages.add(RECORD, perf_counter_ns() - started)
+
+    def _record_all(self, outputs) -> None:
+        for output in outputs:
+            self._record(output, None)
+
+    def _drop_recorder(self, exc: BaseException) -> None:
+        """A recording that failed is closed and dropped (counted as log_error); outputs keep going out. What it
+        had written stays in its journal (``imuedge recover``)."""
+        self.health.contained("log_error", exc)
+        recorder, self.recorder = self.recorder, None
+        try:
+            recorder.close_journal()
+        except Exception:  # noqa: BLE001, S110 — the failure is already counted; the journal keeps what reached it
+            pass
 
     def _health_to_mcap(self) -> None:
-        recorder = self.estimator.recorder
-        if recorder is None or recorder.mcap is None or self._mcap_failed(recorder.mcap):
-            return
-        recorder.note_health(self.health.mode, self.health.counts)
+        if self.recorder is not None and not self._mcap_failed():
+            self.recorder.note_health(self.health.mode, self.health.counts)
 
-    def _mcap_failed(self, mcap) -> bool:
+    def _mcap_failed(self) -> bool:
         """The MCAP stopped (disk full, …): counted once as log_error; the journal and the loop go on."""
-        if mcap.error is not None and not self._mcap_error_counted:
+        error = self.recorder.mcap_error if self.recorder is not None else None
+        if error is not None and not self._mcap_error_counted:
             self._mcap_error_counted = True
-            self.health.contained("log_error", mcap.error)
-        return mcap.error is not None
+            self.health.contained("log_error", error)
+        return error is not None
 
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -137,9 +166,8 @@ class VehicleLoop:
         # Everything allocated so far (modules, model, buffers) lives for the whole run: move it out of the
         # collector's sight, so a collection during a step scans only what the loop itself allocates.
         self.realtime_applied = apply_realtime_options(cfg.realtime)
-        recorder = self.estimator.recorder
-        if recorder is not None and recorder.mcap is not None:
-            recorder.mcap.keep_off_loop_cores()
+        if self.recorder is not None:
+            self.recorder.keep_mcap_off_loop_cores()
         gc.collect()
         gc.freeze()
         self._loop_started = (time.monotonic(), time.process_time())
@@ -202,13 +230,15 @@ class VehicleLoop:
             self.health.contained("decode_error", exc)
             return
         self.stages.add(DECODE, perf_counter_ns() - started)
-        if result == SAMPLE:
-            self._on_sample(arrival_s)
-        elif result == DVL_MEASUREMENT:
-            try:
-                self.estimator.on_dvl(self.link.dvl.vel_body_m_s, self.link.dvl.valid)
-            except Exception as exc:  # noqa: BLE001 — contained like a sample
-                self.health.contained("estimate_error", exc)
+        if result is None:
+            return
+        if type(result) is ImuSample:
+            self._on_sample(result, arrival_s)
+            return
+        try:
+            self.estimator.on_dvl(result)
+        except Exception as exc:  # noqa: BLE001 — contained like a sample
+            self.health.contained("estimate_error", exc)
 
     def _contained(self, kind: str, action, *args) -> None:
         """``action(*args)`` outside the per-frame path (health, close, the recording at exit), contained."""
@@ -234,11 +264,10 @@ class VehicleLoop:
     def finish(self) -> dict[str, Any]:
         self._contained("send_error", self.link.send_health, self.health)
         self._contained("send_error", self.link.close)
-        recorder = self.estimator.recorder
+        recorder = self.recorder
         if recorder is not None:
             self._contained("log_error", recorder.finish, {"model": str(self.cfg.model), "health": self.health.summary()})
-            if recorder.mcap is not None:
-                self._mcap_failed(recorder.mcap)  # a failure found only at the end (the last chunk, the summary)
+            self._mcap_failed()  # a failure found only at the end (the last chunk, the summary)
         latency = self.latency.summary()
         # rows the recorder left out when the disk fell behind by every buffer are not in the file: said here
         dropped = recorder.dropped_rows if recorder else 0
@@ -251,9 +280,10 @@ class VehicleLoop:
                    "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied}
         if latency is not None:
             summary["latency_us"] = latency
-        if recorder is not None and recorder.mcap is not None:  # rows the MCAP left out when it fell behind (the journal has them)
-            summary["mcap_dropped_rows"] = recorder.mcap.dropped_rows
-            summary.update(_writer_cpu(recorder.mcap.cpu_s, summary.get("loop_wall_s")))
+        if recorder is not None:  # the MCAP writer process's CPU is not in the loop's own clock: the run's cost is the sum
+            summary.update(recorder.mcap_summary())
+            if "mcap_writer_cpu_s" in summary and summary.get("loop_wall_s"):
+                summary["mcap_writer_cpu_percent_of_one_core"] = 100.0 * summary["mcap_writer_cpu_s"] / summary["loop_wall_s"]
         stages = self.stages.summary(self.health.counts["samples_ok"], summary.get("loop_cpu_s"))
         if stages is not None:
             summary["cpu_us_per_sample"] = stages
@@ -263,19 +293,9 @@ class VehicleLoop:
 
     def _status_snapshot(self) -> dict[str, Any]:
         """What the status thread writes each period (read under the GIL; counters are plain ints)."""
-        recorder = self.estimator.recorder
+        recorder = self.recorder
         return {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                 "latency_us": self.latency.summary(), **self._resource_use()}
-
-
-def _writer_cpu(cpu_s: float | None, loop_wall_s: float | None) -> dict[str, float]:
-    """The MCAP writer process's CPU (not in the loop's own clock): the run's whole cost is the sum."""
-    if cpu_s is None:
-        return {}
-    out = {"mcap_writer_cpu_s": cpu_s}
-    if loop_wall_s:
-        out["mcap_writer_cpu_percent_of_one_core"] = 100.0 * cpu_s / loop_wall_s
-    return out
 
 
 def run_vehicle_loop(cfg: RuntimeConfig) -> dict[str, Any]:

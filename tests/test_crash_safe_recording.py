@@ -99,18 +99,13 @@ def _finished_mcap_sample_indices(path, wait_s: float = 30.0) -> np.ndarray:
 def test_a_journal_cut_mid_row_is_read_up_to_its_last_whole_row(tmp_path):
     from imuedge.core.recording_journal import read_journal
     from imuedge.runtime.run_recorder import ROW_WIDTH, RunRecorder
-
-    class _Estimator:  # what the recorder reads of an estimator
-        def __init__(self):
-            self.state = type("S", (), {"sample_index": 0})()
-            self.last_gyr_rad_s, self.last_acc_m_s2, self.rate_rad_s = np.zeros(3), np.zeros(3), np.zeros(3)
-            self.quat_out, self.position_out_m, self.fallback = np.array([1.0, 0, 0, 0]), None, False
+    from imuedge.runtime.sample_output import SampleOutput
 
     recorder = RunRecorder(tmp_path / "r.imurec.npz", 0.002)
-    est = _Estimator()
+    output = SampleOutput()
     for k in range(1234):
-        est.state.sample_index = k
-        recorder.add(est, False)
+        output.sample_index = k
+        recorder.add(output, None)
     recorder.close_journal()
     with open(recorder.journal_path, "ab") as f:
         f.write(np.zeros(ROW_WIDTH // 2).tobytes())  # the crash cut the last row short
@@ -150,7 +145,6 @@ def test_a_stalled_disk_costs_buffers_not_rows_until_the_bound_then_rows_are_cou
     """fsync blocked: the recorder allocates more chunk buffers (no row lost) up to MAX_CHUNK_BUFFERS, then leaves
     whole chunks out and counts them; once the disk moves again every kept row is in the recording."""
     import threading
-    from types import SimpleNamespace
 
     import numpy as np
 
@@ -162,16 +156,17 @@ def test_a_stalled_disk_costs_buffers_not_rows_until_the_bound_then_rows_are_cou
     monkeypatch.setattr(rr.os, "fsync", lambda fd: (released.wait(30), real_fsync(fd)))
     monkeypatch.setattr(rr, "MAX_CHUNK_BUFFERS", 8)
     recorder = rr.RunRecorder(tmp_path / "run.imurec.npz", period_s=0.01)
-    sample = SimpleNamespace(state=SimpleNamespace(sample_index=0), last_gyr_rad_s=np.zeros(3), last_acc_m_s2=np.zeros(3),
-                             rate_rad_s=np.zeros(3), quat_out=np.array([1.0, 0, 0, 0]), position_out_m=None, fallback=False)
+    from imuedge.runtime.sample_output import SampleOutput
+
+    output = SampleOutput()
     rows = recorder.chunk_rows
     for i in range(6 * rows):  # more chunks than CHUNK_BUFFERS, fewer than the bound: nothing lost
-        sample.state.sample_index = i
-        recorder.add(sample, False)
+        output.sample_index = i
+        recorder.add(output, None)
     assert recorder.dropped_rows == 0 and len(recorder._buffers) > rr.CHUNK_BUFFERS
     for i in range(6 * rows, 12 * rows):  # past the bound: whole chunks left out, counted
-        sample.state.sample_index = i
-        recorder.add(sample, False)
+        output.sample_index = i
+        recorder.add(output, None)
     assert recorder.dropped_rows > 0 and recorder.dropped_rows % rows == 0 and len(recorder._buffers) == 8
     released.set()
     recorder.finish({})

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from imuedge.runtime.health import Health
-from imuedge.runtime.imu_decoders import SAMPLE
+from imuedge.runtime.imu_decoders import ImuSample
 from imuedge.runtime.links.base import Link
 from imuedge.runtime.links.can_link import CanLink
 from imuedge.runtime.links.mavlink_link import MavlinkLink
@@ -38,7 +38,9 @@ def test_the_can_link_decodes_an_imu_sample_from_its_two_frames(tmp_path):
     health = Health()
     link = CanLink(CanSourceConfig(interface="virtual", channel="links-test"), health, 0.01, 0.05, 2.0)
     gyro, accel = CanCodec().encode_imu(3, [0.1, -0.2, 0.3], [0.0, 0.0, 9.81], 0.03)
-    assert link.decode(gyro, 0.0) != SAMPLE and link.decode(accel, 0.0) == SAMPLE
-    np.testing.assert_allclose(link.sample.gyr_rad_s, [0.1, -0.2, 0.3], atol=1e-4)
+    assert link.decode(gyro, 0.0) is None
+    sample = link.decode(accel, 0.0)
+    assert isinstance(sample, ImuSample)
+    np.testing.assert_allclose(sample.gyr_rad_s, [0.1, -0.2, 0.3], atol=1e-4)
     assert isinstance(gyro, can.Message)
     link.close()

@@ -75,7 +75,7 @@ def test_j1939_config_decodes_ari_and_accs_with_its_axis_order():
 
     from imuedge.core.protocol.can_frames import CanCodec
     from imuedge.runtime.health import Health
-    from imuedge.runtime.imu_decoders import SAMPLE, CanImuDecoder
+    from imuedge.runtime.imu_decoders import CanImuDecoder, ImuSample
 
     cfg = load_runtime_config(REPO / "configs" / "runtime_j1939_socketcan.yaml").source.can
     codec, health = CanCodec(), Health()
@@ -83,7 +83,7 @@ def test_j1939_config_decodes_ari_and_accs_with_its_axis_order():
                             cfg.j1939_accel_signs)
     ari, accs = codec.encode_j1939({"roll_rate": 10.0, "pitch_rate": -20.0, "yaw_rate": 30.0},
                                    {"longitudinal_acc": 1.0, "lateral_acc": -2.0, "vertical_acc": 9.81}, source_address=0x42)
-    assert decoder.on_frame(ari, 0.0) != SAMPLE and decoder.on_frame(accs, 0.0) == SAMPLE
+    assert decoder.on_frame(ari, 0.0) is None and isinstance(decoder.on_frame(accs, 0.0), ImuSample)
     np.testing.assert_allclose(decoder.sample.gyr_rad_s, np.deg2rad([10.0, -20.0, 30.0]), atol=np.deg2rad(1 / 128))
     np.testing.assert_allclose(decoder.sample.acc_m_s2, [1.0, -2.0, 9.81], atol=0.01)
 

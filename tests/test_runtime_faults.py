@@ -127,6 +127,31 @@ def test_a_gap_longer_than_the_receptive_field_resets_the_state_cleanly(tmp_path
     _assert_recovered(out, clean, recovered_from_s=3.0 + 3.0 + 4.0)
 
 
+def test_after_a_gap_that_resets_the_state_every_output_is_stamped_with_its_own_sample_time(tmp_path, monkeypatch):
+    """The time an output goes out with (MAVLink ``time_usec``, the CAN outputs' sample time) is its sample's index
+    × period — before a gap that resets the model state, and after it, where the lost samples still count."""
+    from imuedge.runtime.links.can_link import CanLink
+
+    sent = []  # (sample time handed to the link, the output's sample index)
+    real_send_output = CanLink.send_output
+
+    def spy(self, counter, sample_time_s, output):
+        sent.append((sample_time_s, output.sample_index))
+        return real_send_output(self, counter, sample_time_s, output)
+
+    monkeypatch.setattr(CanLink, "send_output", spy)
+    recording = auv_recording(8.0, seed=23)
+    summary, out, stats = _run_can(recording, tmp_path, "burst=1.0,burst_samples=300", "gap-stamps", speed=1.0,
+                                   window=(3.0, 3.005), rest_calibration="off", idle_exit_s=3.0)
+    assert stats.injected["burst"] == 1 and summary["health"]["state_reset"] == 1, summary["health"]
+    times_s, indices = np.array(sent).T
+    assert indices.max() > 300 + 3.0 * 100  # outputs from after the gap are among them
+    assert np.any(np.diff(indices) == 301)  # the gap: 300 lost samples between two outputs
+    np.testing.assert_allclose(times_s, indices * 0.01, rtol=0, atol=1e-9)
+    # and the recording's sent rows are the same samples
+    np.testing.assert_array_equal(out.extras["sample_index"][out.extras["sent"]], indices)
+
+
 def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording, clean_run, tmp_path, monkeypatch):
     """A step that raises, and one that misses its deadline: that sample carries the rest-calibrated raw
     gyro, flagged; the stream goes on and later outputs are the model's again."""
@@ -253,7 +278,7 @@ def test_an_exception_in_one_stage_is_contained_counted_and_the_loop_goes_on(rec
         monkeypatch.setattr(Estimator, "_advance_attitude_and_position",
                             _fail_once_at(2700, Estimator._advance_attitude_and_position, ValueError("math domain error"), counter))
     elif stage == "send":
-        monkeypatch.setattr(CanLink, "send_outputs", _fail_once_at(1200, CanLink.send_outputs, OverflowError("encode"), counter))
+        monkeypatch.setattr(CanLink, "send_output", _fail_once_at(1200, CanLink.send_output, OverflowError("encode"), counter))
     else:  # the BLF writer: the disk filled up
         monkeypatch.setattr(can.BLFWriter, "on_message_received",
                             _fail_once_at(at, can.BLFWriter.on_message_received, OSError(28, "No space left on device"), counter))

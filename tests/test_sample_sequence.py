@@ -8,7 +8,7 @@ PERIOD_S = 0.002
 
 
 def _feed(sequence, clocks_s, arrivals_s):
-    return [sequence.step(None, c, a) for c, a in zip(clocks_s, arrivals_s)]
+    return [sequence.place(None, c, a) for c, a in zip(clocks_s, arrivals_s)]
 
 
 def test_a_clock_reset_backwards_resynchronises_instead_of_stalling():
@@ -33,8 +33,8 @@ def test_late_duplicate_and_lost_samples_are_still_told_apart():
     health = Health()
     seq = SampleSequence(PERIOD_S, None, None, health)
     assert _feed(seq, [0.0, 0.002, 0.010], [0.0, 0.002, 0.010]) == [1, 1, 4]  # three lost
-    assert seq.step(None, 0.010, 0.0105) == DUPLICATE
-    assert seq.step(None, 0.008, 0.011) == OUT_OF_ORDER
+    assert seq.place(None, 0.010, 0.0105) == DUPLICATE
+    assert seq.place(None, 0.008, 0.011) == OUT_OF_ORDER
     assert health.counts["time_jump"] == 0
 
 
@@ -44,7 +44,7 @@ def test_a_modulo_clock_reset_backwards_resynchronises_instead_of_calling_sample
     seq = SampleSequence(PERIOD_S, 16, 1.024, health)
     clocks = [(k * PERIOD_S) % 1.024 for k in range(100)] + [(0.2 - 0.3 + k * PERIOD_S) % 1.024 for k in range(100, 400)]
     counters = [k % 16 for k in range(400)]
-    steps = [seq.step(c, t, k * PERIOD_S) for k, (c, t) in enumerate(zip(counters, clocks))]
+    steps = [seq.place(c, t, k * PERIOD_S) for k, (c, t) in enumerate(zip(counters, clocks))]
     assert steps == [1] * 400
     assert health.counts["time_jump"] == 1 and health.counts["out_of_order"] == 0
 
@@ -54,7 +54,7 @@ def test_a_modulo_clock_reset_backwards_resynchronises_instead_of_calling_sample
 def _j1939_steps(arrivals_s):
     health = Health()
     seq = SampleSequence(PERIOD_S, None, None, health)
-    return [seq.step(None, None, a) for a in arrivals_s]
+    return [seq.place(None, None, a) for a in arrivals_s]
 
 
 def _bursty_arrivals(n, every, delay_periods, drift_ppm=0.0):
@@ -99,8 +99,8 @@ def test_a_backlog_read_after_the_loop_stalled_is_not_a_silence_of_whole_clock_r
     health = Health()
     seq = SampleSequence(PERIOD_S, 16, 1.024, health)
     for k in range(10):
-        seq.step(k % 16, (k * PERIOD_S) % 1.024, k * PERIOD_S)
-    assert seq.step(10 % 16, (10 * PERIOD_S) % 1.024, 3.0) == 1  # stalled reader: the very next sample
+        seq.place(k % 16, (k * PERIOD_S) % 1.024, k * PERIOD_S)
+    assert seq.place(10 % 16, (10 * PERIOD_S) % 1.024, 3.0) == 1  # stalled reader: the very next sample
     k_after = 10 + 1500  # a real silence of 1500 samples (3 s): clock and counter moved on, the port was empty
     seq.note_quiet()
-    assert seq.step(k_after % 16, (k_after * PERIOD_S) % 1.024, 3.0 + 1500 * PERIOD_S) == 1500
+    assert seq.place(k_after % 16, (k_after * PERIOD_S) % 1.024, 3.0 + 1500 * PERIOD_S) == 1500

@@ -8,7 +8,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnx")
 ort = pytest.importorskip("onnxruntime")
 
-from imuedge.export.streaming_onnx import export_gyro_step, fold_batchnorm  # noqa: E402
+from imuedge.export.streaming_onnx import fold_batchnorm, gyro_graph, write_onnx  # noqa: E402
 from imuedge.train.models import build_model  # noqa: E402
 
 
@@ -56,7 +56,7 @@ def test_batchnorm_folding_changes_nothing(kind):
 @pytest.mark.parametrize("chunk", [1, 10])
 def test_onnx_streaming_matches_pytorch_offline(kind, chunk, tmp_path):
     model = _model_with_trained_looking_weights(kind)
-    io = export_gyro_step(model, tmp_path / "step.onnx", chunk)
+    io = write_onnx(gyro_graph(model, "step"), tmp_path / "step.onnx", chunk)
     imu = _imu(2000)
     with torch.no_grad():
         offline = model(torch.from_numpy(imu).float().unsqueeze(0))[0].numpy()

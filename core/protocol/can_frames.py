@@ -163,12 +163,13 @@ class CanCodec:
             payloads.append((self.position.frame_id, self._pack_position.encode((c, *p))))
         return payloads
 
-    def encode_health(self, mode: str, last_fault: int, frames_ok: int, faults: int, latency_us: float,
-                      state_resets: int) -> can.Message:
+    def health_payload(self, mode: str, last_fault: int, frames_ok: int, faults: int, latency_us: float,
+                       state_resets: int) -> tuple[int, bytes]:
+        """The health frame as a (standard frame id, data) pair, like ``output_payloads``."""
         data = self.health.encode({"mode": self.health_modes[mode], "last_fault": last_fault, "frames_ok": frames_ok % 65536,
                                    "faults": faults % 65536, "latency": int(min(max(latency_us, 0), 65535)),
                                    "state_resets": state_resets % 256})
-        return can.Message(arbitration_id=self.health.frame_id, data=data, is_extended_id=False)
+        return self.health.frame_id, data
 
     # --- decoding -------------------------------------------------------------------------
     def kind(self, msg: can.Message) -> int | None:

@@ -3,7 +3,8 @@ and the rule that a link's known failures are ``TransportError`` — counted as 
 closed and reopened later (back-off doubling from ``min_s`` to ``max_s``), never raised into the loop.
 
 A link implements the primitives (python-can style): ``_open``, ``_close``, ``_read`` (one item or
-None, raising TransportError), ``decode``, ``send_outputs``, ``send_health``. ``recv`` is here.
+None, raising TransportError), ``send_output``, ``send_health``, and owns a ``decoder`` (its wire
+protocol's ``imu_decoders`` class). ``recv`` and ``decode`` are here.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import time
 from contextlib import contextmanager
 
 from imuedge.core.errors import TransportError
+from imuedge.runtime.imu_decoders import CanImuDecoder, DvlMeasurement, ImuSample, MavlinkImuDecoder
+from imuedge.runtime.sample_output import SampleOutput
 
 SEND_TIMEOUT_S = 0.002  # a send that cannot go out this fast is dropped and counted: the loop never waits on a port
 
@@ -26,7 +29,9 @@ def as_transport_error(known_failures: tuple[type[BaseException], ...]):
 
 
 class Link:
-    """``recv`` → item; ``decode(item)`` → NOTHING / SAMPLE / DVL_MEASUREMENT with ``sample`` / ``dvl`` filled."""
+    """``recv`` → item; ``decode(item)`` → the ``ImuSample`` or ``DvlMeasurement`` it completed, or None."""
+
+    decoder: CanImuDecoder | MavlinkImuDecoder  # set by each link: frames in, samples out
 
     def __init__(self, health, min_s: float, max_s: float, what: str):
         self.health, self.min_s, self.max_s, self.what = health, min_s, max_s, what
@@ -45,10 +50,12 @@ class Link:
     def _read(self, timeout_s: float):
         raise NotImplementedError
 
-    def decode(self, item, arrival_s: float) -> int:
+    def decode(self, item, arrival_s: float) -> ImuSample | DvlMeasurement | None:
+        """What the item completed (the decoder's preallocated sample or measurement, overwritten by the next)."""
         raise NotImplementedError
 
-    def send_outputs(self, counter: int, sample_time_s: float, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
+    def send_output(self, counter: int, sample_time_s: float, output: SampleOutput) -> None:
+        """One sample's output frames; ``counter`` is the input sample's, ``sample_time_s`` its time on the sensor's grid."""
         raise NotImplementedError
 
     def send_health(self, health) -> None:
@@ -67,14 +74,6 @@ class Link:
         return False
 
     # --- common ---------------------------------------------------------------------------
-    @property
-    def sample(self):
-        return self.decoder.sample
-
-    @property
-    def dvl(self):
-        return self.decoder.dvl
-
     def recv(self, timeout_s: float):
         """The next item, or None (timeout, or the link is down and waiting to reopen)."""
         if not self.connected and not self._try_open():

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import can
+from can.interfaces.slcan import slcanBus
 
 from imuedge.core.errors import TransportError
 from imuedge.core.protocol.can_frames import CanCodec
@@ -25,10 +26,14 @@ class CanLink(Link):
                  can_log: str | None = None):
         super().__init__(health, min_s, max_s, f"CAN {cfg.interface}:{cfg.channel}")
         self.cfg, self.bus = cfg, None
-        self._fast_slcan = cfg.interface == "slcan" and cfg.options.get("fast", True)
-        if self._fast_slcan:
-            from imuedge.runtime.fast_slcan import FastSlcanBus  # noqa: F401 — checks the python-can version now, at start
+        self._send_frames, self._has_complete_line = self._send_one_by_one, None  # bound to the bus at each open
+        # the one place the bus class is chosen: python-can's own, or its slcan class with the hot paths made cheap
+        if cfg.interface == "slcan" and cfg.options.get("fast", True):
+            from imuedge.runtime.fast_slcan import FastSlcanBus  # checks the python-can version now, at start
 
+            self._make_bus = lambda kwargs: FastSlcanBus(channel=cfg.channel, **kwargs)
+        else:
+            self._make_bus = lambda kwargs: can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
         self.codec = CanCodec()
         self.decoder = CanImuDecoder(self.codec, period_s, health, cfg.protocol, cfg.j1939_gyro_axes, cfg.j1939_gyro_signs,
                                      cfg.j1939_accel_axes, cfg.j1939_accel_signs)
@@ -44,13 +49,12 @@ class CanLink(Link):
         if self.cfg.bitrate is not None:
             kwargs["bitrate"] = self.cfg.bitrate
         with as_transport_error(KNOWN_FAILURES):
-            if self._fast_slcan:
-                from imuedge.runtime.fast_slcan import FastSlcanBus
-
-                self.bus = FastSlcanBus(channel=self.cfg.channel, **kwargs)
-                self.bus.on_malformed = self._on_malformed_line
-            else:
-                self.bus = can.Bus(interface=self.cfg.interface, channel=self.cfg.channel, **kwargs)
+            self.bus = bus = self._make_bus(kwargs)
+        # what the fast slcan class adds, bound once per port: outputs in one write, its line buffer, its checks
+        self._send_frames = getattr(bus, "send_standard_frames", None) or self._send_one_by_one
+        self._has_complete_line = getattr(bus, "has_complete_line", None)
+        if hasattr(bus, "on_malformed"):
+            bus.on_malformed = self._on_malformed_line
 
     def _on_malformed_line(self, line: str) -> None:
         """A line the adapter sent that is not a well-formed frame: counted and skipped, the port stays open."""
@@ -63,7 +67,8 @@ class CanLink(Link):
                 bus.shutdown()
 
     def fileno(self) -> int | None:
-        if self.bus is None or (self.cfg.interface == "slcan" and not self._fast_slcan):  # its buffer is not visible
+        # python-can's own slcan class buffers what it read where a waiter cannot see it: no descriptor to poll
+        if self.bus is None or (isinstance(self.bus, slcanBus) and self._has_complete_line is None):
             return None
         try:
             return self.bus.fileno()
@@ -71,7 +76,7 @@ class CanLink(Link):
             return None
 
     def has_buffered(self) -> bool:
-        return self._fast_slcan and self.bus is not None and self.bus.has_complete_line()
+        return self.bus is not None and self._has_complete_line is not None and self._has_complete_line()
 
     def _read(self, timeout_s: float):
         try:
@@ -83,7 +88,7 @@ class CanLink(Link):
             return None
         return msg
 
-    def decode(self, msg, arrival_s: float) -> int:
+    def decode(self, msg, arrival_s: float):
         if self.logger is not None:
             self._log(msg)
         return self.decoder.on_frame(msg, arrival_s)
@@ -104,22 +109,18 @@ class CanLink(Link):
         except Exception:  # noqa: BLE001, S110 — closing a writer that just failed may fail again; it is dropped anyway
             pass
 
-    def send_outputs(self, counter: int, sample_time_s: float, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
+    def send_output(self, counter: int, sample_time_s: float, output) -> None:
+        position_m = output.position_or_none
         if position_m is not None:
             low, high = self.codec.position_range_m
             p0, p1, p2 = position_m
             if not (low <= p0 <= high and low <= p1 <= high and low <= p2 <= high):
                 self.health.fault("position_clipped", detail=lambda: f"{list(position_m)} m beyond the frame's ±{high:g} m")
-        if self._fast_slcan and self.logger is None:  # the per-sample path: no can.Message unless a log takes it
-            if self.connected:
-                self._transmit(self.bus.send_standard_frames,
-                               self.codec.output_payloads(counter, rate_rad_s, quat_wxyz, position_m))
-            return
-        self._send(self.codec.encode_outputs(counter, rate_rad_s, quat_wxyz, position_m))
+        self._send(self.codec.output_payloads(counter, output.rate_rad_s, output.quat_wxyz, position_m))
 
     def send_health(self, health) -> None:
-        self._send([self.codec.encode_health(health.mode, health.last_fault, health.counts["samples_ok"],
-                                             health.total_faults, health.last_latency_us, health.counts["state_reset"])])
+        self._send([self.codec.health_payload(health.mode, health.last_fault, health.counts["samples_ok"],
+                                              health.total_faults, health.last_latency_us, health.counts["state_reset"])])
 
     def close(self) -> None:
         super().close()
@@ -130,28 +131,22 @@ class CanLink(Link):
                 self.health.contained("log_error", exc)
             self.logger = None
 
-    def _send(self, messages) -> None:
-        """Send without ever blocking the loop for long: a frame that cannot go out within the timeout is
-        counted and dropped (a failed link shows up in ``recv``, which reconnects)."""
+    def _send(self, payloads: list[tuple[int, bytes]]) -> None:
+        """Every frame out goes here, as (standard id, data) pairs: logged (where ``log.can_log`` is set), then sent
+        without ever blocking the loop for long — frames the port cannot take within the timeout are counted
+        (tx_overflow) and dropped (a failed link shows up in ``recv``, which reconnects)."""
         if self.logger is not None:
-            for m in messages:
-                self._log(m)
+            for frame_id, data in payloads:
+                self._log(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
                 if self.logger is None:
                     break
         if not self.connected:
             return
-        if self._fast_slcan:
-            self._transmit(self.bus.send_batch, messages)
-            return
-        for m in messages:
-            if not self._transmit(self.bus.send, m):
-                return
-
-    def _transmit(self, send, frames) -> bool:
-        """``send(frames, timeout)``; a frame the port cannot take in time is counted as tx_overflow (False)."""
         try:
-            send(frames, SEND_TIMEOUT_S)
-            return True
+            self._send_frames(payloads, SEND_TIMEOUT_S)
         except KNOWN_FAILURES as exc:
             self.health.fault("tx_overflow", detail=f"send: {exc}")
-            return False
+
+    def _send_one_by_one(self, payloads, timeout_s: float) -> None:
+        for frame_id, data in payloads:
+            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), timeout_s)

@@ -66,11 +66,12 @@ class MavlinkLink(Link):
         except KNOWN_FAILURES as exc:
             raise TransportError(str(exc)) from exc
 
-    def decode(self, msg, arrival_s: float) -> int:
+    def decode(self, msg, arrival_s: float):
         return self.decoder.on_message(msg, arrival_s)
 
-    def send_outputs(self, counter: int, sample_time_s: float, rate_rad_s, acc_m_s2, quat_wxyz, position_m) -> None:
-        send_outputs(self.mav, int(round(sample_time_s * 1e6)), rate_rad_s, acc_m_s2, quat_wxyz, position_m)
+    def send_output(self, counter: int, sample_time_s: float, output) -> None:
+        send_outputs(self.mav, int(round(sample_time_s * 1e6)), output.rate_rad_s, output.acc_in_m_s2, output.quat_wxyz,
+                     output.position_or_none)
 
     def send_health(self, health) -> None:
         now = time.monotonic()

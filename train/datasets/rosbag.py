@@ -49,10 +49,6 @@ class BagTopics:
     rate_hz: float | None = None  # the IMU's nominal rate, where nominal_rate_hz cannot tell it
 
 
-def is_ros_bag(path: Path) -> bool:
-    return (path.is_file() and path.suffix in (".bag", *ROS2_SUFFIXES)) or (path.is_dir() and (path / "metadata.yaml").is_file())
-
-
 def topics_beside(bag: Path) -> BagTopics:
     """``imuedge_topics.yaml`` in the bag's folder (or inside a ROS 2 bag folder), if there is one."""
     import yaml
