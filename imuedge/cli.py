@@ -1,5 +1,5 @@
-"""The ``imuedge`` command. Each subcommand imports its stage lazily, so ``imuedge --help`` is instant
-and the vehicle install never loads training code."""
+"""The ``imuedge`` command: each subcommand's options declared beside its handler. Handlers import their stage
+when they run, so ``imuedge --help`` is instant and the vehicle install never loads training code."""
 
 from __future__ import annotations
 
@@ -9,6 +9,67 @@ import sys
 import time
 
 from imuedge.core.errors import DataError, ImuedgeError
+
+DESCRIPTION = """imuedge: gyro-denoising and pose networks for MEMS IMUs, from PyTorch to the vehicle computer.
+Train on your recordings, choose what ships by cross-validation, export streaming ONNX (float and
+int8, with parity against PyTorch), and run it on the vehicle over CAN or MAVLink with onnxruntime alone."""
+
+COMMON_FLOWS = """common flows:
+  see it work          imuedge demo --out out/demo
+  train and choose     imuedge train --config C.yaml;  imuedge cv --config C.yaml --out out/cv
+  ship a model         imuedge export --model M --cv out/cv/cv.json --out M/onnx;  imuedge quantize --model M/onnx ...
+  deploy               imuedge bundle --model M/onnx --config configs/runtime_*.yaml --platform aarch64 --out x.tar.gz
+  on the vehicle       imuedge verify --model DIR;  imuedge run --config runtime.yaml
+  logs                 imuedge convert LOG --out run.mcap;  imuedge recover RUN.imurec.journal
+  rehearse             imuedge sim stream --preset auv --interface slcan-pty --faults drop=0.01
+
+'imuedge COMMAND --help' gives each command's options."""
+
+
+def _number(kind, low: float, strictly: bool):
+    """An argparse type: ``kind`` (int or float), finite, > low (≥ low unless ``strictly``); a clear error otherwise."""
+    import math
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not math.isfinite(value) or not (value > low if strictly else value >= low):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a finite number {'>' if strictly else '≥'} {low:g}")
+        return value
+    return parse
+
+
+POSITIVE_INT, POSITIVE, NON_NEGATIVE, NON_NEGATIVE_INT = (_number(int, 0, True), _number(float, 0, True),
+                                                          _number(float, 0, False), _number(int, 0, False))
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("imuedge")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "unknown (not installed)"
+
+
+def _presets(text: str) -> tuple[str, ...]:
+    """An argparse type: a comma-separated list of runtime presets."""
+    names = tuple(text.split(","))
+    if not names or any(n not in ("auv", "uav") for n in names) or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected auv, uav or both, comma-separated")
+    return names
+
+
+
+
+def _declare_baselines(subcommands) -> None:
+    p = subcommands.add_parser("baselines", help="classical orientation/position baselines on recordings")
+    p.add_argument("--data", required=True, help="BROAD / TUM-VI / EuRoC folder, folder of .imurec.npz, or one file")
+    p.add_argument("--rate-hz", type=POSITIVE, default=None, help="resample (anti-aliased) to this rate first")
+    p.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    p.set_defaults(func=_cmd_baselines)
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
@@ -37,6 +98,17 @@ def _cmd_baselines(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_sim_generate(subcommands) -> None:
+    p = subcommands.add_parser("generate", help="write simulated recordings with all truth, and split.json")
+    p.add_argument("--preset", choices=["auv", "uav"], required=True)
+    p.add_argument("--sequences", type=POSITIVE_INT, default=None, help="default: 33 for auv (the UGDN-like set), 12 for uav")
+    p.add_argument("--test-sequences", type=NON_NEGATIVE_INT, default=None, help="held out for test (default: 9 auv, 3 uav)")
+    p.add_argument("--minutes", type=POSITIVE, default=None, help="per sequence (default: 10 auv, 3 uav)")
+    p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd_sim_generate)
+
+
 def _cmd_sim_generate(args: argparse.Namespace) -> int:
     from imuedge.firmware_sim.generate import generate_dataset
     from imuedge.firmware_sim.scenarios import scenario
@@ -54,11 +126,35 @@ def _cmd_sim_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_sim_allan(subcommands) -> None:
+    p = subcommands.add_parser("allan", help="static run of an IMU preset: Allan deviation measured against the model")
+    p.add_argument("--imu", default="mems_100hz", help="mems_100hz, mpu9250_500hz or fog_sins_100hz")
+    p.add_argument("--hours", type=POSITIVE, default=6.0)
+    p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
+    p.set_defaults(func=_cmd_sim_allan)
+
+
 def _cmd_sim_allan(args: argparse.Namespace) -> int:
     from imuedge.firmware_sim.allan_check import format_allan_check, static_allan_check
 
     print(format_allan_check(static_allan_check(args.imu, args.hours, args.seed)))
     return 0
+
+
+def _declare_cv(subcommands) -> None:
+    p = subcommands.add_parser("cv", help="cross-validate a gyro training config: leave one bias cluster / recording out")
+    p.add_argument("--config", required=True)
+    p.add_argument("--folds", default="bias-clusters", choices=["bias-clusters", "recordings"],
+                   help="bias-clusters: BROAD's power-ups (start-up rest bias); recordings: one recording each (TUM-VI rooms)")
+    p.add_argument("--seeds", type=NON_NEGATIVE_INT, nargs="+", default=[0, 1, 2])
+    p.add_argument("--max-folds", type=POSITIVE_INT, default=None, help="only the first N folds (smoke runs)")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
+    p.add_argument("--out", required=True, help="folder for the fold models and cv.json (a rerun resumes there)")
+    p.add_argument("--workers", type=POSITIVE_INT, default=1, help="tasks (fold × seed) run at once, in worker processes")
+    p.add_argument("--threads-per-task", type=POSITIVE_INT, default=1,
+                   help="training threads of each task (default 1: the same results however many workers run)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_cv)
 
 
 def _cmd_cv(args: argparse.Namespace) -> int:
@@ -78,6 +174,16 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_train(subcommands) -> None:
+    p = subcommands.add_parser("train", help="train a model from a YAML config (configs/*.yaml)")
+    p.add_argument("--config", required=True)
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a config value (repeatable), e.g. --set model.dual_branch=false")
+    p.add_argument("--out", default=None, help="model directory (default: the config's out)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_train)
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from imuedge.train.run import train_from_config
 
@@ -92,6 +198,18 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_eval(subcommands) -> None:
+    p = subcommands.add_parser("eval", help="the seed papers' tables: trained models beside the classical baselines")
+    p.add_argument("--model", action="extend", nargs="+", required=True,
+                   help="model directories (several after one --model, or --model repeated)")
+    p.add_argument("--data", required=True, help="recordings folder (the models' test split is used)")
+    p.add_argument("--split", choices=["test", "train", "all"], default="test")
+    p.add_argument("--plots", default=None, help="write PNG plots into this folder")
+    p.add_argument("--mcap", default=None, help="write each recording with every method's attitude as MCAP into this folder")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_eval)
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     from imuedge.train.evaluate_models import evaluate_models
 
@@ -102,6 +220,22 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     else:
         print(report["text"])
     return 0
+
+
+def _declare_export(subcommands) -> None:
+    p = subcommands.add_parser("export", help="checkpoint -> streaming ONNX model directory with manifest.json")
+    p.add_argument("--model", required=True, help="model directory written by `imuedge train`")
+    p.add_argument("--out", required=True)
+    p.add_argument("--chunks", type=POSITIVE_INT, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
+    p.add_argument("--allow-worse", action="store_true",
+                   help="export even if the model's test metric is worse than the no-model baseline (recorded in the manifest)")
+    p.add_argument("--cv", default=None, metavar="CV.json",
+                   help="a cross-validation of this model's config (`imuedge cv`): ship the pipeline that scored best "
+                        "there (network, calibration alone, or rest calibration, with its attitude filter)")
+    p.add_argument("--form", choices=["model", "calibration", "identity"], default=None,
+                   help="model: as trained; calibration: its learned calibration alone (network off); identity "
+                        "(with --cv): the rest-calibrated or raw gyro. With --cv: the best row of this form")
+    p.set_defaults(func=_cmd_export)
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
@@ -118,12 +252,33 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_verify(subcommands) -> None:
+    p = subcommands.add_parser("verify", help="on the vehicle: stream the model's golden vectors through every step file, "
+                                      "check them against PyTorch's outputs, time each step (no torch needed)")
+    p.add_argument("--model", required=True, help="model directory (as shipped, or unpacked from `imuedge bundle`)")
+    p.add_argument("--save-outputs", default=None, metavar="FILE.npz", help="every file's outputs, to compare machines")
+    p.add_argument("--max-frames", type=POSITIVE_INT, default=None,
+                   help="only the first N golden frames (under emulation; default: all)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_verify)
+
+
 def _cmd_verify(args: argparse.Namespace) -> int:
     from imuedge.runtime.verify_model import format_verify, verify_model
 
     report = verify_model(args.model, args.save_outputs, args.max_frames)
     print(json.dumps(report, indent=1) if args.json else format_verify(report))
     return 0 if report["passed"] else 1
+
+
+def _declare_bundle(subcommands) -> None:
+    p = subcommands.add_parser("bundle", help="one archive that installs the runtime, a model and its config on a vehicle with no network")
+    p.add_argument("--model", required=True, help="model directory (models/*/onnx)")
+    p.add_argument("--config", required=True, help="runtime config (configs/runtime_*.yaml)")
+    p.add_argument("--platform", choices=["aarch64", "x86_64"], default="aarch64")
+    p.add_argument("--python", default="3.11", help="the vehicle's Python (major.minor), default 3.11 (Debian 12)")
+    p.add_argument("--out", required=True, help="the archive (.tar.gz)")
+    p.set_defaults(func=_cmd_bundle)
 
 
 def _cmd_bundle(args: argparse.Namespace) -> int:
@@ -135,6 +290,12 @@ def _cmd_bundle(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_golden(subcommands) -> None:
+    p = subcommands.add_parser("golden", help="add (or renew) a model directory's golden vectors (export does this itself)")
+    p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
+    p.set_defaults(func=_cmd_golden)
+
+
 def _cmd_golden(args: argparse.Namespace) -> int:
     from imuedge.export.golden_vectors import write_golden_vectors
 
@@ -143,6 +304,16 @@ def _cmd_golden(args: argparse.Namespace) -> int:
     print(f"wrote {args.model}/golden.npz: {g['frames']} frames ({g['source']}); int8 tolerances: "
           + (", ".join(f"{f} {max(t.values()):.2e}" for f, t in g["int8_max_abs"].items()) or "no int8 files"))
     return 0
+
+
+def _declare_quantize(subcommands) -> None:
+    p = subcommands.add_parser("quantize", help="add an int8 twin of every streaming step (static QDQ Conv, dynamic LSTM)")
+    p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
+    p.add_argument("--calibration-data", required=True, help="recordings streamed through the float model to calibrate")
+    p.add_argument("--test-data", default=None, help="recordings for the parity figures (default: the calibration data)")
+    p.add_argument("--calibration-frames", type=POSITIVE_INT, default=20_000)
+    p.add_argument("--test-frames", type=POSITIVE_INT, default=20_000)
+    p.set_defaults(func=_cmd_quantize)
 
 
 def _cmd_quantize(args: argparse.Namespace) -> int:
@@ -158,6 +329,16 @@ def _cmd_quantize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_parity(subcommands) -> None:
+    p = subcommands.add_parser("parity", help="exported ONNX (float, int8, streaming, sequence) against the PyTorch model")
+    p.add_argument("--model", required=True, help="model directory written by `imuedge export` (and quantize)")
+    p.add_argument("--data", required=True, help="recordings folder (the source checkpoint's test split is used)")
+    p.add_argument("--split", choices=["test", "train", "all"], default="test")
+    p.add_argument("--max-frames", type=POSITIVE_INT, default=None, help="per recording (default: whole recordings)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_parity)
+
+
 def _cmd_parity(args: argparse.Namespace) -> int:
     import json
 
@@ -169,6 +350,13 @@ def _cmd_parity(args: argparse.Namespace) -> int:
     result = parity_report(args.model, args.data, args.split, args.max_frames, progress)
     print(json.dumps(result, indent=1) if args.json else format_parity_report(result))
     return 0
+
+
+def _declare_run(subcommands) -> None:
+    p = subcommands.add_parser("run", help="the vehicle runtime: read IMU frames from CAN or serial, emit corrected rates and poses")
+    p.add_argument("--config", required=True, help="configs/runtime_*.yaml")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
+    p.set_defaults(func=_cmd_run)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -184,12 +372,35 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_soak(subcommands) -> None:
+    p = subcommands.add_parser("soak", help="the 500 Hz loop over slcan for a long time with faults injected: RSS, counts, losses")
+    p.add_argument("--model", default="models/dpi_lstm_stateful_sim_uav/onnx")
+    p.add_argument("--preset", default="uav", choices=["auv", "uav"])
+    p.add_argument("--minutes", type=POSITIVE, default=60.0, help="minutes of frames, in real time")
+    p.add_argument("--faults", default=None, help="the node's --faults (default: a mix of every kind, see imuedge/soak.py)")
+    p.add_argument("--log-disk-mb", type=POSITIVE_INT, default=8, help="size of the tmpfs the CAN log fills (root only)")
+    p.add_argument("--work", default=None, help="keep the run's files here (default: a temporary directory)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_soak)
+
+
 def _cmd_soak(args: argparse.Namespace) -> int:
     from imuedge.soak import DEFAULT_FAULTS, format_soak, run_soak
 
     result = run_soak(args.model, args.preset, args.minutes, args.faults or DEFAULT_FAULTS, args.work, args.log_disk_mb)
     print(json.dumps(result, indent=1) if args.json else format_soak(result))
     return 0
+
+
+def _declare_convert(subcommands) -> None:
+    p = subcommands.add_parser("convert", help="a recording (BROAD, TUM-VI, EuRoC, ROS 1/2 bag, runtime log) -> .imurec.npz or MCAP")
+    p.add_argument("source", help="a recording file or folder, as --data takes")
+    p.add_argument("--out", required=True, help="FILE.imurec.npz or FILE.mcap; a folder for a source of several recordings")
+    p.add_argument("--to", choices=["imurec", "mcap"], help="default: from --out's suffix (a folder: imurec)")
+    p.add_argument("--imu-topic", help="ROS bags: the sensor_msgs/Imu topic (default: the only one)")
+    p.add_argument("--reference-topic", help="ROS bags: the reference pose topic ('' for none; default: the only one)")
+    p.add_argument("--dvl-topic", help="ROS bags: a TwistStamped DVL velocity topic (default: the only one)")
+    p.set_defaults(func=_cmd_convert)
 
 
 def _cmd_convert(args: argparse.Namespace) -> int:
@@ -204,6 +415,13 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_recover(subcommands) -> None:
+    p = subcommands.add_parser("recover", help="the recording of a run that was killed: its journal -> .imurec.npz")
+    p.add_argument("journal", help="the *.imurec.journal a killed `imuedge run` left beside log.recording")
+    p.add_argument("--out", help="default: the journal's name with .imurec.npz")
+    p.set_defaults(func=_cmd_recover)
+
+
 def _cmd_recover(args: argparse.Namespace) -> int:
     from imuedge.core.recording_file import write_recording
     from imuedge.runtime.run_recorder import recording_from_journal
@@ -216,265 +434,21 @@ def _cmd_recover(args: argparse.Namespace) -> int:
 
 
 def _stream_recording_for(args: argparse.Namespace):
-    if args.replay:  # any one recording the readers know: a project file, a ROS bag, a dataset file
-        from imuedge.train.datasets.load import find_recordings
+    if not args.replay:
+        from imuedge.firmware_sim.node_ports import simulated_sequence
 
-        found = find_recordings(args.replay)
-        if len(found) != 1:
-            raise DataError(f"--replay {args.replay}: holds {len(found)} recordings; give one")
-        path, reader = found[0]
-        return reader(path)
-    import numpy as np
+        return simulated_sequence(args.preset, args.minutes, args.seed)
+    from imuedge.train.datasets.load import find_recordings  # any one recording the readers know
 
-    from imuedge.firmware_sim.generate import simulate_sequence
-    from imuedge.firmware_sim.imu_error_model import draw_unit
-    from imuedge.firmware_sim.scenarios import scenario
-
-    sc = scenario(args.preset)
-    root = np.random.SeedSequence(args.seed)
-    unit_seed, ref_seed, seq_seed = root.spawn(3)
-    unit = draw_unit(sc.imu(), np.random.default_rng(unit_seed))
-    reference = draw_unit(sc.reference_imu(), np.random.default_rng(ref_seed)) if sc.reference_imu else None
-    return simulate_sequence(sc, args.minutes, seq_seed, unit, reference, f"{args.preset}_stream")
+    found = find_recordings(args.replay)
+    if len(found) != 1:
+        raise DataError(f"--replay {args.replay}: holds {len(found)} recordings; give one")
+    path, reader = found[0]
+    return reader(path)
 
 
-def _wait_for_bytes(link, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if link.read_available():
-            return True
-        time.sleep(0.01)
-    return False
-
-
-def _cmd_sim_stream(args: argparse.Namespace) -> int:
-    import json
-
-    from imuedge.firmware_sim.faults import FaultConfig
-    from imuedge.firmware_sim.stream import CanSink, MavlinkSink, stream_recording
-
-    if args.transport != "serial" and args.interface != "slcan-pty":  # a python-can bus: one on this computer only
-        from imuedge.core.protocol.can_interfaces import check_can_interface
-
-        check_can_interface(args.interface, "--interface")
-    recording = _stream_recording_for(args)
-    faults = FaultConfig.parse(args.faults)
-    port = None
-    if args.transport == "serial":
-        if args.device:
-            import serial
-
-            port = serial.serial_for_url(args.device, baudrate=args.baud)
-        else:
-            from imuedge.firmware_sim.pty_link import PtyLink
-
-            port = PtyLink(args.link)
-            print(f"MAVLink node on {port.slave_name} (link {args.link}); waiting for the runtime's HEARTBEAT",
-                  file=sys.stderr, flush=True)
-            if not _wait_for_bytes(port, args.wait_s):
-                print(f"imuedge sim stream: error: nothing heard on {args.link} within {args.wait_s} s", file=sys.stderr)
-                return 2
-        sink = MavlinkSink(port)
-    elif args.interface == "slcan-pty":
-        from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
-
-        port = SlcanAdapter(args.link)
-        print(f"slcan adapter on {port.link.slave_name} (link {args.link}); waiting for the host to open it",
-              file=sys.stderr, flush=True)
-        if not port.wait_open(args.wait_s):
-            print(f"imuedge sim stream: error: nobody opened {args.link} within {args.wait_s} s", file=sys.stderr)
-            return 2
-        sink = CanSink(port, args.protocol)
-    else:
-        import can
-
-        port = can.Bus(interface=args.interface, channel=args.channel)
-        sink = CanSink(port, args.protocol)
-    try:
-        stats = stream_recording(recording, sink, args.speed, faults)
-    finally:
-        time.sleep(args.linger_s)  # let the runtime drain what is in flight before the link goes away
-        (port.shutdown if hasattr(port, "shutdown") else port.close)()
-    print(json.dumps({"recording": recording.name, "samples": stats.samples, "frames_sent": stats.frames_sent,
-                      "wall_s": round(stats.wall_s, 3), "injected": stats.injected}))
-    return 0
-
-
-def _cmd_demo(args: argparse.Namespace) -> int:
-    from imuedge.demo import run_demo
-
-    run_demo(args.out, args.minutes)
-    return 0
-
-
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from imuedge.live_bench import format_bench, format_bench_markdown, run_bench
-
-    result = run_bench(args.models, args.calls, args.runtime_minutes, progress=lambda t: print(t, file=sys.stderr, flush=True),
-                       steps=not args.skip_steps, presets=tuple(args.presets.split(",")), log_variants=args.log_variants)
-    print(json.dumps(result, indent=1) if args.json else format_bench_markdown(result) if args.markdown else format_bench(result))
-    return 0
-
-
-def _number(kind, low: float, strictly: bool):
-    """An argparse type: ``kind`` (int or float), finite, > low (≥ low unless ``strictly``); a clear error otherwise."""
-    import math
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
-        if not math.isfinite(value) or not (value > low if strictly else value >= low):
-            raise argparse.ArgumentTypeError(f"{text!r}: expected a finite number {'>' if strictly else '≥'} {low:g}")
-        return value
-    return parse
-
-
-POSITIVE_INT, POSITIVE, NON_NEGATIVE, NON_NEGATIVE_INT = (_number(int, 0, True), _number(float, 0, True),
-                                                          _number(float, 0, False), _number(int, 0, False))
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="imuedge", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("demo", help="the whole pipeline in ~4 minutes: simulate, export, quantize, parity, stream over CAN, run, report")
-    p.add_argument("--out", default="out/demo", help="report folder (report.md, plots, logs)")
-    p.add_argument("--minutes", type=POSITIVE, default=3.0, help="length of each simulated dive (one is streamed in real time)")
-    p.set_defaults(func=_cmd_demo)
-
-    p = sub.add_parser("bench", help="step latency of every shipped model (eager, ONNX float/int8, floor) and the runtime end to end")
-    p.add_argument("--models", default="models")
-    p.add_argument("--calls", type=POSITIVE_INT, default=5000, help="timed steps per variant")
-    p.add_argument("--runtime-minutes", type=NON_NEGATIVE, default=10.0, help="minutes of frames per runtime run (real time); 0 skips")
-    p.add_argument("--skip-steps", action="store_true", help="only the runtime runs (each with the real-time options off and on)")
-    p.add_argument("--markdown", action="store_true", help="print the README's tables")
-    p.add_argument("--presets", default="auv,uav", choices=["auv", "uav", "auv,uav", "uav,auv"], help="which runtime runs")
-    p.add_argument("--log-variants", action="store_true",
-                   help="also run each preset with log.recording and with log.recording + log.mcap (what MCAP costs)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_bench)
-
-    p = sub.add_parser("baselines", help="classical orientation/position baselines on recordings")
-    p.add_argument("--data", required=True, help="BROAD / TUM-VI / EuRoC folder, folder of .imurec.npz, or one file")
-    p.add_argument("--rate-hz", type=POSITIVE, default=None, help="resample (anti-aliased) to this rate first")
-    p.add_argument("--json", action="store_true", help="print JSON instead of tables")
-    p.set_defaults(func=_cmd_baselines)
-
-    p = sub.add_parser("train", help="train a model from a YAML config (configs/*.yaml)")
-    p.add_argument("--config", required=True)
-    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
-                   help="override a config value (repeatable), e.g. --set model.dual_branch=false")
-    p.add_argument("--out", default=None, help="model directory (default: the config's out)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_train)
-
-    p = sub.add_parser("cv", help="cross-validate a gyro training config: leave one bias cluster / recording out")
-    p.add_argument("--config", required=True)
-    p.add_argument("--folds", default="bias-clusters", choices=["bias-clusters", "recordings"],
-                   help="bias-clusters: BROAD's power-ups (start-up rest bias); recordings: one recording each (TUM-VI rooms)")
-    p.add_argument("--seeds", type=NON_NEGATIVE_INT, nargs="+", default=[0, 1, 2])
-    p.add_argument("--max-folds", type=POSITIVE_INT, default=None, help="only the first N folds (smoke runs)")
-    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
-    p.add_argument("--out", required=True, help="folder for the fold models and cv.json (a rerun resumes there)")
-    p.add_argument("--workers", type=POSITIVE_INT, default=1, help="tasks (fold × seed) run at once, in worker processes")
-    p.add_argument("--threads-per-task", type=POSITIVE_INT, default=1,
-                   help="training threads of each task (default 1: the same results however many workers run)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_cv)
-
-    p = sub.add_parser("eval", help="the seed papers' tables: trained models beside the classical baselines")
-    p.add_argument("--model", action="extend", nargs="+", required=True,
-                   help="model directories (several after one --model, or --model repeated)")
-    p.add_argument("--data", required=True, help="recordings folder (the models' test split is used)")
-    p.add_argument("--split", choices=["test", "train", "all"], default="test")
-    p.add_argument("--plots", default=None, help="write PNG plots into this folder")
-    p.add_argument("--mcap", default=None, help="write each recording with every method's attitude as MCAP into this folder")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_eval)
-
-    p = sub.add_parser("export", help="checkpoint -> streaming ONNX model directory with manifest.json")
-    p.add_argument("--model", required=True, help="model directory written by `imuedge train`")
-    p.add_argument("--out", required=True)
-    p.add_argument("--chunks", type=POSITIVE_INT, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
-    p.add_argument("--allow-worse", action="store_true",
-                   help="export even if the model's test metric is worse than the no-model baseline (recorded in the manifest)")
-    p.add_argument("--cv", default=None, metavar="CV.json",
-                   help="a cross-validation of this model's config (`imuedge cv`): ship the pipeline that scored best "
-                        "there (network, calibration alone, or rest calibration, with its attitude filter)")
-    p.add_argument("--form", choices=["model", "calibration", "identity"], default=None,
-                   help="model: as trained; calibration: its learned calibration alone (network off); identity "
-                        "(with --cv): the rest-calibrated or raw gyro. With --cv: the best row of this form")
-    p.set_defaults(func=_cmd_export)
-
-    p = sub.add_parser("verify", help="on the vehicle: stream the model's golden vectors through every step file, "
-                                      "check them against PyTorch's outputs, time each step (no torch needed)")
-    p.add_argument("--model", required=True, help="model directory (as shipped, or unpacked from `imuedge bundle`)")
-    p.add_argument("--save-outputs", default=None, metavar="FILE.npz", help="every file's outputs, to compare machines")
-    p.add_argument("--max-frames", type=POSITIVE_INT, default=None,
-                   help="only the first N golden frames (under emulation; default: all)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_verify)
-
-    p = sub.add_parser("bundle", help="one archive that installs the runtime, a model and its config on a vehicle with no network")
-    p.add_argument("--model", required=True, help="model directory (models/*/onnx)")
-    p.add_argument("--config", required=True, help="runtime config (configs/runtime_*.yaml)")
-    p.add_argument("--platform", choices=["aarch64", "x86_64"], default="aarch64")
-    p.add_argument("--python", default="3.11", help="the vehicle's Python (major.minor), default 3.11 (Debian 12)")
-    p.add_argument("--out", required=True, help="the archive (.tar.gz)")
-    p.set_defaults(func=_cmd_bundle)
-
-    p = sub.add_parser("golden", help="add (or renew) a model directory's golden vectors (export does this itself)")
-    p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
-    p.set_defaults(func=_cmd_golden)
-
-    p = sub.add_parser("quantize", help="add an int8 twin of every streaming step (static QDQ Conv, dynamic LSTM)")
-    p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
-    p.add_argument("--calibration-data", required=True, help="recordings streamed through the float model to calibrate")
-    p.add_argument("--test-data", default=None, help="recordings for the parity figures (default: the calibration data)")
-    p.add_argument("--calibration-frames", type=POSITIVE_INT, default=20_000)
-    p.add_argument("--test-frames", type=POSITIVE_INT, default=20_000)
-    p.set_defaults(func=_cmd_quantize)
-
-    p = sub.add_parser("parity", help="exported ONNX (float, int8, streaming, sequence) against the PyTorch model")
-    p.add_argument("--model", required=True, help="model directory written by `imuedge export` (and quantize)")
-    p.add_argument("--data", required=True, help="recordings folder (the source checkpoint's test split is used)")
-    p.add_argument("--split", choices=["test", "train", "all"], default="test")
-    p.add_argument("--max-frames", type=POSITIVE_INT, default=None, help="per recording (default: whole recordings)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_parity)
-
-    p = sub.add_parser("run", help="the vehicle runtime: read IMU frames from CAN or serial, emit corrected rates and poses")
-    p.add_argument("--config", required=True, help="configs/runtime_*.yaml")
-    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
-    p.set_defaults(func=_cmd_run)
-
-    p = sub.add_parser("soak", help="the 500 Hz loop over slcan for a long time with faults injected: RSS, counts, losses")
-    p.add_argument("--model", default="models/dpi_lstm_stateful_sim_uav/onnx")
-    p.add_argument("--preset", default="uav", choices=["auv", "uav"])
-    p.add_argument("--minutes", type=POSITIVE, default=60.0, help="minutes of frames, in real time")
-    p.add_argument("--faults", default=None, help="the node's --faults (default: a mix of every kind, see imuedge/soak.py)")
-    p.add_argument("--log-disk-mb", type=POSITIVE_INT, default=8, help="size of the tmpfs the CAN log fills (root only)")
-    p.add_argument("--work", default=None, help="keep the run's files here (default: a temporary directory)")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=_cmd_soak)
-
-    p = sub.add_parser("recover", help="the recording of a run that was killed: its journal -> .imurec.npz")
-    p.add_argument("journal", help="the *.imurec.journal a killed `imuedge run` left beside log.recording")
-    p.add_argument("--out", help="default: the journal's name with .imurec.npz")
-    p.set_defaults(func=_cmd_recover)
-
-    p = sub.add_parser("convert", help="a recording (BROAD, TUM-VI, EuRoC, ROS 1/2 bag, runtime log) -> .imurec.npz or MCAP")
-    p.add_argument("source", help="a recording file or folder, as --data takes")
-    p.add_argument("--out", required=True, help="FILE.imurec.npz or FILE.mcap; a folder for a source of several recordings")
-    p.add_argument("--to", choices=["imurec", "mcap"], help="default: from --out's suffix (a folder: imurec)")
-    p.add_argument("--imu-topic", help="ROS bags: the sensor_msgs/Imu topic (default: the only one)")
-    p.add_argument("--reference-topic", help="ROS bags: the reference pose topic ('' for none; default: the only one)")
-    p.add_argument("--dvl-topic", help="ROS bags: a TwistStamped DVL velocity topic (default: the only one)")
-    p.set_defaults(func=_cmd_convert)
-
-    sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
-    p = sim.add_parser("stream", help="play the IMU (and DVL) node over CAN or serial, with optional faults")
+def _declare_sim_stream(subcommands) -> None:
+    p = subcommands.add_parser("stream", help="play the IMU (and DVL) node over CAN or serial, with optional faults")
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--preset", choices=["auv", "uav"], help="simulate a fresh sequence")
     source.add_argument("--replay", help="a recording to play (.imurec.npz, a ROS bag, a dataset file)")
@@ -493,19 +467,92 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-s", type=POSITIVE, default=60.0, help="slcan-pty: how long to wait for the host to open the link")
     p.add_argument("--linger-s", type=NON_NEGATIVE, default=0.5)
     p.set_defaults(func=_cmd_sim_stream)
-    p = sim.add_parser("generate", help="write simulated recordings with all truth, and split.json")
-    p.add_argument("--preset", choices=["auv", "uav"], required=True)
-    p.add_argument("--sequences", type=POSITIVE_INT, default=None, help="default: 33 for auv (the UGDN-like set), 12 for uav")
-    p.add_argument("--test-sequences", type=NON_NEGATIVE_INT, default=None, help="held out for test (default: 9 auv, 3 uav)")
-    p.add_argument("--minutes", type=POSITIVE, default=None, help="per sequence (default: 10 auv, 3 uav)")
-    p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_cmd_sim_generate)
-    p = sim.add_parser("allan", help="static run of an IMU preset: Allan deviation measured against the model")
-    p.add_argument("--imu", default="mems_100hz", help="mems_100hz, mpu9250_500hz or fog_sins_100hz")
-    p.add_argument("--hours", type=POSITIVE, default=6.0)
-    p.add_argument("--seed", type=NON_NEGATIVE_INT, default=0)
-    p.set_defaults(func=_cmd_sim_allan)
+
+
+def _cmd_sim_stream(args: argparse.Namespace) -> int:
+    from imuedge.firmware_sim.faults import FaultConfig
+    from imuedge.firmware_sim.node_ports import close_node_port, open_node_port
+    from imuedge.firmware_sim.stream import stream_recording
+
+    recording = _stream_recording_for(args)
+    faults = FaultConfig.parse(args.faults)
+    sink, port = open_node_port(args.transport, args.interface, args.channel, args.link, args.device, args.baud,
+                                args.protocol, args.wait_s, say=lambda line: print(line, file=sys.stderr, flush=True))
+    try:
+        stats = stream_recording(recording, sink, args.speed, faults)
+    finally:
+        time.sleep(args.linger_s)  # let the runtime drain what is in flight before the link goes away
+        close_node_port(port)
+    print(json.dumps({"recording": recording.name, "samples": stats.samples, "frames_sent": stats.frames_sent,
+                      "wall_s": round(stats.wall_s, 3), "injected": stats.injected}))
+    return 0
+
+
+def _declare_demo(subcommands) -> None:
+    p = subcommands.add_parser("demo", help="the whole pipeline in ~4 minutes: simulate, export, quantize, parity, "
+                                           "stream over CAN, run, report")
+    p.add_argument("--out", default="out/demo", help="report folder (report.md, plots, logs)")
+    p.add_argument("--minutes", type=POSITIVE, default=3.0, help="length of each simulated dive (one is streamed in real time)")
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from imuedge.demo import run_demo
+
+    run_demo(args.out, args.minutes)
+    return 0
+
+
+def _declare_bench(subcommands) -> None:
+    p = subcommands.add_parser("bench", help="step latency of every shipped model (eager, ONNX float/int8, floor) "
+                                            "and the runtime end to end")
+    p.add_argument("--models", default="models")
+    p.add_argument("--calls", type=POSITIVE_INT, default=5000, help="timed steps per variant")
+    p.add_argument("--runtime-minutes", type=NON_NEGATIVE, default=10.0, help="minutes of frames per runtime run (real time); 0 skips")
+    p.add_argument("--skip-steps", action="store_true", help="only the runtime runs (each with the real-time options off and on)")
+    p.add_argument("--markdown", action="store_true", help="print the README's tables")
+    p.add_argument("--presets", type=_presets, default=("auv", "uav"), metavar="auv,uav", help="which runtime runs (default: both)")
+    p.add_argument("--log-variants", action="store_true",
+                   help="also run each preset with log.recording and with log.recording + log.mcap (what MCAP costs)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_bench)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from imuedge.live_bench import format_bench, format_bench_markdown, run_bench
+
+    result = run_bench(args.models, args.calls, args.runtime_minutes, progress=lambda t: print(t, file=sys.stderr, flush=True),
+                       steps=not args.skip_steps, presets=args.presets, log_variants=args.log_variants)
+    print(json.dumps(result, indent=1) if args.json else format_bench_markdown(result) if args.markdown else format_bench(result))
+    return 0
+
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="imuedge", description=DESCRIPTION, epilog=COMMON_FLOWS,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"imuedge {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _declare_demo(sub)
+    _declare_bench(sub)
+    _declare_baselines(sub)
+    _declare_train(sub)
+    _declare_cv(sub)
+    _declare_eval(sub)
+    _declare_export(sub)
+    _declare_verify(sub)
+    _declare_bundle(sub)
+    _declare_golden(sub)
+    _declare_quantize(sub)
+    _declare_parity(sub)
+    _declare_run(sub)
+    _declare_soak(sub)
+    _declare_recover(sub)
+    _declare_convert(sub)
+    sim = sub.add_parser("sim", help="the simulated IMU/DVL firmware").add_subparsers(dest="sim_command", required=True)
+    _declare_sim_stream(sim)
+    _declare_sim_generate(sim)
+    _declare_sim_allan(sim)
     return parser
 
 

@@ -11,10 +11,8 @@ cd "$(dirname "$0")/.."
 PYTHON=${1:-.venv/bin/python}
 ROOT=${ARM64_ROOT:-/var/tmp/imuedge-arm64root}
 OUT=out/arm64
-# the mirror apt uses here (deb822 "URIs:" or one-line "deb" entries; not comments, not the security archive)
-MIRROR=${DEBIAN_MIRROR:-$(grep -hE '^(URIs:|deb )' /etc/apt/sources.list.d/* /etc/apt/sources.list 2>/dev/null \
-  | grep -v security | grep -oE 'https?://[^ ]+' | head -1 || true)}
-MIRROR=${MIRROR:-http://deb.debian.org/debian}
+# the Debian archive this machine's apt uses (its sources, read as apt does); DEBIAN_MIRROR overrides it
+MIRROR=${DEBIAN_MIRROR:-$(python3 scripts/apt_debian_mirror.py bookworm)} || { echo "arm64_check: FAILED: no Debian mirror (above)" >&2; exit 1; }
 # golden frames per model under qemu, where a step costs 50-500x what it does here (all of them: x86 and install.sh);
 # a window-form model recomputes 40 frames per step (700 us here, ~0.35 s emulated): fewer
 EMULATED_FRAMES=${EMULATED_FRAMES:-1000}
