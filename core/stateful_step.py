@@ -1,4 +1,5 @@
-"""A streaming step with its state fed back: the one copy of that loop (runtime, export and bench use it).
+"""A streaming step with its state fed back: the one copy of that step (runtime, export and bench use it), and the
+one offline loop that streams a recording through it (``stream_through``: export, quantize, parity, verify).
 
 Everything a call touches is allocated once, here, and bound to the session with onnxruntime's IOBinding:
 the frame input, every model output, and the state in two buffers, A and B. Binding 0 reads state A and
@@ -12,6 +13,9 @@ keeps a value copies it (the runtime copies each sample's row out at once).
 """
 
 from __future__ import annotations
+
+import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -79,3 +83,33 @@ class StatefulStep:
 
 def _bind_output(binding, name: str, buffer: np.ndarray) -> None:
     binding.bind_output(name, "cpu", 0, buffer.dtype, list(buffer.shape), buffer.ctypes.data)
+
+
+class StreamedOutputs(NamedTuple):
+    outputs: dict[str, np.ndarray]  # output name → (N − N mod T, width)
+    feeds: list[dict]  # the step's inputs kept every ``keep_feeds_every_frames`` (quantization's calibration)
+    call_us: np.ndarray | None  # µs per call, where timed
+
+
+def stream_through(session, manifest: Manifest, imu: np.ndarray, chunk_frames: int,
+                   keep_feeds_every_frames: int | None = None, timed: bool = False) -> StreamedOutputs:
+    """(N, 6) frames through a step of T = ``chunk_frames``, state carried, every output collected (the tail that
+    does not fill a chunk is dropped): the offline loop of export, quantize, parity, golden vectors and verify."""
+    imu = np.ascontiguousarray(imu, dtype=np.float32)
+    step = StatefulStep(session, manifest, chunk_frames)
+    frames = len(imu) - len(imu) % chunk_frames
+    outputs = {n: np.empty((frames, spec.width), np.float32) for n, spec in manifest.outputs.items()}
+    call_us = np.empty(frames // chunk_frames) if timed else None
+    keep_every_chunks = max(1, (keep_feeds_every_frames or 1) // chunk_frames)
+    feeds = []
+    for index, start in enumerate(range(0, frames, chunk_frames)):
+        block = imu[None, start:start + chunk_frames]
+        if keep_feeds_every_frames and index % keep_every_chunks == 0:
+            feeds.append({**{k: v.copy() for k, v in step.state().items()}, IMU_INPUT: block})  # step's buffers are reused
+        began_ns = time.perf_counter_ns()
+        values = step.run(block)
+        if call_us is not None:
+            call_us[index] = (time.perf_counter_ns() - began_ns) / 1e3
+        for name, value in zip(step.output_names, values):
+            outputs[name][start:start + chunk_frames] = value[0]
+    return StreamedOutputs(outputs, feeds, call_us)

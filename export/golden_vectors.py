@@ -23,7 +23,7 @@ from imuedge.core.golden_file import GOLDEN_FILE, INPUT_KEY, output_key, read_go
 from imuedge.core.manifest import FileEntry, FileRole
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
-from imuedge.export.streaming_run import stream_outputs
+from imuedge.core.stateful_step import stream_through
 
 GOLDEN_SEED = 20261215
 REST_S, FLIGHT_S = 2.0, 8.0  # the rest window is 1 s (REST_WINDOW_S); the quadrotor is at full speed after ~3 s
@@ -65,7 +65,7 @@ def int8_tolerances(directory: ModelDirectory, imu: np.ndarray, reference: dict[
     for name, entry in manifest.files.items():
         if entry.role is not FileRole.STREAMING_STEP_INT8:
             continue
-        outputs = stream_outputs(open_session(directory.path / name), manifest, imu, entry.chunk_frames)[0]
+        outputs = stream_through(open_session(directory.path / name), manifest, imu, entry.chunk_frames).outputs
         measured = (entry.parity_vs_float or {}).get("outputs", {})
         out[name] = {o: max(FLOAT_TOLERANCE, INT8_MARGIN * max(float(np.max(np.abs(v - reference[o][:len(v)]))),
                                                                float(measured.get(o, {}).get("max_abs", 0.0))))

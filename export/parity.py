@@ -26,10 +26,10 @@ from imuedge.core.manifest import IMU_INPUT, FileRole, ModelForm, ModelKind
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
 from imuedge.core.recording import Recording
+from imuedge.core.stateful_step import stream_through
 from imuedge.core.window_increments import RESIDUAL_OUTPUTS, apply_corrections
 from imuedge.export.dpi_onnx import dpi_graph, dpi_output_names
 from imuedge.export.quantize import output_errors
-from imuedge.export.streaming_run import stream_outputs
 from imuedge.train.baselines.evaluate import integrate_from_reference
 from imuedge.train.checkpoint import load_model
 from imuedge.train.dpi_data import reference_velocity_m_s
@@ -161,7 +161,7 @@ def _recording_parity(model, checkpoint, directory, sessions, recording: Recordi
     outputs = {REFERENCE: pytorch_outputs(model, checkpoint, imu)}
     for label, (session, chunk) in sessions.items():
         outputs[label] = (_onnx_sequence_outputs(session, directory, imu) if chunk is None
-                          else stream_outputs(session, directory.manifest, imu, chunk)[0])
+                          else stream_through(session, directory.manifest, imu, chunk).outputs)
     warmup = directory.manifest.warmup_frames
     errors = {label: output_errors(out, outputs[REFERENCE], warmup) for label, out in outputs.items() if label != REFERENCE}
     if checkpoint["kind"] == ModelKind.DPI_LSTM:

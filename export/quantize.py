@@ -21,8 +21,8 @@ from imuedge.core.errors import ModelError
 from imuedge.core.manifest import FileEntry, FileRole, ModelKind
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
+from imuedge.core.stateful_step import stream_through
 from imuedge.export.golden_vectors import renew_int8_tolerances
-from imuedge.export.streaming_run import stream_outputs
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.training_data import model_input
 
@@ -123,13 +123,13 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
             float_session = open_session(float_path)
             # dynamic quantization needs no ranges: with no static ops there is nothing to calibrate (streaming the
             # window DPI-LSTM's 810k training frames for nothing took 10 minutes per step file)
-            feeds = ([f for x in calibration for f in stream_outputs(float_session, manifest, x, chunk, keep_every)[1]]
+            feeds = ([f for x in calibration for f in stream_through(float_session, manifest, x, chunk, keep_every).feeds]
                      if static_ops else [])
             _quantize_step(float_path, int8_path, feeds, static_ops)
             onnx.checker.check_model(str(int8_path), full_check=True)
             int8_session = open_session(int8_path)
-            reference = _concat([stream_outputs(float_session, manifest, x, chunk)[0] for x in tests])
-            quantized = _concat([stream_outputs(int8_session, manifest, x, chunk)[0] for x in tests])
+            reference = _concat([stream_through(float_session, manifest, x, chunk).outputs for x in tests])
+            quantized = _concat([stream_through(int8_session, manifest, x, chunk).outputs for x in tests])
             added[int8_path.name] = FileEntry(
                 FileRole.STREAMING_STEP_INT8, chunk_frames=chunk, quantized_from=float_path.name,
                 static_qdq_ops=tuple(static_ops), dynamic_ops=tuple(DYNAMIC_OPS),

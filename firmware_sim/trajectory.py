@@ -18,10 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.constants import GRAVITY_WORLD_M_S2
 from imuedge.core.rotations import quat_conjugate, quat_multiply, quat_rotate, quat_sign_continuity, so3_log
-
-GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
 
 
 @dataclass

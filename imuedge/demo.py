@@ -62,10 +62,10 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     from imuedge.core.model_directory import open_model_directory
     from imuedge.core.onnx_session import open_session
     from imuedge.core.recording_file import read_recording, write_recording
+    from imuedge.core.stateful_step import stream_through
     from imuedge.export.export_model_dir import export_model_dir
     from imuedge.export.parity import format_parity_report, parity_report
     from imuedge.export.quantize import quantize_model_dir
-    from imuedge.export.streaming_run import stream_outputs
     from imuedge.firmware_sim.generate import simulate_held_out
     from imuedge.firmware_sim.stream import wire_values
     from imuedge.live_session import stream_into_runtime
@@ -97,7 +97,7 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     conventions = directory.manifest.input_conventions
     imu = model_input(dive, conventions.rest_calibration, conventions.rest_window_s).imu
     int8_step = open_session(directory.step_file(1, "int8"))
-    int8 = stream_outputs(int8_step, directory.manifest, imu, 1)[0]["gyr_corrected_rad_s"]
+    int8 = stream_through(int8_step, directory.manifest, imu, 1).outputs["gyr_corrected_rad_s"]
     by_index = dict(zip(runtime_rec.extras["sample_index"].astype(int), runtime_rec.extras["rate_out_rad_s"]))
     runtime_rates = np.array([by_index.get(k, np.full(3, np.nan)) for k in range(dive.n_samples)])
     missing = int(np.isnan(runtime_rates[:, 0]).sum())

@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from imuedge.core.attitude_step import rotate
+from imuedge.core.dpi_pose import DpiPose
 from imuedge.core.window_increments import WindowPreintegrator, apply_corrections
-from imuedge.runtime.dpi_pose import DpiPose
 
 
 class Navigator:

@@ -12,7 +12,6 @@ failure names the file and the output.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,7 @@ from imuedge.core.golden_file import read_golden
 from imuedge.core.manifest import FileRole
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
-from imuedge.core.stateful_step import StatefulStep
+from imuedge.core.stateful_step import stream_through
 
 _PRECISION = {FileRole.STREAMING_STEP: "float", FileRole.STREAMING_STEP_INT8: "int8"}
 
@@ -31,18 +30,8 @@ _PRECISION = {FileRole.STREAMING_STEP: "float", FileRole.STREAMING_STEP_INT8: "i
 def _stream_timed(directory: ModelDirectory, name: str, imu: np.ndarray, chunk: int
                   ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """({output: [frames, width]}, µs per call) for ``imu`` streamed through one step file, state carried."""
-    manifest = directory.manifest
-    step = StatefulStep(open_session(directory.path / name), manifest, chunk)
-    frames = len(imu) - len(imu) % chunk
-    outputs = {o: np.empty((frames, s.width), np.float32) for o, s in manifest.outputs.items()}
-    call_us = np.empty(frames // chunk)
-    for index, start in enumerate(range(0, frames, chunk)):
-        began = time.perf_counter_ns()
-        values = step.run(imu[None, start:start + chunk])
-        call_us[index] = (time.perf_counter_ns() - began) / 1e3
-        for o, value in zip(step.output_names, values):
-            outputs[o][start:start + chunk] = value[0]
-    return outputs, call_us
+    streamed = stream_through(open_session(directory.path / name), directory.manifest, imu, chunk, timed=True)
+    return streamed.outputs, streamed.call_us
 
 
 def _tolerances(name: str, role: FileRole, record: dict[str, Any], outputs: list[str]) -> dict[str, float]:

@@ -225,13 +225,13 @@ def test_residual_dpi_runtime_pose_equals_offline_composition(residual_dpi_model
     import can
     import torch
 
+    from imuedge.core.dpi_pose import DpiPose
     from imuedge.core.model_directory import open_model_directory
     from imuedge.core.rest_calibration import check_rest
     from imuedge.core.rotations import level_from_accelerometer
     from imuedge.core.window_increments import apply_corrections
     from imuedge.export.parity import source_checkpoint
     from imuedge.firmware_sim.stream import CanSink, stream_recording
-    from imuedge.runtime.dpi_pose import DpiPose
     from imuedge.train.checkpoint import load_model
     from imuedge.train.preintegration import imu_increments
     from imuedge.train.training_data import model_input

@@ -154,29 +154,28 @@ def test_after_a_gap_that_resets_the_state_every_output_is_stamped_with_its_own_
 
 def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording, clean_run, tmp_path, monkeypatch):
     """A step that raises, and one that misses its deadline: that sample carries the rest-calibrated raw
-    gyro, flagged; the stream goes on and later outputs are the model's again."""
-    import time
+    gyro, flagged; the stream goes on and later outputs are the model's again. The slow step is told by the
+    estimator's clock (the step "took" a second), not by a sleep racing a deadline on a shared machine."""
+    from time import perf_counter_ns
 
-    from imuedge.runtime import model_stepper
+    from imuedge.runtime import estimator as estimator_module
+    from imuedge.runtime.model_stepper import ModelStepper
 
     calls = {"n": 0}
-    real_run = None
+    clock_ahead_ns = {"ns": 0}
+    real_step = ModelStepper.step
 
-    def flaky_run(self, binding, run_options=None):
-        if str(self._model_path).endswith("model.onnx"):  # live T = 1 steps only (the rest window is caught up in T = 10 chunks)
-            calls["n"] += 1
-            if calls["n"] == 1100:  # 1 warm-up step at load, then live samples from 15 s: this is t ≈ 26 s
-                raise RuntimeError("injected step failure")
-            if calls["n"] == 1200:
-                time.sleep(0.2)  # twenty 10-ms sample periods
-        return real_run(self, binding, run_options)
+    def flaky_step(self, gyr, acc):
+        calls["n"] += 1  # T = 1 steps: the live samples from 15 s (the rest window is caught up in T = 10 chunks)
+        if calls["n"] == 1100:  # t ≈ 26 s
+            raise RuntimeError("injected step failure")
+        outputs = real_step(self, gyr, acc)
+        if calls["n"] == 1200:  # t ≈ 27 s: this step took a second on the estimator's clock
+            clock_ahead_ns["ns"] += 1_000_000_000
+        return outputs
 
-    import onnxruntime
-
-    real_run = onnxruntime.InferenceSession.run_with_iobinding
-    monkeypatch.setattr(onnxruntime.InferenceSession, "run_with_iobinding", flaky_run)
-    # 100 ms: the injected 200-ms stall misses it, while a shared machine's own stalls (8 ms seen under load,
-    # once > 15 ms on the first live step after the rest catch-up) do not
+    monkeypatch.setattr(ModelStepper, "step", flaky_step)
+    monkeypatch.setattr(estimator_module, "perf_counter_ns", lambda: perf_counter_ns() + clock_ahead_ns["ns"])
     summary, out, _ = _run_can(recording, tmp_path, "", "faults-step", deadline_s=0.1)
     health = summary["health"]
     assert health["step_failed"] == 1 and health["deadline_miss"] >= 1 and health["fallback_steps"] >= 2
@@ -186,7 +185,6 @@ def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording
     raw_calibrated = out.gyr_rad_s[fallback] - np.asarray(summary["rest_bias_rad_s"])
     np.testing.assert_allclose(out.extras["rate_out_rad_s"][fallback], raw_calibrated, atol=1e-12)
     _assert_recovered(out, clean_run)
-    assert model_stepper.ModelStepper  # the stepper module was the one patched through onnxruntime
 
 
 def test_nan_and_garbage_over_mavlink_are_counted_and_skipped(tmp_path):

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from imuedge.core.constants import GRAVITY_WORLD_M_S2
 from imuedge.core.recording_file import read_recording
 from imuedge.core.rotations import integrate_rates, quat_angle_rad, quat_conjugate, quat_multiply, quat_rotate
 from imuedge.firmware_sim.allan import allan_deviation, expected_allan_deviation
@@ -17,7 +18,6 @@ from imuedge.firmware_sim.dvl import simulate_dvl
 from imuedge.firmware_sim.imu_error_model import SensorUnit, draw_unit, measure
 from imuedge.firmware_sim.imu_presets import mpu9250_500hz
 from imuedge.firmware_sim.quadrotor_trajectory import quadrotor_trajectory
-from imuedge.firmware_sim.trajectory import GRAVITY_WORLD_M_S2
 
 TEN_MINUTES_S = 600.0
 

@@ -31,7 +31,7 @@ def test_every_shipped_model_verifies_on_this_machine(name):
     precisions = {(r["precision"], r["chunk_frames"]) for r in report["files"]}
     assert {("float", 1), ("float", 10), ("int8", 1), ("int8", 10)} <= precisions
     for row in report["files"]:
-        assert row["frames"] >= 1500 and row["call_p50_us"] > 0
+        assert row["frames"] >= 1500 and row["call_p50_us"] <= row["call_p99_us"] < 1e6  # a timing per call, in µs
         if row["precision"] == "float":
             assert max(row["max_abs_error"].values()) <= 1e-5
 

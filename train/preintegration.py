@@ -18,10 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.constants import GRAVITY_WORLD_M_S2
+from imuedge.core.dpi_pose import DpiPose
 from imuedge.core.rotations import integrate_rates, quat_conjugate, quat_multiply, quat_rotate
-
-GRAVITY_WORLD_M_S2 = np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
 
 
 @dataclass
@@ -72,12 +71,8 @@ def compose_increments(q0, v0_m_s, p0_m, increments: Increments) -> tuple[np.nda
     """Navigation equations over consecutive windows → (quat, velocity, position) at each window end."""
     m = len(increments.dt_s)
     quats, vels, poss = np.empty((m, 4)), np.empty((m, 3)), np.empty((m, 3))
-    q, v, p = np.asarray(q0, float), np.asarray(v0_m_s, float), np.asarray(p0_m, float)
+    pose = DpiPose(q0, velocity_m_s=v0_m_s, position_m=p0_m)
     for i in range(m):
-        dt = increments.dt_s[i]
-        p = p + v * dt + 0.5 * GRAVITY_WORLD_M_S2 * dt**2 + quat_rotate(q, increments.dp_m[i])
-        v = v + GRAVITY_WORLD_M_S2 * dt + quat_rotate(q, increments.dv_m_s[i])
-        q = quat_multiply(q, increments.dq[i])
-        q = q / np.linalg.norm(q)
-        quats[i], vels[i], poss[i] = q, v, p
+        pose.compose(increments.dq[i], increments.dv_m_s[i], increments.dp_m[i], increments.dt_s[i])
+        quats[i], vels[i], poss[i] = pose.quat, pose.velocity_m_s, pose.position_m
     return quats, vels, poss

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.constants import GRAVITY_WORLD_M_S2
 from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
 from imuedge.core.rotations import quat_rotate
@@ -39,7 +39,7 @@ def strapdown_positions_m(recording: Recording, q_est: np.ndarray, acc_m_s2: np.
     out = np.full((n, 3), np.nan)
     if recording.pos_ref_m is None or not np.all(np.isfinite(recording.pos_ref_m[k0])):
         return out
-    acc_world = quat_rotate(q_est[k0:], acc_m_s2[k0:]) + np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
+    acc_world = quat_rotate(q_est[k0:], acc_m_s2[k0:]) + GRAVITY_WORLD_M_S2
     dt = np.diff(recording.t_s[k0:])[:, None]
     vel = np.empty_like(acc_world)
     vel[0] = initial_velocity_m_s(recording, k0)

@@ -1,17 +1,15 @@
 """Compose DPI-LSTM's window increments into a pose with the navigation equations (numpy, no torch).
 
-R_k = R_s ΔR,  v_k = v_s + g Δt + R_s Δv,  p_k = p_s + v_s Δt + ½ g Δt² + R_s Δp   (ENU, g = −9.81 ẑ)
-— the same composition ``imuedge eval`` scores the model with (Forster et al. 2017).
-"""
+R_k = R_s ΔR,  v_k = v_s + g Δt + R_s Δv,  p_k = p_s + v_s Δt + ½ g Δt² + R_s Δp   (world z up, g = −9.80665 ẑ)
+(Forster et al. 2017): the one composition, per window on the vehicle (``runtime/navigators.py``) and over a
+whole recording offline (``train/preintegration.compose_increments``, what ``imuedge eval`` scores)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from imuedge.core.constants import STANDARD_GRAVITY_M_S2
+from imuedge.core.constants import GRAVITY_WORLD_M_S2
 from imuedge.core.rotations import quat_multiply, quat_rotate
-
-GRAVITY_ENU_M_S2 = np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
 
 
 class DpiPose:
@@ -24,7 +22,7 @@ class DpiPose:
         dq = np.asarray(dq_wxyz, float)
         dq = dq / np.linalg.norm(dq)
         rotated_dv, rotated_dp = quat_rotate(self.quat, np.asarray(dv_m_s, float)), quat_rotate(self.quat, np.asarray(dp_m, float))
-        self.position_m += self.velocity_m_s * dt_s + 0.5 * GRAVITY_ENU_M_S2 * dt_s**2 + rotated_dp
-        self.velocity_m_s += GRAVITY_ENU_M_S2 * dt_s + rotated_dv
+        self.position_m += self.velocity_m_s * dt_s + 0.5 * GRAVITY_WORLD_M_S2 * dt_s**2 + rotated_dp
+        self.velocity_m_s += GRAVITY_WORLD_M_S2 * dt_s + rotated_dv
         self.quat = quat_multiply(self.quat, dq)
         self.quat /= np.linalg.norm(self.quat)
