@@ -28,9 +28,18 @@ def simulated_sequence(preset: str, minutes: float, seed: int) -> Recording:
     return simulate_sequence(sc, minutes, seq_seed, unit, reference, f"{preset}_stream")
 
 
+def check_node_port(transport: str, interface: str) -> None:
+    """Before anything is simulated or opened: a python-can bus must be one on this computer (ConfigError)."""
+    if transport != "serial" and interface != "slcan-pty":
+        from imuedge.core.protocol.can_interfaces import check_can_interface
+
+        check_can_interface(interface, "--interface")
+
+
 def open_node_port(transport: str, interface: str, channel: str, link: str, device: str | None, baud: int,
                    protocol: str, wait_s: float, say: Callable[[str], None]):
     """(sink, port) for the node, ready to stream; TransportError when nobody came within ``wait_s``."""
+    check_node_port(transport, interface)
     if transport == "serial":
         if device:
             import serial
@@ -56,9 +65,6 @@ def open_node_port(transport: str, interface: str, channel: str, link: str, devi
         return CanSink(port, protocol), port
     import can
 
-    from imuedge.core.protocol.can_interfaces import check_can_interface
-
-    check_can_interface(interface, "--interface")  # a python-can bus: one on this computer only
     port = can.Bus(interface=interface, channel=channel)
     return CanSink(port, protocol), port
 

@@ -471,9 +471,10 @@ def _declare_sim_stream(subcommands) -> None:
 
 def _cmd_sim_stream(args: argparse.Namespace) -> int:
     from imuedge.firmware_sim.faults import FaultConfig
-    from imuedge.firmware_sim.node_ports import close_node_port, open_node_port
+    from imuedge.firmware_sim.node_ports import check_node_port, close_node_port, open_node_port
     from imuedge.firmware_sim.stream import stream_recording
 
+    check_node_port(args.transport, args.interface)
     recording = _stream_recording_for(args)
     faults = FaultConfig.parse(args.faults)
     sink, port = open_node_port(args.transport, args.interface, args.channel, args.link, args.device, args.baud,

@@ -69,6 +69,7 @@ def _index_reachable() -> bool:
     return probe.returncode == 0
 
 
+@pytest.mark.slow
 def test_an_x86_64_bundle_installs_offline_and_verifies(tmp_path):
     if not _index_reachable():
         pytest.skip("no package index reachable: building a bundle fetches the vehicle's wheels once")

@@ -34,6 +34,7 @@ stop: {{idle_exit_s: 30}}
     return config
 
 
+@pytest.mark.slow
 def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp_path):
     from imuedge.core.recording_file import read_recording
     from imuedge.core.recording_journal import read_journal

@@ -33,6 +33,7 @@ def test_summary_is_the_mean_and_spread_over_runs_and_per_fold():
     assert s["per_fold_mean"] == {"a": 2.0, "b": 5.0}
 
 
+@pytest.mark.slow
 def test_a_tiny_cross_validation_trains_each_fold_and_prints_its_table(miscalibrated_gyro_dir, tmp_path, capsys):
     from imuedge.cli import main
 
@@ -63,6 +64,7 @@ def _tiny_cv_config(data_dir, kind: str = "gyro_calibration"):
                            optim=OptimConfig(steps=3, batch_sequences=2, sequence_frames=1024, validate_every_steps=1))
 
 
+@pytest.mark.slow
 def test_worker_processes_give_the_serial_metrics_and_a_rerun_resumes_only_what_is_missing(miscalibrated_gyro_dir, tmp_path):
     from imuedge.train.cross_validation import cross_validate, make_folds
 
@@ -90,6 +92,7 @@ def test_worker_processes_give_the_serial_metrics_and_a_rerun_resumes_only_what_
     assert resumed["summary"] == parallel["summary"]
 
 
+@pytest.mark.slow
 def test_a_task_that_fails_is_reported_with_its_error_and_the_rest_still_summarised(miscalibrated_gyro_dir, tmp_path):
     import dataclasses
 

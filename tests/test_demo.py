@@ -7,6 +7,7 @@ import pytest
 pytest.importorskip("torch")
 
 
+@pytest.mark.slow
 def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
     from imuedge.cli import main
 

@@ -17,6 +17,7 @@ def _write_gyro_config(path, data_dir, out):
         "optim: {steps: 3, batch_sequences: 2, sequence_frames: 1024, restart_period_steps: 10}\n")
 
 
+@pytest.mark.slow
 def test_train_then_eval_prints_tables_4_to_6_and_writes_plots(tiny_auv_dir, tmp_path, capsys):
     config = tmp_path / "tiny.yaml"
     _write_gyro_config(config, tiny_auv_dir, tmp_path / "model")
@@ -30,6 +31,7 @@ def test_train_then_eval_prints_tables_4_to_6_and_writes_plots(tiny_auv_dir, tmp
     assert {"orientation_error_auv_002.png", "trajectory_auv_002.png", "orientation_error_cdf.png"} <= names
 
 
+@pytest.mark.slow
 def test_eval_json_has_dvl_rows_for_sins_and_the_model(tiny_auv_dir, tmp_path, capsys):
     config = tmp_path / "tiny.yaml"
     _write_gyro_config(config, tiny_auv_dir, tmp_path / "model")

@@ -116,6 +116,7 @@ def _check_parity(result, out):
     return manifest
 
 
+@pytest.mark.slow
 def test_parity_of_a_ugdn_trained_here(tiny_auv_dir, tmp_path, capsys):
     from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
     from imuedge.train.train_gyro import train_gyro
@@ -129,6 +130,7 @@ def test_parity_of_a_ugdn_trained_here(tiny_auv_dir, tmp_path, capsys):
     assert "model.sequence.onnx" in manifest["files"] and "model.T10.int8.onnx" in manifest["files"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("form", ["stateful", "window"])
 def test_parity_of_a_dpi_lstm_trained_here(tiny_uav_dir, tmp_path, capsys, form):
     from imuedge.train.config_schema import DataConfig, DpiModelConfig, DpiOptimConfig, DpiTrainConfig

@@ -86,6 +86,7 @@ def clean_can(recording, tmp_path_factory):
     return _run_virtual(recording, tmp_path_factory.mktemp("clean"), "fuzz-clean", fuzz=False)
 
 
+@pytest.mark.slow
 def test_fuzzed_can_frames_through_the_loop(recording, clean_can, tmp_path):
     summary, out, port = _run_virtual(recording, tmp_path, "fuzz-can", fuzz=True)
     health = summary["health"]
@@ -96,6 +97,7 @@ def test_fuzzed_can_frames_through_the_loop(recording, clean_can, tmp_path):
     np.testing.assert_allclose(_tail_rates(out), _tail_rates(clean_can[1]), atol=1e-5, rtol=0)
 
 
+@pytest.mark.slow
 def test_fuzzed_slcan_lines_through_the_loop(recording, clean_can, tmp_path):
     """Random lines and bytes from the adapter (frame-like lines with random ids, DLCs and digits, random
     printable runs, lines with no terminator) between the good frames, over a real pty."""
@@ -170,6 +172,7 @@ def _run_mavlink(recording, tmp_path, fuzz: bool):
     return summary, loop.recording(), sink
 
 
+@pytest.mark.slow
 def test_fuzzed_mavlink_bytes_through_the_loop(recording, tmp_path):
     _, clean, _ = _run_mavlink(recording, tmp_path / "clean", fuzz=False)
     summary, out, sink = _run_mavlink(recording, tmp_path / "fuzz", fuzz=True)

@@ -276,6 +276,7 @@ def test_log_mcap_without_a_recording_is_refused():
         LogConfig(mcap="run.mcap")
 
 
+@pytest.mark.slow
 def test_eval_writes_each_methods_attitude_as_mcap(tiny_auv_dir, tmp_path, capsys):
     pytest.importorskip("torch")
     from imuedge.train.datasets.load import iter_recordings
@@ -292,6 +293,7 @@ def test_eval_writes_each_methods_attitude_as_mcap(tiny_auv_dir, tmp_path, capsy
     assert "/eval/ugdn/pose" in topics
 
 
+@pytest.mark.slow
 def test_eval_of_a_dpi_model_writes_each_methods_pose_at_the_window_ends(tiny_uav_dir, tmp_path, capsys):
     pytest.importorskip("torch")
     from imuedge.train.datasets.load import iter_recordings

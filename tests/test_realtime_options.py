@@ -30,6 +30,7 @@ def test_an_option_that_cannot_be_applied_is_a_warning_and_the_rest_still_apply(
     assert any("realtime.cpu not applied" in r.getMessage() for r in caplog.records)
 
 
+@pytest.mark.slow
 def test_busy_polling_over_slcan_gives_the_same_outputs_as_sleeping(tmp_path):
     pytest.importorskip("onnxruntime")
     from runtime_harness import SHIPPED_AUV_MODEL, auv_recording, loop_on_slcan_pty

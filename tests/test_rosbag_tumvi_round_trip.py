@@ -58,6 +58,7 @@ def test_room2_from_a_ros2_bag_equals_the_csv_reader(room2_bag):
     np.testing.assert_allclose(from_bag.pos_ref_m[valid], from_csv.pos_ref_m[valid], atol=1e-6)
 
 
+@pytest.mark.slow
 def test_eval_on_the_bag_prints_the_csv_table(room2_bag):
     from imuedge.train.evaluate_models import evaluate_models
 

@@ -75,6 +75,7 @@ def test_virtual_can_runtime_equals_offline_model_with_dvl_position(tmp_path):
     assert np.all(np.isfinite(out.extras["position_out_m"][-1])) and np.any(out.extras["position_out_m"][-1] != 0)
 
 
+@pytest.mark.slow
 def test_slcan_on_a_pty_across_processes_at_500_hz_loses_nothing(uav_model_500hz, uav_recording_10s, tmp_path):
     link = tmp_path / "slcan"
     replay = save(uav_recording_10s, tmp_path / "uav.imurec.npz")
@@ -93,6 +94,7 @@ def test_slcan_on_a_pty_across_processes_at_500_hz_loses_nothing(uav_model_500hz
     print("500 Hz slcan latency (µs):", summary["latency_us"])
 
 
+@pytest.mark.slow
 def test_mavlink_on_a_pty_across_processes(uav_model_500hz, uav_recording_10s, tmp_path):
     link = tmp_path / "mavlink"
     replay = save(uav_recording_10s, tmp_path / "uav.imurec.npz")
@@ -109,6 +111,7 @@ def test_mavlink_on_a_pty_across_processes(uav_model_500hz, uav_recording_10s, t
                             uav_recording_10s.n_samples)
 
 
+@pytest.mark.slow
 def test_python_can_log_replayed_by_can_player_into_slcan_is_processed(tmp_path):
     """A log written by python-can's writer, replayed with ``python -m can.player`` into slcan on a pty."""
     import subprocess
@@ -142,6 +145,7 @@ def test_python_can_log_replayed_by_can_player_into_slcan_is_processed(tmp_path)
     _assert_matches_offline(loop.recording(), offline_rates(SHIPPED_AUV_MODEL, wired(recording, "can")), recording.n_samples)
 
 
+@pytest.mark.slow
 def test_dpi_lstm_runtime_composes_a_pose_from_its_increments(uav_recording_10s, tmp_path):
     """The shipped stateful DPI-LSTM at 500 Hz over virtual CAN: a position comes out, finite, composed every
     40 frames from the model's increments, and follows the flight (not the origin)."""
@@ -218,6 +222,7 @@ def residual_dpi_model(tiny_uav_dir, tmp_path_factory):
     return root / "onnx"
 
 
+@pytest.mark.slow
 def test_residual_dpi_runtime_pose_equals_offline_composition(residual_dpi_model, uav_recording_10s, tmp_path):
     """The runtime preintegrates the model's input sample by sample, applies the residual model's corrections
     every 40 frames and composes: its positions equal the offline composition (PyTorch corrections on the same

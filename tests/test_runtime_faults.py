@@ -65,6 +65,7 @@ END_OF_STREAM_STALE = 1  # every run ends with the node going quiet: one more "s
 # (faults, the runtime's counter, the injections it must equal, how many the counter may fall short):
 # each injected fault is exactly one count, but a dropped frame is a missing half only when it is an IMU
 # half (not DVL) and its pair got through, so "drop" bounds the count from above.
+@pytest.mark.slow
 @pytest.mark.parametrize("faults, counter, injected_as, exact", [
     ("corrupt=0.02", "bad_dlc", "corrupt", True),
     ("unknown_id=0.05", "unknown_id", "unknown_id", True),
@@ -98,6 +99,7 @@ def test_fault_is_counted_survived_and_recovered_from(recording, clean_run, tmp_
     _assert_recovered(out, clean_run)
 
 
+@pytest.mark.slow
 def test_j1939_adapter_bursts_are_neither_lost_samples_nor_fakes(tmp_path):
     """J1939 carries no counter or clock: the node stalls 150 ms now and then and sends its backlog at once
     (a USB adapter, a busy bridge). Real time, because only arrival times place the samples. No sample may be
@@ -113,6 +115,7 @@ def test_j1939_adapter_bursts_are_neither_lost_samples_nor_fakes(tmp_path):
     _assert_recovered(out, clean, recovered_from_s=0.0)
 
 
+@pytest.mark.slow
 def test_a_gap_longer_than_the_receptive_field_resets_the_state_cleanly(tmp_path):
     """3 s of lost samples (300 > the 133-sample receptive field): counted, the model state reset, the
     attitude carried across, and the outputs from then on match a clean run's. Real time, because a gap
@@ -127,6 +130,7 @@ def test_a_gap_longer_than_the_receptive_field_resets_the_state_cleanly(tmp_path
     _assert_recovered(out, clean, recovered_from_s=3.0 + 3.0 + 4.0)
 
 
+@pytest.mark.slow
 def test_after_a_gap_that_resets_the_state_every_output_is_stamped_with_its_own_sample_time(tmp_path, monkeypatch):
     """The time an output goes out with (MAVLink ``time_usec``, the CAN outputs' sample time) is its sample's index
     × period — before a gap that resets the model state, and after it, where the lost samples still count."""
@@ -187,6 +191,7 @@ def test_failing_and_slow_model_steps_fall_back_to_the_calibrated_gyro(recording
     _assert_recovered(out, clean_run)
 
 
+@pytest.mark.slow
 def test_nan_and_garbage_over_mavlink_are_counted_and_skipped(tmp_path):
     """MAVLink carries floats: NaN samples and corrupt bytes are rejected and counted, the stream goes on."""
     from imuedge.firmware_sim.faults import FaultConfig
@@ -217,6 +222,7 @@ def _part(recording, start_s: float, end_s: float):
     return dataclasses.replace(recording, **fields, extras={k: v[keep] for k, v in recording.extras.items()})
 
 
+@pytest.mark.slow
 def test_the_adapter_going_away_is_a_counted_bus_error_and_the_runtime_reconnects(tmp_path):
     """slcan across processes: the node (the USB-CAN adapter) exits mid-stream; the runtime counts the bus
     error, retries with back-off, and picks the stream up again when a new adapter appears at the same path."""
@@ -348,6 +354,7 @@ def test_a_saturated_sample_is_held_not_integrated(recording, tmp_path):
     assert np.max(np.abs(out.acc_m_s2)) < codec.accel_limit_m_s2 - codec.accel_step_m_s2
 
 
+@pytest.mark.slow
 def test_malformed_slcan_lines_are_counted_and_skipped_without_reopening_the_port(recording, clean_run, tmp_path):
     """An adapter that sends malformed lines between good frames (``GARBAGE_SLCAN_LINES``: a sign in the id,
     non-hex digits, a DLC over 8, data shorter than its DLC, an unknown command, binary noise): each is one

@@ -76,6 +76,7 @@ def test_allan_estimator_matches_allantools():
     np.testing.assert_allclose(allan_deviation(x, 100.0, taus), expected, rtol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("imu", ["mems_100hz", "mpu9250_500hz"])
 def test_static_allan_deviation_matches_the_preset(imu):
     result = static_allan_check(imu, hours=1.0, seed=3)

@@ -24,6 +24,7 @@ def _copy(name: str, tmp_path: Path) -> Path:
     return target
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_every_shipped_model_verifies_on_this_machine(name):
     report = verify_model(MODELS / name / "onnx")
