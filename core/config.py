@@ -1,21 +1,27 @@
-"""YAML configs mapped onto dataclasses: an unknown or misspelled key is an error, a missing
-required key is an error, values are checked against the field's type, and a field typed
-``Literal[...]`` accepts only its listed values. A dataclass may check more in ``__post_init__``,
-raising ConfigError("key: what is wrong").
+"""Our files mapped onto dataclasses — YAML configs, the model directory's manifest, the checkpoint's description:
+an unknown or misspelled key is an error, a missing required key is an error, values are checked against the
+field's type (nested dataclasses, lists, tuples, ``dict[str, X]``, Enums, unions tried in order), and a field
+typed ``Literal[...]`` accepts only its listed values. A dataclass may check more in ``__post_init__``, raising
+the caller's error class ("key: what is wrong"). Each file's reader passes its own error class (ConfigError for
+configs, ModelError for a model directory), so a defect reads as what it is.
 
-    cfg = load_config(path, TrainConfig)      # TrainConfig is a (nested) dataclass
-    config_to_dict(cfg)                       # the resolved config, for checkpoints and manifests
+    cfg = load_config(path, TrainConfig)                # TrainConfig is a (nested) dataclass
+    manifest = from_dict(Manifest, data, where, ModelError)
+    config_to_dict(cfg)                                 # the resolved config, for checkpoints and manifests
+    to_plain_data(manifest)                             # JSON-ready: Enums by value, tuples as lists
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import types
 import typing
+from enum import Enum
 from pathlib import Path
 from typing import Any, TypeVar
 
-from imuedge.core.errors import ConfigError
+from imuedge.core.errors import ConfigError, ImuedgeError
 
 T = TypeVar("T")
 
@@ -33,35 +39,64 @@ def check_number(key: str, value: Any, low: float = 0.0, above: bool = True, hig
         raise ConfigError(f"{key}: {value!r}, expected a finite number {bound}")
 
 
-def _choice(value: Any, allowed: tuple, where: str) -> Any:
+OMIT_IF_NONE = {"omit_if_none": True}  # field metadata: ``to_plain_data`` leaves the key out while the value is None
+
+
+def _choice(value: Any, allowed: tuple, where: str, error: type[ImuedgeError]) -> Any:
     """A field with a fixed set of values (``typing.Literal``). YAML 1.1 reads unquoted on/off as
     booleans, so True/False are taken as "on"/"off" where those are the allowed values."""
     if isinstance(value, bool) and {"on", "off"} <= set(allowed):
         value = "on" if value else "off"
     if isinstance(value, bool) or value not in allowed:
-        raise ConfigError(f"{where}: {value!r} is not one of the allowed values {list(allowed)}")
+        raise error(f"{where}: {value!r} is not one of the allowed values {list(allowed)}")
     return value
 
 
-def _coerce(value: Any, hint: Any, where: str) -> Any:
+def _enum(value: Any, hint: type[Enum], where: str, error: type[ImuedgeError]) -> Enum:
+    try:
+        return hint(value)
+    except ValueError:
+        raise error(f"{where}: {value!r} is not one of the allowed values {[e.value for e in hint]}") from None
+
+
+def _union(value: Any, args: tuple, where: str, error: type[ImuedgeError]) -> Any:
+    """The first member of the union that takes the value; the first member's complaint if none does."""
+    if value is None and type(None) in args:
+        return None
+    first = None
+    for arg in (a for a in args if a is not type(None)):
+        try:
+            return _coerce(value, arg, where, error)
+        except error as exc:
+            first = first or exc
+    raise first
+
+
+def _coerce(value: Any, hint: Any, where: str, error: type[ImuedgeError] = ConfigError) -> Any:
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
+    if hint is Any:
+        return value
     if origin is typing.Literal:
-        return _choice(value, args, where)
+        return _choice(value, args, where, error)
+    if isinstance(hint, type) and issubclass(hint, Enum):
+        return _enum(value, hint, where, error)
     if dataclasses.is_dataclass(hint):
         if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping for {hint.__name__}, got {type(value).__name__}")
-        return from_dict(hint, value, where)
-    if origin is typing.Union:
-        if value is None and type(None) in args:
-            return None
-        for arg in (a for a in args if a is not type(None)):
-            return _coerce(value, arg, where)
+            raise error(f"{where}: expected a mapping for {hint.__name__}, got {type(value).__name__}")
+        return from_dict(hint, value, where, error)
+    if origin is typing.Union or origin is types.UnionType:
+        return _union(value, args, where, error)
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise error(f"{where}: expected a mapping, got {type(value).__name__}")
+        item = args[1] if args else Any
+        return {k: _coerce(v, item, f"{where}.{k}", error) for k, v in value.items()}
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where}: expected a list, got {type(value).__name__}")
+            raise error(f"{where}: expected a list, got {type(value).__name__}")
         item = args[0] if args else Any
-        items = [_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value)]
+        items = [_coerce(v, item, f"{where}[{i}]", error) for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
@@ -72,27 +107,44 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
         except ValueError:
             pass
     if hint in (int, float, str, bool) and type(value) is not hint:
-        raise ConfigError(f"{where}: expected {hint.__name__}, got {value!r}")
+        raise error(f"{where}: expected {hint.__name__}, got {value!r}")
     return value
 
 
-def from_dict(cls: type[T], data: dict[str, Any], where: str = "config") -> T:
-    """Build dataclass ``cls`` from ``data``; ConfigError names the key path of any defect."""
+def from_dict(cls: type[T], data: dict[str, Any], where: str = "config", error: type[ImuedgeError] = ConfigError) -> T:
+    """Build dataclass ``cls`` from ``data``; ``error`` (ConfigError by default) names the key path of any defect."""
+    if not isinstance(data, dict):
+        raise error(f"{where}: expected a mapping for {cls.__name__}, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(fields)}")
+        raise error(f"{where}: unknown key(s) {unknown}; allowed: {sorted(fields)}")
     kwargs = {}
     for name, field in fields.items():
         if name in data:
-            kwargs[name] = _coerce(data[name], hints[name], f"{where}.{name}")
+            kwargs[name] = _coerce(data[name], hints[name], f"{where}.{name}", error)
         elif field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
-            raise ConfigError(f"{where}: required key {name!r} is missing")
+            raise error(f"{where}: required key {name!r} is missing")
     try:
         return cls(**kwargs)
-    except ConfigError as exc:  # a dataclass's own checks (__post_init__) name the key; add where it sits
-        raise ConfigError(f"{where}.{exc}") from None
+    except error as exc:  # a dataclass's own checks (__post_init__) name the key; add where it sits
+        raise error(f"{where}.{exc}") from None
+
+
+def to_plain_data(value: Any) -> Any:
+    """A (nested) dataclass as JSON-ready data, in field order: Enums by value, tuples as lists, and the fields
+    marked ``OMIT_IF_NONE`` left out while None."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_plain_data(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if not (f.metadata.get("omit_if_none") and getattr(value, f.name) is None)}
+    if isinstance(value, Enum):
+        return value.value
+    if isinstance(value, (list, tuple)):
+        return [to_plain_data(v) for v in value]
+    if isinstance(value, dict):
+        return {k: to_plain_data(v) for k, v in value.items()}
+    return value
 
 
 def read_yaml_mapping(path: str | Path) -> dict[str, Any]:

@@ -2,9 +2,10 @@
 
 Parsed and validated once, where the model directory is opened (``Manifest.from_dict``); the writers
 (``imuedge export``, ``imuedge quantize``) build a ``Manifest`` and add file entries through it; every
-reader uses its fields. A wrong type, an unknown key, a missing step or an inconsistent entry is a
-``ModelError`` naming the manifest and the field. The JSON layout is schema version 1, unchanged:
-``to_dict`` writes exactly what the shipped manifests hold.
+reader uses its fields. The JSON is read through the project's one loader for its own files (``core/config.py``:
+types, unknown and missing keys, nested parts); this module keeps what is the manifest's own — the value checks of
+each part, the consistency across parts, the hashes. A defect is a ``ModelError`` naming the manifest and the
+field. The JSON layout is schema version 1: ``to_dict`` writes exactly what the shipped manifests hold.
 """
 
 from __future__ import annotations
@@ -12,14 +13,16 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from imuedge.core.atomic_files import write_text_atomic
+from imuedge.core.config import OMIT_IF_NONE, from_dict, to_plain_data
 from imuedge.core.errors import ModelError
 from imuedge.core.window_increments import ABSOLUTE_OUTPUTS, RESIDUAL_OUTPUTS
 
@@ -96,21 +99,35 @@ def sha256_file(path: str | Path) -> str:
 
 
 # --- the parts --------------------------------------------------------------------------------
+def _positive(key: str, value: float | None, allow_none: bool = False) -> None:
+    if value is None and allow_none:
+        return
+    if value is None or not math.isfinite(value) or value <= 0:
+        raise ModelError(f"{key}: {value!r}, expected a finite number > 0")
+
+
+def _at_least(key: str, value: int | None, minimum: int, allow_none: bool = False) -> None:
+    if value is None and allow_none:
+        return
+    if value is None or value < minimum:
+        raise ModelError(f"{key}: {value!r}, expected an integer ≥ {minimum}" + (" or null" if allow_none else ""))
+
+
 @dataclass(frozen=True)
 class TensorSpec:
-    shape: tuple  # ints and the symbolic frame axis "T"
+    shape: tuple[int | Literal["T"], ...]  # ints and the symbolic frame axis "T"
     dtype: str = "float32"
-    units: str | None = None
+    units: str | None = field(default=None, metadata=OMIT_IF_NONE)
+
+    def __post_init__(self):
+        if not self.shape or any(d != FRAMES_AXIS and d < 0 for d in self.shape):
+            raise ModelError(f"shape: {list(self.shape)!r}, expected integers ≥ 0 (or {FRAMES_AXIS!r} for the frame axis)")
+        if self.dtype != "float32" or self.shape[-1] == FRAMES_AXIS:
+            raise ModelError(f"dtype, shape: {self.dtype}, {list(self.shape)}: expected float32 with a fixed last axis")
 
     @property
     def width(self) -> int:
         return int(self.shape[-1])
-
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"shape": list(self.shape), "dtype": self.dtype}
-        if self.units is not None:
-            out["units"] = self.units
-        return out
 
 
 @dataclass(frozen=True)
@@ -119,6 +136,12 @@ class StateSpec:
     shape: tuple[int, ...]
     dtype: str = "float32"
     initial_value: float = 0.0
+
+    def __post_init__(self):
+        if not self.shape or any(d < 0 for d in self.shape):  # a conv with kernel 1 buffers 0 frames
+            raise ModelError(f"shape: {list(self.shape)!r}, expected integers ≥ 0")
+        if not math.isfinite(self.initial_value):
+            raise ModelError(f"initial_value: {self.initial_value!r}, expected a finite number")
 
     @property
     def input_name(self) -> str:
@@ -131,17 +154,14 @@ class StateSpec:
     def initial_array(self) -> np.ndarray:
         return np.full(self.shape, self.initial_value, dtype=self.dtype)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "shape": list(self.shape), "dtype": self.dtype, "initial_value": self.initial_value}
-
 
 @dataclass(frozen=True)
 class InputConventions:
     rest_calibration: bool  # the model was trained on rest-calibrated gyro (bias of the start-up rest removed)
     rest_window_s: float  # length of that start-up rest window
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"rest_calibration": self.rest_calibration, "rest_window_s": self.rest_window_s}
+    def __post_init__(self):
+        _positive("rest_window_s", self.rest_window_s)
 
 
 @dataclass(frozen=True)
@@ -150,12 +170,12 @@ class SourceCheckpoint:
     path_from_this_directory: str
     git_commit: str | None
     command: str | None
-    metrics: dict[str, float]
-    parameters: int | None
-    split: dict[str, list[str]]
+    metrics: dict[str, Any] = field(default_factory=dict)
+    parameters: int | None = None
+    split: dict[str, list[str]] = field(default_factory=dict)
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+    def __post_init__(self):
+        _at_least("parameters", self.parameters, 0, allow_none=True)
 
 
 @dataclass(frozen=True)
@@ -170,9 +190,6 @@ class DeployGate:
     passes: bool
     exported_anyway: bool
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
 class ShippedPipeline:
@@ -185,57 +202,72 @@ class ShippedPipeline:
     attitude_filter: str
     chosen_by: dict[str, Any] | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
 class FileEntry:
-    """One file of the directory; ``sha256`` is None until the manifest is written."""
+    """One file of the directory; ``sha256`` is None until the manifest is written. Field order is the JSON order."""
 
     role: FileRole
-    chunk_frames: int | None = None  # streaming steps: frames per call
-    note: str | None = None
-    quantized_from: str | None = None  # int8 steps: the float file
-    static_qdq_ops: tuple[str, ...] | None = None
-    dynamic_ops: tuple[str, ...] | None = None
-    size_ratio_vs_float: float | None = None
-    parity_vs_float: dict[str, Any] | None = None
-    golden: dict[str, Any] | None = None  # golden vectors: frames, spans, tolerances (float_max_abs, int8_max_abs)
-    sha256: str | None = None
+    chunk_frames: int | None = field(default=None, metadata=OMIT_IF_NONE)  # streaming steps: frames per call
+    note: str | None = field(default=None, metadata=OMIT_IF_NONE)
+    quantized_from: str | None = field(default=None, metadata=OMIT_IF_NONE)  # int8 steps: the float file
+    static_qdq_ops: tuple[str, ...] | None = field(default=None, metadata=OMIT_IF_NONE)
+    dynamic_ops: tuple[str, ...] | None = field(default=None, metadata=OMIT_IF_NONE)
+    size_ratio_vs_float: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    parity_vs_float: dict[str, Any] | None = field(default=None, metadata=OMIT_IF_NONE)
+    # golden vectors: frames, spans, tolerances (float_max_abs, int8_max_abs)
+    golden: dict[str, Any] | None = field(default=None, metadata=OMIT_IF_NONE)
+    sha256: str | None = field(default=None, metadata=OMIT_IF_NONE)
 
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):  # field order is the JSON order; sha256 last
-            value = getattr(self, f.name)
-            if value is not None:
-                out[f.name] = value.value if isinstance(value, Enum) else list(value) if isinstance(value, tuple) else value
-        return out
+    def __post_init__(self):
+        _at_least("chunk_frames", self.chunk_frames, 1, allow_none=True)
+        if self.golden is not None:
+            _check_golden_record(self.golden)
+
+
+def _check_golden_record(golden: dict[str, Any]) -> None:
+    """The golden entry's tolerances are what verify trusts: their types are checked."""
+    tolerance = golden.get("float_max_abs")
+    if type(tolerance) not in (int, float) or not tolerance > 0:
+        raise ModelError(f"golden.float_max_abs: {tolerance!r}, expected a positive number")
+    int8 = golden.get("int8_max_abs", {})
+    if not isinstance(int8, dict) or not all(
+            isinstance(per, dict) and all(type(t) in (int, float) and t > 0 for t in per.values()) for per in int8.values()):
+        raise ModelError(f"golden.int8_max_abs: {int8!r}, expected an object {{int8 file: {{output: positive number}}}}")
 
 
 # --- the manifest ------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Manifest:
+    """Field order is the JSON order."""
+
+    schema_version: int = SCHEMA_VERSION
     model_kind: ModelKind
     form: ModelForm
     sample_rate_hz: float
+    inputs: dict[str, TensorSpec] = field(default_factory=lambda: {
+        IMU_INPUT: TensorSpec((1, FRAMES_AXIS, IMU_CHANNELS), "float32", IMU_INPUT_UNITS)})
     outputs: dict[str, TensorSpec]
     state: tuple[StateSpec, ...]
+    state_io: str = STATE_IO
     warmup_frames: int  # the first outputs of a window model are not yet valid
+    increment_window_frames: int | None = field(default=None, metadata=OMIT_IF_NONE)  # DPI-LSTM: frames per increment
+    # DPI-LSTM: absent in manifests written before residual models = absolute
+    increment_form: IncrementForm | None = field(default=None, metadata=OMIT_IF_NONE)
     chunk_sizes: tuple[int, ...]
     receptive_field_frames: int | None  # None: unbounded (an LSTM carrying state)
     input_conventions: InputConventions
     source_checkpoint: SourceCheckpoint
     exported_with: dict[str, Any]
+    deploy_gate: DeployGate | None = field(default=None, metadata=OMIT_IF_NONE)  # written by export since the gate exists
+    pipeline: ShippedPipeline | None = field(default=None, metadata=OMIT_IF_NONE)  # chosen by a cross-validation
     files: dict[str, FileEntry]
-    increment_window_frames: int | None = None  # DPI-LSTM: frames each pose increment spans
-    increment_form: IncrementForm | None = None  # DPI-LSTM: absent in manifests written before residual models = absolute
-    deploy_gate: DeployGate | None = None  # written by export since the gate exists
-    pipeline: ShippedPipeline | None = None  # gyro models exported with a cross-validation behind them
-    inputs: dict[str, TensorSpec] = field(default_factory=lambda: {
-        IMU_INPUT: TensorSpec((1, FRAMES_AXIS, IMU_CHANNELS), "float32", IMU_INPUT_UNITS)})
-    state_io: str = STATE_IO
-    schema_version: int = SCHEMA_VERSION
+
+    def __post_init__(self):
+        _positive("sample_rate_hz", self.sample_rate_hz)
+        _at_least("warmup_frames", self.warmup_frames, 0)
+        _at_least("increment_window_frames", self.increment_window_frames, 1, allow_none=True)
+        _at_least("receptive_field_frames", self.receptive_field_frames, 1, allow_none=True)
 
     # --- derived views ---------------------------------------------------------------------
     @property
@@ -272,29 +304,17 @@ class Manifest:
 
     # --- JSON -------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {
-            "schema_version": self.schema_version, "model_kind": self.model_kind.value, "form": self.form.value,
-            "sample_rate_hz": self.sample_rate_hz,
-            "inputs": {n: s.to_dict() for n, s in self.inputs.items()},
-            "outputs": {n: s.to_dict() for n, s in self.outputs.items()},
-            "state": [s.to_dict() for s in self.state], "state_io": self.state_io, "warmup_frames": self.warmup_frames}
-        if self.increment_window_frames is not None:
-            out["increment_window_frames"] = self.increment_window_frames
-        if self.increment_form is not None:
-            out["increment_form"] = self.increment_form.value
-        out.update({"chunk_sizes": list(self.chunk_sizes), "receptive_field_frames": self.receptive_field_frames,
-                    "input_conventions": self.input_conventions.to_dict(),
-                    "source_checkpoint": self.source_checkpoint.to_dict(), "exported_with": dict(self.exported_with)})
-        if self.deploy_gate is not None:
-            out["deploy_gate"] = self.deploy_gate.to_dict()
-        if self.pipeline is not None:
-            out["pipeline"] = self.pipeline.to_dict()
-        out["files"] = {n: e.to_dict() for n, e in self.files.items()}
-        return out
+        return to_plain_data(self)
 
     @staticmethod
     def from_dict(data: Any, where: str = MANIFEST_FILE) -> Manifest:
-        return _parse_manifest(_Fields(data, where))
+        """Read through the project's one file loader (``core/config.py``), then the checks that are the manifest's own."""
+        version = data.get("schema_version") if isinstance(data, dict) else None
+        if version != SCHEMA_VERSION:  # before any field: a newer layout is refused as such, not key by key
+            raise ModelError(f"{where}: schema_version {version!r}, this imuedge reads {SCHEMA_VERSION}")
+        manifest = from_dict(Manifest, data, where, ModelError)
+        _check_consistency(manifest, where)
+        return manifest
 
     def write(self, directory: str | Path) -> Path:
         """``manifest.json`` with the sha256 of every file it lists, computed now."""
@@ -323,228 +343,7 @@ def read_manifest(path: str | Path) -> Manifest:
     return Manifest.from_dict(data, str(path))
 
 
-# --- parsing ------------------------------------------------------------------------------------
-class _Fields:
-    """Typed reads from one JSON object; every defect is a ModelError naming the file and key path."""
-
-    def __init__(self, data: Any, where: str, path: str = ""):
-        if not isinstance(data, dict):
-            raise ModelError(f"{where}: {path or 'top level'} must be an object, got {type(data).__name__}")
-        self.data, self.where, self.path = data, where, path
-        self._read: set[str] = set()
-
-    def _name(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def error(self, key: str, expected: str) -> ModelError:
-        value = self.data.get(key, "<missing>")
-        return ModelError(f"{self.where}: {self._name(key)} = {value!r}, expected {expected}")
-
-    def raw(self, key: str, default: Any = dataclasses.MISSING) -> Any:
-        self._read.add(key)
-        if key not in self.data:
-            if default is dataclasses.MISSING:
-                raise ModelError(f"{self.where}: required key {self._name(key)!r} is missing")
-            return default
-        return self.data[key]
-
-    def integer(self, key: str, minimum: int = 0, optional: bool = False, default: Any = dataclasses.MISSING) -> int | None:
-        value = self.raw(key, None if optional and default is dataclasses.MISSING else default)
-        if value is None and optional:
-            return None
-        if type(value) is not int or value < minimum:
-            raise self.error(key, f"an integer ≥ {minimum}" + (" or null" if optional else ""))
-        return value
-
-    def number(self, key: str, positive: bool = False) -> float:
-        value = self.raw(key)
-        if type(value) not in (int, float) or not np.isfinite(value) or (positive and value <= 0):
-            raise self.error(key, "a finite number" + (" > 0" if positive else ""))
-        return float(value)
-
-    def boolean(self, key: str) -> bool:
-        value = self.raw(key)
-        if type(value) is not bool:
-            raise self.error(key, "true or false")
-        return value
-
-    def text(self, key: str, optional: bool = False) -> str | None:
-        value = self.raw(key, None if optional else dataclasses.MISSING)
-        if value is None and optional:
-            return None
-        if not isinstance(value, str):
-            raise self.error(key, "a string")
-        return value
-
-    def choice(self, key: str, enum: type[Enum]) -> Any:
-        value = self.raw(key)
-        try:
-            return enum(value)
-        except ValueError:
-            raise self.error(key, f"one of {[e.value for e in enum]}") from None
-
-    def obj(self, key: str, optional: bool = False) -> _Fields | None:
-        value = self.raw(key, None if optional else dataclasses.MISSING)
-        if value is None and optional:
-            return None
-        return _Fields(value, self.where, self._name(key))
-
-    def mapping(self, key: str) -> dict[str, Any]:
-        value = self.raw(key)
-        if not isinstance(value, dict):
-            raise self.error(key, "an object")
-        return value
-
-    def items(self, key: str) -> list:
-        value = self.raw(key)
-        if not isinstance(value, list):
-            raise self.error(key, "a list")
-        return value
-
-    def done(self) -> None:
-        unknown = sorted(set(self.data) - self._read)
-        if unknown:
-            raise ModelError(f"{self.where}: unknown key(s) {[self._name(k) for k in unknown]} "
-                             "(a manifest from a newer imuedge, or edited by hand)")
-
-
-def _shape(value: Any, where: str, name: str, symbolic: bool) -> tuple:
-    """Tensor shapes: integers ≥ 0 (a conv with kernel 1 buffers 0 frames), or "T" for the frame axis of I/O."""
-    ok = isinstance(value, list) and value and all(
-        (type(d) is int and d >= 0) or (symbolic and d == FRAMES_AXIS) for d in value)
-    if not ok:
-        raise ModelError(f"{where}: {name}.shape = {value!r}, expected a list of integers ≥ 0"
-                         + (f" (or {FRAMES_AXIS!r} for the frame axis)" if symbolic else ""))
-    return tuple(value)
-
-
-def _tensor_specs(f: _Fields, key: str) -> dict[str, TensorSpec]:
-    specs = {}
-    for name, value in f.mapping(key).items():
-        t = _Fields(value, f.where, f"{key}.{name}")
-        spec = TensorSpec(_shape(t.raw("shape"), f.where, f"{key}.{name}", symbolic=True), t.text("dtype"),
-                          t.text("units", optional=True))
-        t.done()
-        if spec.dtype != "float32" or type(spec.shape[-1]) is not int:
-            raise ModelError(f"{f.where}: {key}.{name} must be float32 with a fixed last axis, got {spec}")
-        specs[name] = spec
-    return specs
-
-
-def _state_specs(f: _Fields) -> tuple[StateSpec, ...]:
-    specs = []
-    for i, value in enumerate(f.items("state")):
-        s = _Fields(value, f.where, f"state[{i}]")
-        specs.append(StateSpec(s.text("name"), _shape(s.raw("shape"), f.where, f"state[{i}]", symbolic=False),
-                               s.text("dtype"), s.number("initial_value")))
-        s.done()
-    return tuple(specs)
-
-
-def _file_entry(name: str, value: Any, where: str) -> FileEntry:
-    e = _Fields(value, where, f"files.{name}")
-    ops = {}
-    for key in ("static_qdq_ops", "dynamic_ops"):
-        raw = e.raw(key, None)
-        if raw is not None and not (isinstance(raw, list) and all(isinstance(x, str) for x in raw)):
-            raise e.error(key, "a list of operator names")
-        ops[key] = None if raw is None else tuple(raw)
-    ratio = e.raw("size_ratio_vs_float", None)
-    if ratio is not None and type(ratio) not in (int, float):
-        raise e.error("size_ratio_vs_float", "a number")
-    parity = e.raw("parity_vs_float", None)
-    if parity is not None and not isinstance(parity, dict):
-        raise e.error("parity_vs_float", "an object")
-    golden = _golden_record(e)
-    entry = FileEntry(role=e.choice("role", FileRole), chunk_frames=e.integer("chunk_frames", 1, optional=True),
-                      note=e.text("note", optional=True), quantized_from=e.text("quantized_from", optional=True),
-                      size_ratio_vs_float=ratio, parity_vs_float=parity, golden=golden,
-                      sha256=e.text("sha256", optional=True), **ops)
-    e.done()
-    return entry
-
-
-def _golden_record(e: _Fields) -> dict[str, Any] | None:
-    """The golden entry's record; its tolerances are what verify trusts, so their types are checked here."""
-    golden = e.raw("golden", None)
-    if golden is None:
-        return None
-    if not isinstance(golden, dict):
-        raise e.error("golden", "an object")
-    if type(golden.get("float_max_abs")) not in (int, float) or not golden["float_max_abs"] > 0:
-        raise e.error("golden.float_max_abs", "a positive number")
-    int8 = golden.get("int8_max_abs", {})
-    if not isinstance(int8, dict) or not all(
-            isinstance(per, dict) and all(type(t) in (int, float) and t > 0 for t in per.values()) for per in int8.values()):
-        raise e.error("golden.int8_max_abs", "an object {int8 file: {output: positive number}}")
-    return golden
-
-
-def _source_checkpoint(f: _Fields) -> SourceCheckpoint:
-    s = f.obj("source_checkpoint")
-    split = s.raw("split", {})
-    if not isinstance(split, dict):
-        raise s.error("split", "an object {split name: [recording names]}")
-    source = SourceCheckpoint(path=s.text("path"), path_from_this_directory=s.text("path_from_this_directory"),
-                              git_commit=s.text("git_commit", optional=True), command=s.text("command", optional=True),
-                              metrics=s.raw("metrics", {}), parameters=s.integer("parameters", 0, optional=True),
-                              split={k: list(v) for k, v in split.items()})
-    s.done()
-    return source
-
-
-def _deploy_gate(f: _Fields) -> DeployGate | None:
-    g = f.obj("deploy_gate", optional=True)
-    if g is None:
-        return None
-    values = {}
-    for key in ("model_value", "baseline_value"):
-        v = g.raw(key, None)
-        if v is not None and type(v) not in (int, float):
-            raise g.error(key, "a number or null")
-        values[key] = v
-    gate = DeployGate(g.text("metric"), values["model_value"], g.text("baseline"), values["baseline_value"],
-                      g.boolean("passes"), g.boolean("exported_anyway"))
-    g.done()
-    return gate
-
-
-def _pipeline(f: _Fields) -> ShippedPipeline | None:
-    p = f.obj("pipeline", optional=True)
-    if p is None:
-        return None
-    chosen_by = p.raw("chosen_by", None)
-    if chosen_by is not None and not isinstance(chosen_by, dict):
-        raise p.error("chosen_by", "an object or null")
-    pipeline = ShippedPipeline(p.text("name"), p.text("attitude_filter"), chosen_by)
-    p.done()
-    return pipeline
-
-
-def _parse_manifest(f: _Fields) -> Manifest:
-    version = f.raw("schema_version", None)
-    if version != SCHEMA_VERSION:
-        raise ModelError(f"{f.where}: schema_version {version!r}, this imuedge reads {SCHEMA_VERSION}")
-    conventions = f.obj("input_conventions")
-    manifest = Manifest(
-        schema_version=version, model_kind=f.choice("model_kind", ModelKind), form=f.choice("form", ModelForm),
-        sample_rate_hz=f.number("sample_rate_hz", positive=True),
-        inputs=_tensor_specs(f, "inputs"), outputs=_tensor_specs(f, "outputs"), state=_state_specs(f),
-        state_io=f.text("state_io"), warmup_frames=f.integer("warmup_frames", 0),
-        increment_window_frames=f.integer("increment_window_frames", 1, optional=True),
-        increment_form=f.choice("increment_form", IncrementForm) if f.raw("increment_form", None) is not None else None,
-        chunk_sizes=tuple(f.items("chunk_sizes")),
-        receptive_field_frames=f.integer("receptive_field_frames", 1, optional=True),
-        input_conventions=InputConventions(conventions.boolean("rest_calibration"),
-                                           conventions.number("rest_window_s", positive=True)),
-        source_checkpoint=_source_checkpoint(f), exported_with=f.mapping("exported_with"), deploy_gate=_deploy_gate(f),
-        pipeline=_pipeline(f), files={name: _file_entry(name, value, f.where) for name, value in f.mapping("files").items()})
-    conventions.done()
-    f.done()
-    _check_consistency(manifest, f.where)
-    return manifest
-
-
+# --- what is the manifest's own: consistency across fields ----------------------------------------
 def _check_consistency(m: Manifest, where: str) -> None:
     """What the runtime relies on, checked once: the input, outputs, steps for every chunk, DPI's span."""
     imu = m.inputs.get(IMU_INPUT)

@@ -7,12 +7,13 @@ from __future__ import annotations
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import DeployGate, ModelKind
 from imuedge.train.baseline_scores import DPI_GATE_METRIC, GYRO_GATE_METRIC
+from imuedge.train.checkpoint_description import CheckpointDescription
 
 
-def deploy_gate(checkpoint: dict, allow_worse: bool) -> DeployGate:
+def deploy_gate(checkpoint: CheckpointDescription, allow_worse: bool) -> DeployGate:
     """The verdict for ``checkpoint``; ModelError when it fails (or cannot be judged) and ``allow_worse`` is off."""
-    metrics = checkpoint["metrics"]
-    if checkpoint["kind"] == ModelKind.DPI_LSTM:
+    metrics = checkpoint.metrics
+    if checkpoint.kind is ModelKind.DPI_LSTM:
         methods = metrics.get("test_all_methods", {})
         baseline = "bias_ins" if "rmse" in methods.get("bias_ins", {}).get("position", {}) else "direct_ins"
         model_value = metrics.get("test", {}).get("position", {}).get(DPI_GATE_METRIC)

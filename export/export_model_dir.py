@@ -38,13 +38,13 @@ from imuedge.core.manifest import (
     TensorSpec,
     read_manifest,
 )
-from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.golden_vectors import write_golden_vectors
 from imuedge.export.pipeline_choice import choose_pipeline, read_cv
 from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, write_onnx
 from imuedge.train.checkpoint import load_model
+from imuedge.train.checkpoint_description import CheckpointDescription, describe_checkpoint
 
 DEFAULT_CHUNKS = (1, 10)
 SEQUENCE_FILE = "model.sequence.onnx"
@@ -55,14 +55,10 @@ def step_file_name(chunk: int) -> str:
     return "model.onnx" if chunk == 1 else f"model.T{chunk}.onnx"
 
 
-def _graph(model, checkpoint: dict, role: str) -> Graph:
-    try:
-        kind = ModelKind(checkpoint["kind"])
-    except ValueError:
-        raise ModelError(f"exporting {checkpoint['kind']!r} is not supported (kinds: {[k.value for k in ModelKind]})") from None
-    if kind.corrects_gyro:
+def _graph(model, checkpoint: CheckpointDescription, role: str) -> Graph:
+    if checkpoint.kind.corrects_gyro:
         return gyro_graph(model, role)
-    return dpi_graph(model, checkpoint["form"], role)
+    return dpi_graph(model, checkpoint.form.value, role)
 
 
 def _write_checked(graph: Graph, path: Path, frames: int, dynamic: bool = False) -> None:
@@ -70,44 +66,43 @@ def _write_checked(graph: Graph, path: Path, frames: int, dynamic: bool = False)
     onnx.checker.check_model(str(path), full_check=True)
 
 
-def _receptive_field_frames(model, checkpoint: dict) -> int | None:
+def _receptive_field_frames(model, checkpoint: CheckpointDescription) -> int | None:
     """Frames an output depends on; None where it is unbounded (an LSTM carrying state)."""
-    if checkpoint["kind"] == ModelKind.DPI_LSTM:
-        return model.window_frames if checkpoint["form"] == ModelForm.WINDOW else None
+    if checkpoint.kind is ModelKind.DPI_LSTM:
+        return model.window_frames if checkpoint.form is ModelForm.WINDOW else None
     return model.receptive_field_frames
 
 
-def _source(model_path: Path, out: Path, checkpoint: dict) -> SourceCheckpoint:
+def _source(model_path: Path, out: Path, checkpoint: CheckpointDescription) -> SourceCheckpoint:
     return SourceCheckpoint(path=str(model_path), path_from_this_directory=os.path.relpath(model_path.resolve(), out.resolve()),
-                            git_commit=checkpoint["git_commit"], command=checkpoint["command"],
-                            metrics=checkpoint["metrics"]["test"], parameters=checkpoint.get("parameters"),
-                            split={k: list(v) for k, v in checkpoint["split"].items()})
+                            git_commit=checkpoint.git_commit, command=checkpoint.command, metrics=checkpoint.test_metrics,
+                            parameters=checkpoint.parameters, split={k: list(v) for k, v in checkpoint.split.items()})
 
 
 EXPORT_FORMS = ("model", "calibration")  # without a cross-validation; with one, its "identity" rows too
 
 
-def _model_of_form(model, checkpoint: dict, form: str):
+def _model_of_form(model, checkpoint: CheckpointDescription, form: str):
     """The checkpoint as trained, its learned calibration alone (network off), or the identity Ĉω = I."""
     from imuedge.train.models.gyro_calibration import GyroCalibration
 
-    if form == "model" or (form == "calibration" and checkpoint["kind"] == ModelKind.GYRO_CALIBRATION):
+    if form == "model" or (form == "calibration" and checkpoint.kind is ModelKind.GYRO_CALIBRATION):
         return model
-    if form == "identity" and checkpoint["kind"] in GYRO_KINDS:
+    if form == "identity" and checkpoint.kind in GYRO_KINDS:
         return GyroCalibration().eval()
-    if checkpoint["kind"] not in GYRO_DENOISER_KINDS:
-        raise ModelError(f"--form {form}: only a gyro model's checkpoint has a calibration to ship, not {checkpoint['kind']}")
+    if checkpoint.kind not in GYRO_DENOISER_KINDS:
+        raise ModelError(f"--form {form}: only a gyro model's checkpoint has a calibration to ship, not {checkpoint.kind.value}")
     return GyroCalibration.from_denoiser(model)
 
 
-def _choose(checkpoint: dict, form: str | None, cv_path: str | Path | None, allow_worse: bool
+def _choose(checkpoint: CheckpointDescription, form: str | None, cv_path: str | Path | None, allow_worse: bool
             ) -> tuple[str, bool, ShippedPipeline | None, DeployGate]:
     """(form, rest-calibrated input, the pipeline record, the gate): by cross-validation where one is given."""
-    rest_calibration = bool(checkpoint["inputs"]["rest_calibration"])
+    rest_calibration = checkpoint.inputs.rest_calibration
     if cv_path is not None:
-        if checkpoint["kind"] not in GYRO_KINDS:
+        if checkpoint.kind not in GYRO_KINDS:
             raise ModelError("--cv chooses among gyro pipelines; a DPI-LSTM checkpoint is judged on its test split")
-        _, shipped, pipeline, gate = choose_pipeline(read_cv(cv_path), str(cv_path), checkpoint["kind"], form, allow_worse)
+        _, shipped, pipeline, gate = choose_pipeline(read_cv(cv_path), str(cv_path), checkpoint.kind.value, form, allow_worse)
         rest = rest_calibration if shipped.rest_calibration is None else shipped.rest_calibration
         return shipped.form, rest, pipeline, gate
     form = form or "model"
@@ -126,7 +121,8 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
                      allow_worse: bool = False, form: str | None = None, cv_path: str | Path | None = None) -> Manifest:
     """``form``: "model" (as trained), "calibration" (its Ĉω alone); with ``cv_path`` (a cv.json) the best
     pipeline of that cross-validation is shipped (of ``form`` where given) and recorded in the manifest."""
-    model, checkpoint = load_model(model_path)
+    model, checkpoint_dict = load_model(model_path)
+    checkpoint = describe_checkpoint(checkpoint_dict, str(model_path))
     if 1 not in chunks:
         raise ModelError("chunk sizes must include 1 (model.onnx, the step the runtime loads by default)")
     # before writing anything: a refused model leaves no directory
@@ -145,8 +141,8 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
         kind = ModelKind(model.kind)
         manifest = Manifest(
             model_kind=kind,
-            form=ModelForm(checkpoint.get("form", ModelForm.STREAMING)),
-            sample_rate_hz=float(checkpoint["inputs"]["rate_hz"]),
+            form=checkpoint.form,
+            sample_rate_hz=checkpoint.inputs.rate_hz,
             outputs={n: TensorSpec((1, "T", w)) for n, w in step.outputs.items()},
             state=tuple(StateSpec(n, tuple(s.shape)) for n, s in step.state.items()),
             warmup_frames=step.warmup_frames,
@@ -154,8 +150,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
             increment_form=(IncrementForm.RESIDUAL if model.residual else IncrementForm.ABSOLUTE) if kind is ModelKind.DPI_LSTM else None,
             chunk_sizes=tuple(sorted(chunks)),
             receptive_field_frames=_receptive_field_frames(model, checkpoint),
-            input_conventions=InputConventions(rest_calibration,
-                                               float(checkpoint["inputs"].get("rest_window_s", REST_WINDOW_S))),
+            input_conventions=InputConventions(rest_calibration, checkpoint.inputs.rest_window_s),
             source_checkpoint=_source(Path(model_path), out, checkpoint),
             exported_with={"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
                            "opset": ONNX_OPSET, "python": platform.python_version()},

@@ -100,10 +100,12 @@ def write_golden_vectors(model_dir: str | Path, checkpoint_dir: str | Path | Non
     """Add (or renew) ``golden.npz`` in a model directory and list it in the manifest; the directory is
     swapped in whole, so a failure leaves it as it was."""
     from imuedge.export.parity import pytorch_outputs, source_model
+    from imuedge.train.checkpoint_description import describe_checkpoint
 
     directory = open_model_directory(model_dir)
     manifest = directory.manifest
-    model, checkpoint = source_model(directory, checkpoint_dir)
+    model, checkpoint_dict = source_model(directory, checkpoint_dir)
+    checkpoint = describe_checkpoint(checkpoint_dict)
     conventions = manifest.input_conventions
     imu, spans = golden_frames(manifest.sample_rate_hz, conventions.rest_calibration, conventions.rest_window_s)
     reference = {name: value.astype(np.float32) for name, value in pytorch_outputs(model, checkpoint, imu).items()}

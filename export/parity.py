@@ -32,6 +32,7 @@ from imuedge.export.dpi_onnx import dpi_graph, dpi_output_names
 from imuedge.export.quantize import output_errors
 from imuedge.train.baselines.evaluate import integrate_from_reference
 from imuedge.train.checkpoint import load_model
+from imuedge.train.checkpoint_description import CheckpointDescription, describe_checkpoint
 from imuedge.train.dpi_data import reference_velocity_m_s
 from imuedge.train.dpi_evaluation import DEFAULT_SEGMENT_S, compose_in_segments
 from imuedge.train.evaluate_models import LoadedModel, select_recordings
@@ -74,11 +75,11 @@ def _split_dpi(model, translation: torch.Tensor, rotation: torch.Tensor) -> dict
 
 
 @torch.no_grad()
-def pytorch_outputs(model, checkpoint: dict, imu: np.ndarray) -> dict[str, np.ndarray]:
+def pytorch_outputs(model, checkpoint: CheckpointDescription, imu: np.ndarray) -> dict[str, np.ndarray]:
     x = torch.from_numpy(imu.astype(np.float32)).unsqueeze(0)
-    if checkpoint["kind"] != ModelKind.DPI_LSTM:
+    if checkpoint.kind is not ModelKind.DPI_LSTM:
         return {"gyr_corrected_rad_s": model(x)[0].double().numpy()}
-    if checkpoint["form"] == ModelForm.STATEFUL:
+    if checkpoint.form is ModelForm.STATEFUL:
         translation, rotation, _, _ = model.forward_sequence(x)
         return _split_dpi(model, translation, rotation)
     return _in_overlapping_blocks(lambda block: {k: v[0].double().numpy() for k, v in zip(
@@ -154,7 +155,7 @@ def dpi_position_rmse_m(recording: Recording, given: ModelInput, outputs: dict[s
     return position_metrics_m(p, recording.pos_ref_m[ends], mask)["rmse"]
 
 
-def _recording_parity(model, checkpoint, directory, sessions, recording: Recording) -> dict[str, Any]:
+def _recording_parity(model, checkpoint: CheckpointDescription, directory, sessions, recording: Recording) -> dict[str, Any]:
     conventions = directory.manifest.input_conventions
     given = model_input(recording, conventions.rest_calibration, conventions.rest_window_s)
     imu = given.imu.astype(np.float32)
@@ -164,7 +165,7 @@ def _recording_parity(model, checkpoint, directory, sessions, recording: Recordi
                           else stream_through(session, directory.manifest, imu, chunk).outputs)
     warmup = directory.manifest.warmup_frames
     errors = {label: output_errors(out, outputs[REFERENCE], warmup) for label, out in outputs.items() if label != REFERENCE}
-    if checkpoint["kind"] == ModelKind.DPI_LSTM:
+    if checkpoint.kind is ModelKind.DPI_LSTM:
         metric = {label: dpi_position_rmse_m(recording, given, out, model.window_frames) for label, out in outputs.items()}
     else:
         metric = {label: gyro_aoe_deg(recording, out["gyr_corrected_rad_s"]) for label, out in outputs.items()}
@@ -195,8 +196,9 @@ def parity_report(model_dir: str | Path, data: str | Path, split: str = "test", 
                   progress=None) -> dict[str, Any]:
     directory = open_model_directory(model_dir)
     checkpoint_path = source_checkpoint(directory)
-    model, checkpoint = source_model(directory, checkpoint_path)
-    recordings = select_recordings([LoadedModel("model", model, checkpoint)], str(data), split)
+    model, checkpoint_dict = source_model(directory, checkpoint_path)
+    checkpoint = describe_checkpoint(checkpoint_dict, str(checkpoint_path))
+    recordings = select_recordings([LoadedModel("model", model, checkpoint_dict)], str(data), split)
     variants = onnx_variants(directory)
     sessions = {label: (open_session(directory.path / file), chunk) for label, (file, chunk) in variants.items()}
     whole = math.lcm(*[c for _, c in sessions.values() if c])
@@ -206,7 +208,7 @@ def parity_report(model_dir: str | Path, data: str | Path, split: str = "test", 
         if progress:
             progress(r.name, n)
         rows.append(_recording_parity(model, checkpoint, directory, sessions, r.head(n - n % whole)))
-    metric_name = "position_rmse_m" if checkpoint["kind"] == ModelKind.DPI_LSTM else "aoe_deg"
+    metric_name = "position_rmse_m" if checkpoint.kind is ModelKind.DPI_LSTM else "aoe_deg"
     result = _aggregate(rows, list(variants), metric_name)
     result.update({"model_dir": str(model_dir), "source_checkpoint": str(checkpoint_path), "data": str(data),
                    "split": split, "metric": metric_name, "recordings": rows,

@@ -51,11 +51,18 @@ def test_a_model_that_beats_the_baseline_exports_with_its_verdict(tmp_path):
     assert manifest.deploy_gate.passes and not manifest.deploy_gate.exported_anyway
 
 
+def _description(kind: str, metrics: dict):
+    from imuedge.train.checkpoint_description import describe_checkpoint
+
+    return describe_checkpoint({"kind": kind, "metrics": metrics, "split": {}, "form": "stateful" if kind == "dpi_lstm" else "streaming",
+                                "inputs": {"rate_hz": 100.0, "rest_calibration": False}})
+
+
 def test_a_checkpoint_without_baselines_cannot_be_judged_and_is_refused(tmp_path):
     from imuedge.export.deploy_gate import deploy_gate
 
     with pytest.raises(ModelError, match="records no baseline"):
-        deploy_gate({"kind": "ugdn", "metrics": {"test": {"aoe_deg": 1.0}}}, allow_worse=False)
+        deploy_gate(_description("ugdn", {"test": {"aoe_deg": 1.0}}), allow_worse=False)
 
 
 def test_dpi_is_judged_on_position_rmse_against_bias_ins():
@@ -64,4 +71,4 @@ def test_dpi_is_judged_on_position_rmse_against_bias_ins():
     metrics = {"test": {"position": {"rmse": 10.3}},
                "test_all_methods": {"bias_ins": {"position": {"rmse": 2.5}}, "dpi_lstm": {"position": {"rmse": 10.3}}}}
     with pytest.raises(ModelError, match="position_rmse_m 10.3 is worse than bias_ins 2.5"):
-        deploy_gate({"kind": "dpi_lstm", "metrics": metrics}, allow_worse=False)
+        deploy_gate(_description("dpi_lstm", metrics), allow_worse=False)

@@ -56,15 +56,15 @@ def _set(path, value):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (_set(["receptive_field_frames"], "133"), "receptive_field_frames = '133', expected an integer"),
+    (_set(["receptive_field_frames"], "133"), "receptive_field_frames: expected int, got '133'"),
     (_set(["outputs", "extra_rad_s"], {"shape": [1, "T", 3], "dtype": "float32"}), "one output gyr_corrected_rad_s"),
     (_set(["outputs"], {}), "outputs is empty"),
-    (_set(["model_kind"], "ugdn2"), "model_kind = 'ugdn2', expected one of"),
-    (_set(["sample_rate_hz"], -100), "sample_rate_hz = -100, expected a finite number > 0"),
-    (_set(["input_conventions", "rest_calibration"], "yes"), "input_conventions.rest_calibration = 'yes', expected true or false"),
+    (_set(["model_kind"], "ugdn2"), "model_kind: 'ugdn2' is not one of the allowed values"),
+    (_set(["sample_rate_hz"], -100), "sample_rate_hz: -100.0, expected a finite number > 0"),
+    (_set(["input_conventions", "rest_calibration"], "yes"), "input_conventions.rest_calibration: expected bool, got 'yes'"),
     (_set(["state", 0, "shape"], [1, 6, -6]), "state\\[0\\].shape"),
     (_set(["chunk_sizes"], [1, 10, 20]), "chunk size 20 listed but no streaming_step"),
-    (_set(["files", "model.onnx", "role"], "step"), "files.model.onnx.role = 'step', expected one of"),
+    (_set(["files", "model.onnx", "role"], "step"), "files.model.onnx.role: 'step' is not one of the allowed values"),
     (_set(["surprise"], 1), "unknown key\\(s\\) \\['surprise'\\]"),
     (_set(["schema_version"], 2), "schema_version 2"),
     (lambda d: d.pop("input_conventions"), "required key 'input_conventions' is missing"),
@@ -90,7 +90,7 @@ def test_a_dpi_manifest_whose_outputs_do_not_match_its_increment_form_is_refused
     with pytest.raises(ModelError, match="an absolute DPI-LSTM model has outputs"):
         Manifest.from_dict(copy.deepcopy(data), "dpi")
     data["increment_form"] = "relative"
-    with pytest.raises(ModelError, match="increment_form = 'relative', expected one of"):
+    with pytest.raises(ModelError, match="increment_form: 'relative' is not one of the allowed values"):
         Manifest.from_dict(data, "dpi")
 
 
