@@ -8,7 +8,7 @@ a small correction to the IMU's own preintegration of the same frames,
 
 so a model whose correction is zero (as an untrained one is) *is* plain preintegration (Bias INS on
 the rest-calibrated input). Training and ``imuedge eval`` preintegrate whole recordings with
-``imuedge.train.preintegration.imu_increments``; the vehicle does it a sample at a time with
+``imuedge.train.evaluation.preintegration.imu_increments``; the vehicle does it a sample at a time with
 ``WindowPreintegrator`` (the same ZOH maths: the attitude at the start of each sample interval rotates
 that sample's specific force, then the gyro advances it), and ``apply_corrections`` is shared.
 """

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import DeployGate, ModelKind
-from imuedge.train.baseline_scores import DPI_GATE_METRIC, GYRO_GATE_METRIC
 from imuedge.train.checkpoint_description import CheckpointDescription
+from imuedge.train.evaluation.baseline_scores import DPI_GATE_METRIC, GYRO_GATE_METRIC
 
 
 def deploy_gate(checkpoint: CheckpointDescription, allow_worse: bool) -> DeployGate:

@@ -30,14 +30,14 @@ from imuedge.core.stateful_step import stream_through
 from imuedge.core.window_increments import RESIDUAL_OUTPUTS, apply_corrections
 from imuedge.export.dpi_onnx import dpi_graph, dpi_output_names
 from imuedge.export.quantize import output_errors
-from imuedge.train.baselines.evaluate import integrate_from_reference
 from imuedge.train.checkpoint import load_model
 from imuedge.train.checkpoint_description import CheckpointDescription, describe_checkpoint
-from imuedge.train.dpi_data import reference_velocity_m_s
-from imuedge.train.dpi_evaluation import DEFAULT_SEGMENT_S, compose_in_segments
-from imuedge.train.evaluate_models import LoadedModel, select_recordings
-from imuedge.train.metrics import orientation_errors_deg, position_metrics_m
-from imuedge.train.preintegration import Increments, imu_increments
+from imuedge.train.dpi.data import reference_velocity_m_s
+from imuedge.train.dpi.pose_evaluation import DEFAULT_SEGMENT_S, compose_in_segments
+from imuedge.train.evaluate_trained_models import LoadedModel, select_recordings
+from imuedge.train.evaluation.classical_baselines import integrate_from_reference
+from imuedge.train.evaluation.metrics import orientation_errors_deg, position_metrics_m
+from imuedge.train.evaluation.preintegration import Increments, imu_increments
 from imuedge.train.training_data import ModelInput, model_input
 
 REFERENCE = "pytorch"

@@ -73,10 +73,10 @@ def _declare_baselines(subcommands) -> None:
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
-    from imuedge.train.baselines.evaluate import evaluate_baselines, mean_over_recordings
-    from imuedge.train.baselines.report import format_report
     from imuedge.train.datasets.load import find_recordings
     from imuedge.train.datasets.resample import resample_recording
+    from imuedge.train.evaluation.classical_baselines import evaluate_baselines, mean_over_recordings
+    from imuedge.train.evaluation.classical_report import format_report
 
     started = time.perf_counter()
     results = []
@@ -211,7 +211,7 @@ def _declare_eval(subcommands) -> None:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    from imuedge.train.evaluate_models import evaluate_models
+    from imuedge.train.evaluate_trained_models import evaluate_models
 
     report = evaluate_models(args.model, args.data, split=args.split, plots_dir=args.plots, mcap_dir=args.mcap)
     if args.json:

@@ -39,10 +39,10 @@ class _Progress:
 def _score(dive, runtime_rates: np.ndarray, int8_rates: np.ndarray, rest_window_s: float, plots: Path) -> dict[str, Any]:
     from imuedge.core.rest_calibration import check_rest
     from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
-    from imuedge.train.baselines.evaluate import integrate_from_reference
-    from imuedge.train.evaluate_models import dvl_rows
-    from imuedge.train.metrics import orientation_errors_deg
-    from imuedge.train.plots import plot_error_over_time, plot_trajectories
+    from imuedge.train.evaluate_trained_models import dvl_rows
+    from imuedge.train.evaluation.classical_baselines import integrate_from_reference
+    from imuedge.train.evaluation.metrics import orientation_errors_deg
+    from imuedge.train.evaluation.plots import plot_error_over_time, plot_trajectories
 
     k0 = dive.first_valid_index()
     rest = check_rest(dive, rest_window_s)

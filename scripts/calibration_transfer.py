@@ -1,5 +1,5 @@
 """Does a linear gyro calibration fitted on some BROAD power-ups transfer to another? Per leave-one-power-up-out
-fold and seed: Δ = C − I fitted on the fold's training power-ups (train/classical_calibration.py: the denoisers'
+fold and seed: Δ = C − I fitted on the fold's training power-ups (train/gyro/classical_calibration.py: the denoisers'
 loss, no early stopping), and the held-out power-up's total error through VQF (bias estimation off) with the rest-
 calibrated gyro, with C, with only Δ's symmetric part (scale, non-orthogonality) and with only its antisymmetric
 part (a rotation of the sensor axes). Prints a table and the spread of Δ per entry over seeds and over folds.
@@ -15,12 +15,12 @@ import json
 import numpy as np
 import torch
 
-from imuedge.train.baselines.evaluate import fused_from_reference
-from imuedge.train.classical_calibration import fit_linear_calibration
 from imuedge.train.cross_validation import bias_clusters, leave_one_group_out
 from imuedge.train.datasets.load import iter_recordings
-from imuedge.train.evaluate_models import FUSED_ROWS
-from imuedge.train.metrics import orientation_errors_deg
+from imuedge.train.evaluate_trained_models import FUSED_ROWS
+from imuedge.train.evaluation.classical_baselines import fused_from_reference
+from imuedge.train.evaluation.metrics import orientation_errors_deg
+from imuedge.train.gyro.classical_calibration import fit_linear_calibration
 from imuedge.train.training_data import model_input
 
 REST_WINDOW_S = 2.0

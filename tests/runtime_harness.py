@@ -127,7 +127,7 @@ def offline_rates(model_dir: Path, recording) -> np.ndarray:
     """The source checkpoint's corrected rates over the whole recording, as ``imuedge eval`` computes them."""
     from imuedge.core.model_directory import open_model_directory
     from imuedge.export.parity import source_model
-    from imuedge.train.gyro_inference import corrected_rates_rad_s
+    from imuedge.train.gyro.inference import corrected_rates_rad_s
 
     model, checkpoint = source_model(open_model_directory(model_dir))
     return corrected_rates_rad_s(model, recording, checkpoint["inputs"]["rest_calibration"],

@@ -23,10 +23,10 @@ from imuedge.core.rotations import (
     quat_rotate,
     so3_exp,
 )
-from imuedge.train.baselines.alignment import align_heading_at
-from imuedge.train.baselines.evaluate import MAHONY, attitude_estimates, evaluate_baselines
-from imuedge.train.baselines.strapdown import strapdown_positions_m
-from imuedge.train.metrics import orientation_errors_deg
+from imuedge.train.evaluation.alignment import align_heading_at
+from imuedge.train.evaluation.classical_baselines import MAHONY, attitude_estimates, evaluate_baselines
+from imuedge.train.evaluation.metrics import orientation_errors_deg
+from imuedge.train.evaluation.strapdown import strapdown_positions_m
 
 BIAS_RAD_S = (0.004, -0.006, 0.008)  # 0.2–0.5 °/s, BROAD's range
 

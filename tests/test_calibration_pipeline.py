@@ -170,7 +170,7 @@ def test_a_calibration_trained_alone_learns_the_miscalibration(miscalibrated_gyr
     """model.kind gyro_calibration: Δ alone under the denoisers' loss recovers a 5 % scale error."""
     from imuedge.train.checkpoint import load_model
     from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
-    from imuedge.train.train_gyro import train_gyro
+    from imuedge.train.gyro.training import train_gyro
 
     cfg = GyroTrainConfig(task="gyro", name="cal", data=DataConfig(path=str(miscalibrated_gyro_dir)),
                           model=GyroModelConfig(kind="gyro_calibration"), out=str(tmp_path / "cal"), threads=1,

@@ -8,8 +8,8 @@ pytest.importorskip("torch")
 
 
 def test_the_fit_recovers_a_five_percent_scale_and_one_degree_misalignment(miscalibrated_gyro_dir):
-    from imuedge.train.classical_calibration import fit_linear_calibration
     from imuedge.train.datasets.load import iter_recordings
+    from imuedge.train.gyro.classical_calibration import fit_linear_calibration
 
     recordings = list(iter_recordings(miscalibrated_gyro_dir))[:2]
     calibration = fit_linear_calibration(recordings, rest_calibration=True, rest_window_s=2.0, scales_frames=[16, 32],

@@ -119,7 +119,7 @@ def _check_parity(result, out):
 @pytest.mark.slow
 def test_parity_of_a_ugdn_trained_here(tiny_auv_dir, tmp_path, capsys):
     from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
-    from imuedge.train.train_gyro import train_gyro
+    from imuedge.train.gyro.training import train_gyro
 
     train_gyro(GyroTrainConfig(task="gyro", name="t", data=DataConfig(path=str(tiny_auv_dir)), model=GyroModelConfig(kind="ugdn"),
                                out=str(tmp_path / "m"), optim=OptimConfig(steps=3, batch_sequences=2, sequence_frames=1024)),
@@ -134,7 +134,7 @@ def test_parity_of_a_ugdn_trained_here(tiny_auv_dir, tmp_path, capsys):
 @pytest.mark.parametrize("form", ["stateful", "window"])
 def test_parity_of_a_dpi_lstm_trained_here(tiny_uav_dir, tmp_path, capsys, form):
     from imuedge.train.config_schema import DataConfig, DpiModelConfig, DpiOptimConfig, DpiTrainConfig
-    from imuedge.train.train_dpi import train_dpi
+    from imuedge.train.dpi.training import train_dpi
 
     # the shipped size (hidden 128, > 100k parameters), so the int8 size target applies
     train_dpi(DpiTrainConfig(task="dpi", name="t", data=DataConfig(path=str(tiny_uav_dir)), out=str(tmp_path / "m"),

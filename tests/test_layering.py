@@ -18,6 +18,10 @@ ALLOWED = {  # stage → the imuedge packages it may import
     "export": {"core", "train", "firmware_sim", "export"},  # firmware_sim: the golden vectors' simulated flight
 }
 NEVER_TORCH = {"core", "runtime", "firmware_sim"}
+# inside train/: the recording readers and the evaluation serve `convert`, `baselines` and `sim stream --replay`,
+# so they import neither torch nor the parts of train/ that do
+TORCH_FREE_TRAIN_FOLDERS = ("train/datasets", "train/evaluation")
+TORCH_FREE_TRAIN_MAY_IMPORT = ("imuedge.core", "imuedge.train.datasets", "imuedge.train.evaluation")
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:
@@ -55,6 +59,23 @@ def _violations(stage: str) -> list[str]:
 @pytest.mark.parametrize("stage", sorted(ALLOWED))
 def test_a_stage_imports_only_the_packages_below_it(stage):
     assert _violations(stage) == []
+
+
+def _torch_free_train_violations() -> list[str]:
+    bad = []
+    for folder in TORCH_FREE_TRAIN_FOLDERS:
+        for path in sorted((REPO / folder).rglob("*.py")):
+            for line, module in _imports(path):
+                where = f"{path.relative_to(REPO)}:{line} imports {module}"
+                if module.split(".")[0] == "torch":
+                    bad.append(where + " (never torch here)")
+                elif module.startswith("imuedge") and not module.startswith(TORCH_FREE_TRAIN_MAY_IMPORT):
+                    bad.append(where)
+    return bad
+
+
+def test_the_recording_readers_and_the_evaluation_stay_torch_free():
+    assert _torch_free_train_violations() == []
 
 
 def test_the_checker_catches_an_import_pointing_up_the_stack(tmp_path, monkeypatch):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from imuedge.core.rotations import integrate_rates, quat_about_z, quat_multiply, so3_exp
-from imuedge.train.metrics import (
+from imuedge.train.evaluation.metrics import (
     ape_translation_m,
     attitude_metrics_deg,
     error_cdf,

@@ -23,8 +23,14 @@ def test_runtime_and_firmware_sim_import_no_torch():
     assert result.stdout.strip() == "0", "torch modules were loaded by the vehicle packages"
 
 
-def test_baselines_do_not_need_torch():
-    result = _run("import sys, imuedge.train.baselines.evaluate, imuedge.train.datasets.load, imuedge.train.metrics\n"
+def test_the_readers_and_the_evaluation_do_not_need_torch():
+    """``convert``, ``baselines`` and ``sim stream --replay`` read recordings and score classical pipelines: every
+    module of train/datasets and train/evaluation imports without torch."""
+    result = _run("import importlib, pkgutil, sys\n"
+                  "import imuedge.train.datasets, imuedge.train.evaluation\n"
+                  "for pkg in (imuedge.train.datasets, imuedge.train.evaluation):\n"
+                  "    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
+                  "        importlib.import_module(m.name)\n"
                   "print('torch' in sys.modules)")
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "False"

@@ -5,7 +5,7 @@ import numpy as np
 
 from imuedge.core.dvl_dead_reckoning import dvl_dead_reckoning_m, hold_last_valid
 from imuedge.core.recording_file import read_recording
-from imuedge.train.preintegration import compose_increments, imu_increments, truth_increments
+from imuedge.train.evaluation.preintegration import compose_increments, imu_increments, truth_increments
 
 
 def _windows(recording, w=40):

@@ -9,8 +9,8 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnxruntime")
 
 from imuedge.core.window_increments import RESIDUAL_OUTPUTS, WindowPreintegrator, apply_corrections  # noqa: E402
+from imuedge.train.evaluation.preintegration import imu_increments  # noqa: E402
 from imuedge.train.models.dpi_lstm import DpiLstm  # noqa: E402
-from imuedge.train.preintegration import imu_increments  # noqa: E402
 
 
 def _imu(frames, seed=2):
@@ -66,7 +66,7 @@ def test_numpy_corrections_equal_the_models_own_composition():
 @pytest.mark.parametrize("form", ["window", "stateful"])
 def test_untrained_residual_model_is_bias_ins(tiny_uav_dir, tmp_path, form):
     from imuedge.train.config_schema import DataConfig, DpiModelConfig, DpiOptimConfig, DpiTrainConfig
-    from imuedge.train.train_dpi import train_dpi
+    from imuedge.train.dpi.training import train_dpi
 
     cfg = DpiTrainConfig(task="dpi", name="untrained", data=DataConfig(path=str(tiny_uav_dir)), out=str(tmp_path / form),
                          model=DpiModelConfig(hidden=16, branch_hidden=8, form=form, residual=True),

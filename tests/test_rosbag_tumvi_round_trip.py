@@ -60,7 +60,7 @@ def test_room2_from_a_ros2_bag_equals_the_csv_reader(room2_bag):
 
 @pytest.mark.slow
 def test_eval_on_the_bag_prints_the_csv_table(room2_bag):
-    from imuedge.train.evaluate_models import evaluate_models
+    from imuedge.train.evaluate_trained_models import evaluate_models
 
     model = Path(__file__).resolve().parents[1] / "models" / "ugdn_tumvi"
     reports = [evaluate_models([str(model)], str(data)) for data in (room2_bag, TUMVI / f"{ROOM}.csv")]  # what eval prints

@@ -19,7 +19,7 @@ def uav_model_500hz(tiny_uav_dir, tmp_path_factory):
     """A UGDN trained here for a few steps on 500 Hz quadrotor data, exported."""
     from imuedge.export.export_model_dir import export_model_dir
     from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
-    from imuedge.train.train_gyro import train_gyro
+    from imuedge.train.gyro.training import train_gyro
 
     root = tmp_path_factory.mktemp("uav_model")
     train_gyro(GyroTrainConfig(task="gyro", name="t", data=DataConfig(path=str(tiny_uav_dir)), model=GyroModelConfig(kind="ugdn"),
@@ -212,7 +212,7 @@ def residual_dpi_model(tiny_uav_dir, tmp_path_factory):
     """A residual DPI-LSTM (stateful) trained here for a few steps on 500 Hz quadrotor data, exported."""
     from imuedge.export.export_model_dir import export_model_dir
     from imuedge.train.config_schema import DataConfig, DpiModelConfig, DpiOptimConfig, DpiTrainConfig
-    from imuedge.train.train_dpi import train_dpi
+    from imuedge.train.dpi.training import train_dpi
 
     root = tmp_path_factory.mktemp("residual_dpi")
     train_dpi(DpiTrainConfig(task="dpi", name="r", data=DataConfig(path=str(tiny_uav_dir)), out=str(root / "m"),
@@ -238,7 +238,7 @@ def test_residual_dpi_runtime_pose_equals_offline_composition(residual_dpi_model
     from imuedge.export.parity import source_checkpoint
     from imuedge.firmware_sim.stream import CanSink, stream_recording
     from imuedge.train.checkpoint import load_model
-    from imuedge.train.preintegration import imu_increments
+    from imuedge.train.evaluation.preintegration import imu_increments
     from imuedge.train.training_data import model_input
 
     loop = LoopThread(runtime_config(residual_dpi_model, tmp_path, channel="e2e-residual", deadline_s=1.0)).start()

@@ -72,7 +72,7 @@ def test_export_command_writes_checked_onnx_and_a_manifest_with_hashes(miscalibr
     from imuedge.cli import main
     from imuedge.core.manifest import sha256_file
     from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
-    from imuedge.train.train_gyro import train_gyro
+    from imuedge.train.gyro.training import train_gyro
 
     train_gyro(GyroTrainConfig(task="gyro", name="t", data=DataConfig(path=str(miscalibrated_gyro_dir)),
                                model=GyroModelConfig(kind="ugdn"), out=str(tmp_path / "m"),

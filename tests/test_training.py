@@ -21,13 +21,13 @@ from imuedge.train.config_schema import (  # noqa: E402
     GyroTrainConfig,
     OptimConfig,
 )
-from imuedge.train.gyro_batches import GyroCropSampler, GyroTrainingSequence, step_times_s  # noqa: E402
+from imuedge.train.dpi.training import train_dpi  # noqa: E402
+from imuedge.train.gyro.batches import GyroCropSampler, GyroTrainingSequence, step_times_s  # noqa: E402
 from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss  # noqa: E402
 from imuedge.train.run import resolve_config  # noqa: E402
-from imuedge.train.train_dpi import train_dpi  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-from imuedge.train.train_gyro import train_gyro  # noqa: E402
+from imuedge.train.gyro.training import train_gyro  # noqa: E402
 from imuedge.train.training_data import load_split, model_input  # noqa: E402
 
 
@@ -146,8 +146,8 @@ def test_the_correction_mean_penalty_is_the_rotation_a_constant_correction_integ
     """A network correction that is a constant b over a crop of T seconds pays ‖b·T‖²; Ĉω alone pays nothing."""
     import torch
 
+    from imuedge.train.gyro.training import correction_mean_penalty_rad2
     from imuedge.train.models import build_model
-    from imuedge.train.train_gyro import correction_mean_penalty_rad2
 
     model = build_model("ugdn", {})
     imu = torch.randn(2, 100, 6)

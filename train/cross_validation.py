@@ -110,8 +110,8 @@ class CvTask:
 
 def run_task(task: CvTask) -> dict[str, Any]:
     """Train, score on the fold's held-out recordings, write ``result.json`` atomically (the resume marker)."""
-    from imuedge.train.evaluate_models import evaluate_models
-    from imuedge.train.train_gyro import train_gyro
+    from imuedge.train.evaluate_trained_models import evaluate_models
+    from imuedge.train.gyro.training import train_gyro
 
     started = time.perf_counter()
     train_gyro(task.cfg, progress=False)

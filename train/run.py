@@ -36,9 +36,9 @@ def train_from_config(path: str, overrides: list[str], out: str | None = None, p
     cfg = resolve_config(path, overrides, out)
     check_output_directory(cfg.out)
     if cfg.task == "gyro":
-        from imuedge.train.train_gyro import train_gyro
+        from imuedge.train.gyro.training import train_gyro
 
         return train_gyro(cfg, progress)
-    from imuedge.train.train_dpi import train_dpi
+    from imuedge.train.dpi.training import train_dpi
 
     return train_dpi(cfg, progress)

@@ -6,7 +6,7 @@ What it estimates here — the IMU *preintegrated* pose over the last W frames (
 ΔR = R_sᵀ R_k, Δv = R_sᵀ (v_k − v_s − g Δt), Δp = R_sᵀ (p_k − p_s − v_s Δt − ½ g Δt²) with s = k − W.
 Those are functions of the IMU window alone (an absolute pose is not observable from 40 frames of
 IMU), and the navigation equations compose them into a trajectory from a known start (see
-``imuedge.train.dpi_pose``). The position branch gives (Δp, Δv), the attitude branch ΔR.
+``imuedge.core.dpi_pose``). The position branch gives (Δp, Δv), the attitude branch ΔR.
 
 ``dual_branch=False`` is the single-head ablation (the paper's LSTM and PI-LSTM rows): one 64-unit
 head gives all ten numbers. Physics terms are in the loss, not the model.

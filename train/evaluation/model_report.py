@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from imuedge.train.baselines.report import _table
+from imuedge.train.evaluation.classical_report import _table
 
 _TABLE4 = [("aoe_deg", "AOE°"), ("roll_deg", "roll°"), ("pitch_deg", "pitch°"), ("yaw_deg", "yaw°"),
            ("total_deg", "total°"), ("heading_deg", "head°"), ("inclination_deg", "incl°")]

@@ -17,7 +17,7 @@ import torch
 
 from imuedge.core.recording import Recording
 from imuedge.train.config_schema import AugmentConfig
-from imuedge.train.gyro_batches import GyroCropSampler, GyroTrainingSequence, step_times_s
+from imuedge.train.gyro.batches import GyroCropSampler, GyroTrainingSequence, step_times_s
 from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss
 from imuedge.train.training_data import model_input
 from imuedge.train.training_loop import run_training_loop, seed_everything

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from imuedge.core.window_increments import apply_corrections
-from imuedge.train.preintegration import Increments, imu_increments
+from imuedge.train.evaluation.preintegration import Increments, imu_increments
 
 _WINDOW_BATCH = 4096
 

@@ -14,8 +14,8 @@ import numpy as np
 
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import check_rest
-from imuedge.train.baselines.evaluate import integrate_from_reference
-from imuedge.train.metrics import orientation_errors_deg
+from imuedge.train.evaluation.classical_baselines import integrate_from_reference
+from imuedge.train.evaluation.metrics import orientation_errors_deg
 
 GYRO_GATE_METRIC = "aoe_deg"
 DPI_GATE_METRIC = "rmse"  # position RMSE per axis (the DPI-LSTM tables' figure)

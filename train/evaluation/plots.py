@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.train.metrics import error_cdf
+from imuedge.train.evaluation.metrics import error_cdf
 
 
 def _pyplot():

@@ -19,14 +19,14 @@ from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import config_to_dict
 from imuedge.core.errors import ConfigError
 from imuedge.core.manifest import GYRO_KINDS, ModelKind
-from imuedge.train.baseline_scores import gyro_baseline_scores
-from imuedge.train.baselines.evaluate import fused_from_reference, integrate_from_reference
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import GyroTrainConfig
-from imuedge.train.gyro_batches import GyroCropSampler, GyroTrainingSequence, step_times_s
-from imuedge.train.gyro_inference import corrected_rates_rad_s
+from imuedge.train.evaluation.baseline_scores import gyro_baseline_scores
+from imuedge.train.evaluation.classical_baselines import fused_from_reference, integrate_from_reference
+from imuedge.train.evaluation.metrics import orientation_errors_deg
+from imuedge.train.gyro.batches import GyroCropSampler, GyroTrainingSequence, step_times_s
+from imuedge.train.gyro.inference import corrected_rates_rad_s
 from imuedge.train.losses.rotation_increment_loss import rotation_increment_loss
-from imuedge.train.metrics import orientation_errors_deg
 from imuedge.train.models import build_model
 from imuedge.train.training_data import input_statistics, load_split, model_input
 from imuedge.train.training_loop import WeightAverage, run_training_loop, seed_everything

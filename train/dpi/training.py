@@ -19,7 +19,7 @@ from imuedge.core.errors import ConfigError
 from imuedge.core.manifest import ModelKind
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import DpiTrainConfig
-from imuedge.train.dpi_data import DpiSequence, prepare_dpi_sequence, target_statistics, targets_to_torch
+from imuedge.train.dpi.data import DpiSequence, prepare_dpi_sequence, target_statistics, targets_to_torch
 from imuedge.train.losses.dpi_loss import dpi_loss
 from imuedge.train.models import build_model
 from imuedge.train.training_data import input_statistics, load_split
@@ -92,7 +92,7 @@ def _model_args(cfg: DpiTrainConfig) -> dict[str, Any]:
 
 
 def train_dpi(cfg: DpiTrainConfig, progress: bool = True) -> dict[str, Any]:
-    from imuedge.train.dpi_evaluation import evaluate_dpi_on_recordings
+    from imuedge.train.dpi.pose_evaluation import evaluate_dpi_on_recordings
 
     seed_everything(cfg.seed, cfg.threads)
     started = time.perf_counter()

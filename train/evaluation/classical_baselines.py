@@ -17,10 +17,10 @@ from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.core.rotations import integrate_rates
-from imuedge.train.baselines.alignment import start_from_reference
-from imuedge.train.baselines.strapdown import strapdown_positions_m
-from imuedge.train.baselines.vqf_filter import vqf_6d
-from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
+from imuedge.train.evaluation.alignment import start_from_reference
+from imuedge.train.evaluation.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
+from imuedge.train.evaluation.strapdown import strapdown_positions_m
+from imuedge.train.evaluation.vqf_filter import vqf_6d
 
 POSITION_METHODS = ("direct_ins", "bias_ins", "mahony_ins")
 MAHONY = AttitudeConfig(filter="mahony")  # the Mahony baseline: default gains, the vehicle's code

@@ -22,18 +22,18 @@ from imuedge.core.manifest import GYRO_DENOISER_KINDS, GYRO_KINDS
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest
 from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
-from imuedge.train.baselines.evaluate import (
+from imuedge.train.checkpoint import load_model
+from imuedge.train.datasets.load import iter_recordings
+from imuedge.train.datasets.resample import resample_recording
+from imuedge.train.evaluation.classical_baselines import (
     attitude_estimates,
     fused_from_reference,
     integrate_from_reference,
     mean_over_recordings,
 )
-from imuedge.train.checkpoint import load_model
-from imuedge.train.classical_calibration import LinearCalibration, fit_linear_calibration
-from imuedge.train.datasets.load import iter_recordings
-from imuedge.train.datasets.resample import resample_recording
-from imuedge.train.gyro_inference import calibration_only_rates_rad_s, corrected_rates_rad_s
-from imuedge.train.metrics import ape_translation_m, orientation_errors_deg, rpe
+from imuedge.train.evaluation.metrics import ape_translation_m, orientation_errors_deg, rpe
+from imuedge.train.gyro.classical_calibration import LinearCalibration, fit_linear_calibration
+from imuedge.train.gyro.inference import calibration_only_rates_rad_s, corrected_rates_rad_s
 from imuedge.train.training_data import model_input
 
 RPE_DELTA_S = 20.0
@@ -186,18 +186,18 @@ def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording],
             rows, tracks = dvl_rows(r, attitudes)
             dvl_results.append({"recording": r.name, "dvl": rows})
             if plots_dir:
-                from imuedge.train.plots import plot_trajectories
+                from imuedge.train.evaluation.plots import plot_trajectories
 
                 plot_trajectories(Path(plots_dir) / f"trajectory_{r.name}.png", r.pos_ref_m, tracks, f"DVL dead reckoning, {r.name}")
         if mcap_dir:
             _write_eval_mcap(mcap_dir, r, attitudes, tracks)
         if plots_dir:
-            from imuedge.train.plots import plot_error_over_time
+            from imuedge.train.evaluation.plots import plot_error_over_time
 
             plot_error_over_time(Path(plots_dir) / f"orientation_error_{r.name}.png", r.t_s, per_recording_errors[r.name], mask,
                                  f"orientation error, {r.name}")
     if plots_dir:
-        from imuedge.train.plots import plot_error_cdfs
+        from imuedge.train.evaluation.plots import plot_error_cdfs
 
         plot_error_cdfs(Path(plots_dir) / "orientation_error_cdf.png", per_recording_errors,
                         {r.name: r.eval_mask & r.ref_valid for r in recordings})
@@ -236,7 +236,7 @@ def format_deploy_verdicts(verdicts: dict[str, dict], metric: str = "total_deg")
 
 def evaluate_models(model_paths: list[str], data: str, split: str = "test", plots_dir: str | None = None,
                     classical_calibration: bool = True, mcap_dir: str | None = None) -> dict[str, Any]:
-    from imuedge.train.eval_report import format_dpi_report, format_gyro_report
+    from imuedge.train.evaluation.model_report import format_dpi_report, format_gyro_report
 
     models = load_models(model_paths)
     recordings = select_recordings(models, data, split)
@@ -247,7 +247,7 @@ def evaluate_models(model_paths: list[str], data: str, split: str = "test", plot
         result = evaluate_gyro_models(models, recordings, plots_dir, calibration, mcap_dir)
         text = format_gyro_report(result) + "\n\n" + format_deploy_verdicts(result["deploy_verdicts"])
     else:
-        from imuedge.train.dpi_evaluation import evaluate_dpi_on_recordings
+        from imuedge.train.dpi.pose_evaluation import evaluate_dpi_on_recordings
 
         result = evaluate_dpi_on_recordings({m.name: (m.model, m.checkpoint["form"]) for m in models}, recordings,
                                             models[0].rest_calibration, models[0].rest_window_s, plots_dir=plots_dir,

@@ -1,5 +1,5 @@
 """DPI-LSTM training targets: for every frame k ≥ W, the truth and raw-IMU increments of the window
-s = k − W → k (``imuedge.train.preintegration``). The window's IMU frames are s … k−1 (ZOH), so a
+s = k − W → k (``imuedge.train.evaluation.preintegration``). The window's IMU frames are s … k−1 (ZOH), so a
 model that has just seen frame k−1 outputs the increment ending at k: causal by construction.
 """
 
@@ -14,7 +14,7 @@ from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.core.rotations import quat_conjugate, quat_multiply, so3_log
-from imuedge.train.preintegration import imu_increments, truth_increments
+from imuedge.train.evaluation.preintegration import imu_increments, truth_increments
 from imuedge.train.training_data import model_input
 
 

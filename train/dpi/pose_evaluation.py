@@ -20,12 +20,12 @@ from imuedge.core.attitude_filter import fused_attitude
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest, specific_force_bias_m_s2
 from imuedge.core.rotations import level_from_accelerometer
-from imuedge.train.baselines.alignment import align_heading_at
-from imuedge.train.baselines.evaluate import MAHONY
-from imuedge.train.dpi_data import reference_velocity_m_s
-from imuedge.train.dpi_inference import dpi_increments
-from imuedge.train.metrics import ape_translation_m, attitude_metrics_deg, position_metrics_m
-from imuedge.train.preintegration import Increments, compose_increments, imu_increments
+from imuedge.train.dpi.data import reference_velocity_m_s
+from imuedge.train.dpi.inference import dpi_increments
+from imuedge.train.evaluation.alignment import align_heading_at
+from imuedge.train.evaluation.classical_baselines import MAHONY
+from imuedge.train.evaluation.metrics import ape_translation_m, attitude_metrics_deg, position_metrics_m
+from imuedge.train.evaluation.preintegration import Increments, compose_increments, imu_increments
 from imuedge.train.training_data import model_input
 
 DEFAULT_SEGMENT_S = 5.0
@@ -104,7 +104,7 @@ def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Record
     if plots_dir:
         from pathlib import Path
 
-        from imuedge.train.plots import plot_trajectories
+        from imuedge.train.evaluation.plots import plot_trajectories
 
         plot_trajectories(Path(plots_dir) / f"trajectory_{recording.name}.png", recording.pos_ref_m[ends], tracks,
                           f"pose from window increments, {segment_s:g} s segments, {recording.name}")
@@ -114,7 +114,7 @@ def evaluate_dpi_recording(models: dict[str, tuple[Any, str]], recording: Record
 def evaluate_dpi_on_recordings(models, recordings: list[Recording], rest_calibration: bool,
                                rest_window_s: float = REST_WINDOW_S, segment_s: float = DEFAULT_SEGMENT_S,
                                plots_dir: str | None = None, mcap_dir: str | None = None) -> dict[str, Any]:
-    from imuedge.train.baselines.evaluate import mean_over_recordings
+    from imuedge.train.evaluation.classical_baselines import mean_over_recordings
 
     rows = [evaluate_dpi_recording(models, r, rest_calibration, rest_window_s, segment_s, plots_dir, mcap_dir)
             for r in recordings]

@@ -1,1 +1,0 @@
-"""Classical orientation and position baselines: integration, Mahony, VQF, strapdown INS."""

@@ -1,0 +1,1 @@
+"""The gyro denoisers' training (torch): batches, the trainer, inference on recordings, the classical calibration fit."""
