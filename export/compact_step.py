@@ -15,8 +15,13 @@ Sub/Div, each head as Reshape/Gemm/Gelu/Gemm/Reshape with its output scale as a 
 - gyro denoisers: BatchNorm folded into each Conv (as before), the output Ĉω·ω + s·ω̃ as one MatMul of
   [imu, ω̃] (no Slice, no Mul); the conv shift buffers stay one tensor per block (their shapes differ).
 
-The sequence graphs stay traced (no state, one call per recording). Parity against PyTorch is tested
-exactly as for the traced steps (tests/test_export_parity.py, tests/test_streaming_export.py).
+- DPI-LSTM window form: the W-frame windows ending at each of the T frames gathered from [buffer, imu] with one
+  Gather, one LSTM pass over all T windows as its batch (from zero state), the top layer's Y_h to the heads.
+
+Every graph of a model directory is built here, none traced: the sequence graphs (a whole recording in one call,
+a dynamic frame axis, from the initial state) are the step built for a symbolic T with each state input made a
+constant of its initial value (``without_state``). Parity against PyTorch is tested for every graph
+(tests/test_export_parity.py, tests/test_streaming_export.py).
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ import onnx
 import torch
 from onnx import TensorProto, helper, numpy_helper
 
-from imuedge.core.manifest import IMU_CHANNELS, IMU_INPUT, state_input_name, state_output_name
+from imuedge.core.manifest import FRAMES_AXIS, IMU_CHANNELS, IMU_INPUT, state_input_name, state_output_name
 
 ONNX_OPSET = 17
 
@@ -48,14 +53,21 @@ def _onnx_gate_order(weights: np.ndarray) -> np.ndarray:
     return np.concatenate([i, o, f, g], axis=0)
 
 
-class _GraphBuilder:
-    """Nodes, initializers and I/O of one step graph, named as the manifest's contract says."""
+DYNAMIC_FRAMES = None  # ``frames`` of a graph whose frame axis is symbolic (the sequence graphs)
+_TO_THE_END = np.iinfo(np.int64).max  # Slice's end for "to the last element"
 
-    def __init__(self, frames: int):
+
+class _GraphBuilder:
+    """Nodes, initializers and I/O of one step graph, named as the manifest's contract says. ``frames`` = T, or
+    DYNAMIC_FRAMES for a symbolic T."""
+
+    def __init__(self, frames: int | None):
         self.frames = frames
+        self.single = frames == 1  # T = 1: the shapes that let a few nodes go
         self.nodes: list[onnx.NodeProto] = []
         self.initializers: list[onnx.TensorProto] = []
-        self.inputs = [helper.make_tensor_value_info(IMU_INPUT, TensorProto.FLOAT, [1, frames, IMU_CHANNELS])]
+        self._frames_dim = frames if frames is not None else FRAMES_AXIS
+        self.inputs = [helper.make_tensor_value_info(IMU_INPUT, TensorProto.FLOAT, [1, self._frames_dim, IMU_CHANNELS])]
         self.outputs: list[onnx.ValueInfoProto] = []
         self.state_outputs: list[onnx.ValueInfoProto] = []
         self._count = 0
@@ -84,7 +96,7 @@ class _GraphBuilder:
         return state_input_name(name), state_output_name(name)
 
     def output(self, name: str, width: int) -> str:
-        self.outputs.append(helper.make_tensor_value_info(name, TensorProto.FLOAT, [1, self.frames, width]))
+        self.outputs.append(helper.make_tensor_value_info(name, TensorProto.FLOAT, [1, self._frames_dim, width]))
         return name
 
     def model(self, graph_name: str) -> onnx.ModelProto:
@@ -99,9 +111,11 @@ class _GraphBuilder:
         erf_plus_one = self.one("Add", [self.one("Erf", [scaled]), self.constant("one", 1.0)])
         return self.one("Mul", [self.one("Mul", [x, erf_plus_one]), self.constant("half", 0.5)])
 
-    def lstm_layers(self, lstm: torch.nn.LSTM, x_sequence_first: str, input_weight_scale=None, input_bias_shift=None) -> str:
+    def lstm_layers(self, lstm: torch.nn.LSTM, x_sequence_first: str, input_weight_scale=None, input_bias_shift=None,
+                    carried_state: bool = True) -> str:
         """Every layer of ``lstm`` over ``x`` [T, 1, in]; each layer's h/c its own state. Returns the top layer's
-        output, [T, 1, H] (T = 1: its Y_h, which has that shape already)."""
+        output, [T, 1, H] (T = 1: its Y_h, which has that shape already). ``carried_state=False``: ``x`` is
+        [W, B, in] (B sequences of W steps, each from zero state) and the top layer's last step [1, B, H] is returned."""
         hidden = lstm.hidden_size
         x = x_sequence_first
         for layer in range(lstm.num_layers):
@@ -111,19 +125,30 @@ class _GraphBuilder:
                 w_input = w_input * input_weight_scale[None, :]
                 bias_input = bias_input + w_input @ input_bias_shift
             bias = np.concatenate([_onnx_gate_order(bias_input), _onnx_gate_order(_array(getattr(lstm, f"bias_hh_l{layer}")))])
+            weights = [x, self.constant("W", _onnx_gate_order(w_input)[None]),
+                       self.constant("R", _onnx_gate_order(_array(getattr(lstm, f"weight_hh_l{layer}")))[None]),
+                       self.constant("B", bias[None]), ""]
+            if not carried_state:
+                top = layer == lstm.num_layers - 1
+                sequence, last = ("", self.name("lstm_y_h")) if top else (self.name("lstm_y"), "")
+                self.node("LSTM", weights, [sequence, last], hidden_size=hidden)
+                x = last if top else self.one("Squeeze", [sequence, self.constant("axes", [1], np.int64)])
+                continue
             h_in, h_out = self.state(f"lstm{layer}_h", [1, 1, hidden])
             c_in, c_out = self.state(f"lstm{layer}_c", [1, 1, hidden])
-            sequence = self.name("lstm_y") if self.frames > 1 else ""
-            self.node("LSTM", [x, self.constant("W", _onnx_gate_order(w_input)[None]),
-                               self.constant("R", _onnx_gate_order(_array(getattr(lstm, f"weight_hh_l{layer}")))[None]),
-                               self.constant("B", bias[None]), "", h_in, c_in],
-                      [sequence, h_out, c_out], hidden_size=hidden)
-            x = h_out if self.frames == 1 else self.one("Squeeze", [sequence, self.constant("axes", [1], np.int64)])
+            sequence = "" if self.single else self.name("lstm_y")
+            self.node("LSTM", [*weights, h_in, c_in], [sequence, h_out, c_out], hidden_size=hidden)
+            x = h_out if self.single else self.one("Squeeze", [sequence, self.constant("axes", [1], np.int64)])
         return x
+
+    def last_frames(self, x: str, axis: int, count: int, out: str) -> None:
+        """``out`` = the last ``count`` entries of ``x`` along ``axis`` (a shift buffer's next value)."""
+        self.node("Slice", [x, self.constant("start", [-count], np.int64), self.constant("end", [_TO_THE_END], np.int64),
+                            self.constant("axes", [axis], np.int64)], [out])
 
     def batch_first(self, x_sequence_first: str) -> str:
         """[T, 1, C] → [1, T, C] (at T = 1 the same array)."""
-        return x_sequence_first if self.frames == 1 else self.one("Transpose", [x_sequence_first], perm=[1, 0, 2])
+        return x_sequence_first if self.single else self.one("Transpose", [x_sequence_first], perm=[1, 0, 2])
 
 
 # ---------------------------------------------------------------------------------------------- DPI-LSTM
@@ -149,13 +174,40 @@ def _dpi_head_weights(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return first_w, first_b, second_w * scale[None, :], second_b * scale + shift
 
 
-def dpi_stateful_step_model(model, outputs: dict[str, int], frames: int) -> onnx.ModelProto:
+def dpi_stateful_step_model(model, outputs: dict[str, int], frames: int | None) -> onnx.ModelProto:
     """DPI-LSTM stateful: imu [1, T, 6] and per-layer h/c → ``outputs`` [1, T, width] (residual: the three
     corrections; absolute: Δp, Δv and the unit quaternion) and the new h/c."""
     b = _GraphBuilder(frames)
     std = _array(model.input_std)
-    x = IMU_INPUT if frames == 1 else b.one("Transpose", [IMU_INPUT], perm=[1, 0, 2])
+    x = IMU_INPUT if b.single else b.one("Transpose", [IMU_INPUT], perm=[1, 0, 2])
     features = b.batch_first(b.lstm_layers(model.encoder, x, 1.0 / std, -_array(model.input_mean)))
+    _dpi_heads(b, model, features, outputs)
+    return b.model("dpi_lstm_stateful_step")
+
+
+def dpi_window_step_model(model, outputs: dict[str, int], frames: int | None) -> onnx.ModelProto:
+    """DPI-LSTM window form: imu [1, T, 6] and the last W − 1 raw frames → for each of the T frames the heads'
+    outputs over the W-frame window ending there (the LSTM from zero state, as ``forward_window``), and the new
+    buffer. The windows are gathered at once ([T, W] indices) and run as one LSTM batch of T."""
+    b = _GraphBuilder(frames)
+    w = model.window_frames
+    buffer_in, buffer_out = b.state("window_buffer", [1, w - 1, IMU_CHANNELS])
+    joined = b.one("Concat", [buffer_in, IMU_INPUT], axis=1)  # [1, W − 1 + T, 6]
+    b.last_frames(joined, 1, w - 1, buffer_out)
+    t = b.one("Gather", [b.one("Shape", [IMU_INPUT]), b.constant("frames_axis", 1, np.int64)])
+    starts = b.one("Unsqueeze", [b.one("Range", [b.constant("zero", 0, np.int64), t, b.constant("one", 1, np.int64)]),
+                                 b.constant("axes", [1], np.int64)])  # [T, 1]
+    indices = b.one("Add", [starts, b.constant("window_offsets", np.arange(w)[None, :], np.int64)])  # [T, W]
+    frames_2d = b.one("Squeeze", [joined, b.constant("axes", [0], np.int64)])  # [W − 1 + T, 6]
+    windows = b.one("Transpose", [b.one("Gather", [frames_2d, indices], axis=0)], perm=[1, 0, 2])  # [W, T, 6]
+    std = _array(model.input_std)
+    features = b.lstm_layers(model.encoder, windows, 1.0 / std, -_array(model.input_mean), carried_state=False)  # [1, T, H]
+    _dpi_heads(b, model, features, outputs)
+    return b.model("dpi_lstm_window_step")
+
+
+def _dpi_heads(b: _GraphBuilder, model, features: str, outputs: dict[str, int]) -> None:
+    """features [1, T, H] → the outputs, as the model's heads compute them."""
     first_w, first_b, second_w, second_b = _dpi_head_weights(model)
     hidden = b.gelu(b.one("Add", [b.one("MatMul", [features, b.constant("heads_w1", first_w)]), b.constant("heads_b1", first_b)]))
     heads = b.one("Add", [b.one("MatMul", [hidden, b.constant("heads_w2", second_w)]), b.constant("heads_b2", second_b)])
@@ -167,7 +219,6 @@ def dpi_stateful_step_model(model, outputs: dict[str, int], frames: int) -> onnx
                                         [b.output(n, w) for n, w in list(outputs.items())[:2]] + [b.name("raw_quat")], axis=2)
         norm = b.one("ReduceL2", [raw_quat], axes=[2], keepdims=1)  # opset 17: axes an attribute
         b.node("Div", [raw_quat, norm], [b.output(names[2], widths[2])])
-    return b.model("dpi_lstm_stateful_step")
 
 
 # ---------------------------------------------------------------------------------------------- gyro denoisers
@@ -186,14 +237,18 @@ def _conv_block(b: _GraphBuilder, block, index: int, x: str) -> str:
     if block.buffer_frames:
         buffer_in, buffer_out = b.state(f"conv{index}_buffer", [1, block.in_channels, block.buffer_frames])
         x = b.one("Concat", [buffer_in, x], axis=2)
-        b.node("Slice", [x, b.constant("start", [b.frames], np.int64), b.constant("end", [b.frames + block.buffer_frames], np.int64),
-                         b.constant("axes", [2], np.int64)], [buffer_out])
+        if b.frames is None:
+            b.last_frames(x, 2, block.buffer_frames, buffer_out)
+        else:  # a fixed T: the same frames by their fixed position (the steps as shipped)
+            b.node("Slice", [x, b.constant("start", [b.frames], np.int64),
+                             b.constant("end", [b.frames + block.buffer_frames], np.int64),
+                             b.constant("axes", [2], np.int64)], [buffer_out])
     out = b.one("Conv", [x, b.constant("conv_w", _array(conv.weight)), b.constant("conv_b", _array(conv.bias))],
                 dilations=[conv.dilation[0]], kernel_shape=[conv.kernel_size[0]])
     return b.gelu(out) if isinstance(block.activation, torch.nn.GELU) else out
 
 
-def gyro_step_model(folded, outputs: dict[str, int], frames: int) -> onnx.ModelProto:
+def gyro_step_model(folded, outputs: dict[str, int], frames: int | None) -> onnx.ModelProto:
     """UGDN / Gyros-Net (BatchNorm folded, eval mode): imu [1, T, 6], conv buffers and per-layer h/c → the
     corrected rate [1, T, 3] and the new state."""
     b = _GraphBuilder(frames)
@@ -214,7 +269,7 @@ def gyro_step_model(folded, outputs: dict[str, int], frames: int) -> onnx.ModelP
     return b.model(f"{folded.kind}_step")
 
 
-def calibration_step_model(model, outputs: dict[str, int], frames: int) -> onnx.ModelProto:
+def calibration_step_model(model, outputs: dict[str, int], frames: int | None) -> onnx.ModelProto:
     """The learned calibration alone: imu [1, T, 6] → Ĉω·ω [1, T, 3] as one MatMul of the imu by [[Ĉωᵀ]; [0]]
     (no state, no normalisation: there is no network to feed)."""
     b = _GraphBuilder(frames)
@@ -222,3 +277,30 @@ def calibration_step_model(model, outputs: dict[str, int], frames: int) -> onnx.
     (name, width), = outputs.items()
     b.node("MatMul", [IMU_INPUT, b.constant("calibration", weights)], [b.output(name, width)])
     return b.model(f"{model.kind}_step")
+
+
+# ---------------------------------------------------------------------------------------------- sequence graphs
+
+
+def without_state(step: onnx.ModelProto, initial_state: dict[str, np.ndarray], graph_name: str) -> onnx.ModelProto:
+    """The step as a sequence graph: each state input a constant of its initial value, the state outputs dropped
+    with the nodes that only fed them (a whole recording in one call, from the initial state)."""
+    graph = step.graph
+    constants = {state_input_name(name): value for name, value in initial_state.items()}
+    dropped = {state_output_name(name) for name in initial_state}
+    outputs = [o for o in graph.output if o.name not in dropped]
+    nodes = list(graph.node)
+    needed = {o.name for o in outputs}
+    kept: list[onnx.NodeProto] = []
+    for node in reversed(nodes):  # from the outputs back: a node stays if something kept reads one of its outputs
+        if any(out and out in needed for out in node.output):
+            kept.append(node)
+            needed.update(i for i in node.input if i)
+    kept.reverse()
+    initializers = [i for i in graph.initializer if i.name in needed]
+    initializers += [numpy_helper.from_array(np.asarray(v, np.float32), n) for n, v in constants.items() if n in needed]
+    inputs = [i for i in graph.input if i.name not in constants]
+    model = helper.make_model(helper.make_graph(kept, graph_name, inputs, outputs, initializers),
+                              opset_imports=[helper.make_opsetid("", ONNX_OPSET)], producer_name="imuedge")
+    onnx.checker.check_model(model, full_check=True)
+    return model

@@ -1,4 +1,5 @@
-"""DPI-LSTM's graphs, in both inference forms, so the two can be compared on the vehicle.
+"""DPI-LSTM's graphs, in both inference forms, so the two can be compared on the vehicle; the modules here are the
+PyTorch references the built graphs are checked against.
 
 Outputs per frame k: the preintegrated increments over the last W frames (k−W+1 … k), body frame
 at the window start — ``delta_p_m`` [1, T, 3], ``delta_v_m_s`` [1, T, 3], ``delta_quat_wxyz``
@@ -8,7 +9,7 @@ model outputs the corrections to the runtime's own preintegration of those frame
 ``core.window_increments``): the preintegration stays outside the graph, one cheap float update a sample.
 
 - **stateful**: each encoder layer's h and c (each [1, 1, hidden]) are the state; one LSTM step a frame.
-  Its steps are built from the weights (``compact_step``), not traced.
+  Its graphs are built from the weights (``compact_step``), as the window form's are.
 - **window**: the last W−1 raw frames are the state (``window_buffer`` [1, W−1, 6]); every frame
   the W-frame window ending there is run from zero LSTM state (W LSTM steps a frame). The buffer
   starts as zeros, so the first W−1 outputs are warm-up (``warmup_frames``), not estimates.
@@ -20,8 +21,8 @@ import torch
 from torch import nn
 
 from imuedge.core.window_increments import ABSOLUTE_OUTPUTS, RESIDUAL_OUTPUTS
-from imuedge.export.compact_step import dpi_stateful_step_model, lstm_state_names
-from imuedge.export.streaming_onnx import Graph
+from imuedge.export.compact_step import dpi_stateful_step_model, dpi_window_step_model, lstm_state_names
+from imuedge.export.streaming_onnx import Graph, sequence_of
 
 
 def dpi_output_names(model) -> dict[str, int]:
@@ -45,7 +46,7 @@ class _StatefulSequence(nn.Module):
 
 def _windows_ending_at_each_frame(frames: torch.Tensor, window: int) -> torch.Tensor:
     """frames [1, W−1+T, 6] → [T, W, 6], row t the window ending at frame W−1+t."""
-    # gather with a traced index (not Tensor.unfold, which the exporter cannot take with a dynamic length)
+    # the PyTorch reference of the window graphs (compact_step.dpi_window_step_model gathers the same windows)
     count = frames.shape[1] - window + 1
     index = torch.arange(count).unsqueeze(1) + torch.arange(window).unsqueeze(0)
     return frames[0][index]
@@ -79,11 +80,10 @@ def dpi_graph(model, form: str, role: str) -> Graph:
     model = model.eval()
     outputs = dpi_output_names(model)
     if form == "stateful":
-        if role == "sequence":
-            return Graph(_StatefulSequence(model), outputs)
         state = {name: torch.zeros(1, 1, model.hidden) for name in lstm_state_names(model.layers)}
-        return Graph(model, outputs, state, build=lambda frames: dpi_stateful_step_model(model, outputs, frames))
+        step = Graph(model, outputs, lambda frames: dpi_stateful_step_model(model, outputs, frames), state)
+        return step if role == "step" else sequence_of(step, _StatefulSequence(model), "dpi_lstm_stateful_sequence")
     warmup = model.window_frames - 1
-    if role == "sequence":
-        return Graph(_WindowSequence(model), outputs, warmup_frames=warmup)
-    return Graph(_WindowStep(model), outputs, {"window_buffer": torch.zeros(1, warmup, 6)}, warmup)
+    step = Graph(_WindowStep(model), outputs, lambda frames: dpi_window_step_model(model, outputs, frames),
+                 {"window_buffer": torch.zeros(1, warmup, 6)}, warmup)
+    return step if role == "step" else sequence_of(step, _WindowSequence(model), "dpi_lstm_window_sequence")

@@ -38,11 +38,12 @@ from imuedge.core.manifest import (
     TensorSpec,
     read_manifest,
 )
+from imuedge.export.compact_step import ONNX_OPSET
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.golden_vectors import write_golden_vectors
 from imuedge.export.pipeline_choice import choose_pipeline, read_cv
-from imuedge.export.streaming_onnx import ONNX_OPSET, Graph, gyro_graph, write_onnx
+from imuedge.export.streaming_onnx import Graph, gyro_graph, write_onnx
 from imuedge.train.checkpoint import load_model
 from imuedge.train.checkpoint_description import CheckpointDescription, describe_checkpoint
 
