@@ -8,7 +8,7 @@ import onnx
 from onnx import TensorProto, helper
 
 from imuedge.core.manifest import IMU_CHANNELS, IMU_INPUT, Manifest
-from imuedge.export.streaming_onnx import ONNX_OPSET
+from imuedge.export.compact_step import ONNX_OPSET
 
 
 def write_floor_model(manifest: Manifest, chunk_frames: int, path) -> None:

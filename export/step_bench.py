@@ -11,12 +11,12 @@ from __future__ import annotations
 import os
 import platform
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from imuedge.core.call_timing import time_calls
 from imuedge.core.manifest import FileRole, ModelForm, ModelKind
 from imuedge.core.model_directory import open_model_directory
 from imuedge.core.onnx_session import open_session
@@ -36,26 +36,6 @@ def _stats_us(seconds: np.ndarray, frames_per_call: int) -> dict[str, float]:
     us = seconds * 1e6 / frames_per_call
     return {"p50_us": float(np.percentile(us, 50)), "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max()),
             "frames_per_call": frames_per_call}
-
-
-def _time_calls(call, n: int, warmup: int = 50, idle_s: float = 0.0, spin: bool = False) -> np.ndarray:
-    """Seconds per call; with ``idle_s`` the thread sleeps that long before each call, as the runtime does
-    between frames (caches and the core go cold: on this VM a step after 2 ms idle costs 3–6× more), or with
-    ``spin`` polls the clock that long instead (what ``realtime.busy_poll_us`` does before a frame is due)."""
-    for _ in range(warmup):
-        call()
-    out = np.empty(n)
-    for i in range(n):
-        if idle_s and spin:
-            until = time.perf_counter() + idle_s
-            while time.perf_counter() < until:
-                pass
-        elif idle_s:
-            time.sleep(idle_s)
-        t = time.perf_counter()
-        call()
-        out[i] = time.perf_counter() - t
-    return out
 
 
 def _onnx_stepper(path, directory, chunk: int, session=None):
@@ -99,11 +79,11 @@ def bench_session_options(models_dir: Path, calls: int, models=("dpi_lstm_statef
     for name in models:
         directory = open_model_directory(models_dir / name / "onnx")
         path = directory.step_file(1)
-        row = {"default": float(np.percentile(_time_calls(_onnx_stepper(path, directory, 1), calls), 50) * 1e6)}
+        row = {"default": float(np.percentile(time_calls(_onnx_stepper(path, directory, 1), calls), 50) * 1e6)}
         for variant in SESSION_VARIANTS:
             stepper = _onnx_stepper(path, directory, 1, session=_session_with(path, variant))
-            row[variant] = float(np.percentile(_time_calls(stepper, calls), 50) * 1e6)
-        row["default_again"] = float(np.percentile(_time_calls(_onnx_stepper(path, directory, 1), calls), 50) * 1e6)
+            row[variant] = float(np.percentile(time_calls(stepper, calls), 50) * 1e6)
+        row["default_again"] = float(np.percentile(time_calls(_onnx_stepper(path, directory, 1), calls), 50) * 1e6)
         out[name] = row
     return out
 
@@ -143,7 +123,7 @@ def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
     result: dict[str, Any] = {"model_kind": checkpoint["kind"], "form": directory.manifest.form.value,
                               "sample_rate_hz": directory.sample_rate_hz, "variants": {}}
     variants = result["variants"]
-    variants["pytorch_eager_T1"] = _stats_us(_time_calls(_torch_stepper(model.eval(), checkpoint), max(200, calls // 5)), 1)
+    variants["pytorch_eager_T1"] = _stats_us(time_calls(_torch_stepper(model.eval(), checkpoint), max(200, calls // 5)), 1)
     with tempfile.TemporaryDirectory() as tmp:
         for name, entry in directory.manifest.files.items():
             role = {FileRole.STREAMING_STEP: "onnx_float", FileRole.STREAMING_STEP_INT8: "onnx_int8"}.get(entry.role)
@@ -151,21 +131,21 @@ def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
                 continue
             chunk = entry.chunk_frames
             label = f"{role}_T{chunk}"
-            variants[label] = _stats_us(_time_calls(_onnx_stepper(directory.path / name, directory, chunk), calls), chunk)
+            variants[label] = _stats_us(time_calls(_onnx_stepper(directory.path / name, directory, chunk), calls), chunk)
             variants[label].update({"file_bytes": (directory.path / name).stat().st_size})
             if chunk == 1:
                 idle = 1.0 / directory.sample_rate_hz
                 path = directory.path / name
                 variants[f"{label}_after_idle"] = _stats_us(
-                    _time_calls(_onnx_stepper(path, directory, 1), max(200, calls // 5), idle_s=idle), 1)
+                    time_calls(_onnx_stepper(path, directory, 1), max(200, calls // 5), idle_s=idle), 1)
                 variants[f"{label}_after_busy_idle"] = _stats_us(
-                    _time_calls(_onnx_stepper(path, directory, 1), max(200, calls // 5), idle_s=idle, spin=True), 1)
+                    time_calls(_onnx_stepper(path, directory, 1), max(200, calls // 5), idle_s=idle, spin=True), 1)
                 if role == "onnx_float":
-                    variants[f"{label}_session_run"] = _stats_us(_time_calls(_session_run_stepper(path, directory), calls), 1)
+                    variants[f"{label}_session_run"] = _stats_us(time_calls(_session_run_stepper(path, directory), calls), 1)
             if role == "onnx_float":
                 floor = Path(tmp) / f"floor_T{chunk}.onnx"
                 write_floor_model(directory.manifest, chunk, floor)
-                variants[f"onnx_floor_T{chunk}"] = _stats_us(_time_calls(_onnx_stepper(floor, directory, chunk), calls), chunk)
+                variants[f"onnx_floor_T{chunk}"] = _stats_us(time_calls(_onnx_stepper(floor, directory, chunk), calls), chunk)
     step_file = directory.step_file(1)
     result["parameters"] = parameter_count(step_file)
     result["macs_per_frame"] = macs_per_call(step_file)

@@ -3,7 +3,8 @@
 In named parts (VQF / Fusion style): ``EstimatorCoefficients`` are derived once from the manifest and
 the config; ``EstimatorState`` is what moves from sample to sample (readable, resettable); the parts
 are a ``RestCalibrator``, a ``GapPolicy``, the ``ModelStepper`` and a ``Navigator`` for the model's
-kind. ``on_sample`` reads as its steps:
+kind. ``on_sample(sample)`` returns the ``SampleOutputs`` that sample produced — the estimator knows nothing of
+where they go (the loop hands them to the link and the recorder) — and reads as its steps:
 
 1. start-up rest calibration (if the model was trained with it): buffer the first rest window, take
    the gyro bias where the IMU was still, level the attitude from the mean specific force, then run

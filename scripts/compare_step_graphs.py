@@ -4,8 +4,8 @@ on ``core/onnx_session.py``), alternated in rounds so both see the same machine,
 
 Usage: python scripts/compare_step_graphs.py OLD_MODELS_DIR NEW_MODELS_DIR [CALLS] [ROUNDS]
        (each holding NAME/ model directories, or NAME/onnx/ as models/ does; names present in both are compared)
-Example, the traced steps the models shipped with before the compact export (commit 6c142a2) against today's:
-    mkdir -p /tmp/old && git archive 6c142a2 models | tar -x -C /tmp/old --strip-components=1
+Example, the model directories of an earlier revision REV against this checkout's:
+    mkdir -p /tmp/old && git archive REV models | tar -x -C /tmp/old --strip-components=1
     python scripts/compare_step_graphs.py /tmp/old models
 """
 
@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import onnx
 
+from imuedge.core.call_timing import time_calls
 from imuedge.core.model_directory import open_model_directory
 from imuedge.core.onnx_session import open_session
 from imuedge.core.stateful_step import StatefulStep
@@ -47,14 +47,7 @@ def optimised_node_count(path: Path) -> int:
 
 
 def step_p50_us(step: StatefulStep, calls: int) -> float:
-    for _ in range(200):
-        step.run()
-    times = np.empty(calls)
-    for i in range(calls):
-        started = time.perf_counter_ns()
-        step.run()
-        times[i] = time.perf_counter_ns() - started
-    return float(np.median(times) / 1e3)
+    return float(np.median(time_calls(step.run, calls, warmup=200)) * 1e6)
 
 
 def main() -> None:

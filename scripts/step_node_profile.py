@@ -12,10 +12,12 @@ from __future__ import annotations
 import json
 import sys
 import tempfile
-import time
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
+
+from imuedge.core.call_timing import time_calls
 from imuedge.core.model_directory import open_model_directory
 from imuedge.core.onnx_session import open_session
 from imuedge.core.stateful_step import StatefulStep
@@ -23,12 +25,7 @@ from imuedge.export.floor_model import write_floor_model
 
 
 def timed_calls_us(step: StatefulStep, calls: int) -> float:
-    for _ in range(200):
-        step.run()
-    started = time.perf_counter_ns()
-    for _ in range(calls):
-        step.run()
-    return (time.perf_counter_ns() - started) / 1e3 / calls
+    return float(np.mean(time_calls(step.run, calls, warmup=200)) * 1e6)
 
 
 def main() -> None:

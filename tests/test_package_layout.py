@@ -63,3 +63,19 @@ def test_console_command_lists_subcommands():
     result = subprocess.run([sys.executable, "-m", "imuedge.cli", "--help"], capture_output=True, text=True)
     assert result.returncode == 0
     assert "baselines" in result.stdout
+
+
+def test_every_module_of_every_stage_imports():
+    """A name moved from one module to another is found here, not by the first command that happens to import it."""
+    result = _run("import importlib, pkgutil\n"
+                  "import imuedge, imuedge.core, imuedge.runtime, imuedge.firmware_sim, imuedge.train, imuedge.export\n"
+                  "names = []\n"
+                  "for pkg in (imuedge, imuedge.core, imuedge.runtime, imuedge.firmware_sim, imuedge.train, imuedge.export):\n"
+                  "    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
+                  "        if m.name.endswith('__main__') or m.name == 'imuedge.runtime.mcap_writer_process':\n"
+                  "            continue\n"
+                  "        importlib.import_module(m.name)\n"
+                  "        names.append(m.name)\n"
+                  "print(len(names))")
+    assert result.returncode == 0, result.stderr
+    assert int(result.stdout.strip()) > 100
