@@ -72,7 +72,7 @@ def test_every_module_of_every_stage_imports():
                   "names = []\n"
                   "for pkg in (imuedge, imuedge.core, imuedge.runtime, imuedge.firmware_sim, imuedge.train, imuedge.export):\n"
                   "    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
-                  "        if m.name.endswith('__main__') or m.name == 'imuedge.runtime.mcap_writer_process':\n"
+                  "        if m.name.endswith('__main__'):\n"
                   "            continue\n"
                   "        importlib.import_module(m.name)\n"
                   "        names.append(m.name)\n"

@@ -4,8 +4,14 @@ forwarding the bus to the host. Parsing stays with each end (the host checks lin
 
 from __future__ import annotations
 
+from functools import lru_cache
+
+
+@lru_cache(maxsize=256)
+def _head(frame_id: int, length: int, extended: bool) -> str:
+    """``t<id><dlc>``, formatted once per (id, length): a sample's three output frames reuse theirs."""
+    return f"T{frame_id:08X}{length:d}" if extended else f"t{frame_id:03X}{length:d}"
+
 
 def slcan_data_line(frame_id: int, data: bytes, extended: bool = False) -> str:
-    if extended:
-        return f"T{frame_id:08X}{len(data):d}{data.hex().upper()}\r"
-    return f"t{frame_id:03X}{len(data):d}{data.hex().upper()}\r"
+    return _head(frame_id, len(data), extended) + data.hex().upper() + "\r"
