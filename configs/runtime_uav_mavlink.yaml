@@ -6,6 +6,7 @@ source:
   mavlink:
     device: /tmp/imuedge-mavlink  # on the vehicle: the flight controller's TELEM port, e.g. /dev/ttyAMA0
     baud: 921600
+    imu_id: 0                     # HIGHRES_IMU.id of our IMU; another id on the link is another IMU, never taken
 estimator:
   precision: float
   rest_calibration: model

@@ -27,7 +27,8 @@ class FaultConfig:
     stuck_samples: int = 50
     nan: float = 0.0  # probability a sample carries NaN (serial) / J1939-style "not available"
     missing_accel: float = 0.0  # probability only the gyro half of a sample is sent
-    unknown_id: float = 0.0  # probability a stray frame with an unknown id is sent before a sample
+    unknown_id: float = 0.0  # probability a stray frame (an unknown CAN id; MAVLink: a second IMU's sample) precedes a sample
+    not_updated: float = 0.0  # MAVLink: probability a sample goes out with fields_updated clear (and zeros)
     time_jump_at_s: float = -1.0  # the sensor clock jumps by time_jump_ms here (once; negative: a reset backwards)
     time_jump_ms: float = 0.0
     silence_at_s: float = -1.0  # the node goes silent here (once) for silence_s
@@ -66,7 +67,7 @@ class FaultInjector:
         self.runs_left = {"burst": 0, "stuck": 0}
         self.injected = {name: 0 for name in ("drop", "corrupt", "duplicate", "reorder", "burst", "stuck", "nan",
                                               "missing_accel", "unknown_id", "time_jump", "silence", "saturate", "stall",
-                                              "garbage")}
+                                              "garbage", "not_updated")}
         self.active = False  # set per sample: t ≥ start_s
         self._jumped = self._silenced = False
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imuedge.core.protocol.can_frames import CanCodec
-from imuedge.core.protocol.mavlink_frames import new_mavlink, send_imu
+from imuedge.core.protocol.mavlink_frames import HIGHRES_IMU_ACC_GYRO_FIELDS, new_mavlink, send_imu
 from imuedge.core.recording import Recording
 from imuedge.firmware_sim.faults import FaultConfig, FaultInjector
 
@@ -97,12 +97,20 @@ class CanSink:
 class MavlinkSink:
     """MAVLink 2 HIGHRES_IMU (FRD body) to a serial link (anything with ``write(bytes)``)."""
 
+    OTHER_IMU_ID = 2  # a second IMU on the same link (stray frames): its samples are not ours
+
     def __init__(self, port, system_id: int = 1, component_id: int = 1):  # MAV_COMP_ID_AUTOPILOT1 plays the IMU
         self.port = port
         self.mav = new_mavlink(port, system_id, component_id)
+        self._time_usec = 0
 
     def sample_frames(self, k: int, t_s: float, gyr, acc) -> list:
-        return [(int(round(t_s * 1e6)), np.asarray(gyr, float), np.asarray(acc, float))]
+        self._time_usec = int(round(t_s * 1e6))
+        return [(self._time_usec, np.asarray(gyr, float), np.asarray(acc, float))]
+
+    def not_updated(self, frames: list) -> list:
+        """This sample as a HIGHRES_IMU whose fields_updated marks no gyro or accel axis (zeros in them)."""
+        return [(time_usec, np.zeros(3), np.zeros(3), 0) for time_usec, *_ in frames[:1]] + frames[1:]
 
     def dvl_frame(self, k, valid, vel, altitude):
         return None  # DVL over MAVLink is not part of this protocol
@@ -111,7 +119,9 @@ class MavlinkSink:
         return _CORRUPT_BYTES
 
     def stray(self):
-        return None
+        """A second IMU's sample at this time (another HIGHRES_IMU id), spinning at 5 rad/s."""
+        return (self._time_usec, np.array([5.0, -5.0, 5.0]), np.array([0.0, 0.0, 9.81]), HIGHRES_IMU_ACC_GYRO_FIELDS,
+                self.OTHER_IMU_ID)
 
     def garbage(self, rng) -> bytes:
         return rng.integers(0, 256, int(rng.integers(1, 40)), dtype=np.uint8).tobytes()
@@ -164,6 +174,8 @@ def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: Fau
         frames = sink.sample_frames(k, t_s + inject.clock_offset_s(t_s), gyr, acc)
         if len(frames) == 2 and inject.chance(inject.cfg.missing_accel, "missing_accel"):
             frames = frames[:1]
+        if hasattr(sink, "not_updated") and inject.chance(inject.cfg.not_updated, "not_updated"):
+            frames = sink.not_updated(frames)
         if dvl is not None and dvl[k]:
             frame = sink.dvl_frame(k // 20, True, recording.extras["dvl_vel_body_m_s"][k], recording.extras["dvl_altitude_m"][k])
             if frame is not None:

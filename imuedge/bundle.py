@@ -26,7 +26,8 @@ from typing import Any
 
 import yaml
 
-from imuedge.core.errors import ConfigError, ImuedgeError
+from imuedge.core.config import read_yaml_mapping
+from imuedge.core.errors import ImuedgeError
 from imuedge.core.model_directory import open_model_directory
 
 BUNDLE_ROOT = "imuedge-bundle"
@@ -73,10 +74,7 @@ def _bundle_config(config_path: Path) -> dict[str, Any]:
     from imuedge.runtime.runtime_config import load_runtime_config
 
     load_runtime_config(config_path)  # a config the runtime would refuse is refused here, not on the vehicle
-    try:
-        data = yaml.safe_load(config_path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{config_path}: {exc}") from None
+    data = read_yaml_mapping(config_path)
     data["model"] = "model"  # relative to the unit's WorkingDirectory, the install prefix
     return data
 

@@ -16,10 +16,12 @@ FAULT_CODES = {"unknown_id": 1, "bad_dlc": 2, "lost_samples": 3, "duplicate": 4,
                "decode_error": 16, "estimate_error": 17, "send_error": 18, "log_error": 19,
                "output_non_finite": 20, "malformed_line": 21,
                # the start-up rest was not still: running without its calibration (mode uncalibrated)
-               "rest_rejected": 22, "position_clipped": 23}
+               "rest_rejected": 22, "position_clipped": 23,
+               # MAVLink: a HIGHRES_IMU of our IMU that does not mark its gyro and accel as updated
+               "not_updated": 24}
 # Events that are counted but are not faults of the input
 EVENTS = ("frames_in", "samples_ok", "samples_filled", "outputs_sent", "reconnects", "fallback_steps", "dvl_frames",
-          "ignored_output_frames")
+          "ignored_output_frames", "other_imu_frames")
 
 log = logging.getLogger("imuedge.runtime")
 

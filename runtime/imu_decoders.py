@@ -11,7 +11,7 @@ import numpy as np
 
 from imuedge.core.errors import ProtocolError
 from imuedge.core.protocol import can_frames as cf
-from imuedge.core.protocol.mavlink_frames import CORRECTED_IMU_ID, frd_to_flu
+from imuedge.core.protocol.mavlink_frames import CORRECTED_IMU_ID, HIGHRES_IMU_ACC_GYRO_FIELDS, SENSOR_IMU_ID, frd_to_flu
 from imuedge.runtime.sample_sequence import DUPLICATE, SampleSequence
 
 NOTHING = None  # the frame completed nothing (half a sample, a rejected or foreign frame)
@@ -155,10 +155,14 @@ class CanImuDecoder:
 
 
 class MavlinkImuDecoder:
-    """HIGHRES_IMU (id 0, FRD body) → FLU samples, sequenced by time_usec."""
+    """HIGHRES_IMU of our IMU (``imu_id``, FRD body) → FLU samples, sequenced by time_usec. Another IMU on the link
+    (another id) is counted and never reaches the estimator; a message whose ``fields_updated`` does not mark all
+    three gyro and accel axes carries no new measurement of them: counted (``not_updated``), not integrated (the
+    sequence then sees that sample as lost, and the gap policy bridges it)."""
 
-    def __init__(self, period_s: float, health, gyro_range_rad_s: float = 35.0, accel_range_m_s2: float = 160.0):
-        self.health = health
+    def __init__(self, period_s: float, health, gyro_range_rad_s: float = 35.0, accel_range_m_s2: float = 160.0,
+                 imu_id: int = SENSOR_IMU_ID):
+        self.health, self.imu_id = health, imu_id
         self.sample, self.dvl = ImuSample(), DvlMeasurement()
         self.sequence = SampleSequence(period_s, None, None, health)
         self._gyro_range, self._accel_range = gyro_range_rad_s, accel_range_m_s2
@@ -170,8 +174,12 @@ class MavlinkImuDecoder:
             if msg.get_type() == "BAD_DATA":
                 self.health.fault("bad_dlc", detail="unparseable MAVLink bytes")
             return NOTHING
-        if msg.id == CORRECTED_IMU_ID:
-            self.health.event("ignored_output_frames")
+        if msg.id != self.imu_id:
+            self.health.event("ignored_output_frames" if msg.id == CORRECTED_IMU_ID else "other_imu_frames")
+            return NOTHING
+        if msg.fields_updated & HIGHRES_IMU_ACC_GYRO_FIELDS != HIGHRES_IMU_ACC_GYRO_FIELDS:
+            self.health.fault("not_updated", detail=lambda: f"HIGHRES_IMU at {msg.time_usec} us: fields_updated "
+                              f"0x{msg.fields_updated:X} does not mark every gyro and accel axis")
             return NOTHING
         v = self._values
         v[:] = (msg.xgyro, msg.ygyro, msg.zgyro, msg.xacc, msg.yacc, msg.zacc)

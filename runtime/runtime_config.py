@@ -14,6 +14,7 @@ from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import check_number, load_config
 from imuedge.core.errors import ConfigError
 from imuedge.core.protocol.can_interfaces import check_can_interface
+from imuedge.core.protocol.mavlink_frames import CORRECTED_IMU_ID, SENSOR_IMU_ID
 from imuedge.runtime.realtime import RealtimeConfig
 
 
@@ -61,6 +62,12 @@ class MavlinkSourceConfig:
     baud: int = 921600  # 500 Hz HIGHRES_IMU needs ≥ 460,800 baud
     system_id: int = 1
     component_id: int = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+    imu_id: int = SENSOR_IMU_ID  # HIGHRES_IMU.id of our IMU; another id on the link is another IMU, never taken
+
+    def __post_init__(self):
+        if not 0 <= self.imu_id <= 255 or self.imu_id == CORRECTED_IMU_ID:
+            raise ConfigError(f"imu_id: {self.imu_id!r}, expected 0–255 and not {CORRECTED_IMU_ID} "
+                              "(the id the runtime sends its corrected rate with)")
 
 
 @dataclass

@@ -213,6 +213,40 @@ def test_nan_and_garbage_over_mavlink_are_counted_and_skipped(tmp_path):
     assert np.all(np.isfinite(loop.recording().extras["rate_out_rad_s"]))
 
 
+@pytest.mark.slow
+def test_over_mavlink_a_second_imu_and_samples_not_updated_never_reach_the_estimator(tmp_path):
+    """A second IMU on the link (another HIGHRES_IMU id, spinning at 5 rad/s) and samples whose fields_updated marks
+    no gyro or accel axis: each counted, none integrated; our samples keep their index (the second IMU's do not
+    shift it), and once the faults stop the outputs equal a clean run's."""
+    from imuedge.firmware_sim.faults import FaultConfig
+    from imuedge.firmware_sim.pty_link import PtyLink
+    from imuedge.firmware_sim.stream import MavlinkSink, stream_recording
+
+    recording = auv_recording(40.0, seed=31)
+
+    def run(name, faults):
+        link_path = tmp_path / f"{name}.pty"
+        link = PtyLink(link_path)
+        loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path / name, transport="mavlink", channel=link_path,
+                                         deadline_s=1.0)).start()
+        stats = stream_recording(recording, MavlinkSink(link), speed=2.0, faults=faults)
+        summary = loop.join()
+        link.close()
+        return summary, loop.recording(), stats
+
+    _, clean, _ = run("clean", FaultConfig())
+    summary, out, stats = run("faulty", FaultConfig(unknown_id=0.05, not_updated=0.01, start_s=FAULT_START_S,
+                                                    end_s=FAULT_END_S, seed=5))
+    health = summary["health"]
+    assert stats.injected["unknown_id"] > 0 and stats.injected["not_updated"] > 0, stats.injected
+    assert health["other_imu_frames"] == stats.injected["unknown_id"], health
+    assert health["not_updated"] == stats.injected["not_updated"], health
+    assert health["lost_samples"] == stats.injected["not_updated"]  # each one a sample missing, bridged
+    assert np.max(np.abs(out.extras["rate_out_rad_s"])) < 1.0  # the 5 rad/s IMU never got in
+    np.testing.assert_array_equal(out.extras["sample_index"], np.arange(out.n_samples))  # no index shifted
+    _assert_recovered(out, clean)
+
+
 def _part(recording, start_s: float, end_s: float):
     import dataclasses
 

@@ -15,7 +15,8 @@ import numpy as np
 from imuedge.core.rotations import quat_multiply
 
 HIGHRES_IMU_ACC_GYRO_FIELDS = 0x3F  # fields_updated bits: x/y/z acc, x/y/z gyro
-CORRECTED_IMU_ID = 1  # HIGHRES_IMU.id of the corrected rate (the sensor's own is 0)
+SENSOR_IMU_ID = 0  # HIGHRES_IMU.id of the IMU the runtime reads by default (source.mavlink.imu_id)
+CORRECTED_IMU_ID = 1  # HIGHRES_IMU.id of the corrected rate the runtime sends
 _S = math.sqrt(0.5)
 Q_NED_FROM_ENU = np.array([0.0, _S, _S, 0.0])
 Q_FLU_FROM_FRD = np.array([0.0, 1.0, 0.0, 0.0])
@@ -45,10 +46,11 @@ def new_mavlink(file, system_id: int, component_id: int):
     return mav
 
 
-def send_imu(mav, time_usec: int, gyr_flu_rad_s, acc_flu_m_s2) -> None:
+def send_imu(mav, time_usec: int, gyr_flu_rad_s, acc_flu_m_s2, fields_updated: int = HIGHRES_IMU_ACC_GYRO_FIELDS,
+             imu_id: int = SENSOR_IMU_ID) -> None:
     g, a = frd_to_flu(gyr_flu_rad_s), frd_to_flu(acc_flu_m_s2)
     mav.highres_imu_send(int(time_usec), a[0], a[1], a[2], g[0], g[1], g[2], 0, 0, 0, 0, 0, 0, 0,
-                         HIGHRES_IMU_ACC_GYRO_FIELDS, id=0)
+                         fields_updated, id=imu_id)
 
 
 def send_outputs(mav, time_usec: int, rate_flu_rad_s, acc_flu_m_s2, quat_enu_flu, position_enu_m) -> None:

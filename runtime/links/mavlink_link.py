@@ -25,7 +25,7 @@ class MavlinkLink(Link):
         super().__init__(health, min_s, max_s, f"serial {cfg.device}")
         self.cfg, self.port = cfg, None
         self.mav = new_mavlink(self, cfg.system_id, cfg.component_id)  # pymavlink writes through self.write
-        self.decoder = MavlinkImuDecoder(period_s, health)
+        self.decoder = MavlinkImuDecoder(period_s, health, imu_id=cfg.imu_id)
         self._queue = collections.deque()
         self._last_heartbeat = -1e9
 

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.core.errors import DataError
+from imuedge.core.config import safe_load_yaml
+from imuedge.core.errors import ConfigError, DataError
 from imuedge.core.frame_conventions import frd_to_flu, ned_to_enu, quat_frd_ned_to_flu_enu
 from imuedge.core.recording import Recording
 from imuedge.train.datasets.csv_table import check_finite_rows, check_increasing, read_csv_columns
@@ -61,13 +62,11 @@ def _entry(where: Path, spec: dict, key: str, width: int, units: dict | None, re
 
 
 def _read_map(map_path: Path) -> dict:
-    import yaml
-
     if not map_path.is_file():
         raise DataError(f"{map_path}: no column map (see train/datasets/mapped_csv.py for its keys)")
     try:
-        spec = yaml.safe_load(map_path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        spec = safe_load_yaml(map_path.read_text(encoding="utf-8"), str(map_path))
+    except (ConfigError, UnicodeDecodeError) as exc:
         raise DataError(f"{map_path}: not a YAML column map: {exc}") from None
     if not isinstance(spec, dict):
         raise DataError(f"{map_path}: must be a mapping of {sorted(_KEYS)}")

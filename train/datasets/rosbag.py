@@ -51,11 +51,11 @@ class BagTopics:
 
 def topics_beside(bag: Path) -> BagTopics:
     """``imuedge_topics.yaml`` in the bag's folder (or inside a ROS 2 bag folder), if there is one."""
-    import yaml
+    from imuedge.core.config import read_yaml_mapping
 
     for candidate in (bag / TOPICS_FILE, bag.parent / TOPICS_FILE):
         if candidate.is_file():
-            values = yaml.safe_load(candidate.read_text()) or {}
+            values = read_yaml_mapping(candidate)
             unknown = set(values) - {"imu", "reference", "dvl", "rate_hz"} if isinstance(values, dict) else {"(not a mapping)"}
             if unknown:
                 raise DataError(f"{candidate}: unknown keys {sorted(unknown)} (keys: imu, reference, dvl, rate_hz)")
