@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from imuedge.core.atomic_files import replacing_file
 from imuedge.core.errors import DataError
 from imuedge.core.recording import ARRAY_FIELDS, FIELD_UNITS, OPTIONAL_FIELDS, Recording
 
@@ -29,7 +30,9 @@ _REQUIRED_ARRAYS = tuple(f for f in ARRAY_FIELDS if f not in OPTIONAL_FIELDS)
 
 
 def write_recording(recording: Recording, path: str | Path) -> Path:
-    """Write ``recording`` (validated first) to ``path``; returns the path written.
+    """Write ``recording`` (validated first) to ``path``; returns the path written. The file is whole or absent:
+    written to a temporary name beside it, fsynced and renamed over it (a full disk or a kill mid-write leaves the
+    previous file, or none); a path that cannot be written is one DataError naming it.
 
     The unit of each extra array is taken from ``recording.meta["extra_units"][name]``.
     """
@@ -66,14 +69,18 @@ def write_recording(recording: Recording, path: str | Path) -> Path:
         "fields": fields,
     }
     arrays[_HEADER_KEY] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _write_npz_deterministic(path, arrays)
+    try:
+        with replacing_file(path, "wb") as file:
+            _write_npz_deterministic(file, arrays)
+    except OSError as exc:
+        raise DataError(f"{path}: cannot write the recording ({exc.strerror or exc}); nothing was left under that name "
+                        "(an earlier file there is unchanged)") from None
     return path
 
 
-def _write_npz_deterministic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def _write_npz_deterministic(file, arrays: dict[str, np.ndarray]) -> None:
     """Like ``np.savez_compressed`` but with fixed zip timestamps, so equal data gives equal bytes."""
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+    with zipfile.ZipFile(file, "w", compression=zipfile.ZIP_DEFLATED) as archive:
         for name, value in arrays.items():
             info = zipfile.ZipInfo(name + ".npy", date_time=_FIXED_ZIP_TIME)
             info.compress_type = zipfile.ZIP_DEFLATED

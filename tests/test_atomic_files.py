@@ -80,3 +80,35 @@ def test_written_files_and_directories_get_ordinary_permissions(tmp_path):
         os.umask(mask)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
     assert stat.S_IMODE((tmp_path / "d").stat().st_mode) == 0o755
+
+
+def test_an_interrupted_recording_write_leaves_the_old_file_or_none(tmp_path, monkeypatch):
+    """`convert`, `recover --out` and the runtime's clean exit all write through write_recording: a disk that fills
+    half-way (the fsync fails) leaves the previous file byte for byte, or no file, and one DataError naming it."""
+    import os
+
+    import numpy as np
+
+    from imuedge.core.errors import DataError
+    from imuedge.core.recording import Recording
+    from imuedge.core.recording_file import read_recording, write_recording
+
+    def recording(n: int) -> Recording:
+        t = np.arange(n) / 100.0
+        return Recording(name="r", source="test", rate_hz=100.0, t_s=t, gyr_rad_s=np.zeros((n, 3)),
+                         acc_m_s2=np.tile([0.0, 0.0, 9.81], (n, 1)))
+
+    old = write_recording(recording(100), tmp_path / "kept.imurec.npz")
+    before = old.read_bytes()
+
+    def disk_full(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", disk_full)
+    with pytest.raises(DataError, match="kept.imurec.npz: cannot write the recording \\(No space left on device\\)"):
+        write_recording(recording(5000), old)
+    with pytest.raises(DataError, match="new.imurec.npz: cannot write"):
+        write_recording(recording(5000), tmp_path / "new.imurec.npz")
+    monkeypatch.undo()
+    assert old.read_bytes() == before and read_recording(old).n_samples == 100
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.imurec.npz"]  # no partial file, no temporary left

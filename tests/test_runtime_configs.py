@@ -106,3 +106,28 @@ def test_only_interfaces_to_a_bus_on_this_computer_are_opened(capsys):
         assert f"--interface: '{name}' is not a python-can interface to a CAN bus on this computer" in capsys.readouterr().err
     with pytest.raises(ConfigError, match="'sockcan' is not a python-can interface"):
         load_runtime_config(path, ["source.can.interface=sockcan"])
+
+
+def test_a_key_given_twice_is_refused_naming_both_lines(tmp_path):
+    """YAML keeps the last of two equal keys silently: a second ``source:`` would drop the first one's CAN channel."""
+    path = tmp_path / "twice.yaml"
+    text = (REPO / "configs" / "runtime_auv_slcan.yaml").read_text()
+    path.write_text(text + "source:\n  transport: mavlink\n")
+    first = 1 + next(i for i, line in enumerate(text.splitlines()) if line.startswith("source:"))
+    last = len(text.splitlines()) + 1
+    with pytest.raises(ConfigError, match=f"key 'source' given twice \\(lines {first} and {last}\\)"):
+        load_runtime_config(path)
+
+
+def test_a_config_that_is_not_utf8_and_a_set_value_that_is_not_yaml_are_one_error_each(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes((REPO / "configs" / "runtime_auv_slcan.yaml").read_bytes() + "# caf\xe9\n".encode("latin-1"))
+    with pytest.raises(ConfigError, match="not UTF-8 text"):
+        load_runtime_config(path)
+    with pytest.raises(ConfigError, match=r"override 'stop.idle_exit_s=\[1': the value is not valid YAML"):
+        load_runtime_config(REPO / "configs" / "runtime_auv_slcan.yaml", ["stop.idle_exit_s=[1"])
+
+
+def test_the_mavlink_imu_id_cannot_be_the_corrected_rates_id():
+    with pytest.raises(ConfigError, match="imu_id: 1, expected 0–255 and not 1"):
+        load_runtime_config(REPO / "configs" / "runtime_uav_mavlink.yaml", ["source.mavlink.imu_id=1"])
