@@ -23,6 +23,27 @@ def _check_vector(key: str, value, length: int) -> None:
         raise ConfigError(f"{key}: {list(value)!r}, expected {length} finite numbers")
 
 
+# what a CAN adapter can be set to (the slcan command set S0–S8 and S9 = 83.3 kbit/s, and the classic rates)
+CAN_BITRATES = (10_000, 20_000, 50_000, 83_300, 100_000, 125_000, 250_000, 500_000, 750_000, 800_000, 1_000_000)
+SLCAN_BITRATES = (10_000, 20_000, 50_000, 83_300, 100_000, 125_000, 250_000, 500_000, 750_000, 1_000_000)
+
+
+def _check_serial_baud(key: str, value) -> None:
+    """A serial rate the port can be set to (pyserial's standard rates): a typo fails here, not as a reconnect loop."""
+    import serial
+
+    if isinstance(value, bool) or not isinstance(value, int) or value not in serial.Serial.BAUDRATES:
+        raise ConfigError(f"{key}: {value!r}, expected a serial baud rate, one of {list(serial.Serial.BAUDRATES)}")
+
+
+def _check_range(key: str, value, low: float, high: float, allow_none: bool = True) -> None:
+    """A finite number in [low, high] (None where allowed): outside it a run would misbehave rather than fail."""
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not low <= value <= high:
+        raise ConfigError(f"{key}: {value!r}, expected a finite number from {low:g} to {high:g}")
+
+
 def _check_axes(key: str, axes: list[str], allowed: list[str]) -> None:
     if sorted(axes) != sorted(allowed):
         raise ConfigError(f"{key}: {axes!r}, expected the three signals {allowed} (imuedge.dbc) in the IMU's body order")
@@ -54,6 +75,11 @@ class CanSourceConfig:
         _check_axes("j1939_accel_axes", self.j1939_accel_axes, accel_axes)
         _check_signs("j1939_gyro_signs", self.j1939_gyro_signs)
         _check_signs("j1939_accel_signs", self.j1939_accel_signs)
+        allowed = SLCAN_BITRATES if self.interface == "slcan" else CAN_BITRATES
+        if self.bitrate is not None and self.bitrate not in allowed:
+            raise ConfigError(f"bitrate: {self.bitrate!r}, expected one of {list(allowed)} for {self.interface}")
+        if self.interface == "slcan" and "tty_baudrate" in self.options:
+            _check_serial_baud("options.tty_baudrate", self.options["tty_baudrate"])
 
 
 @dataclass
@@ -65,6 +91,7 @@ class MavlinkSourceConfig:
     imu_id: int = SENSOR_IMU_ID  # HIGHRES_IMU.id of our IMU; another id on the link is another IMU, never taken
 
     def __post_init__(self):
+        _check_serial_baud("baud", self.baud)
         if not 0 <= self.imu_id <= 255 or self.imu_id == CORRECTED_IMU_ID:
             raise ConfigError(f"imu_id: {self.imu_id!r}, expected 0–255 and not {CORRECTED_IMU_ID} "
                               "(the id the runtime sends its corrected rate with)")
@@ -95,8 +122,11 @@ class EstimatorConfig:
             norm = math.sqrt(sum(v * v for v in self.initial_quat_wxyz))
             if abs(norm - 1.0) > 1e-3:
                 raise ConfigError(f"initial_quat_wxyz: {self.initial_quat_wxyz!r} has norm {norm:.6g}, expected a unit quaternion")
-        for key in ("deadline_s", "reset_after_gap_s"):
-            _check_positive(key, getattr(self, key))
+        # a deadline below 0.1 ms no step meets (every sample falls back); above 10 s it never fires
+        _check_range("deadline_s", self.deadline_s, 1e-4, 10.0)
+        _check_range("reset_after_gap_s", self.reset_after_gap_s, 1e-3, 3600.0, allow_none=False)
+        if self.max_fill_frames is not None and self.max_fill_frames < 0:
+            raise ConfigError(f"max_fill_frames: {self.max_fill_frames!r}, expected a count ≥ 0 (0: never hold-fill)")
 
 
 @dataclass
@@ -105,7 +135,7 @@ class OutputConfig:
     health_rate_hz: float = 10.0
 
     def __post_init__(self):
-        _check_positive("health_rate_hz", self.health_rate_hz, allow_none=False)
+        _check_range("health_rate_hz", self.health_rate_hz, 0.01, 1000.0, allow_none=False)
 
 
 @dataclass
@@ -117,9 +147,27 @@ class LogConfig:
     status_every_s: float = 1.0
 
     def __post_init__(self):
-        _check_positive("log.status_every_s", self.status_every_s, allow_none=False)
+        _check_range("status_every_s", self.status_every_s, 0.01, 3600.0, allow_none=False)
         if self.mcap is not None and self.recording is None:
             raise ConfigError("mcap needs log.recording: the MCAP is written from the recording's chunks")
+        self._check_paths()
+
+    def _check_paths(self) -> None:
+        """Each log its own file: two logs on one path would overwrite each other (the recording's journal
+        included); a directory where a file is named would fail only at the end of the run."""
+        named = {key: getattr(self, key) for key in ("can_log", "recording", "mcap", "status") if getattr(self, key)}
+        if self.recording:
+            from imuedge.core.recording_journal import journal_path_for
+
+            named["recording's journal"] = str(journal_path_for(Path(self.recording)))
+        seen: dict[Path, str] = {}
+        for key, value in named.items():
+            path = Path(value).expanduser().resolve()
+            if path in seen:
+                raise ConfigError(f"{key}: {value!r} is the same file as {seen[path]}; give each log its own path")
+            seen[path] = key
+            if path.is_dir():
+                raise ConfigError(f"{key}: {value!r} is a directory; name the file to write")
 
 
 def _check_positive(key: str, value, allow_none: bool = True) -> None:
@@ -153,7 +201,7 @@ class RuntimeConfig:
 
     def __post_init__(self):
         for key in ("stale_after_s", "reconnect_min_s", "reconnect_max_s"):
-            _check_positive(key, getattr(self, key), allow_none=False)
+            _check_range(key, getattr(self, key), 1e-3, 3600.0, allow_none=False)
         if self.reconnect_max_s < self.reconnect_min_s:
             raise ConfigError(f"reconnect_max_s: {self.reconnect_max_s!r}, expected ≥ reconnect_min_s ({self.reconnect_min_s!r})")
 

@@ -49,7 +49,16 @@ def test_unquoted_yaml_on_and_off_mean_on_and_off():
     ("estimator.initial_quat_wxyz=[0, 0, 0, 0]", "initial_quat_wxyz"),
     ("estimator.initial_quat_wxyz=[.nan, 0, 0, 1]", "initial_quat_wxyz"),
     ("estimator.deadline_s=0", "deadline_s"),
-    ("stale_after_s=0", "stale_after_s: 0.0, expected a finite number > 0"),  # would spin a core on recv(0)
+    ("stale_after_s=0", "stale_after_s: 0.0, expected a finite number from 0.001 to 3600"),  # would spin a core on recv(0)
+    ("estimator.deadline_s=1e-12", "deadline_s: 1e-12, expected a finite number from 0.0001 to 10"),  # every step falls back
+    ("estimator.deadline_s=1e300", "deadline_s: 1e\\+300"),
+    ("estimator.max_fill_frames=-1", "max_fill_frames: -1, expected a count ≥ 0"),
+    ("outputs.health_rate_hz=1e9", "health_rate_hz: 1000000000.0, expected a finite number from 0.01 to 1000"),
+    ("outputs.health_rate_hz=1e-300", "health_rate_hz: 1e-300"),
+    ("log.status_every_s=1e-9", "status_every_s: 1e-09"),
+    ("source.can.bitrate=123456", "bitrate: 123456, expected one of"),
+    ("source.can.options=[1, 2]", "options: expected a mapping"),
+    ("source.mavlink.baud=921601", "baud: 921601, expected a serial baud rate"),
     ("outputs.health_rate_hz=-10", "health_rate_hz"),
     ("stop.max_samples=0", "max_samples: 0"),
     ("stop.idle_exit_s=-1", "idle_exit_s"),
@@ -131,3 +140,22 @@ def test_a_config_that_is_not_utf8_and_a_set_value_that_is_not_yaml_are_one_erro
 def test_the_mavlink_imu_id_cannot_be_the_corrected_rates_id():
     with pytest.raises(ConfigError, match="imu_id: 1, expected 0–255 and not 1"):
         load_runtime_config(REPO / "configs" / "runtime_uav_mavlink.yaml", ["source.mavlink.imu_id=1"])
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["log.can_log=out/x.blf", "log.status=out/x.blf"], "status: 'out/x.blf' is the same file as can_log"),
+    (["log.recording=out/r.imurec.npz", "log.mcap=out/r.imurec.npz"], "mcap: 'out/r.imurec.npz' is the same file as recording"),
+    (["log.recording=out/r.imurec.npz", "log.status=out/r.imurec.journal"],
+     "recording's journal: 'out/r.imurec.journal' is the same file as status"),
+])
+def test_two_logs_on_one_path_are_refused_at_load(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        load_runtime_config(REPO / "configs" / "runtime_auv_slcan.yaml", overrides)
+
+
+def test_a_log_path_naming_a_directory_and_an_slcan_tty_rate_that_is_no_rate_are_refused_at_load(tmp_path):
+    config = REPO / "configs" / "runtime_auv_slcan.yaml"
+    with pytest.raises(ConfigError, match="recording: .* is a directory; name the file to write"):
+        load_runtime_config(config, [f"log.recording={tmp_path}"])
+    with pytest.raises(ConfigError, match="options.tty_baudrate: 'abc', expected a serial baud rate"):
+        load_runtime_config(config, ["source.can.interface=slcan", "source.can.options={tty_baudrate: abc}"])
