@@ -79,3 +79,25 @@ def test_bad_maps_and_tables_are_one_clear_error(column_map, rows, message, tmp_
     path = _write(tmp_path, rows or _rows(), column_map)
     with pytest.raises(DataError, match=message):
         read_mapped_csv(path)
+
+
+def test_a_byte_order_mark_is_not_part_of_the_first_column_name(tmp_path):
+    """Spreadsheet exports start with a UTF-8 byte-order mark: the header's first name is still 't_us'."""
+    path = _write(tmp_path, _rows())
+    path.write_bytes("\ufeff".encode("utf-8") + path.read_bytes())
+    recording = read_mapped_csv(path)
+    assert recording.n_samples == 400
+
+
+def test_inf_in_an_imu_row_is_reported_with_its_count_not_dropped(tmp_path):
+    rows = _rows()
+    rows[10][1] = "inf"
+    rows[20][2] = "-inf"
+    with pytest.raises(DataError, match="column gyr/acc has NaN or Inf in 2 rows, first at data row"):
+        read_mapped_csv(_write(tmp_path, rows))
+
+
+def test_a_gyro_no_imu_measures_is_refused_naming_the_sample(tmp_path):
+    """1e308 °/s (or a bag's flipped bytes) converts to a finite but absurd rate: refused, not integrated later."""
+    with pytest.raises(DataError, match="field 'gyr_rad_s' is beyond what an IMU measures .* at 1 samples, first at sample"):
+        read_mapped_csv(_write(tmp_path, _rows(bad_row=(10, 1, 1e308))))

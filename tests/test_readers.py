@@ -114,7 +114,7 @@ def test_tumvi_reader_names_missing_column_and_bad_time(tmp_path):
     rows = np.column_stack([rec.t_s, rec.gyr_rad_s, rec.acc_m_s2])
     rows[4, 2] = np.nan
     imu = write_tumvi(tmp_path / "b", rec, imu_rows=rows)
-    with pytest.raises(DataError, match="angular_velocity.* has NaN or Inf at data row 6"):
+    with pytest.raises(DataError, match="angular_velocity.* has NaN or Inf in 1 rows, first at data row 6"):
         read_tumvi_room(imu)
     gt = tmp_path / "b" / "dataset-room9_512_16_gt.csv"
     gt.write_text(gt.read_text().replace("transform.rotation.w", "transform.rotation.q", 1))

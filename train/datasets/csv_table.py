@@ -15,7 +15,7 @@ def read_header(path: Path) -> list[str]:
     if not path.is_file():
         raise DataError(f"{path}: file not found")
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, encoding="utf-8-sig") as fh:  # -sig: a byte-order mark (spreadsheet exports) is not text
             return [h.strip() for h in fh.readline().strip().split(",")]
     except UnicodeDecodeError as exc:
         raise DataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at byte offset {exc.start})") from None
@@ -38,7 +38,7 @@ def read_csv_columns(path: Path, columns: list[str], header_aliases: dict[str, s
     try:
         with warnings.catch_warnings():  # an empty table is reported below, as an error naming the file
             warnings.simplefilter("ignore", UserWarning)
-            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float, encoding="utf-8",
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float, encoding="utf-8-sig",
                                converters=_float_or_nan if empty_as_nan else None)
     except UnicodeDecodeError as exc:
         raise DataError(f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} in the data rows)") from None
@@ -62,4 +62,5 @@ def check_finite_rows(path: Path, column_group: str, values: np.ndarray) -> None
     """Raise DataError naming the first data row where ``values`` (rows × columns) has NaN or Inf."""
     bad = ~np.all(np.isfinite(values), axis=1)
     if bad.any():
-        raise DataError(f"{path}: column {column_group} has NaN or Inf at data row {int(np.flatnonzero(bad)[0]) + 2}")
+        raise DataError(f"{path}: column {column_group} has NaN or Inf in {int(bad.sum())} rows, first at data row "
+                        f"{int(np.flatnonzero(bad)[0]) + 2}")

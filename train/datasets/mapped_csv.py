@@ -90,7 +90,9 @@ def read_mapped_csv(csv_path: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
     if (body, world) not in (("FLU", "ENU"), ("FRD", "NED")):
         raise DataError(f"{map_path}: frames {{body: {body}, world: {world}}}; FLU/ENU or FRD/NED")
     table = read_csv_columns(path, [*time_col, *gyr_cols, *acc_cols, *(quat_cols or []), *(pos_cols or [])], empty_as_nan=True)
-    imu_rows = np.all(np.isfinite(np.stack([table[c] for c in gyr_cols + acc_cols], 1)), axis=1)  # merged streams: IMU rows only
+    # merged streams: the IMU's rows are those with every IMU cell filled (an empty cell reads NaN); a filled cell
+    # holding inf stays in, so the check below names it instead of the row vanishing without a word
+    imu_rows = ~np.any(np.isnan(np.stack([table[c] for c in gyr_cols + acc_cols], 1)), axis=1)
     t = table[time_col[0]] * time_scale
     t_imu = t[imu_rows]
     check_increasing(path, time_col[0], t_imu)
