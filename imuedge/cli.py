@@ -424,12 +424,18 @@ def _declare_recover(subcommands) -> None:
 
 def _cmd_recover(args: argparse.Namespace) -> int:
     from imuedge.core.recording_file import write_recording
-    from imuedge.runtime.run_recorder import recording_from_journal
+    from imuedge.runtime.run_recorder import recover_from_journal
 
-    recording = recording_from_journal(args.journal, {"recovered_from": str(args.journal)})
+    recording, readout, implausible = recover_from_journal(args.journal, {"recovered_from": str(args.journal)})
     out = args.out or str(args.journal).removesuffix(".imurec.journal") + ".imurec.npz"
     path = write_recording(recording, out)
     print(f"recovered {recording.n_samples} samples ({recording.n_samples / recording.rate_hz:.1f} s) from {args.journal} -> {path}")
+    if readout.stopped:
+        print(f"imuedge recover: kept the {readout.rows} rows of the first {readout.chunks} whole chunks; stopped at "
+              f"{readout.stopped}: {readout.bytes_left} bytes after them not kept", file=sys.stderr)
+    if implausible:
+        print(f"imuedge recover: {implausible} rows left out: their IMU input is non-finite or beyond what an IMU "
+              "measures (damage, not samples)", file=sys.stderr)
     return 0
 
 

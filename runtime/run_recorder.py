@@ -26,9 +26,16 @@ from pathlib import Path
 import numpy as np
 
 from imuedge.core.errors import ConfigError
-from imuedge.core.recording import Recording
+from imuedge.core.recording import SENSOR_LIMITS, Recording
 from imuedge.core.recording_file import write_recording
-from imuedge.core.recording_journal import ROW_DTYPE, journal_header, journal_path_for, read_journal
+from imuedge.core.recording_journal import (
+    JournalReadout,
+    chunk_bytes,
+    journal_header,
+    journal_path_for,
+    read_journal,
+    read_journal_checked,
+)
 from imuedge.runtime.mcap_stream import McapStream
 from imuedge.runtime.sample_output import SampleOutput
 
@@ -144,7 +151,7 @@ class RunRecorder:
             index, rows = item
             chunk = self._buffers[index][:rows]
             try:
-                self._file.write(np.ascontiguousarray(chunk, dtype=ROW_DTYPE).tobytes())
+                self._file.write(chunk_bytes(chunk))
                 self._file.flush()
                 os.fsync(self._file.fileno())
             except (OSError, ValueError) as exc:
@@ -189,8 +196,26 @@ class RunRecorder:
 
 
 def recording_from_journal(journal_path: str | Path, meta: dict | None = None) -> Recording:
-    """The recording a journal holds (a killed run's too: its complete rows), as the runtime writes it at exit."""
-    header, a = read_journal(journal_path)
+    """The recording a journal holds (a killed run's too: its whole chunks), as the runtime writes it at exit."""
+    return recover_from_journal(journal_path, meta)[0]
+
+
+def recover_from_journal(journal_path: str | Path, meta: dict | None = None) -> tuple[Recording, JournalReadout, int]:
+    """(the recording, how much of the journal was whole, rows left out because their input is no IMU's: non-finite
+    or beyond ``SENSOR_LIMITS`` — the runtime never writes such rows, so they are damage the checksum cannot see in
+    a version-1 journal)."""
+    header, a, readout = read_journal_checked(journal_path)
+    plausible = np.ones(len(a["sample_index"]), bool)
+    for name in ("gyr_in_rad_s", "acc_in_m_s2"):
+        values = a[name]
+        plausible &= np.all(np.isfinite(values), axis=1) & np.all(np.abs(values) <= SENSOR_LIMITS[name.replace("_in", "")], axis=1)
+    implausible = int((~plausible).sum())
+    if implausible:
+        a = {k: v[plausible] for k, v in a.items()}
+    return _recording(header, a, meta), readout, implausible
+
+
+def _recording(header: dict, a: dict, meta: dict | None) -> Recording:
     n = len(a["sample_index"])
     extras = {k: v for k, v in a.items() if k not in ("gyr_in_rad_s", "acc_in_m_s2")}
     for k in ("sent", "filled_or_catch_up", "fallback"):

@@ -174,3 +174,51 @@ def test_a_stalled_disk_costs_buffers_not_rows_until_the_bound_then_rows_are_cou
     kept = read_recording(tmp_path / "run.imurec.npz")
     assert kept.n_samples == 12 * rows - recorder.dropped_rows
     assert np.array_equal(kept.extras["sample_index"][: 6 * rows], np.arange(6 * rows))
+
+
+def _journal_of(tmp_path, rows: int):
+    """A journal as the runtime writes it (100-row chunks at 100 Hz), closed as a kill would leave it."""
+    import numpy as np
+
+    from imuedge.runtime.run_recorder import RunRecorder
+    from imuedge.runtime.sample_output import SampleOutput
+
+    recorder = RunRecorder(tmp_path / "run.imurec.npz", 0.01)
+    output = SampleOutput()
+    for k in range(rows):
+        output.sample_index = k
+        output.gyr_in_rad_s[:] = (0.01 * k, 0.0, 0.0)
+        recorder.add(output, None)
+    recorder.close_journal()
+    return recorder.journal_path, np
+
+
+@pytest.mark.parametrize("damage, kept, why", [
+    ("append", 1000, "bytes that are not a chunk after chunk 10"),  # 5,000 random bytes after a whole journal
+    ("flip", 400, "chunk 5 fails its checksum"),  # 200 bytes flipped inside the 5th chunk
+    ("tear", 900, "chunk 10 cut short"),  # a power cut in the middle of the last chunk's write
+])
+def test_recover_keeps_exactly_the_whole_chunks_before_the_damage_and_says_so(tmp_path, capsys, damage, kept, why):
+    from imuedge.cli import main
+    from imuedge.core.recording_file import read_recording
+    from imuedge.runtime.run_recorder import ROW_WIDTH
+
+    journal, np = _journal_of(tmp_path, 1000)
+    data = bytearray(journal.read_bytes())
+    header_bytes = data.index(b"\n") + 1
+    chunk = 12 + 100 * ROW_WIDTH * 8  # its head and 100 rows of float64
+    if damage == "append":
+        data += np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8).tobytes()
+    elif damage == "flip":
+        start = header_bytes + 4 * chunk + 500
+        data[start:start + 200] = bytes(b ^ 0xFF for b in data[start:start + 200])
+    else:
+        del data[header_bytes + 9 * chunk + 700:]
+    journal.write_bytes(bytes(data))
+    assert main(["recover", str(journal), "--out", str(tmp_path / "back.imurec.npz")]) == 0
+    err = capsys.readouterr().err
+    assert f"kept the {kept} rows" in err and why in err, err
+    back = read_recording(tmp_path / "back.imurec.npz")
+    assert back.n_samples == kept
+    np.testing.assert_array_equal(back.extras["sample_index"], np.arange(kept))
+    assert np.max(np.abs(back.gyr_rad_s)) <= 0.01 * (kept - 1) + 1e-12  # nothing from the damaged bytes
