@@ -8,6 +8,7 @@ byte is refused when the directory is opened.
 
 from __future__ import annotations
 
+import zipfile
 from typing import Any
 
 import numpy as np
@@ -35,8 +36,8 @@ def read_golden(directory: ModelDirectory) -> tuple[np.ndarray, dict[str, np.nda
             with np.load(path, allow_pickle=False) as data:
                 imu = data[INPUT_KEY]
                 reference = {o: data[output_key(o)] for o in directory.manifest.output_names}
-        except (KeyError, ValueError, OSError) as exc:
-            raise ModelError(f"{path}: not a golden-vector file of this model ({exc})") from None
+        except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            raise ModelError(f"{path}: not a golden-vector file of this model ({type(exc).__name__}: {exc})") from None
         widths = {o: s.width for o, s in directory.manifest.outputs.items()}
         if imu.ndim != 2 or imu.shape[1] != IMU_CHANNELS or any(
                 v.shape != (len(imu), widths[o]) for o, v in reference.items()):

@@ -335,9 +335,11 @@ class Manifest:
 def read_manifest(path: str | Path) -> Manifest:
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ModelError(f"{path}: cannot read ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ModelError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
         raise ModelError(f"{path}: not valid JSON ({exc})") from None
     return Manifest.from_dict(data, str(path))
@@ -394,7 +396,10 @@ def check_manifest_hash(directory: str | Path) -> None:
     if not hash_path.is_file():
         raise ModelError(f"{directory}: no {MANIFEST_HASH_FILE} (a directory exported before manifests were hashed); "
                          f"re-export it, or accept this manifest as it is with `sha256sum {MANIFEST_FILE} > {MANIFEST_HASH_FILE}`")
-    recorded = hash_path.read_text().split()
+    try:
+        recorded = hash_path.read_text(encoding="utf-8").split()
+    except UnicodeDecodeError:
+        recorded = []  # not a sha256sum line at all: reported below as a mismatch
     actual = sha256_file(directory / MANIFEST_FILE)
     if not recorded or recorded[0] != actual:
         raise ModelError(f"{directory / MANIFEST_FILE}: sha256 {actual[:16]}… does not match {MANIFEST_HASH_FILE} "

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from imuedge.core.errors import ModelError
+
 
 def open_session(onnx_path: str | Path, configure=None):
     """``configure(options, onnxruntime)``: a change to these settings (the bench measures them so)."""
@@ -19,4 +21,8 @@ def open_session(onnx_path: str | Path, configure=None):
     options.enable_cpu_mem_arena = False
     if configure is not None:
         configure(options, ort)
-    return ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
+    try:
+        return ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # noqa: BLE001 — onnxruntime's load errors have no common base class but Exception
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"{onnx_path}: onnxruntime cannot load it ({reason[:300]})") from None

@@ -19,11 +19,33 @@ from typing import NamedTuple
 
 import numpy as np
 
+from imuedge.core.errors import ModelError
 from imuedge.core.manifest import IMU_CHANNELS, IMU_INPUT, Manifest
 
 
+def check_step_matches(session, manifest: Manifest, chunk_frames: int, where: str) -> None:
+    """The graph is the step the manifest lists: ``imu`` [1, T, 6] with this T, the state in and out by name and
+    shape, every output by name. ModelError naming the file otherwise (a valid model of another shape, or the
+    T = 1 step copied in as the T = 10 one, would fail at its first call or, worse, run)."""
+    inputs = {i.name: i.shape for i in session.get_inputs()}
+    outputs = {o.name: o.shape for o in session.get_outputs()}
+    expected_inputs = {IMU_INPUT: [1, chunk_frames, IMU_CHANNELS], **{s.input_name: list(s.shape) for s in manifest.state}}
+    expected_outputs = set(manifest.output_names) | {s.output_name for s in manifest.state}
+    if set(inputs) != set(expected_inputs) or not expected_outputs <= set(outputs):
+        raise ModelError(f"{where}: the graph's inputs {sorted(inputs)} and outputs {sorted(outputs)} are not the manifest's "
+                         f"({sorted(expected_inputs)} → {sorted(expected_outputs)})")
+    for name, shape in expected_inputs.items():
+        actual = inputs[name]
+        fixed = [d for d in actual if isinstance(d, int)]
+        if len(actual) != len(shape) or any(isinstance(a, int) and a != e for a, e in zip(actual, shape)) or not fixed:
+            raise ModelError(f"{where}: input {name} has shape {actual}, the manifest's step of T = {chunk_frames} "
+                             f"takes {shape}")
+
+
 class StatefulStep:
-    def __init__(self, session, manifest: Manifest, chunk_frames: int = 1):
+    def __init__(self, session, manifest: Manifest, chunk_frames: int = 1, where: str | None = None):
+        if where is not None:
+            check_step_matches(session, manifest, chunk_frames, where)
         self.session = session
         self.chunk_frames = chunk_frames
         self.output_names = manifest.output_names
@@ -92,11 +114,11 @@ class StreamedOutputs(NamedTuple):
 
 
 def stream_through(session, manifest: Manifest, imu: np.ndarray, chunk_frames: int,
-                   keep_feeds_every_frames: int | None = None, timed: bool = False) -> StreamedOutputs:
+                   keep_feeds_every_frames: int | None = None, timed: bool = False, where: str | None = None) -> StreamedOutputs:
     """(N, 6) frames through a step of T = ``chunk_frames``, state carried, every output collected (the tail that
     does not fill a chunk is dropped): the offline loop of export, quantize, parity, golden vectors and verify."""
     imu = np.ascontiguousarray(imu, dtype=np.float32)
-    step = StatefulStep(session, manifest, chunk_frames)
+    step = StatefulStep(session, manifest, chunk_frames, where)
     frames = len(imu) - len(imu) % chunk_frames
     outputs = {n: np.empty((frames, spec.width), np.float32) for n, spec in manifest.outputs.items()}
     call_us = np.empty(frames // chunk_frames) if timed else None

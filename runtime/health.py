@@ -6,6 +6,7 @@ Fault codes match ``VAL_ 528 last_fault`` in protocol/imuedge.dbc, so the health
 
 from __future__ import annotations
 
+import errno
 import logging
 from collections.abc import Callable
 
@@ -24,6 +25,14 @@ EVENTS = ("frames_in", "samples_ok", "samples_filled", "outputs_sent", "reconnec
           "ignored_output_frames", "other_imu_frames")
 
 log = logging.getLogger("imuedge.runtime")
+
+# what goes on after each: said in the one log line instead of a traceback an operator would read as a crash
+KNOWN_OS_CONDITIONS = {errno.ENOSPC: "that log stops, navigation and the other logs go on",
+                       errno.EROFS: "that log stops, navigation and the other logs go on",
+                       errno.EDQUOT: "that log stops, navigation and the other logs go on",
+                       errno.ENODEV: "the link reconnects when the device is back",
+                       errno.ENXIO: "the link reconnects when the device is back",
+                       errno.EIO: "the link reconnects when the device is back"}
 
 
 class Health:
@@ -46,13 +55,20 @@ class Health:
             log.warning("%s: %d so far%s", kind, before + amount, f" ({text})" if text else "")
 
     def contained(self, kind: str, exc: BaseException) -> None:
-        """An exception caught at a stage boundary of the loop: counted as ``kind``, logged with its traceback
-        at the 1st, 10th, 100th … occurrence (never per frame), and the loop goes on."""
+        """An exception caught at a stage boundary of the loop: counted as ``kind``, logged at the 1st, 10th, 100th …
+        occurrence (never per frame), and the loop goes on. A known condition of the machine (a disk full or
+        read-only, a device gone) is one line naming it; anything else keeps its traceback (a bug to report)."""
         before = self.counts[kind]
         self.counts[kind] = before + 1
         self.last_fault = FAULT_CODES[kind]
-        if _crosses_power_of_ten(before, before + 1):
-            log.warning("%s: %d so far, contained (%s: %s)", kind, before + 1, type(exc).__name__, exc, exc_info=exc)
+        if not _crosses_power_of_ten(before, before + 1):
+            return
+        if isinstance(exc, OSError) and exc.errno in KNOWN_OS_CONDITIONS:
+            where = f" ({exc.filename})" if exc.filename else ""
+            log.warning("%s: %d so far, contained: %s%s — %s", kind, before + 1, exc.strerror or exc, where,
+                        KNOWN_OS_CONDITIONS[exc.errno])
+            return
+        log.warning("%s: %d so far, contained (%s: %s)", kind, before + 1, type(exc).__name__, exc, exc_info=exc)
 
     def event(self, kind: str, amount: int = 1) -> None:
         self.counts[kind] += amount

@@ -16,10 +16,11 @@ class ModelStepper:
     def __init__(self, directory: ModelDirectory, precision: str = "float"):
         manifest = directory.manifest
         self.output_names = manifest.output_names
-        self._single = StatefulStep(open_session(directory.step_file(1, precision)), manifest, 1)
-        self.chunk_frames = max(manifest.step_chunks(precision), default=1)
-        self._chunk = (StatefulStep(open_session(directory.step_file(self.chunk_frames, precision)), manifest,
-                                    self.chunk_frames) if self.chunk_frames > 1 else None)
+        single, self.chunk_frames = directory.step_file(1, precision), max(manifest.step_chunks(precision), default=1)
+        self._single = StatefulStep(open_session(single), manifest, 1, str(single))
+        chunked = directory.step_file(self.chunk_frames, precision)
+        self._chunk = (StatefulStep(open_session(chunked), manifest, self.chunk_frames, str(chunked))
+                       if self.chunk_frames > 1 else None)
         # the first run allocates and plans: keep it off the first real frame
         self._single.run()
         if self._chunk is not None:

@@ -30,7 +30,8 @@ _PRECISION = {FileRole.STREAMING_STEP: "float", FileRole.STREAMING_STEP_INT8: "i
 def _stream_timed(directory: ModelDirectory, name: str, imu: np.ndarray, chunk: int
                   ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """({output: [frames, width]}, µs per call) for ``imu`` streamed through one step file, state carried."""
-    streamed = stream_through(open_session(directory.path / name), directory.manifest, imu, chunk, timed=True)
+    path = directory.path / name
+    streamed = stream_through(open_session(path), directory.manifest, imu, chunk, timed=True, where=str(path))
     return streamed.outputs, streamed.call_us
 
 
