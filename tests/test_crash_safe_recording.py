@@ -133,12 +133,14 @@ def test_the_status_file_ends_with_the_run_summary_and_an_unwritable_one_is_refu
         StatusFile(tmp_path / "file" / "nowhere" / "status.json", 1.0, dict, print)
     calls = []
     status = StatusFile(tmp_path / "status.json", 0.05, lambda: {"health": {"samples_ok": len(calls)}}, calls.append)
-    assert json.loads((tmp_path / "status.json").read_text()) == {"state": "starting"}
+    first = json.loads((tmp_path / "status.json").read_text())
+    assert first["state"] == "starting" and first["pid"] == os.getpid() and first["every_s"] == 0.05
     status.start()
     time.sleep(0.3)
     assert json.loads((tmp_path / "status.json").read_text())["state"] == "running"
     status.stop({"health": {"samples_ok": 123}})
-    assert json.loads((tmp_path / "status.json").read_text()) == {"state": "finished", "health": {"samples_ok": 123}}
+    final = json.loads((tmp_path / "status.json").read_text())
+    assert final["state"] == "finished" and final["health"] == {"samples_ok": 123} and final["updated_unix_s"] >= first["updated_unix_s"]
     assert calls == []  # no write failed
 
 
@@ -222,3 +224,25 @@ def test_recover_keeps_exactly_the_whole_chunks_before_the_damage_and_says_so(tm
     assert back.n_samples == kept
     np.testing.assert_array_equal(back.extras["sample_index"], np.arange(kept))
     assert np.max(np.abs(back.gyr_rad_s)) <= 0.01 * (kept - 1) + 1e-12  # nothing from the damaged bytes
+
+
+def test_on_a_full_disk_the_status_file_is_rewritten_in_its_own_blocks(tmp_path, monkeypatch):
+    """Where the temporary file of an atomic write cannot be made (ENOSPC), the status is written over the file's own
+    padded blocks: it keeps saying how the run goes instead of "starting" for the whole run."""
+    import errno
+
+    import imuedge.runtime.status_file as status_file
+
+    errors = []
+    status = status_file.StatusFile(tmp_path / "status.json", 1.0, lambda: {"health": {"samples_ok": 7}}, errors.append)
+
+    def disk_full(path, text):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(status_file, "write_text_atomic", disk_full)
+    status.write("running")
+    assert errors == []
+    content = (tmp_path / "status.json").read_text()
+    assert len(content) == status_file.STATUS_BYTES
+    now = json.loads(content)
+    assert now["state"] == "running" and now["health"] == {"samples_ok": 7}
