@@ -31,6 +31,9 @@ class FaultConfig:
     not_updated: float = 0.0  # MAVLink: probability a sample goes out with fields_updated clear (and zeros)
     time_jump_at_s: float = -1.0  # the sensor clock jumps by time_jump_ms here (once; negative: a reset backwards)
     time_jump_ms: float = 0.0
+    outlier_at_s: float = -1.0  # one sample here carries a wrong stamp (outlier_ms off) and counter (outlier_counter off)
+    outlier_ms: float = 0.0
+    outlier_counter: int = 0
     silence_at_s: float = -1.0  # the node goes silent here (once) for silence_s
     silence_s: float = 0.0
     saturate: float = 0.0  # probability a sample's gyro reads beyond the wire's range
@@ -67,9 +70,9 @@ class FaultInjector:
         self.runs_left = {"burst": 0, "stuck": 0}
         self.injected = {name: 0 for name in ("drop", "corrupt", "duplicate", "reorder", "burst", "stuck", "nan",
                                               "missing_accel", "unknown_id", "time_jump", "silence", "saturate", "stall",
-                                              "garbage", "not_updated")}
+                                              "garbage", "not_updated", "outlier")}
         self.active = False  # set per sample: t ≥ start_s
-        self._jumped = self._silenced = False
+        self._jumped = self._silenced = self._outlier_sent = False
 
     def chance(self, probability: float, name: str) -> bool:
         if self.active and probability > 0 and self.rng.random() < probability:
@@ -102,6 +105,14 @@ class FaultInjector:
                 self.injected["time_jump"] += 1
             return self.cfg.time_jump_ms / 1000.0
         return 0.0
+
+    def outlier_now(self, t_s: float) -> tuple[float, int]:
+        """(stamp offset s, counter offset) for the one sample at outlier_at_s; (0, 0) for every other."""
+        if not self._outlier_sent and self.cfg.outlier_at_s >= 0 and t_s >= self.cfg.outlier_at_s:
+            self._outlier_sent = True
+            self.injected["outlier"] += 1
+            return self.cfg.outlier_ms / 1000.0, self.cfg.outlier_counter
+        return 0.0, 0
 
     def silence_now(self, t_s: float) -> float:
         """Seconds to stay silent before this sample (once, at silence_at_s)."""

@@ -171,7 +171,8 @@ def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: Fau
             gyr = np.full(3, np.nan)
         if inject.chance(inject.cfg.saturate, "saturate"):
             gyr = np.full(3, 1e3)
-        frames = sink.sample_frames(k, t_s + inject.clock_offset_s(t_s), gyr, acc)
+        stamp_off_s, counter_off = inject.outlier_now(t_s)
+        frames = sink.sample_frames(k + counter_off, t_s + inject.clock_offset_s(t_s) + stamp_off_s, gyr, acc)
         if len(frames) == 2 and inject.chance(inject.cfg.missing_accel, "missing_accel"):
             frames = frames[:1]
         if hasattr(sink, "not_updated") and inject.chance(inject.cfg.not_updated, "not_updated"):

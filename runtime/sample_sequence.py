@@ -19,6 +19,11 @@ RESYNC_S = 0.5
 # A modulo clock (CAN: 1024 ms) further back than this is a reset, not a late frame: a CAN bus delivers in
 # order, and a reordering adapter holds back a frame or two, not 8 periods.
 _LATE_LIMIT_PERIODS = 8
+# An absolute stamp more than this many periods ahead of what its arrival shows is suspect (a burst delivers late,
+# never early; up to here it is arrival jitter)
+_AHEAD_TOLERANCE_PERIODS = 3
+# Clock and arrival agree within this many periods (plus 5 % of the gap: the two clocks' drift over a long outage)
+_ARRIVAL_AGREES_PERIODS = 2
 
 
 class SampleSequence:
@@ -31,6 +36,9 @@ class SampleSequence:
         self.reset()
 
     def reset(self) -> None:
+        self._suspect_clock_s: float | None = None
+        self._clock_reference: float | None = None
+        self._counter_reference: int | None = None
         self.last_counter = None
         self.last_clock_s = None
         self.last_arrival_s = None
@@ -44,22 +52,58 @@ class SampleSequence:
         self.quiet_since_last = True
 
     def place(self, counter: int | None, clock_s: float | None, arrival_s: float) -> int:
-        """Periods since the last accepted sample (≥ 1 accepted; DUPLICATE or OUT_OF_ORDER rejected)."""
+        """Periods since the last accepted sample (≥ 1 accepted; DUPLICATE or OUT_OF_ORDER rejected).
+
+        Counter, clock and arrival vote: where the sensor's two fields disagree, the one the arrival time agrees
+        with wins (an arrival says little in a burst, so it votes only when it is not one); one outlier is one
+        counted fault — its field is not taken as the new reference — not hundreds of fakes or discards."""
         if clock_s is None and counter is None:
             return self.arrivals.place(arrival_s)
         if self.last_arrival_s is None:
             self._accept(counter, clock_s, arrival_s)
             return 1
+        if clock_s is not None and self.clock_modulo_s is None:
+            periods = self._periods_from_absolute_clock(clock_s, arrival_s)
+            if periods <= 0:
+                return periods
+            self._accept(counter, self._clock_reference, arrival_s)
+            return periods
         if clock_s is not None:
             periods = self._periods_from_clock(clock_s, arrival_s)
         else:
             periods = max(1, round((arrival_s - self.last_arrival_s) / self.period_s))
         if counter is not None and self.counter_modulo and periods > 0:
-            periods = self._agree_with_counter(periods, counter)
+            periods = self._agree_with_counter(periods, counter, arrival_s)
         if periods <= 0:
             return periods
-        self._accept(counter, clock_s, arrival_s)
+        self._accept(self._counter_reference if counter is not None else counter, clock_s, arrival_s)
         return periods
+
+    def _arrival_periods(self, arrival_s: float) -> float | None:
+        """Periods by arrival time, where the arrival says something: not inside a burst (a backlog read at once)."""
+        periods = (arrival_s - self.last_arrival_s) / self.period_s
+        return periods if periods >= 0.5 else None
+
+    def _periods_from_absolute_clock(self, clock_s: float, arrival_s: float) -> int:
+        """An absolute clock (MAVLink time_usec). A stamp further ahead of the last one than its arrival shows is
+        suspect: the sample is taken as the next one and the stamp is kept aside. The next sample decides — its
+        stamp continues the suspect one (the samples between were really lost: they are counted now) or the
+        expected clock (one bad stamp: one counted fault, nothing filled, nothing discarded)."""
+        self._clock_reference = clock_s
+        suspect, self._suspect_clock_s = self._suspect_clock_s, None
+        if suspect is not None and abs(clock_s - suspect - self.period_s) < _JITTER_FRACTION * self.period_s:
+            # the jump was real: the samples it skipped are placed now, one sample late (the suspect one stood in)
+            return max(1, round((clock_s - self.last_clock_s) / self.period_s))
+        elapsed_s = clock_s - self.last_clock_s
+        arrival_gap_s = arrival_s - self.last_arrival_s
+        ahead_s = elapsed_s - max(arrival_gap_s, self.period_s)
+        if RESYNC_S >= ahead_s > _AHEAD_TOLERANCE_PERIODS * self.period_s and elapsed_s > 0:
+            self.health.fault("time_jump", detail=lambda: f"a stamp {ahead_s * 1e3:.1f} ms ahead of its arrival: taken as "
+                                                          "the next sample, the next stamp decides")
+            self._suspect_clock_s = clock_s
+            self._clock_reference = self.last_clock_s + self.period_s
+            return 1
+        return self._periods_from_clock(clock_s, arrival_s)
 
     def _periods_from_clock(self, clock_s: float, arrival_s: float) -> int:
         elapsed_s = clock_s - self.last_clock_s
@@ -91,9 +135,19 @@ class SampleSequence:
             self.health.fault("time_jump", detail=f"sensor clock moved {elapsed_s * 1e3:.2f} ms")
         return max(1, periods)
 
-    def _agree_with_counter(self, periods: int, counter: int) -> int:
+    def _agree_with_counter(self, periods: int, counter: int, arrival_s: float) -> int:
+        self._counter_reference = counter
         advance = (counter - self.last_counter) % self.counter_modulo
         if periods % self.counter_modulo == advance:
+            return periods
+        by_arrival = self._arrival_periods(arrival_s)
+        if by_arrival is not None and abs(by_arrival - periods) <= _ARRIVAL_AGREES_PERIODS + 0.05 * periods:
+            # clock and arrival agree, the counter does not: a counter outlier (a skip, or a restarted sensor's
+            # counter after an outage the clock and the arrival both measured); the clock's count stands, and the
+            # counter's reference moves on as the clock says, so the next sample's counter is judged against it
+            self.health.fault("time_jump", detail=f"counter advanced {advance}, clock and arrival {periods} periods: "
+                                                  "the counter is the outlier")
+            self._counter_reference = (self.last_counter + periods) % self.counter_modulo
             return periods
         if advance == 0:
             return DUPLICATE

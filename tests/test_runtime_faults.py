@@ -247,6 +247,51 @@ def test_over_mavlink_a_second_imu_and_samples_not_updated_never_reach_the_estim
     _assert_recovered(out, clean)
 
 
+@pytest.mark.slow
+def test_one_stamp_in_the_future_over_mavlink_is_one_fault_and_the_outputs_stay_a_clean_runs(tmp_path):
+    """One HIGHRES_IMU stamped 0.4 s ahead, below the resync threshold: one time_jump, nothing hold-filled, nothing
+    discarded as late, and every output equals a clean run's to 1e-5 rad/s from the sample after it on."""
+    from imuedge.firmware_sim.faults import FaultConfig
+    from imuedge.firmware_sim.pty_link import PtyLink
+    from imuedge.firmware_sim.stream import MavlinkSink, stream_recording
+
+    recording = auv_recording(35.0, seed=41)
+
+    def run(name, faults):
+        link_path = tmp_path / f"{name}.pty"
+        link = PtyLink(link_path)
+        loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path / name, transport="mavlink", channel=link_path,
+                                         deadline_s=1.0)).start()
+        stats = stream_recording(recording, MavlinkSink(link), speed=1.0, faults=faults)
+        summary = loop.join()
+        link.close()
+        return summary, loop.recording(), stats
+
+    _, clean, _ = run("clean", FaultConfig())
+    summary, out, stats = run("outlier", FaultConfig(outlier_at_s=27.0, outlier_ms=400.0))
+    health = summary["health"]
+    assert stats.injected["outlier"] == 1
+    assert health["time_jump"] == 1 and health["samples_filled"] == 0 and health["out_of_order"] == 0, health
+    assert out.n_samples == clean.n_samples
+    _assert_recovered(out, clean, recovered_from_s=27.0 + 0.02)
+
+
+@pytest.mark.slow
+def test_a_counter_skip_over_can_is_one_fault_and_the_timeline_stays_the_sensors(tmp_path):
+    """One frame whose counter skips 5 while its clock is on time: one time_jump, no filled samples, every sample
+    at its own index (the timeline not 160 ms ahead), outputs a clean run's. Real time, so arrivals vote."""
+    recording = auv_recording(12.0, seed=42)
+    common = dict(speed=1.0, window=(2.0, 11.0), rest_calibration="off", idle_exit_s=2.0)
+    _, clean, _ = _run_can(recording, tmp_path / "clean", "", "skip-clean", **common)
+    summary, out, stats = _run_can(recording, tmp_path / "skip", "outlier_at_s=5,outlier_counter=5", "skip-faulty",
+                                   **common)
+    health = summary["health"]
+    assert stats.injected["outlier"] == 1
+    assert health["time_jump"] == 1 and health["samples_filled"] == 0 and health["lost_samples"] == 0, health
+    np.testing.assert_array_equal(out.extras["sample_index"], clean.extras["sample_index"])
+    _assert_recovered(out, clean, recovered_from_s=5.0 + 0.02)
+
+
 def _part(recording, start_s: float, end_s: float):
     import dataclasses
 

@@ -104,3 +104,56 @@ def test_a_backlog_read_after_the_loop_stalled_is_not_a_silence_of_whole_clock_r
     k_after = 10 + 1500  # a real silence of 1500 samples (3 s): clock and counter moved on, the port was empty
     seq.note_quiet()
     assert seq.place(k_after % 16, (k_after * PERIOD_S) % 1.024, 3.0 + 1500 * PERIOD_S) == 1500
+
+
+# One bad field is outvoted: counter, clock and arrival, the majority wins
+
+def test_one_stamp_in_the_future_is_one_fault_not_fakes_then_discards():
+    """MAVLink: one HIGHRES_IMU stamped 0.4 s ahead (below the resync threshold), the rest on time: the sample is
+    taken as the next one and the stamps after it are judged against the expected clock — one time_jump, every
+    sample one period, none out of order."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, None, None, health)
+    clocks = [k * PERIOD_S for k in range(300)]
+    clocks[150] += 0.4
+    steps = _feed(seq, clocks, [k * PERIOD_S for k in range(300)])
+    assert steps == [1] * 300
+    assert health.counts["time_jump"] == 1 and health.counts["out_of_order"] == 0
+
+
+def test_a_real_jump_of_the_stamps_is_confirmed_by_the_next_sample_and_its_losses_placed():
+    """The host read a backlog (arrivals together) in which 40 samples had been lost in transit: the first stamp
+    after the loss is suspect, the next one continues it, so the 40 are counted there and the timeline catches up."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, None, None, health)
+    clocks = [k * PERIOD_S for k in range(100)] + [(k + 40) * PERIOD_S for k in range(100, 200)]
+    arrivals = [k * PERIOD_S for k in range(100)] + [100 * PERIOD_S + 1e-5 * k for k in range(100)]
+    steps = _feed(seq, clocks, arrivals)
+    assert sum(steps) == (199 + 40) + 1  # every period of the sensor's timeline, the lost ones included
+    assert steps[100] == 1 and steps[101] == 41 and health.counts["time_jump"] == 1
+
+
+def test_a_counter_skip_with_clock_and_arrival_on_time_is_one_fault():
+    """CAN: one frame whose counter skips 5 while its clock and arrival say one period: the counter is the
+    outlier — no filled samples, and the counters after it are judged against the expected one."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, 16, 1.024, health)
+    counters = [k % 16 for k in range(100)]
+    counters[50] = (counters[50] + 5) % 16
+    steps = [seq.place(c, (k * PERIOD_S) % 1.024, k * PERIOD_S) for k, c in enumerate(counters)]
+    assert steps == [1] * 100
+    assert health.counts["time_jump"] == 1  # the skip alone: the counter after it is judged against the expected one
+
+
+def test_a_restarted_sensor_after_an_outage_is_the_outage_not_one_lost_sample():
+    """The node killed and restarted 4.5 s later: clock (with its rollovers, the port seen empty) and arrival
+    both say 2,250 periods; the restarted counter says 2. The outage is counted whole."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, 16, 1.024, health)
+    for k in range(100):
+        seq.place(k % 16, (k * PERIOD_S) % 1.024, k * PERIOD_S)
+    seq.note_quiet()
+    gap = 2250
+    k = 99 + gap
+    assert seq.place(1, (k * PERIOD_S) % 1.024, k * PERIOD_S) == gap  # counter restarted: 0, 1, …
+    assert seq.place(2, ((k + 1) * PERIOD_S) % 1.024, (k + 1) * PERIOD_S) == 1
