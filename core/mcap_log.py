@@ -151,12 +151,47 @@ class McapLog:
 def read_json_messages(path: str | Path) -> dict[str, list[tuple[int, dict]]]:
     """What an MCAP of JSON messages holds (this module's files): topic → [(log_time ns, message)], in log-time
     order. The mcap library's errors pass through (readers turn them into their own)."""
+    return read_json_messages_whole_or_cut(path)[0]
+
+
+def read_json_messages_whole_or_cut(path: str | Path) -> tuple[dict[str, list[tuple[int, dict]]], bool]:
+    """(``read_json_messages``, whether the file was whole). An MCAP whose writer was killed has no summary and may
+    end mid-chunk: it is read record by record up to its last whole chunk instead (False), the messages of every
+    chunk the writer had finished — what the mcap library's indexed reader refuses outright."""
     from mcap.reader import make_reader
 
     out: dict[str, list] = {}
     with open(path, "rb") as fh:
-        for _, channel, message in make_reader(fh).iter_messages(log_time_order=True):
-            out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+        try:
+            for _, channel, message in make_reader(fh).iter_messages(log_time_order=True):
+                out.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+            return out, True
+        except Exception:  # noqa: BLE001 — no summary, a torn chunk: read what is whole, below
+            pass
+    return _whole_chunks_of(path), False
+
+
+def _whole_chunks_of(path: str | Path) -> dict[str, list[tuple[int, dict]]]:
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    topics: dict[int, str] = {}
+    out: dict[str, list] = {}
+    with open(path, "rb") as fh:
+        records = StreamReader(fh, validate_crcs=True).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except Exception:  # noqa: BLE001 — the torn end (a chunk cut short, a record half written): stop there
+                break
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Message) and record.channel_id in topics:
+                out.setdefault(topics[record.channel_id], []).append((record.log_time, json.loads(record.data)))
+    for messages in out.values():
+        messages.sort(key=lambda m: m[0])
     return out
 
 

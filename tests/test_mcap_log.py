@@ -316,3 +316,34 @@ def test_eval_of_a_dpi_model_writes_each_methods_pose_at_the_window_ends(tiny_ua
         gaps = np.diff([t for t, _ in poses])
         assert np.min(gaps) == pytest.approx(40 / recording.rate_hz * 1e9, abs=10)
         assert all(np.isfinite(p["pose"]["position"]["x"]) for _, p in poses)
+
+
+def test_an_mcap_cut_by_a_killed_writer_is_read_up_to_its_last_whole_chunk(tmp_path, caplog):
+    """No summary, the last chunk torn (the writer was SIGKILLed): the indexed reader refuses it; imuedge reads every
+    message of the chunks that were whole, says so, and `imuedge convert` takes the file."""
+    import logging
+
+    import numpy as np
+
+    from imuedge.cli import main
+    from imuedge.core.mcap_log import McapLog
+    from imuedge.core.recording_file import read_recording
+    from imuedge.train.datasets.imuedge_mcap import read_imuedge_mcap
+
+    n = 3000
+    stamps = (np.arange(n) * 1e7).astype(np.int64)  # 100 Hz
+    gyr = np.column_stack([np.arange(n) * 1e-4, np.zeros(n), np.zeros(n)])
+    path = tmp_path / "whole.mcap"
+    log = McapLog(path, chunk_size=16_384)
+    log.imu(stamps, gyr, np.tile([0.0, 0.0, 9.81], (n, 1)))
+    log.close()
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    with caplog.at_level(logging.WARNING, logger="imuedge.datasets"):
+        recording = read_imuedge_mcap(cut)
+    assert "ends mid-write" in caplog.text
+    assert 0.5 * n < recording.n_samples < 0.75 * n
+    np.testing.assert_allclose(recording.gyr_rad_s[:, 0], np.arange(recording.n_samples) * 1e-4, atol=1e-12)
+    assert main(["convert", str(cut), "--out", str(tmp_path / "back.imurec.npz")]) == 0
+    assert read_recording(tmp_path / "back.imurec.npz").n_samples == recording.n_samples

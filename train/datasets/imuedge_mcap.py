@@ -11,6 +11,7 @@ Everything is read from the messages (JSON); DVL rows and the ``eval`` poses are
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
 from imuedge.train.datasets.nominal_rate import nominal_rate_hz
 
+log = logging.getLogger("imuedge.datasets")
 LIBRARY = "imuedge"
 _MAGIC = b"\x89MCAP0\r\n"
 
@@ -49,12 +51,17 @@ def read_imuedge_mcap(path: str | Path) -> Recording:
 def _messages(path: Path) -> dict[str, list[tuple[int, dict]]]:
     from mcap.exceptions import McapError
 
-    from imuedge.core.mcap_log import read_json_messages
+    from imuedge.core.mcap_log import read_json_messages_whole_or_cut
 
     try:
-        return read_json_messages(path)
+        messages, whole = read_json_messages_whole_or_cut(path)
     except (McapError, ValueError, EOFError, OSError) as exc:
         raise DataError(f"{path}: cannot read this MCAP ({type(exc).__name__}: {exc})") from None
+    if not whole:
+        log.warning("%s: the MCAP ends mid-write (its writer was stopped): read up to its last whole chunk, "
+                    "%d messages; the run's journal (imuedge recover) holds every row", path,
+                    sum(len(m) for m in messages.values()))
+    return messages
 
 
 def _xyz(messages, key: str) -> np.ndarray:
