@@ -57,6 +57,9 @@ def _messages(path: Path) -> dict[str, list[tuple[int, dict]]]:
         messages, whole = read_json_messages_whole_or_cut(path)
     except (McapError, ValueError, EOFError, OSError) as exc:
         raise DataError(f"{path}: cannot read this MCAP ({type(exc).__name__}: {exc})") from None
+    if not whole and not messages:
+        raise DataError(f"{path}: cannot read this MCAP: it ends mid-write before its first whole chunk (its writer "
+                        "was stopped); a runtime MCAP's rows are all in the run's journal (imuedge recover)")
     if not whole:
         log.warning("%s: the MCAP ends mid-write (its writer was stopped): read up to its last whole chunk, "
                     "%d messages; the run's journal (imuedge recover) holds every row", path,
