@@ -240,8 +240,8 @@ def test_a_cut_or_empty_imuedge_mcap_is_a_clear_error(tmp_path):
     source = write_recording(auv_recording(5.0), tmp_path / "dive.imurec.npz")
     assert main(["convert", str(source), "--out", str(tmp_path / "dive.mcap")]) == 0
     data = (tmp_path / "dive.mcap").read_bytes()
-    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
-    with pytest.raises(DataError, match="cut.mcap: cannot read this MCAP"):
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 5])  # inside its one chunk: nothing whole to read
+    with pytest.raises(DataError, match="cut.mcap: cannot read this MCAP: it ends mid-write before its first whole chunk"):
         list(iter_recordings(tmp_path / "cut.mcap"))
     log = McapLog(tmp_path / "empty.mcap")
     log.health(0, "running", {})
