@@ -168,6 +168,13 @@ class LogConfig:
             seen[path] = key
             if path.is_dir():
                 raise ConfigError(f"{key}: {value!r} is a directory; name the file to write")
+        if self.can_log:
+            from can.io.logger import MESSAGE_WRITERS
+
+            suffix = Path(self.can_log).suffix.lower()
+            if suffix not in MESSAGE_WRITERS:
+                raise ConfigError(f"can_log: {self.can_log!r}: python-can writes no {suffix or 'suffix-less'} log; one of "
+                                  f"{sorted(MESSAGE_WRITERS)}")
 
 
 def _check_positive(key: str, value, allow_none: bool = True) -> None:

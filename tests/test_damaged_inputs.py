@@ -85,3 +85,39 @@ def test_a_known_os_condition_during_a_run_is_one_log_line_and_a_bug_keeps_its_t
     assert full.exc_info is None and "No space left on device (/logs/run.blf) — that log stops" in full.getMessage()
     assert bug.exc_info is not None  # an unknown failure: its traceback is what a bug report needs
     assert health.counts["log_error"] == 1 and health.counts["decode_error"] == 1
+
+
+def _bad_inputs(tmp_path: Path) -> list[tuple[str, list[str]]]:
+    """(what, the command's arguments): each must be one error line."""
+    config = REPO / "configs" / "runtime_auv_slcan.yaml"
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes(config.read_bytes() + "# caf\xe9\n".encode("latin-1"))
+    csv = tmp_path / "flight.csv"
+    csv.write_text("t,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,9.8\n0.01,0,0,0,0,0,9.8\n0.02,0,0,0,0,0,9.8\n")
+    (tmp_path / "flight.columns.yaml").write_text("time: {column: t, unit: s}\ngyr: {columns: [gx, gy, gz], unit: rad/s}\n"
+                                                 "acc: {columns: [ax, ay, az], unit: m/s^2}\nframes: [FRD, NED]\n")
+    magic = tmp_path / "magic.mcap"
+    magic.write_bytes(b"\x89MCAP0\r\n")
+    (tmp_path / "a_directory.blf").mkdir()
+    return [
+        ("a config that is not UTF-8", ["run", "--config", str(latin1)]),
+        ("CAN options that are a list", ["run", "--config", str(config), "--set", "source.can.options=[1, 2]"]),
+        ("a deadline of 1e300 s", ["run", "--config", str(config), "--set", "estimator.deadline_s=1e300"]),
+        ("a --set value that is not YAML", ["run", "--config", str(config), "--set", "stop.idle_exit_s=[1"]),
+        ("a CAN log path that is a directory", ["run", "--config", str(config), "--set",
+                                                f"log.can_log={tmp_path / 'a_directory.blf'}"]),
+        ("a CAN log of a format python-can cannot write", ["run", "--config", str(config), "--set",
+                                                           f"log.can_log={tmp_path / 'frames.xyz'}"]),
+        ("a column map whose frames are a list", ["convert", str(csv), "--out", str(tmp_path / "x.imurec.npz")]),
+        ("a file that is only the MCAP magic", ["convert", str(magic), "--out", str(tmp_path / "y.imurec.npz")]),
+        ("convert to a directory that cannot be made", ["convert", str(REPO / "configs"), "--out", "/proc/x.imurec.npz"]),
+    ]
+
+
+def test_every_enumerated_bad_input_is_one_error_line_never_a_traceback(tmp_path):
+    failures = []
+    for what, args in _bad_inputs(tmp_path):
+        result = _imuedge(*args)
+        if result.returncode != 2 or "Traceback" in result.stderr or f"imuedge {args[0]}: error:" not in result.stderr:
+            failures.append(f"{what}: exit {result.returncode}: {result.stderr.strip()[-400:]}")
+    assert not failures, "\n".join(failures)

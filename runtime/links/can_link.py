@@ -9,7 +9,7 @@ from pathlib import Path
 import can
 from can.interfaces.slcan import slcanBus
 
-from imuedge.core.errors import TransportError
+from imuedge.core.errors import ConfigError, TransportError
 from imuedge.core.protocol.can_frames import CanCodec
 from imuedge.runtime.imu_decoders import CanImuDecoder
 from imuedge.runtime.links.base import SEND_TIMEOUT_S, Link, as_transport_error
@@ -39,8 +39,11 @@ class CanLink(Link):
                                      cfg.j1939_accel_axes, cfg.j1939_accel_signs)
         self.logger = None
         if can_log:
-            Path(can_log).parent.mkdir(parents=True, exist_ok=True)
-            self.logger = can.Logger(can_log)
+            try:
+                Path(can_log).parent.mkdir(parents=True, exist_ok=True)
+                self.logger = can.Logger(can_log)
+            except (OSError, ValueError) as exc:  # read-only, no space, a format python-can cannot write
+                raise ConfigError(f"log.can_log: cannot write {can_log} ({getattr(exc, 'strerror', None) or exc})") from None
 
     # --- primitives -----------------------------------------------------------------------
     def _open(self) -> None:

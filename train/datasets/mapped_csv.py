@@ -86,6 +86,8 @@ def read_mapped_csv(csv_path: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
     quat_cols, _ = _entry(map_path, spec, "quat_ref", 4, None, required=False)
     pos_cols, pos_scale = _entry(map_path, spec, "pos_ref", 3, POS_UNITS, required=False)
     frames = spec.get("frames") or {}
+    if not isinstance(frames, dict):
+        raise DataError(f"{map_path}: frames is {frames!r}; a mapping {{body: FLU|FRD, world: ENU|NED}}")
     body, world = frames.get("body", "FLU"), frames.get("world", "ENU")
     if (body, world) not in (("FLU", "ENU"), ("FRD", "NED")):
         raise DataError(f"{map_path}: frames {{body: {body}, world: {world}}}; FLU/ENU or FRD/NED")

@@ -99,7 +99,8 @@ def _bag_errors() -> tuple[type[BaseException], ...]:
     or .db3; UnicodeDecodeError for random bytes named .bag) and for bytes that are not the declared type."""
     from rosbags.highlevel import AnyReaderError
 
-    return AnyReaderError, ValueError, OSError, EOFError, struct.error, IndexError, KeyError
+    # TypeError: rosbags' MCAP storage reading past the end of a file that is only the magic
+    return AnyReaderError, ValueError, OSError, EOFError, struct.error, IndexError, KeyError, TypeError
 
 
 def _read_topic(reader, bag: Path, topic: str, values) -> tuple[np.ndarray, np.ndarray, str]:
