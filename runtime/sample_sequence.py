@@ -24,6 +24,8 @@ _LATE_LIMIT_PERIODS = 8
 _AHEAD_TOLERANCE_PERIODS = 3
 # Clock and arrival agree within this many periods (plus 5 % of the gap: the two clocks' drift over a long outage)
 _ARRIVAL_AGREES_PERIODS = 2
+# A silence longer than this that neither counter nor clock accounts for is an outage measured by arrival time
+_OUTAGE_S = 0.25
 
 
 class SampleSequence:
@@ -149,6 +151,13 @@ class SampleSequence:
                                                   "the counter is the outlier")
             self._counter_reference = (self.last_counter + periods) % self.counter_modulo
             return periods
+        if by_arrival is not None and self.quiet_since_last and by_arrival * self.period_s > _OUTAGE_S:
+            # the source was silent (the port seen empty) for longer than a rollover's worth of trust in either
+            # field, and both disagree with it: a restarted sensor (counter and clock back to their start) — the
+            # outage is what the arrival measured, so the gap policy resets the state and the index moves on by it
+            self.health.fault("time_jump", detail=f"after {by_arrival * self.period_s:.2f} s of silence counter and clock "
+                                                  "restarted: resynchronised on the arrival time")
+            return max(1, round(by_arrival))
         if advance == 0:
             return DUPLICATE
         self.health.fault("time_jump", detail=f"counter advanced {advance}, clock {periods} periods")

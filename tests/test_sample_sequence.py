@@ -157,3 +157,17 @@ def test_a_restarted_sensor_after_an_outage_is_the_outage_not_one_lost_sample():
     k = 99 + gap
     assert seq.place(1, (k * PERIOD_S) % 1.024, k * PERIOD_S) == gap  # counter restarted: 0, 1, …
     assert seq.place(2, ((k + 1) * PERIOD_S) % 1.024, (k + 1) * PERIOD_S) == 1
+
+
+def test_an_outage_neither_field_accounts_for_is_measured_by_arrival_time():
+    """Counter and clock both restarted (the node power-cycled): after 3 s of silence on an empty port neither says
+    anything sensible; the outage is what the arrival measured, counted once as a resync."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, 16, 1.024, health)
+    for k in range(100):
+        seq.place(k % 16, (k * PERIOD_S) % 1.024 + 0.5, k * PERIOD_S)  # the clock started at 0.5 s
+    seq.note_quiet()
+    arrival = 99 * PERIOD_S + 3.0
+    assert seq.place(0, 0.0, arrival) == 1500  # restarted: counter 0, clock 0; 3 s = 1500 periods by arrival
+    assert seq.place(1, PERIOD_S, arrival + PERIOD_S) == 1
+    assert health.counts["time_jump"] == 1
