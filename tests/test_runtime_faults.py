@@ -213,30 +213,32 @@ def test_nan_and_garbage_over_mavlink_are_counted_and_skipped(tmp_path):
     assert np.all(np.isfinite(loop.recording().extras["rate_out_rad_s"]))
 
 
+def _run_mavlink(recording, tmp_path, name: str, faults, speed: float):
+    """The node streams ``recording`` over MAVLink on a pty to the runtime (in this process): (summary, recording, stats)."""
+    from imuedge.firmware_sim.pty_link import PtyLink
+    from imuedge.firmware_sim.stream import MavlinkSink, stream_recording
+
+    link_path = tmp_path / f"{name}.pty"
+    link = PtyLink(link_path)
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path / name, transport="mavlink", channel=link_path,
+                                     deadline_s=1.0)).start()
+    stats = stream_recording(recording, MavlinkSink(link), speed=speed, faults=faults)
+    summary = loop.join()
+    link.close()
+    return summary, loop.recording(), stats
+
+
 @pytest.mark.slow
 def test_over_mavlink_a_second_imu_and_samples_not_updated_never_reach_the_estimator(tmp_path):
     """A second IMU on the link (another HIGHRES_IMU id, spinning at 5 rad/s) and samples whose fields_updated marks
     no gyro or accel axis: each counted, none integrated; our samples keep their index (the second IMU's do not
     shift it), and once the faults stop the outputs equal a clean run's."""
     from imuedge.firmware_sim.faults import FaultConfig
-    from imuedge.firmware_sim.pty_link import PtyLink
-    from imuedge.firmware_sim.stream import MavlinkSink, stream_recording
 
     recording = auv_recording(40.0, seed=31)
-
-    def run(name, faults):
-        link_path = tmp_path / f"{name}.pty"
-        link = PtyLink(link_path)
-        loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path / name, transport="mavlink", channel=link_path,
-                                         deadline_s=1.0)).start()
-        stats = stream_recording(recording, MavlinkSink(link), speed=2.0, faults=faults)
-        summary = loop.join()
-        link.close()
-        return summary, loop.recording(), stats
-
-    _, clean, _ = run("clean", FaultConfig())
-    summary, out, stats = run("faulty", FaultConfig(unknown_id=0.05, not_updated=0.01, start_s=FAULT_START_S,
-                                                    end_s=FAULT_END_S, seed=5))
+    _, clean, _ = _run_mavlink(recording, tmp_path, "clean", FaultConfig(), speed=2.0)
+    summary, out, stats = _run_mavlink(recording, tmp_path, "faulty", FaultConfig(
+        unknown_id=0.05, not_updated=0.01, start_s=FAULT_START_S, end_s=FAULT_END_S, seed=5), speed=2.0)
     health = summary["health"]
     assert stats.injected["unknown_id"] > 0 and stats.injected["not_updated"] > 0, stats.injected
     assert health["other_imu_frames"] == stats.injected["unknown_id"], health
@@ -252,23 +254,11 @@ def test_one_stamp_in_the_future_over_mavlink_is_one_fault_and_the_outputs_stay_
     """One HIGHRES_IMU stamped 0.4 s ahead, below the resync threshold: one time_jump, nothing hold-filled, nothing
     discarded as late, and every output equals a clean run's to 1e-5 rad/s from the sample after it on."""
     from imuedge.firmware_sim.faults import FaultConfig
-    from imuedge.firmware_sim.pty_link import PtyLink
-    from imuedge.firmware_sim.stream import MavlinkSink, stream_recording
 
     recording = auv_recording(35.0, seed=41)
-
-    def run(name, faults):
-        link_path = tmp_path / f"{name}.pty"
-        link = PtyLink(link_path)
-        loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path / name, transport="mavlink", channel=link_path,
-                                         deadline_s=1.0)).start()
-        stats = stream_recording(recording, MavlinkSink(link), speed=1.0, faults=faults)
-        summary = loop.join()
-        link.close()
-        return summary, loop.recording(), stats
-
-    _, clean, _ = run("clean", FaultConfig())
-    summary, out, stats = run("outlier", FaultConfig(outlier_at_s=27.0, outlier_ms=400.0))
+    _, clean, _ = _run_mavlink(recording, tmp_path, "clean", FaultConfig(), speed=1.0)
+    summary, out, stats = _run_mavlink(recording, tmp_path, "outlier", FaultConfig(outlier_at_s=27.0, outlier_ms=400.0),
+                                       speed=1.0)
     health = summary["health"]
     assert stats.injected["outlier"] == 1
     assert health["time_jump"] == 1 and health["samples_filled"] == 0 and health["out_of_order"] == 0, health
