@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from imuedge.core.errors import DataError
+from imuedge.core.sensor_limits import WIDEST_IMU
 
 # field name → (unit, description); also the schema written into the project's file format.
 FIELD_UNITS: dict[str, tuple[str, str]] = {
@@ -31,8 +32,8 @@ OPTIONAL_FIELDS = ("mag_uT", "quat_ref", "pos_ref_m", "vel_ref_m_s")
 _VECTOR_WIDTH = {"gyr_rad_s": 3, "acc_m_s2": 3, "mag_uT": 3, "quat_ref": 4, "pos_ref_m": 3, "vel_ref_m_s": 3}
 # How far a valid reference quaternion may be from unit norm before the file is called malformed.
 _UNIT_NORM_TOLERANCE = 1e-3
-# The widest ranges IMUs measure: 4,000 °/s and about 160 g (high-g MEMS parts); a value beyond is a corrupt file
-SENSOR_LIMITS = {"gyr_rad_s": 70.0, "acc_m_s2": 1600.0}
+# The widest ranges IMUs measure (per field): a value beyond is a corrupt file whatever the sensor
+SENSOR_LIMITS = WIDEST_IMU.by_field()
 
 
 @dataclass
@@ -122,13 +123,7 @@ class Recording:
                     f"{where}: field {name!r} has NaN or Inf at {int(bad.sum())} samples, first at sample "
                     f"{int(np.flatnonzero(bad)[0])}"
                 )
-            beyond = np.any(np.abs(getattr(self, name)) > SENSOR_LIMITS[name], axis=1)
-            if beyond.any():  # no MEMS or FOG IMU measures this: a corrupt file (flipped bytes), not motion
-                k = int(np.flatnonzero(beyond)[0])
-                raise DataError(
-                    f"{where}: field {name!r} is beyond what an IMU measures (|value| > {SENSOR_LIMITS[name]:g}) at "
-                    f"{int(beyond.sum())} samples, first at sample {k} ({np.abs(getattr(self, name)[k]).max():.4g})"
-                )
+            WIDEST_IMU.check(where, name, getattr(self, name))  # no MEMS or FOG IMU measures beyond: not motion
         for name in ("ref_valid", "eval_mask"):
             mask = np.asarray(getattr(self, name))
             if mask.shape != (n,) or mask.dtype != bool:

@@ -64,24 +64,41 @@ def _presets(text: str) -> tuple[str, ...]:
 
 
 
+def _add_sensor_limits(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gyro-limit-rad-s", type=POSITIVE, default=None,
+                   help="the gyro's full scale (35 for 2,000 °/s): a recording beyond it is refused (default: 70, any IMU)")
+    p.add_argument("--accel-limit-m-s2", type=POSITIVE, default=None,
+                   help="the accelerometer's full scale (157 for 16 g): beyond it is refused (default: 1600, any IMU)")
+
+
+def _sensor_limits(args: argparse.Namespace):
+    from imuedge.core.sensor_limits import WIDEST_IMU, SensorLimits
+
+    if args.gyro_limit_rad_s is None and args.accel_limit_m_s2 is None:
+        return None
+    return SensorLimits(args.gyro_limit_rad_s or WIDEST_IMU.gyro_rad_s, args.accel_limit_m_s2 or WIDEST_IMU.accel_m_s2)
+
+
 def _declare_baselines(subcommands) -> None:
     p = subcommands.add_parser("baselines", help="classical orientation/position baselines on recordings")
     p.add_argument("--data", required=True, help="BROAD / TUM-VI / EuRoC folder, folder of .imurec.npz, or one file")
     p.add_argument("--rate-hz", type=POSITIVE, default=None, help="resample (anti-aliased) to this rate first")
+    _add_sensor_limits(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.set_defaults(func=_cmd_baselines)
 
 
 def _cmd_baselines(args: argparse.Namespace) -> int:
-    from imuedge.train.datasets.load import find_recordings
+    from imuedge.train.datasets.load import find_recordings, read_within_limits
     from imuedge.train.datasets.resample import resample_recording
     from imuedge.train.evaluation.classical_baselines import evaluate_baselines, mean_over_recordings
     from imuedge.train.evaluation.classical_report import format_report
 
     started = time.perf_counter()
     results = []
+    limits = _sensor_limits(args)
     for path, reader in find_recordings(args.data):
-        recording = reader(path)
+        recording = read_within_limits(path, reader, limits)
         if args.rate_hz:
             recording = resample_recording(recording, args.rate_hz)
         results.append(evaluate_baselines(recording))
@@ -400,6 +417,7 @@ def _declare_convert(subcommands) -> None:
     p.add_argument("--imu-topic", help="ROS bags: the sensor_msgs/Imu topic (default: the only one)")
     p.add_argument("--reference-topic", help="ROS bags: the reference pose topic ('' for none; default: the only one)")
     p.add_argument("--dvl-topic", help="ROS bags: a TwistStamped DVL velocity topic (default: the only one)")
+    _add_sensor_limits(p)
     p.set_defaults(func=_cmd_convert)
 
 
@@ -410,7 +428,7 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     topics = None
     if args.imu_topic or args.reference_topic is not None or args.dvl_topic:
         topics = BagTopics(imu=args.imu_topic, reference=args.reference_topic, dvl=args.dvl_topic)
-    for name, path in convert(args.source, args.out, args.to, topics):
+    for name, path in convert(args.source, args.out, args.to, topics, _sensor_limits(args)):
         print(f"{name} -> {path}")
     return 0
 

@@ -7,11 +7,13 @@ the recording with the format's suffix."""
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 from imuedge.core.errors import DataError
 from imuedge.core.mcap_log import write_can_log_mcap, write_recording_mcap
 from imuedge.core.recording_file import SUFFIX, write_recording
+from imuedge.core.sensor_limits import SensorLimits
 
 FORMATS = {"imurec": SUFFIX, "mcap": ".mcap"}
 CAN_LOG_SUFFIXES = (".blf", ".asc", ".trc")  # python-can's log formats that are not also recordings here
@@ -30,13 +32,15 @@ def _write(recording, out: Path, fmt: str) -> Path:
     return write_recording_mcap(recording, out) if fmt == "mcap" else write_recording(recording, out)
 
 
-def convert(source: str | Path, out: str | Path, to: str | None = None, bag_topics=None) -> list[tuple[str, Path]]:
-    """Converts every recording under ``source``; returns (recording name, written path) pairs."""
+def convert(source: str | Path, out: str | Path, to: str | None = None, bag_topics=None,
+            limits: SensorLimits | None = None) -> list[tuple[str, Path]]:
+    """Converts every recording under ``source`` (each refused where beyond the sensor ``limits``); returns
+    (recording name, written path) pairs."""
     if Path(source).suffix.lower() in CAN_LOG_SUFFIXES:
         if output_format(Path(out), to) != "mcap":
             raise DataError(f"{source}: a CAN log converts to MCAP only (--out FILE.mcap)")
         return [(Path(source).stem, write_can_log_mcap(source, out))]
-    from imuedge.train.datasets.load import find_recordings
+    from imuedge.train.datasets.load import find_recordings, read_within_limits
     from imuedge.train.datasets.rosbag import read_ros_bag
 
     found = find_recordings(source)
@@ -46,7 +50,9 @@ def convert(source: str | Path, out: str | Path, to: str | None = None, bag_topi
         raise DataError(f"{source} holds {len(found)} recordings: --out must be a folder (got the file {out})")
     written = []
     for path, reader in found:
-        recording = read_ros_bag(path, bag_topics) if reader is read_ros_bag and bag_topics is not None else reader(path)
+        if reader is read_ros_bag and bag_topics is not None:
+            reader = partial(read_ros_bag, topics=bag_topics)
+        recording = read_within_limits(path, reader, limits)
         if into_folder:
             fmt = to or "imurec"
             target = out / f"{recording.name}{FORMATS[fmt]}"

@@ -99,5 +99,17 @@ def test_inf_in_an_imu_row_is_reported_with_its_count_not_dropped(tmp_path):
 
 def test_a_gyro_no_imu_measures_is_refused_naming_the_sample(tmp_path):
     """1e308 °/s (or a bag's flipped bytes) converts to a finite but absurd rate: refused, not integrated later."""
-    with pytest.raises(DataError, match="field 'gyr_rad_s' is beyond what an IMU measures .* at 1 samples, first at sample"):
+    with pytest.raises(DataError, match="field 'gyr_rad_s' is beyond the sensor's full scale .* at 1 samples, first at sample"):
         read_mapped_csv(_write(tmp_path, _rows(bad_row=(10, 1, 1e308))))
+
+
+def test_the_column_maps_limits_are_the_sensors_full_scale(tmp_path):
+    """A 2,000 °/s gyro's map says so: 40 rad/s (finite, and within what some IMUs measure) is refused for it."""
+    limited = MAP + "limits: {gyro_rad_s: 34.9, accel_m_s2: 156.9}\n"
+    assert read_mapped_csv(_write(tmp_path, _rows(), limited)).n_samples == 400  # 30 deg/s is well inside
+    with pytest.raises(DataError, match=r"beyond the sensor's full scale \(\|value\| > 34.9\) at 1 samples, first at sample 10"):
+        read_mapped_csv(_write(tmp_path, _rows(bad_row=(10 + 10 // 4 + 1, 1, np.degrees(40.0))), limited))
+    with pytest.raises(DataError, match="limits is .*a mapping"):
+        read_mapped_csv(_write(tmp_path, _rows(), MAP + "limits: {gyro: 35}\n"))
+    with pytest.raises(DataError, match="sensor limit accel_m_s2 must be a positive number"):
+        read_mapped_csv(_write(tmp_path, _rows(), MAP + "limits: {accel_m_s2: -1}\n"))

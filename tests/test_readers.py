@@ -209,3 +209,18 @@ def test_tumvi_rooms_load_with_mocap_dropouts_masked(tumvi_dir):
     # room 2 has a 2.5 s mocap gap: those IMU samples have no reference
     assert 0.8 < room2.ref_valid.mean() < 0.95
     assert np.all(np.isnan(room2.quat_ref[~room2.ref_valid]))
+
+
+def test_a_training_configs_sensor_limits_refuse_recordings_beyond_them(tiny_uav_dir):
+    """The quadrotor's recordings hold rates a 0.5 rad/s gyro cannot measure: training on them with that sensor
+    named is refused before any step, naming the recording and the field; the default (any IMU) loads them."""
+    from imuedge.core.errors import ConfigError
+    from imuedge.train.config_schema import DataConfig
+    from imuedge.train.training_data import load_split
+
+    parts, _ = load_split(DataConfig(path=str(tiny_uav_dir)))
+    assert sum(len(v) for v in parts.values()) == 3
+    with pytest.raises(DataError, match=r"field 'gyr_rad_s' is beyond the sensor's full scale \(\|value\| > 0.5\)"):
+        load_split(DataConfig(path=str(tiny_uav_dir), gyro_limit_rad_s=0.5))
+    with pytest.raises(ConfigError, match="accel_limit_m_s2"):
+        DataConfig(path=str(tiny_uav_dir), accel_limit_m_s2=0)

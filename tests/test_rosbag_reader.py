@@ -131,3 +131,62 @@ def test_a_cut_ros2_mcap_bag_is_a_clear_error(tmp_path):
     mcap_file.write_bytes(data[: len(data) // 3])
     with pytest.raises(DataError, match="not a readable ROS bag"):
         read_ros_bag(folder)
+
+
+def _bag_with_gyro_value(tmp_path, sample: int, value_rad_s: float):
+    """A ROS 1 bag whose message ``sample`` carries ``value_rad_s`` on z, put into the file's bytes (as damage would)."""
+    import struct
+
+    topics, gyr, _ = _topics(typestore())
+    bag = write_bag(tmp_path / "flipped.bag", 1, topics)
+    data = bag.read_bytes()
+    written = struct.pack("<3d", *gyr[sample])
+    assert data.count(written) == 1
+    bag.write_bytes(data.replace(written, struct.pack("<3d", *gyr[sample, :2], value_rad_s)))
+    return bag
+
+
+def test_a_bag_whose_bytes_make_a_gyro_no_imu_measures_is_refused(tmp_path):
+    with pytest.raises(DataError, match=r"field 'gyr_rad_s' is beyond the sensor's full scale .* first at sample 123 \(219\)"):
+        read_ros_bag(_bag_with_gyro_value(tmp_path, 123, 219.0))
+
+
+def test_a_bag_beyond_the_users_sensor_is_refused_by_convert(tmp_path, capsys):
+    """40 rad/s is a rate some IMUs measure, but not the 2,000 °/s part the user names: one error line, exit 2."""
+    from imuedge.cli import main
+
+    bag = _bag_with_gyro_value(tmp_path, 50, 40.0)
+    assert main(["convert", str(bag), "--out", str(tmp_path / "wide.imurec.npz")]) == 0  # within any IMU's range
+    assert main(["convert", str(bag), "--out", str(tmp_path / "narrow.imurec.npz"), "--gyro-limit-rad-s", "34.9"]) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and "(|value| > 34.9) at 1 samples, first at sample 50 (40)" in err and "Traceback" not in err
+    assert not (tmp_path / "narrow.imurec.npz").exists()
+
+
+@pytest.mark.parametrize("ros,storage", [(1, None), (2, "sqlite3"), (2, "mcap")])
+def test_bags_with_64_flipped_bytes_are_refused_or_read_within_the_sensor(ros, storage, tmp_path):
+    """Damage anywhere in the file, 40 places per storage: a clear DataError naming the bag, or a recording every
+    value of which an IMU can measure — never another exception."""
+    from imuedge.core.sensor_limits import WIDEST_IMU
+
+    topics, _, _ = _topics(typestore(), samples=200)
+    bag = write_bag(tmp_path / ("flipped.bag" if ros == 1 else "flipped"), ros, topics, storage or "sqlite3")
+    damaged = bag if ros == 1 else next(p for p in bag.iterdir() if p.suffix in (".db3", ".mcap"))
+    original = damaged.read_bytes()
+    rng = np.random.default_rng(ros * 10 + len(storage or ""))
+    outcomes = {"refused": 0, "read": 0}
+    for _ in range(40):
+        data = bytearray(original)
+        start = int(rng.integers(0, len(data) - 64))
+        data[start:start + 64] = bytes(b ^ 0xFF for b in data[start:start + 64])
+        damaged.write_bytes(bytes(data))
+        try:
+            recording = read_ros_bag(bag)
+        except DataError as exc:
+            assert str(bag) in str(exc)
+            outcomes["refused"] += 1
+            continue
+        outcomes["read"] += 1
+        assert np.all(np.isfinite(recording.gyr_rad_s)) and np.abs(recording.gyr_rad_s).max() <= WIDEST_IMU.gyro_rad_s
+        assert np.all(np.isfinite(recording.acc_m_s2)) and np.abs(recording.acc_m_s2).max() <= WIDEST_IMU.accel_m_s2
+    assert outcomes["refused"] > 0

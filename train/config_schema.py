@@ -11,6 +11,7 @@ from typing import Literal
 
 from imuedge.core.config import check_number
 from imuedge.core.errors import ConfigError
+from imuedge.core.sensor_limits import WIDEST_IMU, SensorLimits
 
 
 def _check(obj, low: float, *keys: str, above: bool = True, high: float | None = None) -> None:
@@ -28,9 +29,15 @@ class DataConfig:
     rate_hz: float | None = None  # resample first (anti-aliased)
     rest_calibration: bool = True  # subtract the start-up rest bias from the gyro input
     rest_window_s: float = 2.0  # how much of the start-up rest to average (a docked AUV has 20 s)
+    # the IMU's full scale: a recording beyond it is refused (a corrupt file or another sensor)
+    gyro_limit_rad_s: float = WIDEST_IMU.gyro_rad_s
+    accel_limit_m_s2: float = WIDEST_IMU.accel_m_s2
 
     def __post_init__(self):
-        _check(self, 0, "rate_hz", "rest_window_s")
+        _check(self, 0, "rate_hz", "rest_window_s", "gyro_limit_rad_s", "accel_limit_m_s2")
+
+    def sensor_limits(self) -> SensorLimits:
+        return SensorLimits(self.gyro_limit_rad_s, self.accel_limit_m_s2)
 
 
 @dataclass

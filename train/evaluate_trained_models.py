@@ -22,6 +22,7 @@ from imuedge.core.manifest import GYRO_DENOISER_KINDS, GYRO_KINDS
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest
 from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
+from imuedge.core.sensor_limits import WIDEST_IMU, SensorLimits
 from imuedge.train.checkpoint import load_model
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.datasets.resample import resample_recording
@@ -75,9 +76,12 @@ def select_recordings(models: list[LoadedModel], data: str, split: str) -> list[
     names = None
     if split != "all":
         names = set(models[0].checkpoint["split"][split])
-    rate_hz = models[0].checkpoint["config"]["data"].get("rate_hz")
+    data_config = models[0].checkpoint["config"]["data"]
+    rate_hz = data_config.get("rate_hz")
+    limits = SensorLimits(data_config.get("gyro_limit_rad_s", WIDEST_IMU.gyro_rad_s),
+                          data_config.get("accel_limit_m_s2", WIDEST_IMU.accel_m_s2))  # the sensor the model was trained for
     chosen = []
-    for r in iter_recordings(data):
+    for r in iter_recordings(data, limits):
         if names is not None and r.name not in names:
             continue
         chosen.append(resample_recording(r, rate_hz) if rate_hz else r)

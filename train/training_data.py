@@ -53,7 +53,7 @@ def resolve_split(data: DataConfig, names: list[str]) -> dict[str, list[str]]:
 
 def load_split(data: DataConfig) -> tuple[dict[str, list[Recording]], dict[str, list[str]]]:
     """({"train": recordings, "test": recordings}, split names)."""
-    recordings = list(iter_recordings(data.path))
+    recordings = list(iter_recordings(data.path, data.sensor_limits()))
     if data.rate_hz:
         recordings = [resample_recording(r, data.rate_hz) for r in recordings]
     split = resolve_split(data, [r.name for r in recordings])

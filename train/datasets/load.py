@@ -16,6 +16,7 @@ from pathlib import Path
 from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
 from imuedge.core.recording_file import SUFFIX, read_recording
+from imuedge.core.sensor_limits import SensorLimits
 
 
 def _readers_for_file(path: Path) -> Callable[[Path], Recording] | None:
@@ -83,7 +84,13 @@ def find_recordings(path: str | Path) -> list[tuple[Path, Callable[[Path], Recor
     return found
 
 
-def iter_recordings(path: str | Path) -> Iterator[Recording]:
-    """Load the recordings under ``path`` one at a time."""
+def read_within_limits(file_path: Path, reader: Callable[[Path], Recording], limits: SensorLimits | None) -> Recording:
+    """One recording, refused (DataError) where it goes beyond the user's sensor ``limits``."""
+    recording = reader(file_path)
+    return limits.check_recording(recording, str(file_path)) if limits is not None else recording
+
+
+def iter_recordings(path: str | Path, limits: SensorLimits | None = None) -> Iterator[Recording]:
+    """Load the recordings under ``path`` one at a time (each checked against ``limits`` where given)."""
     for file_path, reader in find_recordings(path):
-        yield reader(file_path)
+        yield read_within_limits(file_path, reader, limits)

@@ -9,6 +9,7 @@ quat_ref: {columns: [qw, qx, qy, qz]}            # optional reference attitude, 
 pos_ref: {columns: [px, py, pz], unit: m}        # optional reference position (m or mm)
 frames: {body: FRD, world: NED}                  # optional: FLU/ENU (default) or FRD/NED (PX4, ArduPilot)
 rate_hz: 200                                      # optional: the IMU's nominal rate (default: from the times)
+limits: {gyro_rad_s: 34.9, accel_m_s2: 156.9}     # optional: the sensor's full scale (here 2,000 °/s, 16 g)
 ```
 
 The reference is slerped onto the IMU rows where it is given on its own rows (NaN elsewhere: a CSV that
@@ -25,6 +26,7 @@ from imuedge.core.config import safe_load_yaml
 from imuedge.core.errors import ConfigError, DataError
 from imuedge.core.frame_conventions import frd_to_flu, ned_to_enu, quat_frd_ned_to_flu_enu
 from imuedge.core.recording import Recording
+from imuedge.core.sensor_limits import WIDEST_IMU, SensorLimits
 from imuedge.train.datasets.csv_table import check_finite_rows, check_increasing, read_csv_columns
 from imuedge.train.datasets.nominal_rate import nominal_rate_hz
 from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
@@ -34,7 +36,7 @@ TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 GYR_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
 ACC_UNITS = {"m/s^2": 1.0, "g": 9.80665}
 POS_UNITS = {"m": 1.0, "mm": 1e-3}
-_KEYS = {"time", "gyr", "acc", "quat_ref", "pos_ref", "frames", "rate_hz"}
+_KEYS = {"time", "gyr", "acc", "quat_ref", "pos_ref", "frames", "rate_hz", "limits"}
 
 
 def column_map_for(csv_path: Path) -> Path:
@@ -59,6 +61,13 @@ def _entry(where: Path, spec: dict, key: str, width: int, units: dict | None, re
     if unit not in units:
         raise DataError(f"{where}: '{key}.unit' is {unit!r}; one of {list(units)}")
     return columns, units[unit]
+
+
+def _sensor_limits(map_path: Path, spec: dict) -> SensorLimits:
+    limits = spec.get("limits") or {}
+    if not isinstance(limits, dict) or set(limits) - {"gyro_rad_s", "accel_m_s2"}:
+        raise DataError(f"{map_path}: limits is {limits!r}; a mapping {{gyro_rad_s: N, accel_m_s2: N}} (the sensor's full scale)")
+    return SensorLimits(limits.get("gyro_rad_s", WIDEST_IMU.gyro_rad_s), limits.get("accel_m_s2", WIDEST_IMU.accel_m_s2))
 
 
 def _read_map(map_path: Path) -> dict:
@@ -101,6 +110,9 @@ def read_mapped_csv(csv_path: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
     gyr = np.stack([table[c][imu_rows] for c in gyr_cols], 1) * gyr_scale
     acc = np.stack([table[c][imu_rows] for c in acc_cols], 1) * acc_scale
     check_finite_rows(path, "gyr/acc", np.hstack([gyr, acc]))
+    limits = _sensor_limits(map_path, spec)
+    limits.check(str(path), "gyr_rad_s", gyr)
+    limits.check(str(path), "acc_m_s2", acc)
     if body == "FRD":
         gyr, acc = frd_to_flu(gyr), frd_to_flu(acc)
     fields = {}

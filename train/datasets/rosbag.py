@@ -20,6 +20,7 @@ exactly one candidate; several candidates are an error listing them.
 
 from __future__ import annotations
 
+import sqlite3
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,9 +99,22 @@ def _bag_errors() -> tuple[type[BaseException], ...]:
     """What rosbags raises for a truncated, damaged or foreign file (seen: AnyReaderError for a cut .bag, .mcap
     or .db3; UnicodeDecodeError for random bytes named .bag) and for bytes that are not the declared type."""
     from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Ros1ReaderError
+    from rosbags.rosbag2 import ReaderError as Ros2ReaderError
+    from rosbags.serde import SerdeError
 
-    # TypeError: rosbags' MCAP storage reading past the end of a file that is only the magic
-    return AnyReaderError, ValueError, OSError, EOFError, struct.error, IndexError, KeyError, TypeError
+    # TypeError: rosbags' MCAP storage reading past the end of a file that is only the magic; the per-format
+    # ReaderErrors: damaged record headers and sizes read while iterating messages (flipped bytes);
+    # AssertionError: rosbag1's index reader asserts a damaged index record's size; OverflowError and MemoryError:
+    # a damaged length field in an MCAP record asks for more bytes than exist; sqlite's errors: a damaged .db3
+    errors = (AnyReaderError, Ros1ReaderError, Ros2ReaderError, SerdeError, ValueError, OSError, EOFError, struct.error,
+              IndexError, KeyError, TypeError, AssertionError, OverflowError, MemoryError, sqlite3.Error)
+    try:
+        import apsw  # the sqlite binding rosbags uses where it is installed
+
+        return (*errors, apsw.Error)
+    except ImportError:
+        return errors
 
 
 def _read_topic(reader, bag: Path, topic: str, values) -> tuple[np.ndarray, np.ndarray, str]:
