@@ -37,6 +37,7 @@ from imuedge.runtime.runtime_config import RuntimeConfig
 from imuedge.runtime.sample_output import SampleOutput
 from imuedge.runtime.stage_clock import DECODE, ENCODE_SEND, RECORD, StageClock
 from imuedge.runtime.status_file import StatusFile
+from imuedge.runtime.verify_model import check_step_files_at_start
 
 log = logging.getLogger("imuedge.runtime")
 
@@ -59,6 +60,9 @@ class VehicleLoop:
     def __init__(self, cfg: RuntimeConfig):
         self.cfg = cfg
         self.directory = open_model_directory(cfg.model)
+        checked = check_step_files_at_start(self.directory, cfg.estimator.precision)
+        log.info("golden vectors: %s compute what PyTorch computed (%d frames)", ", ".join(r["file"] for r in checked),
+                 checked[0]["frames"] if checked else 0)
         _warn_if_not_the_shipped_pipeline(self.directory.manifest, cfg.estimator.attitude)
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()

@@ -45,38 +45,76 @@ def _tolerances(name: str, role: FileRole, record: dict[str, Any], outputs: list
     return {o: float(recorded[o]) for o in outputs}
 
 
+def _check_file(directory: ModelDirectory, name: str, golden) -> dict[str, Any]:
+    """One step file streamed through the golden frames and compared with PyTorch's outputs (after warm-up)."""
+    imu, reference, record = golden
+    entry = directory.manifest.files[name]
+    warmup = directory.manifest.warmup_frames
+    tolerance = _tolerances(name, entry.role, record, directory.manifest.output_names)
+    outputs, call_us = _stream_timed(directory, name, imu, entry.chunk_frames)
+    errors = {o: float(np.max(np.abs(v[warmup:].astype(np.float64) - reference[o][warmup:len(v)])))
+              for o, v in outputs.items()}
+    failed = [o for o, e in errors.items() if not e <= tolerance[o]]  # NaN fails
+    return {"file": name, "precision": _PRECISION[entry.role], "chunk_frames": entry.chunk_frames,
+            "frames": len(next(iter(outputs.values()))) - warmup, "max_abs_error": errors,
+            "tolerance": tolerance, "passed": not failed, "failed_outputs": failed,
+            "call_p50_us": float(np.percentile(call_us, 50)), "call_p99_us": float(np.percentile(call_us, 99)),
+            "outputs": outputs}
+
+
+def _read_golden_or_refuse(directory: ModelDirectory):
+    golden = read_golden(directory)
+    if golden is None:
+        raise ModelError(f"{directory.path}: no golden vectors in the manifest (re-export with `imuedge export`, or add "
+                         "them with `imuedge golden --model DIR`)")
+    return golden
+
+
 def verify_model(model_dir: str | Path, outputs_to: str | Path | None = None, max_frames: int | None = None) -> dict[str, Any]:
     """The report; ``passed`` is the verdict. ModelError when the directory cannot be trusted at all (a file
     altered or missing, no golden vectors). ``outputs_to``: every file's outputs saved as ``.npz`` (to compare
     one machine's with another's). ``max_frames``: only the first frames (under emulation, where a step costs
     100× more; the reference of a prefix is the prefix of the reference, the state starting where it starts)."""
     directory = open_model_directory(model_dir)
-    golden = read_golden(directory)
-    if golden is None:
-        raise ModelError(f"{directory.path}: no golden vectors in the manifest (re-export with `imuedge export`, or add "
-                         "them with `imuedge golden --model DIR`)")
-    imu, reference, record = golden
+    imu, reference, record = _read_golden_or_refuse(directory)
     if max_frames is not None:
         imu = imu[:max_frames]
-    warmup = directory.manifest.warmup_frames
     rows, saved = [], {}
     for name, entry in directory.manifest.files.items():
-        if entry.role not in _PRECISION:
-            continue
-        tolerance = _tolerances(name, entry.role, record, directory.manifest.output_names)
-        outputs, call_us = _stream_timed(directory, name, imu, entry.chunk_frames)
-        errors = {o: float(np.max(np.abs(v[warmup:].astype(np.float64) - reference[o][warmup:len(v)])))
-                  for o, v in outputs.items()}
-        failed = [o for o, e in errors.items() if not e <= tolerance[o]]  # NaN fails
-        rows.append({"file": name, "precision": _PRECISION[entry.role], "chunk_frames": entry.chunk_frames,
-                     "frames": len(next(iter(outputs.values()))) - warmup, "max_abs_error": errors,
-                     "tolerance": tolerance, "passed": not failed, "failed_outputs": failed,
-                     "call_p50_us": float(np.percentile(call_us, 50)), "call_p99_us": float(np.percentile(call_us, 99))})
-        saved.update({f"{name}:{o}": v for o, v in outputs.items()})
+        if entry.role in _PRECISION:
+            row = _check_file(directory, name, (imu, reference, record))
+            saved.update({f"{name}:{o}": v for o, v in row.pop("outputs").items()})
+            rows.append(row)
     if outputs_to is not None:
         np.savez(outputs_to, **saved)
     return {"model": str(directory.path), "model_kind": directory.manifest.model_kind.value, "golden": record,
             "frames_checked": len(imu), "files": rows, "passed": bool(rows) and all(r["passed"] for r in rows)}
+
+
+# Frames past the warm-up the runtime checks at start: enough for any wrong graph or weights to show (a model
+# trained otherwise differs from the first frames on), few enough to cost ~0.1 s here and seconds under emulation
+START_CHECK_FRAMES = 400
+
+
+def check_step_files_at_start(directory: ModelDirectory, precision: str) -> list[dict[str, Any]]:
+    """The rows of the step files ``imuedge run`` will use (T = 1 and chunked, this precision) on the first golden
+    frames; ModelError naming the file and output when one does not compute what PyTorch computed — a
+    directory whose hashes were renewed over other weights or graphs is refused here, not flown."""
+    imu, reference, record = _read_golden_or_refuse(directory)
+    prefix = (imu[:directory.manifest.warmup_frames + START_CHECK_FRAMES], reference, record)
+    role = FileRole.step_for(precision)
+    rows = []
+    for name, entry in directory.manifest.files.items():
+        if entry.role is role:
+            row = _check_file(directory, name, prefix)
+            row.pop("outputs")
+            if not row["passed"]:
+                worst = max(row["failed_outputs"], key=lambda o: row["max_abs_error"][o] / row["tolerance"][o])
+                raise ModelError(f"{directory.path / name}: does not compute its golden vectors ({worst} off by "
+                                 f"{row['max_abs_error'][worst]:.3g} > {row['tolerance'][worst]:.1g}): not the model the "
+                                 "manifest describes, or this machine's onnxruntime differs (`imuedge verify` for all files)")
+            rows.append(row)
+    return rows
 
 
 def format_verify(report: dict[str, Any]) -> str:

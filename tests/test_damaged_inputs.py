@@ -59,9 +59,40 @@ def test_a_damaged_step_file_is_one_error_in_run_and_in_verify(tmp_path, damage,
     _assert_one_error_line(run, "run", names)
 
 
-def test_a_truncated_golden_file_is_one_error_in_verify(tmp_path):
+def _run_on(directory: Path) -> subprocess.CompletedProcess:
+    return _imuedge("run", "--config", "configs/runtime_auv_slcan.yaml", "--set", f"model={directory}",
+                    "--set", "source.can.channel=/nonexistent/tty")
+
+
+def test_a_truncated_golden_file_is_one_error_in_verify_and_in_run(tmp_path):
     directory = _damaged(tmp_path, _truncate("golden.npz", 100))
     _assert_one_error_line(_imuedge("verify", "--model", str(directory)), "verify", "golden.npz: not a golden-vector file")
+    _assert_one_error_line(_run_on(directory), "run", "golden.npz: not a golden-vector file")
+
+
+def _reweighted(name: str, scale: float):
+    """Every float weight of ``name`` scaled: a valid graph of the right shapes, but not the model trained."""
+    def damage(directory: Path) -> None:
+        import onnx
+        from onnx import numpy_helper
+
+        model = onnx.load(directory / name)
+        for tensor in model.graph.initializer:
+            values = numpy_helper.to_array(tensor)
+            if values.dtype.kind == "f" and values.size > 8:
+                tensor.CopyFrom(numpy_helper.from_array(values * scale, tensor.name))
+        onnx.save(model, directory / name)
+    return damage
+
+
+@pytest.mark.parametrize("name", ["model.onnx", "model.T10.onnx"])
+def test_a_valid_model_that_is_not_the_trained_one_is_refused_by_run_at_start(tmp_path, name):
+    """Other weights under renewed hashes: each step file the run would use streams the first golden frames at
+    start, and one that does not compute PyTorch's outputs is refused naming it — before a frame is read."""
+    pytest.importorskip("onnx")
+    directory = _damaged(tmp_path, _reweighted(name, 1.02))
+    _assert_one_error_line(_run_on(directory), "run", f"{name}: does not compute its golden vectors")
+    assert "FAILED" in _imuedge("verify", "--model", str(directory)).stdout
 
 
 def test_a_manifest_hash_file_that_is_not_text_is_one_error(tmp_path):
