@@ -42,6 +42,7 @@ class SampleSequence:
         self._clock_reference: float | None = None
         self._counter_reference: int | None = None
         self.last_counter = None
+        self._last_counter_received = None  # as sent, where last_counter is the reference the vote kept
         self.last_clock_s = None
         self.last_arrival_s = None
         self.arrivals.reset()
@@ -62,6 +63,7 @@ class SampleSequence:
         if clock_s is None and counter is None:
             return self.arrivals.place(arrival_s)
         if self.last_arrival_s is None:
+            self._last_counter_received = counter
             self._accept(counter, clock_s, arrival_s)
             return 1
         if clock_s is not None and self.clock_modulo_s is None:
@@ -139,8 +141,14 @@ class SampleSequence:
 
     def _agree_with_counter(self, periods: int, counter: int, arrival_s: float) -> int:
         self._counter_reference = counter
+        received, self._last_counter_received = self._last_counter_received, counter
         advance = (counter - self.last_counter) % self.counter_modulo
         if periods % self.counter_modulo == advance:
+            return periods
+        if received is not None and (counter - received) % self.counter_modulo == periods % self.counter_modulo:
+            # the counter moved on from the value it last sent as the clock did: it took a new phase (a restarted
+            # sensor, or a counter that skipped once and kept counting from there), already counted when it
+            # changed; the new phase is the reference from now on, not an outlier on every later sample
             return periods
         by_arrival = self._arrival_periods(arrival_s)
         if by_arrival is not None and abs(by_arrival - periods) <= _ARRIVAL_AGREES_PERIODS + 0.05 * periods:

@@ -3,6 +3,7 @@ the fault where the health frame and the log show it, and once the input is clea
 rates match a clean run's (after the receptive field has refilled)."""
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -315,6 +316,46 @@ def test_the_adapter_going_away_is_a_counted_bus_error_and_the_runtime_reconnect
     # restart took in wall time, which this test does not control: lost, a reset, or a clock jump)
     assert health["stale"] >= 1 and (health["lost_samples"] + health["state_reset"] + health["time_jump"]) >= 1
     assert np.all(np.isfinite(loop.recording().extras["rate_out_rad_s"]))
+
+
+@pytest.mark.slow
+def test_a_node_killed_and_restarted_is_an_outage_the_index_moves_on_by(tmp_path):
+    """slcan across processes: the node is SIGKILLed mid-stream and a fresh one (counter and sensor clock back at
+    zero, as after a power cycle) comes up 3 s later on the same path. The silence is measured by arrival time:
+    one counted resynchronisation, a state reset, and ``sample_index`` advanced by the elapsed periods — not one
+    lost sample with the index running straight through the outage."""
+    import dataclasses
+    import signal
+
+    from runtime_harness import save, start_node
+
+    recording = auv_recording(14.0, seed=15)
+    link = tmp_path / "slcan"
+    first = save(_part(recording, 0.0, 6.0), tmp_path / "first.imurec.npz")
+    second_part = _part(recording, 6.0, 11.0)
+    second = save(dataclasses.replace(second_part, t_s=second_part.t_s - second_part.t_s[0]), tmp_path / "second.imurec.npz")
+    node = start_node(["--replay", str(first), "--interface", "slcan-pty", "--link", str(link), "--linger-s", "0"], link)
+    loop = LoopThread(runtime_config(SHIPPED_AUV_MODEL, tmp_path, interface="slcan", channel=link, idle_exit_s=8.0,
+                                     rest_calibration="off")).start()
+    time.sleep(3.0)
+    node.send_signal(signal.SIGKILL)
+    node.communicate(timeout=30)
+    killed_at_s = time.monotonic()
+    time.sleep(3.0)
+    node = start_node(["--replay", str(second), "--interface", "slcan-pty", "--link", str(link), "--linger-s", "1"], link)
+    restarted_at_s = time.monotonic()
+    node.communicate(timeout=60)
+    health = loop.join()["health"]
+    index = loop.recording().extras["sample_index"]
+    steps = np.diff(index)
+    jump = int(np.argmax(steps))
+    outage_s = steps[jump] * 0.01
+    silent_s = restarted_at_s - killed_at_s  # at least this long without a frame; the new node starts within ~1 s
+    assert silent_s <= outage_s <= silent_s + 2.0, (outage_s, silent_s, health)
+    assert np.sum(steps > 1) == 1 or np.sort(steps)[-2] <= 20, np.sort(steps)[-5:]  # one outage, not a drift of gaps
+    assert health["state_reset"] >= 1 and 1 <= health["time_jump"] <= 3 and health["reconnects"] >= 1, health
+    assert np.all(np.diff(index[jump + 1:]) >= 1)
+    assert len(index) - jump - 1 >= 0.95 * 500, len(index) - jump - 1  # the fresh node's samples are all taken
 
 
 def _fail_once_at(call: int, real, exc: BaseException, counter: dict):

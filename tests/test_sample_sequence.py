@@ -156,7 +156,20 @@ def test_a_restarted_sensor_after_an_outage_is_the_outage_not_one_lost_sample():
     gap = 2250
     k = 99 + gap
     assert seq.place(1, (k * PERIOD_S) % 1.024, k * PERIOD_S) == gap  # counter restarted: 0, 1, …
-    assert seq.place(2, ((k + 1) * PERIOD_S) % 1.024, (k + 1) * PERIOD_S) == 1
+    later = [seq.place((2 + j) % 16, ((k + 1 + j) * PERIOD_S) % 1.024, (k + 1 + j) * PERIOD_S) for j in range(300)]
+    assert later == [1] * 300
+    assert health.counts["time_jump"] == 1  # the restart once: the counter's new phase is not an outlier on every sample
+
+
+def test_a_counter_that_skips_once_and_counts_on_from_there_is_one_fault():
+    """The counter jumps 5 and keeps that phase (a firmware that skipped a slot) while clock and arrival run on:
+    one fault at the jump, then the new phase is the reference — no fault on every later sample."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, 16, 1.024, health)
+    counters = [k % 16 if k < 50 else (k + 5) % 16 for k in range(400)]
+    steps = [seq.place(c, (k * PERIOD_S) % 1.024, k * PERIOD_S) for k, c in enumerate(counters)]
+    assert steps == [1] * 400
+    assert health.counts["time_jump"] == 1
 
 
 def test_an_outage_neither_field_accounts_for_is_measured_by_arrival_time():
