@@ -434,9 +434,10 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _declare_recover(subcommands) -> None:
-    p = subcommands.add_parser("recover", help="the recording of a run that was killed: its journal -> .imurec.npz")
+    p = subcommands.add_parser("recover", help="the recording of a run that was killed: its journal -> .imurec.npz or MCAP")
     p.add_argument("journal", help="the *.imurec.journal a killed `imuedge run` left beside log.recording")
-    p.add_argument("--out", help="default: the journal's name with .imurec.npz")
+    p.add_argument("--out", help="FILE.imurec.npz, or FILE.mcap for the run's MCAP as log.mcap writes it "
+                                 "(default: the journal's name with .imurec.npz)")
     p.set_defaults(func=_cmd_recover)
 
 
@@ -446,7 +447,12 @@ def _cmd_recover(args: argparse.Namespace) -> int:
 
     recording, readout, implausible = recover_from_journal(args.journal, {"recovered_from": str(args.journal)})
     out = args.out or str(args.journal).removesuffix(".imurec.journal") + ".imurec.npz"
-    path = write_recording(recording, out)
+    if out.endswith(".mcap"):  # the MCAP a killed writer left is read up to its last chunk; this one is whole
+        from imuedge.core.mcap_log import write_recording_mcap
+
+        path = write_recording_mcap(recording, out)
+    else:
+        path = write_recording(recording, out)
     print(f"recovered {recording.n_samples} samples ({recording.n_samples / recording.rate_hz:.1f} s) from {args.journal} -> {path}")
     if readout.stopped:
         print(f"imuedge recover: kept the {readout.rows} rows of the first {readout.chunks} whole chunks; stopped at "

@@ -226,6 +226,26 @@ def test_recover_keeps_exactly_the_whole_chunks_before_the_damage_and_says_so(tm
     assert np.max(np.abs(back.gyr_rad_s)) <= 0.01 * (kept - 1) + 1e-12  # nothing from the damaged bytes
 
 
+def test_recover_rebuilds_the_runs_mcap_from_the_journal(tmp_path, capsys):
+    """Where the MCAP writer was killed with the run, the journal gives the whole MCAP back: the mcap library's
+    indexed reader reads every journalled sample, and the readers take it as the runtime's recording."""
+    from mcap.reader import make_reader
+
+    from imuedge.cli import main
+    from imuedge.train.datasets.load import iter_recordings
+
+    journal, np = _journal_of(tmp_path, 1000)
+    assert main(["recover", str(journal), "--out", str(tmp_path / "back.mcap")]) == 0
+    with open(tmp_path / "back.mcap", "rb") as fh:
+        reader = make_reader(fh)
+        counts = reader.get_summary().statistics.channel_message_counts
+        topics = {c.id: c.topic for c in reader.get_summary().channels.values()}
+    assert {topics[i]: n for i, n in counts.items()}["/imuedge/sample"] == 1000
+    (back,) = iter_recordings(tmp_path / "back.mcap")
+    np.testing.assert_array_equal(back.extras["sample_index"], np.arange(1000))
+    np.testing.assert_allclose(back.gyr_rad_s[:, 0], 0.01 * np.arange(1000))
+
+
 def test_on_a_full_disk_the_status_file_is_rewritten_in_its_own_blocks(tmp_path, monkeypatch):
     """Where the temporary file of an atomic write cannot be made (ENOSPC), the status is written over the file's own
     padded blocks: it keeps saying how the run goes instead of "starting" for the whole run."""
