@@ -11,7 +11,7 @@ source:
     protocol: imuedge
     options: {sleep_after_open: 0, tty_baudrate: 3000000}
 estimator:
-  precision: float              # or int8 (model.int8.onnx; see README parity table)
+  precision: auto               # the manifest's measured choice (precision_choice); or float, int8
   rest_calibration: model       # as the model was trained: 15 s at the dock
   attitude:
     filter: integrate           # integrate | mahony | vqf (vqf: workstation or a source build; no aarch64 wheel).

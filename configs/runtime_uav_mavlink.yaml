@@ -8,7 +8,7 @@ source:
     baud: 921600
     imu_id: 0                     # HIGHRES_IMU.id of our IMU; another id on the link is another IMU, never taken
 estimator:
-  precision: float
+  precision: auto               # the manifest's measured choice; or float, int8
   rest_calibration: model
   attitude: {filter: mahony}  # the accelerometer bounds inclination; runs on the aarch64 install (no vqf needed)
 log:

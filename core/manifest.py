@@ -236,6 +236,19 @@ def _check_golden_record(golden: dict[str, Any]) -> None:
         raise ModelError(f"golden.int8_max_abs: {int8!r}, expected an object {{int8 file: {{output: positive number}}}}")
 
 
+@dataclass(frozen=True)
+class PrecisionChoice:
+    """The step precision ``imuedge run`` uses when its config says ``precision: auto``, and the measurement it
+    was chosen by (at quantization, on ``measured_on``): each candidate int8 node set's T = 1 step time beside the
+    float step's, interleaved, and its downstream metric beside float's on the test frames."""
+
+    default: Precision
+    reason: str
+    measured_on: str
+    metric: str
+    candidates: tuple[dict[str, Any], ...] = ()
+
+
 # --- the manifest ------------------------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True)
 class Manifest:
@@ -261,6 +274,7 @@ class Manifest:
     exported_with: dict[str, Any]
     deploy_gate: DeployGate | None = field(default=None, metadata=OMIT_IF_NONE)  # written by export since the gate exists
     pipeline: ShippedPipeline | None = field(default=None, metadata=OMIT_IF_NONE)  # chosen by a cross-validation
+    precision_choice: PrecisionChoice | None = field(default=None, metadata=OMIT_IF_NONE)  # written by quantize
     files: dict[str, FileEntry]
 
     def __post_init__(self):
@@ -285,6 +299,12 @@ class Manifest:
     def initial_state(self) -> dict[str, np.ndarray]:
         """Fresh state tensors keyed by their graph input names (``X_in``)."""
         return {s.input_name: s.initial_array() for s in self.state}
+
+    def resolve_precision(self, configured: str) -> Precision:
+        """``auto``: the precision quantization measured to pay (float where none was measured)."""
+        if configured != "auto":
+            return Precision(configured)
+        return self.precision_choice.default if self.precision_choice is not None else Precision.FLOAT
 
     def step_file_name(self, precision: Precision | str = Precision.FLOAT, chunk_frames: int = 1) -> str | None:
         role = FileRole.step_for(precision)

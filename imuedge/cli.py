@@ -545,6 +545,12 @@ def _declare_bench(subcommands) -> None:
     p.add_argument("--presets", type=_presets, default=("auv", "uav"), metavar="auv,uav", help="which runtime runs (default: both)")
     p.add_argument("--log-variants", action="store_true",
                    help="also run each preset with log.recording and with log.recording + log.mcap (what MCAP costs)")
+    p.add_argument("--hog-variants", action="store_true",
+                   help="also run each preset with a CPU hog on the loop's core, real-time options off and on")
+    p.add_argument("--naive-loop", action="store_true",
+                   help="also read the same node with scripts/naive_loop.py (python-can, cantools, session.run) for the CPU ratio")
+    p.add_argument("--auv-runtime-minutes", type=POSITIVE, default=None,
+                   help="the 100 Hz runs' minutes of frames where they differ from --runtime-minutes")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_bench)
 
@@ -553,7 +559,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from imuedge.live_bench import format_bench, format_bench_markdown, run_bench
 
     result = run_bench(args.models, args.calls, args.runtime_minutes, progress=lambda t: print(t, file=sys.stderr, flush=True),
-                       steps=not args.skip_steps, presets=args.presets, log_variants=args.log_variants)
+                       steps=not args.skip_steps, presets=args.presets, log_variants=args.log_variants,
+                       hog_variants=args.hog_variants, naive_loop=args.naive_loop, auv_runtime_minutes=args.auv_runtime_minutes)
     print(json.dumps(result, indent=1) if args.json else format_bench_markdown(result) if args.markdown else format_bench(result))
     return 0
 

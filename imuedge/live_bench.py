@@ -7,6 +7,10 @@ Application level (it starts processes of every stage), beside the demo's live s
 
 from __future__ import annotations
 
+import contextlib
+import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -41,22 +45,57 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
                     "peak RSS is the runtime process's VmHWM"}
 
 
-def _variants(tmp: Path, preset: str, log_variants: bool):
-    """(row label, real-time options, log section): options off and on; with ``log_variants`` also the recording
-    alone and the recording with its MCAP (options off), so what MCAP costs is the difference of two rows."""
-    yield preset, None, None
-    yield f"{preset}_realtime", REALTIME_ON, None
+NAIVE_LOOP = Path(__file__).resolve().parents[1] / "scripts" / "naive_loop.py"
+
+
+def bench_naive_loop(model_dir: Path, preset: str, minutes: float, work: Path) -> dict[str, Any]:
+    """The same node read by ``scripts/naive_loop.py`` (stock python-can slcan, cantools, ``session.run``, one output
+    frame) on the runtime's core: the CPU a first hand-written loop costs, for the ratio beside ``imuedge run``."""
+    run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, f"{preset}_naive",
+                              node_core=NODE_CORE, runtime_core=STEP_CORE,
+                              loop_argv=[str(NAIVE_LOOP), "--channel", "{link}", "--model", str(model_dir)])
+    summary = run["runtime"]
+    return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": summary["samples"],
+            "loop": "scripts/naive_loop.py", "cpu_percent_of_one_core": summary["loop_cpu_percent_of_one_core"],
+            "cpu_percent_including_startup": run["cpu_percent_including_startup"]}
+
+
+@contextlib.contextmanager
+def cpu_hog(core: int):
+    """A process spinning on ``core`` at normal priority for as long as the block runs: another program on the
+    vehicle computer wanting the loop's core."""
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"],
+                           preexec_fn=(lambda: os.sched_setaffinity(0, {core})) if hasattr(os, "sched_setaffinity") else None)
+    try:
+        yield
+    finally:
+        hog.kill()
+        hog.wait()
+
+
+def _variants(tmp: Path, preset: str, log_variants: bool, hog_variants: bool):
+    """(row label, real-time options, log section, CPU hog on the loop's core): options off and on; with
+    ``log_variants`` also the recording alone and the recording with its MCAP (options off), so what MCAP costs is
+    the difference of two rows; with ``hog_variants`` a CPU hog on the loop's core, options off and on."""
+    yield preset, None, None, False
+    yield f"{preset}_realtime", REALTIME_ON, None, False
     if log_variants:
         recording = str(tmp / f"{preset}.imurec.npz")
-        yield f"{preset}_recording", None, {"recording": recording}
-        yield f"{preset}_recording_mcap", None, {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}
+        yield f"{preset}_recording", None, {"recording": recording}, False
+        yield f"{preset}_recording_mcap", None, {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}, False
+    if hog_variants:
+        yield f"{preset}_cpu_hog", None, None, True
+        yield f"{preset}_cpu_hog_realtime", REALTIME_ON, None, True
 
 
 def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minutes: float = 10.0,
               progress=print, steps: bool = True, presets: tuple[str, ...] = ("auv", "uav"),
-              log_variants: bool = False) -> dict[str, Any]:
+              log_variants: bool = False, hog_variants: bool = False, naive_loop: bool = False,
+              auv_runtime_minutes: float | None = None) -> dict[str, Any]:
     """``imuedge bench``: every model's step (export.step_bench), then the runtime end to end, each with the
-    real-time options off and on (and with ``log_variants`` the recording without and with MCAP), side by side."""
+    real-time options off and on (with ``log_variants`` the recording without and with MCAP, with ``hog_variants``
+    a CPU hog on the loop's core, with ``naive_loop`` the hand-written loop of ``scripts/naive_loop.py``), side by
+    side. ``auv_runtime_minutes``: the 100 Hz runs' length where it differs from the 500 Hz runs'."""
     from imuedge.export.step_bench import bench_models
 
     models_dir = Path(models_dir)
@@ -67,10 +106,19 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
             for preset, model in (("auv", "ugdn_sim_auv"), ("uav", "dpi_lstm_stateful_sim_uav")):
                 if preset not in presets:
                     continue
-                for label, realtime, log in _variants(Path(tmp), preset, log_variants):
-                    progress(f"bench runtime: {label} ({runtime_minutes:g} min of frames in real time)")
-                    result["runtime"][label] = bench_runtime(models_dir / model / "onnx", preset, runtime_minutes, Path(tmp),
-                                                             realtime, log)
+                minutes = auv_runtime_minutes if preset == "auv" and auv_runtime_minutes else runtime_minutes
+                model_dir = models_dir / model / "onnx"
+                for label, realtime, log, hog in _variants(Path(tmp), preset, log_variants, hog_variants):
+                    progress(f"bench runtime: {label} ({minutes:g} min of frames in real time)")
+                    with cpu_hog(STEP_CORE) if hog else contextlib.nullcontext():
+                        result["runtime"][label] = bench_runtime(model_dir, preset, minutes, Path(tmp), realtime, log)
+                    result["runtime"][label]["cpu_hog_on_loop_core"] = hog
+                if naive_loop:
+                    progress(f"bench runtime: {preset}_naive_loop ({minutes:g} min of frames in real time)")
+                    naive = bench_naive_loop(model_dir, preset, minutes, Path(tmp))
+                    ours = result["runtime"][preset]["cpu_percent_of_one_core"]
+                    naive["imuedge_over_naive_cpu"] = ours / naive["cpu_percent_of_one_core"]
+                    result["runtime"][f"{preset}_naive_loop"] = naive
     return result
 
 
@@ -86,6 +134,10 @@ def format_bench(result: dict[str, Any]) -> str:
         ratio = result["dpi_window_over_stateful_per_output_p50"]
         lines.append(f"DPI-LSTM window / stateful per output (p50, ONNX float T1): {ratio:.1f}x")
     for preset, r in result.get("runtime", {}).items():
+        if "loop" in r:  # the hand-written loop: its CPU only
+            lines.append(f"{preset} ({r['loop']}): {r['samples']:,} samples, CPU {r['cpu_percent_of_one_core']:.1f} % of a core; "
+                         f"imuedge run / this: {r['imuedge_over_naive_cpu']:.2f}x")
+            continue
         lat = r["latency_us"]
         lines.append(f"runtime {preset}: {r['samples']:,} samples, "
                      f"latency p50 {lat['p50']:.0f} p99 {lat['p99']:.0f} max {lat['max']:.0f} µs, "
@@ -137,8 +189,15 @@ def format_bench_markdown(result: dict[str, Any]) -> str:
         lines += ["", "| runtime run | samples | latency p50 / p99 / max (µs) | deadline misses | lost | CPU (% of one core) "
                       "| peak RSS | real-time options | " + " | ".join(stages) + " |", "|---|" + "---:|" * (7 + len(stages))]
         for label, r in runs.items():
+            if "loop" in r:
+                lines.append(f"| {label} (`{r['loop']}`, {r['minutes_of_frames']:g} min) | {r['samples']:,} | – | – | – | "
+                             f"{r['cpu_percent_of_one_core']:.1f} (imuedge run: {r['imuedge_over_naive_cpu']:.2f}× this) | – | off | "
+                             + " | ".join("–" for _ in stages) + " |")
+                continue
             lat, cpu = r["latency_us"], r.get("cpu_us_per_sample") or {}
             options = ", ".join(f"{k} {v}" for k, v in (r.get("realtime") or {}).items()) or "off"
+            if r.get("cpu_hog_on_loop_core"):
+                options += "; CPU hog on the loop's core"
             lines.append(f"| {label} ({Path(r['model']).parent.name}, {r['minutes_of_frames']:g} min) | {r['samples']:,} | "
                          f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | {r['deadline_miss']} | {r['lost_samples']} | "
                          f"{_cpu(r)} | {r['peak_rss_mb']:.0f} MB | {options} | "

@@ -42,12 +42,13 @@ def _wait_sampling_rss(proc: subprocess.Popen, every_s: float, until: subprocess
 def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, name: str, log: dict | None = None,
                         node_core: int | None = None, runtime_core: int | None = None, node_faults: str | None = None,
                         rss_every_s: float | None = None, sigkill_after_node: bool = False,
-                        realtime: dict | None = None) -> dict[str, Any]:
+                        realtime: dict | None = None, loop_argv: list[str] | None = None) -> dict[str, Any]:
     """``node_source``: ``["--replay", FILE]`` or ``["--preset", "auv", "--minutes", "10"]``. Returns the runtime's
     summary, the node's stats, the runtime's log lines and its CPU from start-up on; with ``rss_every_s`` also
     the runtime's resident set sampled that often (``rss_mb``: [(s, MB)]). ``sigkill_after_node``: once the node
     has sent its last sample the runtime is killed with SIGKILL instead of left to exit (no summary then:
-    ``runtime`` is None; what it left on disk is the test)."""
+    ``runtime`` is None; what it left on disk is the test). ``loop_argv``: another loop than ``imuedge run`` reads
+    the node (its arguments after the interpreter, ``{link}`` replaced by the pty's path; it prints a JSON summary)."""
     link = work / f"slcan_{name}"
     config = work / f"runtime_{name}.yaml"
     config.write_text(json.dumps({
@@ -62,7 +63,8 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     while not link.exists() and time.monotonic() < deadline and node.poll() is None:
         time.sleep(0.05)
     before, started = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
-    runtime = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "run", "--config", str(config)], stdout=subprocess.PIPE,
+    argv = [a.replace("{link}", str(link)) for a in loop_argv] if loop_argv else ["-m", "imuedge.cli", "run", "--config", str(config)]
+    runtime = subprocess.Popen([sys.executable, *argv], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(runtime_core))
     # the runtime's log is sparse (each fault kind at its 1st, 10th, 100th …), so the pipes cannot fill meanwhile
     until = node if sigkill_after_node else runtime

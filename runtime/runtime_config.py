@@ -106,7 +106,8 @@ class SourceConfig:
 
 @dataclass
 class EstimatorConfig:
-    precision: Literal["float", "int8"] = "float"
+    # auto: what the model directory's manifest says pays on the machine it was quantized on (float where unsaid)
+    precision: Literal["auto", "float", "int8"] = "auto"
     rest_calibration: Literal["model", "on", "off"] = "model"  # model: as the model was trained
     initial_quat_wxyz: Optional[list[float]] = None  # None: level from the accelerometer, heading 0
     max_fill_frames: Optional[int] = None  # lost samples held-filled up to this; default the receptive field

@@ -60,7 +60,7 @@ class VehicleLoop:
     def __init__(self, cfg: RuntimeConfig):
         self.cfg = cfg
         self.directory = open_model_directory(cfg.model)
-        checked = check_step_files_at_start(self.directory, cfg.estimator.precision)
+        checked = check_step_files_at_start(self.directory, self.directory.manifest.resolve_precision(cfg.estimator.precision))
         log.info("golden vectors: %s compute what PyTorch computed (%d frames)", ", ".join(r["file"] for r in checked),
                  checked[0]["frames"] if checked else 0)
         _warn_if_not_the_shipped_pipeline(self.directory.manifest, cfg.estimator.attitude)

@@ -55,12 +55,13 @@ def test_a_quantize_that_fails_half_way_leaves_a_directory_that_still_opens(tmp_
                              tmp_path / "onnx")
     before = _tree(source)
 
-    def fail_after_first(float_path, int8_path, feeds, static_ops):
-        int8_path.write_bytes(b"not a model")
+    def fail_after_first(source, target, feeds, static_ops, dynamic_ops):
+        target.write_bytes(b"not a model")
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(quantize, "_quantize_step", fail_after_first)
+    monkeypatch.setattr(quantize, "quantize_step", fail_after_first)
     monkeypatch.setattr(quantize, "model_inputs", lambda *a, **k: [])
+    monkeypatch.setattr(quantize, "prepared_recordings", lambda *a, **k: [])
     with pytest.raises(OSError):
         quantize.quantize_model_dir(source, "unused", "unused")
     assert _tree(source) == before

@@ -24,7 +24,7 @@ def test_runtime_config_loads_and_its_model_opens(path, monkeypatch):
     ("source", "transport", "serial", "['can', 'mavlink']"),
     ("source.can", "protocol", "j1393", "['imuedge', 'j1939']"),
     ("estimator", "rest_calibration", "maybe", "['model', 'on', 'off']"),
-    ("estimator", "precision", "int4", "['float', 'int8']"),
+    ("estimator", "precision", "int4", "['auto', 'float', 'int8']"),
 ])
 def test_an_enumerated_value_outside_its_choices_is_refused_naming_key_value_and_choices(tmp_path, section, key, value, allowed):
     path = REPO / "configs" / "runtime_auv_slcan.yaml"

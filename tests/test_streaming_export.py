@@ -130,24 +130,38 @@ def test_runtime_loader_refuses_a_model_for_another_rate(tmp_path):
         open_model_directory(_exported_dir(tmp_path), expected_rate_hz=500.0)
 
 
-def test_quantize_adds_an_int8_step_that_the_loader_accepts_with_parity_figures(miscalibrated_gyro_dir, tmp_path):
+def test_quantize_adds_the_measured_int8_step_that_the_loader_accepts_with_parity_figures(miscalibrated_gyro_dir, tmp_path):
+    """Every set of the graph's quantizable node kinds is measured; the int8 file holds the chosen set (its ops
+    are in the graph, state tensors stay float), the manifest records every candidate and the default precision."""
     import onnx
 
     from imuedge.core.model_directory import open_model_directory
+    from imuedge.export.int8_selection import METRIC_TOLERANCE
     from imuedge.export.quantize import quantize_model_dir
 
     directory = _exported_dir(tmp_path)
     entry = quantize_model_dir(directory, miscalibrated_gyro_dir, miscalibrated_gyro_dir, 3000, 3000)["model.int8.onnx"]
     graph = onnx.load(str(directory / "model.int8.onnx")).graph
     ops = {n.op_type for n in graph.node}
-    assert {"DynamicQuantizeLSTM", "QuantizeLinear", "DequantizeLinear"} <= ops and "LSTM" not in ops
-    quantized_inputs = {i for n in graph.node if n.op_type == "QuantizeLinear" for i in n.input}
+    if entry.static_qdq_ops:
+        assert {"QuantizeLinear", "DequantizeLinear"} <= ops
+    if "LSTM" in entry.dynamic_ops:
+        assert "DynamicQuantizeLSTM" in ops and "LSTM" not in ops
+    quantized_inputs = {i for n in graph.node if n.op_type in ("QuantizeLinear", "DynamicQuantizeLinear") for i in n.input}
     assert not any(i.endswith("_in") for i in quantized_inputs)  # state tensors stay float
     assert entry.parity_vs_float["frames"] == 3000
     assert entry.parity_vs_float["outputs"]["gyr_corrected_rad_s"]["max_abs"] < 0.01  # int8 noise, far below a gyro's rate
-    assert entry.size_ratio_vs_float < 0.5
     opened = open_model_directory(directory)  # hashes rewritten for every file
     assert "model.int8.onnx" in opened.manifest.files
+    choice = opened.manifest.precision_choice
+    kinds = {"Conv", "MatMul", "LSTM"}  # UGDN's quantizable kinds: every subset, the empty one (the float graph) too
+    assert len(choice.candidates) == 2 ** len(kinds)
+    (chosen,) = [row for row in choice.candidates if row["chosen"]]
+    assert (tuple(chosen["static_qdq_ops"]), tuple(chosen["dynamic_ops"])) == (entry.static_qdq_ops, entry.dynamic_ops)
+    assert all(row["step_us"] > 0 and np.isfinite(row["aoe_deg"]) for row in choice.candidates)
+    assert (choice.default.value == "int8") == (chosen["qualifies"] and chosen["ratio_vs_float"] <= 1.0)
+    assert abs(chosen["relative_change"]) <= METRIC_TOLERANCE or not (entry.static_qdq_ops or entry.dynamic_ops)
+    assert opened.manifest.resolve_precision("auto") is choice.default
 
 
 def test_split_run_state_handed_to_a_fresh_session_gives_the_same_outputs(tmp_path):
