@@ -38,6 +38,7 @@ STATIC_KINDS = ("Conv",)
 DYNAMIC_KINDS = ("MatMul", "Gemm", "LSTM")
 METRIC_TOLERANCE = 0.05  # int8's metric within 5 % of float's
 _TIMING_ROUNDS, _CALLS_PER_ROUND = 7, 1500
+_TIE = 0.05  # step times this close are one speed
 
 
 @dataclass
@@ -151,18 +152,23 @@ def choose(float_us: float, float_metric: float, metric_name: str, candidates: l
     qualifying = [c for c in quantized if abs(change(c)) <= METRIC_TOLERANCE]
     faster = [c for c in qualifying if c.step_us <= float_us]
     if faster:
-        chosen = min(faster, key=lambda c: c.step_us)
+        # sets within 5 % of the fastest are a tie on a machine that moves: the one closest to float's metric wins
+        fastest_us = min(c.step_us for c in faster)
+        chosen = min((c for c in faster if c.step_us <= (1.0 + _TIE) * fastest_us), key=lambda c: abs(change(c)))
         default = Precision.INT8
         why = "faster than float"
-    elif qualifying:
-        chosen = min(qualifying, key=lambda c: c.size_bytes)
+    else:
+        # what int8 can buy here is size: the smallest file that keeps the metric — the float graph itself (said
+        # so) where quantizing adds more than it saves or every set moves the metric
+        unquantized = next(c for c in candidates if not (c.static_ops or c.dynamic_ops))
+        chosen = min([*qualifying, unquantized], key=lambda c: c.size_bytes)
         default = Precision.FLOAT
-        why = "no int8 node set is faster than float here: the int8 file is the smallest that keeps the metric"
-    else:  # the pre-processed float graph stands in, said so: an int8 file that moved the metric would be a lie
-        chosen = next(c for c in candidates if not (c.static_ops or c.dynamic_ops))
-        default = Precision.FLOAT
-        why = (f"every int8 node set moves the metric by more than {METRIC_TOLERANCE:.0%}: nothing is quantized, "
-               "the int8 file is the float graph")
+        if chosen is unquantized:
+            why = ("no int8 node set is faster than float, none keeps the metric in a smaller file" if qualifying else
+                   f"every int8 node set moves the metric by more than {METRIC_TOLERANCE:.0%}")
+            why += ": nothing is quantized, the int8 file is the float graph"
+        else:
+            why = "no int8 node set is faster than float here: the int8 file is the smallest that keeps the metric"
     reason = (f"{why}; int8 ({chosen.label or 'no node'}) T1 step {chosen.step_us:.1f} µs = {chosen.step_us / float_us:.2f}x "
               f"float {float_us:.1f} µs, {metric_name} {chosen.metric:.4g} vs float {float_metric:.4g} ({change(chosen):+.2%})")
     rows = tuple({"static_qdq_ops": list(c.static_ops), "dynamic_ops": list(c.dynamic_ops), "step_us": c.step_us,

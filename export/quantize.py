@@ -136,8 +136,10 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
         added = {}
         for chunk in manifest.chunk_sizes:
             float_path = directory.step_file(chunk)
-            int8_path = quantize_step(sources[chunk], staging / int8_file_name(float_path.name),
-                                      feeds_for(chunk, chosen.static_ops), chosen.static_ops, chosen.dynamic_ops)
+            # nothing quantized: the float file itself (the pre-processed graph carries its shapes, twice the size)
+            int8_path = quantize_step(sources[chunk] if chosen.static_ops or chosen.dynamic_ops else float_path,
+                                      staging / int8_file_name(float_path.name), feeds_for(chunk, chosen.static_ops),
+                                      chosen.static_ops, chosen.dynamic_ops)
             onnx.checker.check_model(str(int8_path), full_check=True)
             float_session, int8_session = open_session(float_path), open_session(int8_path)
             reference = _concat([stream_through(float_session, manifest, x, chunk).outputs for x in test_inputs])

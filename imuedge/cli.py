@@ -79,6 +79,19 @@ def _sensor_limits(args: argparse.Namespace):
     return SensorLimits(args.gyro_limit_rad_s or WIDEST_IMU.gyro_rad_s, args.accel_limit_m_s2 or WIDEST_IMU.accel_m_s2)
 
 
+def _bench_variants(text: str) -> dict[str, tuple[str, ...]]:
+    from imuedge.live_bench import VARIANTS
+
+    out = {}
+    for part in text.split(","):
+        preset, _, names = part.partition("=")
+        chosen = tuple(n for n in names.split("+") if n)
+        if preset not in ("auv", "uav") or not chosen or any(n not in VARIANTS for n in chosen):
+            raise argparse.ArgumentTypeError(f"{part!r}: expected PRESET=V1+V2 with PRESET auv or uav and V from {list(VARIANTS)}")
+        out[preset] = chosen
+    return out
+
+
 def _declare_baselines(subcommands) -> None:
     p = subcommands.add_parser("baselines", help="classical orientation/position baselines on recordings")
     p.add_argument("--data", required=True, help="BROAD / TUM-VI / EuRoC folder, folder of .imurec.npz, or one file")
@@ -549,6 +562,10 @@ def _declare_bench(subcommands) -> None:
                    help="also run each preset with a CPU hog on the loop's core, real-time options off and on")
     p.add_argument("--naive-loop", action="store_true",
                    help="also read the same node with scripts/naive_loop.py (python-can, cantools, session.run) for the CPU ratio")
+    p.add_argument("--variants", type=_bench_variants, default=None, metavar="PRESET=V1+V2,...",
+                   help="the runtime runs per preset, e.g. uav=plain+recording_mcap+cpu_hog+cpu_hog_realtime+naive_loop,"
+                        "auv=plain+recording+naive_loop (variants: plain, realtime, recording, recording_mcap, cpu_hog, "
+                        "cpu_hog_realtime, naive_loop); overrides the three flags above")
     p.add_argument("--auv-runtime-minutes", type=POSITIVE, default=None,
                    help="the 100 Hz runs' minutes of frames where they differ from --runtime-minutes")
     p.add_argument("--json", action="store_true")
@@ -556,11 +573,13 @@ def _declare_bench(subcommands) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from imuedge.live_bench import format_bench, format_bench_markdown, run_bench
+    from imuedge.live_bench import format_bench, format_bench_markdown, run_bench, variant_names
 
+    flags = variant_names(args.log_variants, args.hog_variants, args.naive_loop)
+    variants = args.variants or {preset: flags for preset in args.presets}
     result = run_bench(args.models, args.calls, args.runtime_minutes, progress=lambda t: print(t, file=sys.stderr, flush=True),
-                       steps=not args.skip_steps, presets=args.presets, log_variants=args.log_variants,
-                       hog_variants=args.hog_variants, naive_loop=args.naive_loop, auv_runtime_minutes=args.auv_runtime_minutes)
+                       steps=not args.skip_steps, presets=tuple(p for p in args.presets if p in variants), variants=variants,
+                       auv_runtime_minutes=args.auv_runtime_minutes)
     print(json.dumps(result, indent=1) if args.json else format_bench_markdown(result) if args.markdown else format_bench(result))
     return 0
 

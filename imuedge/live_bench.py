@@ -73,29 +73,38 @@ def cpu_hog(core: int):
         hog.wait()
 
 
-def _variants(tmp: Path, preset: str, log_variants: bool, hog_variants: bool):
-    """(row label, real-time options, log section, CPU hog on the loop's core): options off and on; with
-    ``log_variants`` also the recording alone and the recording with its MCAP (options off), so what MCAP costs is
-    the difference of two rows; with ``hog_variants`` a CPU hog on the loop's core, options off and on."""
-    yield preset, None, None, False
-    yield f"{preset}_realtime", REALTIME_ON, None, False
-    if log_variants:
-        recording = str(tmp / f"{preset}.imurec.npz")
-        yield f"{preset}_recording", None, {"recording": recording}, False
-        yield f"{preset}_recording_mcap", None, {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}, False
-    if hog_variants:
-        yield f"{preset}_cpu_hog", None, None, True
-        yield f"{preset}_cpu_hog_realtime", REALTIME_ON, None, True
+VARIANTS = ("plain", "realtime", "recording", "recording_mcap", "cpu_hog", "cpu_hog_realtime", "naive_loop")
+
+
+def _variants(tmp: Path, preset: str, names: tuple[str, ...]):
+    """(row label, real-time options, log section, CPU hog on the loop's core) of each named variant: the loop
+    plain, with the real-time options, with the recording alone and with its MCAP (options off: what MCAP costs is
+    the difference of two rows), with a CPU hog on the loop's core (options off and on)."""
+    recording = str(tmp / f"{preset}.imurec.npz")
+    table = {"plain": (preset, None, None, False), "realtime": (f"{preset}_realtime", REALTIME_ON, None, False),
+             "recording": (f"{preset}_recording", None, {"recording": recording}, False),
+             "recording_mcap": (f"{preset}_recording_mcap", None, {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")},
+                                False),
+             "cpu_hog": (f"{preset}_cpu_hog", None, None, True),
+             "cpu_hog_realtime": (f"{preset}_cpu_hog_realtime", REALTIME_ON, None, True)}
+    for name in names:
+        if name in table:
+            yield table[name]
+
+
+def variant_names(log_variants: bool, hog_variants: bool, naive_loop: bool) -> tuple[str, ...]:
+    """The variants the bench's flags ask for: plain and real-time always."""
+    return ("plain", "realtime", *(("recording", "recording_mcap") if log_variants else ()),
+            *(("cpu_hog", "cpu_hog_realtime") if hog_variants else ()), *(("naive_loop",) if naive_loop else ()))
 
 
 def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minutes: float = 10.0,
               progress=print, steps: bool = True, presets: tuple[str, ...] = ("auv", "uav"),
-              log_variants: bool = False, hog_variants: bool = False, naive_loop: bool = False,
-              auv_runtime_minutes: float | None = None) -> dict[str, Any]:
-    """``imuedge bench``: every model's step (export.step_bench), then the runtime end to end, each with the
-    real-time options off and on (with ``log_variants`` the recording without and with MCAP, with ``hog_variants``
-    a CPU hog on the loop's core, with ``naive_loop`` the hand-written loop of ``scripts/naive_loop.py``), side by
-    side. ``auv_runtime_minutes``: the 100 Hz runs' length where it differs from the 500 Hz runs'."""
+              variants: dict[str, tuple[str, ...]] | None = None, auv_runtime_minutes: float | None = None) -> dict[str, Any]:
+    """``imuedge bench``: every model's step (export.step_bench), then the runtime end to end in each of the
+    ``variants`` of a preset (default plain and real-time; see ``VARIANTS``; ``naive_loop``: the hand-written loop
+    of ``scripts/naive_loop.py`` on the same node, with the CPU ratio to the plain run), side by side.
+    ``auv_runtime_minutes``: the 100 Hz runs' length where it differs from the 500 Hz runs'."""
     from imuedge.export.step_bench import bench_models
 
     models_dir = Path(models_dir)
@@ -106,18 +115,20 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
             for preset, model in (("auv", "ugdn_sim_auv"), ("uav", "dpi_lstm_stateful_sim_uav")):
                 if preset not in presets:
                     continue
+                names = (variants or {}).get(preset, ("plain", "realtime"))
                 minutes = auv_runtime_minutes if preset == "auv" and auv_runtime_minutes else runtime_minutes
                 model_dir = models_dir / model / "onnx"
-                for label, realtime, log, hog in _variants(Path(tmp), preset, log_variants, hog_variants):
+                for label, realtime, log, hog in _variants(Path(tmp), preset, names):
                     progress(f"bench runtime: {label} ({minutes:g} min of frames in real time)")
                     with cpu_hog(STEP_CORE) if hog else contextlib.nullcontext():
                         result["runtime"][label] = bench_runtime(model_dir, preset, minutes, Path(tmp), realtime, log)
                     result["runtime"][label]["cpu_hog_on_loop_core"] = hog
-                if naive_loop:
+                if "naive_loop" in names:
                     progress(f"bench runtime: {preset}_naive_loop ({minutes:g} min of frames in real time)")
                     naive = bench_naive_loop(model_dir, preset, minutes, Path(tmp))
-                    ours = result["runtime"][preset]["cpu_percent_of_one_core"]
-                    naive["imuedge_over_naive_cpu"] = ours / naive["cpu_percent_of_one_core"]
+                    plain = result["runtime"].get(preset)
+                    naive["imuedge_over_naive_cpu"] = (plain["cpu_percent_of_one_core"] / naive["cpu_percent_of_one_core"]
+                                                       if plain else None)
                     result["runtime"][f"{preset}_naive_loop"] = naive
     return result
 
@@ -136,7 +147,7 @@ def format_bench(result: dict[str, Any]) -> str:
     for preset, r in result.get("runtime", {}).items():
         if "loop" in r:  # the hand-written loop: its CPU only
             lines.append(f"{preset} ({r['loop']}): {r['samples']:,} samples, CPU {r['cpu_percent_of_one_core']:.1f} % of a core; "
-                         f"imuedge run / this: {r['imuedge_over_naive_cpu']:.2f}x")
+                         f"imuedge run / this: {r['imuedge_over_naive_cpu'] or float('nan'):.2f}x")
             continue
         lat = r["latency_us"]
         lines.append(f"runtime {preset}: {r['samples']:,} samples, "
@@ -190,8 +201,9 @@ def format_bench_markdown(result: dict[str, Any]) -> str:
                       "| peak RSS | real-time options | " + " | ".join(stages) + " |", "|---|" + "---:|" * (7 + len(stages))]
         for label, r in runs.items():
             if "loop" in r:
+                ratio = r["imuedge_over_naive_cpu"] or float("nan")
                 lines.append(f"| {label} (`{r['loop']}`, {r['minutes_of_frames']:g} min) | {r['samples']:,} | – | – | – | "
-                             f"{r['cpu_percent_of_one_core']:.1f} (imuedge run: {r['imuedge_over_naive_cpu']:.2f}× this) | – | off | "
+                             f"{r['cpu_percent_of_one_core']:.1f} (imuedge run: {ratio:.2f}× this) | – | off | "
                              + " | ".join("–" for _ in stages) + " |")
                 continue
             lat, cpu = r["latency_us"], r.get("cpu_us_per_sample") or {}

@@ -28,12 +28,27 @@ def test_a_faster_set_that_keeps_the_metric_becomes_the_int8_file_and_the_defaul
     assert [r["chosen"] for r in choice.candidates] == [False, False, True, False]
 
 
+def test_sets_within_five_percent_of_the_fastest_are_a_tie_won_by_the_metric():
+    rows = [((), (), 40.0, 1.0, 900), ((), ("LSTM",), 27.8, 1.0087, 283), ((), ("MatMul", "LSTM"), 28.3, 1.0075, 232),
+            (("Conv",), ("LSTM",), 30.0, 1.0, 200)]
+    chosen, _ = choose(FLOAT_US, FLOAT_METRIC, "position_rmse_m", _candidates(rows))
+    assert chosen.dynamic_ops == ("MatMul", "LSTM") and not chosen.static_ops  # 30.0 µs is beyond the 5 % tie
+
+
 def test_where_no_set_is_faster_float_is_the_default_and_int8_the_smallest_that_keeps_the_metric():
     rows = [((), (), 40.0, 1.0, 900), (("Conv",), (), 55.0, 1.0, 80), ((), ("LSTM",), 42.0, 1.0, 850),
             (("Conv",), ("MatMul",), 56.0, 3.0, 70)]
     chosen, choice = choose(FLOAT_US, FLOAT_METRIC, "aoe_deg", _candidates(rows))
     assert chosen.static_ops == ("Conv",) and not chosen.dynamic_ops  # 80 kB; the 70-kB set moves the AOE 3x
     assert choice.default.value == "float" and "no int8 node set is faster" in choice.reason and "1.38x" in choice.reason
+
+
+def test_a_set_that_keeps_the_metric_but_makes_a_bigger_file_than_float_is_not_the_int8_file():
+    """Nine calibration weights: dynamic quantization adds its scales and casts, 4x the float file, and is slower."""
+    rows = [((), (), 4.0, 1.0, 1000), ((), ("MatMul",), 4.6, 0.96, 4400)]
+    chosen, choice = choose(4.0, FLOAT_METRIC, "aoe_deg", _candidates(rows))
+    assert not (chosen.static_ops or chosen.dynamic_ops)
+    assert choice.default.value == "float" and "the int8 file is the float graph" in choice.reason
 
 
 def test_where_every_set_moves_the_metric_nothing_is_quantized_and_that_is_said():

@@ -150,7 +150,9 @@ def test_quantize_adds_the_measured_int8_step_that_the_loader_accepts_with_parit
     quantized_inputs = {i for n in graph.node if n.op_type in ("QuantizeLinear", "DynamicQuantizeLinear") for i in n.input}
     assert not any(i.endswith("_in") for i in quantized_inputs)  # state tensors stay float
     assert entry.parity_vs_float["frames"] == 3000
-    assert entry.parity_vs_float["outputs"]["gyr_corrected_rad_s"]["max_abs"] < 0.01  # int8 noise, far below a gyro's rate
+    # int8 noise, far below a gyro's rate (which set is chosen depends on this machine's timing: a quantized
+    # calibration MatMul, where it keeps the metric, reaches a few 1e-2 rad/s)
+    assert entry.parity_vs_float["outputs"]["gyr_corrected_rad_s"]["max_abs"] < 0.1
     opened = open_model_directory(directory)  # hashes rewritten for every file
     assert "model.int8.onnx" in opened.manifest.files
     choice = opened.manifest.precision_choice
