@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 from imuedge.core.errors import DataError, ImuedgeError
 
@@ -566,6 +567,8 @@ def _declare_bench(subcommands) -> None:
                    help="the runtime runs per preset, e.g. uav=plain+recording_mcap+cpu_hog+cpu_hog_realtime+naive_loop,"
                         "auv=plain+recording+naive_loop (variants: plain, realtime, recording, recording_mcap, cpu_hog, "
                         "cpu_hog_realtime, naive_loop); overrides the three flags above")
+    p.add_argument("--from-json", default=None, metavar="FILE",
+                   help="format a result saved with --json (docs/bench_results.json) instead of measuring")
     p.add_argument("--auv-runtime-minutes", type=POSITIVE, default=None,
                    help="the 100 Hz runs' minutes of frames where they differ from --runtime-minutes")
     p.add_argument("--json", action="store_true")
@@ -575,6 +578,13 @@ def _declare_bench(subcommands) -> None:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from imuedge.live_bench import format_bench, format_bench_markdown, run_bench, variant_names
 
+    if args.from_json:
+        try:
+            result = json.loads(Path(args.from_json).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise DataError(f"{args.from_json}: not a bench result ({type(exc).__name__}: {exc})") from None
+        print(format_bench_markdown(result) if args.markdown else format_bench(result))
+        return 0
     flags = variant_names(args.log_variants, args.hog_variants, args.naive_loop)
     variants = args.variants or {preset: flags for preset in args.presets}
     result = run_bench(args.models, args.calls, args.runtime_minutes, progress=lambda t: print(t, file=sys.stderr, flush=True),
