@@ -11,6 +11,7 @@ BAD = [
     ["bench", "--runtime-minutes", "nan"],
     ["bench", "--variants", "uav=plain+turbo"],
     ["bench", "--variants", "rov=plain"],
+    ["bench", "--from-json", "no/such/bench_results.json"],
     ["convert", "x.bag", "--out", "y.imurec.npz", "--gyro-limit-rad-s", "0"],
     ["sim", "generate", "--preset", "uav", "--sequences", "0", "--out", "x"],
     ["sim", "generate", "--preset", "uav", "--minutes", "-1", "--out", "x"],
@@ -42,3 +43,15 @@ def test_recover_refuses_a_file_that_is_not_a_journal(tmp_path, capsys):
     bogus.write_bytes(b"\\x00\\x01 not json\\n")
     assert main(["recover", str(bogus)]) == 2
     assert "not an imuedge recording journal" in capsys.readouterr().err
+
+
+def test_the_bench_tables_are_regenerated_from_the_saved_result(capsys):
+    """README's and docs/benchmarks.md's tables come from docs/bench_results.json: every run in it is a row."""
+    import json
+    from pathlib import Path
+
+    saved = Path(__file__).resolve().parents[1] / "docs" / "bench_results.json"
+    assert main(["bench", "--from-json", str(saved), "--markdown"]) == 0
+    out = capsys.readouterr().out
+    assert "| runtime run |" in out
+    assert all(f"| {label} (" in out for label in json.loads(saved.read_text())["runtime"])
