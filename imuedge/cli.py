@@ -321,6 +321,22 @@ def _cmd_bundle(args: argparse.Namespace) -> int:
     return 0
 
 
+def _declare_build_native(subcommands) -> None:
+    p = subcommands.add_parser("build-native", help="compile the per-sample path's C library (runtime/native/sample_path.c) "
+                                                    "for this machine or, with a cross compiler, for the vehicle's CPU")
+    p.add_argument("--machine", choices=["aarch64", "x86_64"], default=None, help="the CPU to build for (default this one)")
+    p.add_argument("--out", default=None, help="the library file (default: beside sample_path.c, where run looks)")
+    p.set_defaults(func=_cmd_build_native)
+
+
+def _cmd_build_native(args: argparse.Namespace) -> int:
+    from imuedge.runtime.native.library import build_library
+
+    out = build_library(args.out, args.machine)
+    print(f"wrote {out} ({out.stat().st_size / 1e3:.0f} kB)")
+    return 0
+
+
 def _declare_golden(subcommands) -> None:
     p = subcommands.add_parser("golden", help="add (or renew) a model directory's golden vectors (export does this itself)")
     p.add_argument("--model", required=True, help="model directory written by `imuedge export`")
@@ -609,6 +625,7 @@ def build_parser() -> argparse.ArgumentParser:
     _declare_export(sub)
     _declare_verify(sub)
     _declare_bundle(sub)
+    _declare_build_native(sub)
     _declare_golden(sub)
     _declare_quantize(sub)
     _declare_parity(sub)

@@ -111,21 +111,31 @@ class CanImuDecoder:
             self._pending_gyro = None
             return NOTHING
         self._pending_gyro = None
-        result = _accept(self.sample, self.sequence, self.health, counter, s["sample_time"] / 1000.0, arrival_s)
+        g, ax, ay, az = self._pending, s["acc_x"], s["acc_y"], s["acc_z"]
+        saturated = (max(abs(g[0]), abs(g[1]), abs(g[2])) >= self._gyro_saturation
+                     or max(abs(ax), abs(ay), abs(az)) >= self._accel_saturation)
+        return self.take_paired(counter, s["sample_time"] / 1000.0, arrival_s, saturated, g, (ax, ay, az))
+
+    def take_paired(self, counter: int, clock_s: float, arrival_s: float, saturated: bool, gyr_rad_s, acc_m_s2
+                    ) -> ImuSample | None:
+        """A whole sample, both halves paired (here, or by the compiled path): placed in the sequence, and its
+        values taken unless one is clipped."""
+        result = _accept(self.sample, self.sequence, self.health, counter, clock_s, arrival_s)
         if result is not None:
-            g, ax, ay, az = self._pending, s["acc_x"], s["acc_y"], s["acc_z"]
-            if (max(abs(g[0]), abs(g[1]), abs(g[2])) >= self._gyro_saturation
-                    or max(abs(ax), abs(ay), abs(az)) >= self._accel_saturation):
+            if saturated:
                 self.health.fault("saturated")  # a clipped value is not the motion: the last sample is held instead
                 return result
-            self.sample.gyr_rad_s[:] = g
-            self.sample.acc_m_s2[:] = (ax, ay, az)
+            self.sample.gyr_rad_s[:] = gyr_rad_s
+            self.sample.acc_m_s2[:] = acc_m_s2
         return result
 
     def _on_dvl(self, s) -> DvlMeasurement:
+        return self.take_dvl(bool(s["valid"]), (s["vel_x"], s["vel_y"], s["vel_z"]))
+
+    def take_dvl(self, valid: bool, vel_body_m_s) -> DvlMeasurement:
         self.health.event("dvl_frames")
-        self.dvl.valid = bool(s["valid"])
-        self.dvl.vel_body_m_s[:] = (s["vel_x"], s["vel_y"], s["vel_z"])
+        self.dvl.valid = valid
+        self.dvl.vel_body_m_s[:] = vel_body_m_s
         return self.dvl
 
     def _on_j1939(self, kind: int, s, arrival_s: float) -> ImuSample | None:

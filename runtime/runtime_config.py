@@ -204,6 +204,8 @@ class RuntimeConfig:
     stop: StopConfig = field(default_factory=StopConfig)
     realtime: RealtimeConfig = field(default_factory=RealtimeConfig)
     stale_after_s: float = 0.1
+    # auto: the compiled per-sample path where it covers the source and is built, else pure Python (runtime/native/)
+    sample_path: Literal["auto", "native", "python"] = "auto"
     reconnect_min_s: float = 0.05
     reconnect_max_s: float = 2.0
 

@@ -281,7 +281,8 @@ class VehicleLoop:
                    "recording_dropped_rows": dropped,
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
-                   "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied}
+                   "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied,
+                   "sample_path": self.link.sample_path}
         if latency is not None:
             summary["latency_us"] = latency
         if recorder is not None:  # the MCAP writer process's CPU is not in the loop's own clock: the run's cost is the sum

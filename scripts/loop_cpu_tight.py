@@ -3,7 +3,8 @@ thread, each sample's slcan lines written, read, decoded, stepped, encoded and s
 second process: what the Python path itself costs, stage by stage (``runtime/stage_clock.py``), for an A/B of a change
 in the same minute (``git stash`` or a worktree for the other side). Not a latency figure: ``imuedge bench`` is.
 
-Usage: python scripts/loop_cpu_tight.py [MODEL_DIR] [SAMPLES] [--profile]   (needs data/sim_uav: imuedge sim generate)
+Usage: python scripts/loop_cpu_tight.py [MODEL_DIR] [SAMPLES] [--profile] [--sample-path=auto|native|python]
+         (needs data/sim_uav: imuedge sim generate)
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ def main() -> None:
     link = Path(tempfile.mkdtemp()) / "slcan"
     adapter = SlcanAdapter(link)
     can = CanSourceConfig(interface="slcan", channel=str(link), options={"sleep_after_open": 0, "tty_baudrate": 3_000_000})
-    loop = VehicleLoop(RuntimeConfig(model=model, source=SourceConfig(transport="can", can=can),
+    path = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--sample-path=")), "auto")
+    loop = VehicleLoop(RuntimeConfig(model=model, source=SourceConfig(transport="can", can=can), sample_path=path,
                                      estimator=EstimatorConfig(deadline_s=1.0), log=LogConfig(recording=None, can_log=None)))
     loop.link.recv(0.0)  # opens the port; the adapter waits for the host's "O"
     adapter.wait_open(5.0)
@@ -41,13 +43,19 @@ def main() -> None:
     lines = [b"".join(slcan_line(f) for f in sink.sample_frames(k, recording.t_s[k], recording.gyr_rad_s[k], recording.acc_m_s2[k]))
              for k in range(min(recording.n_samples, WARM_SAMPLES + samples))]
 
+    counts = loop.health.counts
+
     def run(first: int, last: int) -> None:
         for k in range(first, last):
             adapter.link.write(lines[k % len(lines)])
-            for _ in range(2):  # IMU_GYRO, IMU_ACCEL
+            done = counts["samples_ok"] + 1
+            # until the sample is taken: one item on the compiled path, IMU_GYRO + IMU_ACCEL on Python's
+            for _ in range(4):
                 item = loop._receive(0.01)
                 if item is not None:
                     loop._handle(item, time.perf_counter())
+                if counts["samples_ok"] >= done:
+                    break
             adapter.link.read_available()  # the outputs, dropped
 
     run(0, WARM_SAMPLES)
@@ -62,7 +70,7 @@ def main() -> None:
         pstats.Stats(profile).sort_stats("tottime").print_stats(25)
     cpu_us = 1e6 * (time.thread_time() - started_cpu) / samples
     stages = {name: ns / 1e3 / samples for name, ns in zip(STAGES, loop.stages.ns)}
-    print(f"{model}: {samples} samples, CPU {cpu_us:.1f} µs per sample (wall {1e6 * (time.perf_counter() - started) / samples:.1f}); "
+    print(f"{model} ({loop.link.sample_path['used']} sample path): {samples} samples, CPU {cpu_us:.1f} µs per sample (wall {1e6 * (time.perf_counter() - started) / samples:.1f}); "
           + ", ".join(f"{k} {v:.1f}" for k, v in stages.items()) + f", rest of the loop {cpu_us - sum(stages.values()):.1f}")
     loop.link.close()
     adapter.close()

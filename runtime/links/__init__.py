@@ -9,11 +9,23 @@ from imuedge.runtime.links.base import Link
 
 
 def open_link(cfg, health, period_s: float) -> Link:
-    """The link ``cfg.source.transport`` names (the config loader has checked the name)."""
+    """The link ``cfg.source.transport`` names (the config loader has checked the name); over slcan with the
+    compiled per-sample path where ``sample_path`` and the library allow (``link.sample_path`` says which ran)."""
+    from imuedge.runtime.native.selection import choose_sample_path
+
+    library, used, reason = choose_sample_path(cfg)
     if cfg.source.transport == "can":
-        from imuedge.runtime.links.can_link import CanLink
+        if library is not None:
+            from imuedge.runtime.links.native_slcan_link import NativeSlcanLink
 
-        return CanLink(cfg.source.can, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s, cfg.log.can_log)
-    from imuedge.runtime.links.mavlink_link import MavlinkLink
+            link = NativeSlcanLink(cfg.source.can, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s, library)
+        else:
+            from imuedge.runtime.links.can_link import CanLink
 
-    return MavlinkLink(cfg.source.mavlink, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s)
+            link = CanLink(cfg.source.can, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s, cfg.log.can_log)
+    else:
+        from imuedge.runtime.links.mavlink_link import MavlinkLink
+
+        link = MavlinkLink(cfg.source.mavlink, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s)
+    link.sample_path = {"used": used, "why": reason}
+    return link

@@ -1,0 +1,146 @@
+"""CAN over slcan with the per-sample work compiled (``runtime/native/sample_path.c``): the port's bytes are read,
+split into lines, checked, decoded and paired in C, one call per sample; the outputs are packed and formatted as
+slcan lines in C and go out in one write. python-can still opens, configures and closes the adapter, and parses
+every line the C path does not decode (extended and remote frames, an adapter's responses), which the Python
+decoder then takes as before. The pure-Python ``CanLink`` is the reference: the same bytes in give the same
+bytes out, counts and recordings (tests/test_native_sample_path.py)."""
+
+from __future__ import annotations
+
+import os
+import select
+import time
+
+from can.interfaces.slcan import slcanBus
+
+from imuedge.core.errors import TransportError
+from imuedge.runtime.links.base import SEND_TIMEOUT_S
+from imuedge.runtime.links.can_link import KNOWN_FAILURES, CanLink
+from imuedge.runtime.native import can_sample_path as native
+from imuedge.runtime.runtime_config import CanSourceConfig
+
+_NEED_BYTES, _SAMPLE, _DVL, _FAULT, _LINE, _MALFORMED, _IGNORED_OUTPUT = (
+    native.NEED_BYTES, native.SAMPLE, native.DVL, native.FAULT, native.LINE, native.MALFORMED, native.IGNORED_OUTPUT)
+
+
+class NativeSlcanLink(CanLink):
+    def __init__(self, cfg: CanSourceConfig, health, period_s: float, min_s: float, max_s: float, library):
+        super().__init__(cfg, health, period_s, min_s, max_s, can_log=None)
+        decoder = self.decoder
+        self.path = native.CanSamplePath(library, self.codec, decoder._gyro_saturation, decoder._accel_saturation)
+        self._event = self.path.event
+        self._next_event = self.path.next_event
+        codec = self.codec
+        self._decoded = {m.frame_id: (m.name, m.length) for m in (codec.gyro, codec.accel, codec.dvl)}
+
+    # --- receive ------------------------------------------------------------------------------------------
+    def _open(self) -> None:
+        super()._open()
+        self.path.clear()
+        buffered = self.bus._buffer  # what python-can read while opening the port goes first
+        self.path.push(bytes(buffered))
+        buffered.clear()
+
+    def has_buffered(self) -> bool:
+        return self.bus is not None and self.path.has_line()
+
+    def _read(self, timeout_s: float):
+        """The next event (an int) or python-can message, or None when nothing came within ``timeout_s``; a
+        malformed line is counted and skipped, and a line python-can parses to no frame is skipped, as on the
+        Python path."""
+        deadline = None
+        while True:
+            event = self._next_event()
+            if event == _NEED_BYTES:
+                if deadline is None:
+                    deadline = time.monotonic() + timeout_s
+                if not self._wait_and_read(deadline):
+                    self._count_frames_in()
+                    return None
+                continue
+            if event == _MALFORMED:
+                self.health.fault("malformed_line", detail=repr(self.path.line()[:40]))
+                continue
+            if event == _LINE:
+                msg = self._parse_with_python_can(self.path.line())
+                if msg is None:
+                    continue
+                return msg
+            return event
+
+    def _wait_and_read(self, deadline: float) -> bool:
+        """Bytes read into the C buffer (True), or none until ``deadline`` (False); a read error or a hang-up is
+        a TransportError (the link reconnects), as pyserial's SerialException is on the Python path."""
+        fd = self.bus._fd
+        n = self.path.read_fd(fd)
+        if n == 0:
+            if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
+                return False
+            n = self.path.read_fd(fd)
+            if n == 0:
+                raise TransportError("device reports readiness to read but returned no data (disconnected?)")
+        if n < 0:
+            raise TransportError(f"read: {os.strerror(-n)}")
+        return True
+
+    def _parse_with_python_can(self, line: str):
+        bus = self.bus
+        bus._queue.put_nowait(line)
+        try:
+            msg, _ = slcanBus._recv_internal(bus, 0)
+        except KNOWN_FAILURES as exc:
+            raise TransportError(str(exc)) from exc
+        if msg is not None and msg.is_error_frame:
+            self.health.fault("bus_error", detail="error frame")
+            return None
+        return msg
+
+    # --- decode -------------------------------------------------------------------------------------------
+    def _count_frames_in(self) -> None:
+        event = self._event
+        if event.frames_in:
+            self.health.event("frames_in", event.frames_in)
+            event.frames_in = 0
+
+    def decode(self, item, arrival_s: float):
+        if type(item) is not int:  # a frame python-can parsed: the Python decoder's
+            return self.decoder.on_frame(item, arrival_s)
+        event = self._event
+        self.health.event("frames_in", event.frames_in)
+        event.frames_in = 0
+        if item == _SAMPLE:
+            # sequenced by the wall clock at decode, as FastSlcanBus stamps each message (time.time())
+            return self.decoder.take_paired(event.counter, event.clock_s, time.time(), event.saturated,
+                                            self.path.gyr_rad_s, self.path.acc_m_s2)
+        if item == _DVL:
+            return self.decoder.take_dvl(bool(event.valid), self.path.gyr_rad_s)
+        if item == _IGNORED_OUTPUT:
+            self.health.event("ignored_output_frames")
+            return None
+        self._count_fault(event)
+        return None
+
+    def _count_fault(self, event) -> None:
+        """The fault the C decoder found, named and described as the Python decoder does."""
+        code = event.fault
+        if code == native.UNKNOWN_ID:
+            self.health.fault("unknown_id", detail=f"0x{event.frame_id:X}")
+        elif code == native.BAD_DLC:
+            name, length = self._decoded[event.frame_id]
+            self.health.fault("bad_dlc", detail=f"{name} (0x{event.frame_id:X}): DLC {event.dlc}, expected {length}")
+        elif code == native.MISSING_ACCEL:
+            self.health.fault("missing_half", detail=f"no IMU_ACCEL for counter {event.counter}")
+        else:
+            self.health.fault("missing_half", detail=f"no IMU_GYRO for counter {event.counter}")
+
+    # --- send ---------------------------------------------------------------------------------------------
+    def send_output(self, counter: int, sample_time_s: float, output) -> None:
+        position_m = self._position_to_send(output)
+        lines = self.path.encode_outputs(counter, output.rate_rad_s.tolist(), output.quat_wxyz.tolist(),
+                                         None if position_m is None else position_m.tolist())
+        if not self.connected:
+            return
+        try:
+            self.bus.write_lines(lines, SEND_TIMEOUT_S)
+        except KNOWN_FAILURES as exc:
+            self.health.fault("tx_overflow", detail=f"send: {exc}")

@@ -1,0 +1,393 @@
+/* The per-sample path around the model step, compiled: slcan lines in → the project's IMU frames decoded and
+ * paired → one event per sample; one sample's outputs → the slcan lines that carry them; the strapdown step.
+ *
+ * Plain C with no Python API (loaded with ctypes): one file that a C compiler for the vehicle builds, for any
+ * Python version. Every rule here is the pure-Python path's (runtime/fast_slcan.py, runtime/imu_decoders.py,
+ * core/protocol/signal_packer.py, core/attitude_step.py), which stays the reference: the tests stream the same
+ * bytes through both and require the same wire bytes, counts and recordings. Built with -ffp-contract=off, so
+ * no multiply-add is fused and every double is the one Python computes.
+ *
+ * What it does not decode (extended and remote frames, an adapter's responses) it hands back as a line, for
+ * python-can's parser and the Python decoder, as before.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+#include <unistd.h>
+
+#define IE_API __attribute__((visibility("default")))
+#define IE_ABI_VERSION 1
+
+#define RX_BYTES 8192
+#define READ_BYTES 4096     /* one read takes all a 500-Hz loop finds waiting (fast_slcan.READ_BYTES) */
+#define MAX_LINE_BYTES 256  /* fast_slcan.MAX_LINE_BYTES */
+#define MAX_FIELDS 8
+
+/* events: what ie_rx_next returns */
+enum { IE_NEED_BYTES = 0, IE_SAMPLE = 1, IE_DVL = 2, IE_FAULT = 3, IE_LINE = 4, IE_MALFORMED = 5, IE_IGNORED_OUTPUT = 6 };
+/* faults an IE_FAULT event carries (the Python side names them as runtime/health.py does) */
+enum { IE_UNKNOWN_ID = 1, IE_BAD_DLC = 2, IE_MISSING_ACCEL = 3, IE_MISSING_GYRO = 4 };
+/* frame kinds by standard id */
+enum { KIND_NONE = 0, KIND_GYRO, KIND_ACCEL, KIND_DVL, KIND_OUTPUT };
+/* signal packers: the decoded three and the encoded three */
+enum { P_GYRO = 0, P_ACCEL, P_DVL, P_RATE, P_ATTITUDE, P_POSITION, N_PACKERS };
+
+typedef struct {
+    int32_t start, length, is_signed;
+    double scale, offset;
+} ie_field;
+
+typedef struct {
+    int32_t frame_id, n_bytes, n_fields;
+    ie_field fields[MAX_FIELDS];
+} ie_packer;
+
+/* the event's fields: read by Python after each ie_rx_next */
+typedef struct {
+    int32_t frames_in;      /* frames that reached the decoder since Python last took the count (it zeroes it) */
+    int32_t fault, frame_id, dlc, counter;
+    int32_t saturated;      /* IE_SAMPLE: a value within one bit of the DBC's limit */
+    int32_t valid;          /* IE_DVL */
+    int32_t line_length;    /* IE_LINE, IE_MALFORMED: the line is in ie_rx.line */
+    double clock_s;         /* IE_SAMPLE: the sensor clock */
+    double gyr_rad_s[3], acc_m_s2[3];  /* IE_SAMPLE; IE_DVL: velocity in gyr_rad_s */
+} ie_event;
+
+typedef struct {
+    ie_packer packers[N_PACKERS];
+    int32_t output_ids[4];
+    double gyro_saturation_rad_s, accel_saturation_m_s2;
+    double gyro_limit_rad_s, quat_low, quat_high, position_low_m, position_high_m;
+    int32_t counter_modulo;
+    /* pairing state (CanImuDecoder._pending_gyro) */
+    int32_t pending_counter;  /* -1: no gyro half waiting */
+    double pending_gyr[3];
+    /* the receive buffer (FastSlcanBus._buffer) */
+    size_t used;
+    uint8_t buffer[RX_BYTES];
+    uint8_t line[RX_BYTES];  /* a line handed back to Python (ie_line_offset) */
+    ie_event event;
+    char out[256];  /* one sample's output lines: 3 × "t2018<16 hex>\r" */
+} ie_path;
+
+IE_API int ie_abi_version(void) { return IE_ABI_VERSION; }
+IE_API size_t ie_path_size(void) { return sizeof(ie_path); }
+IE_API size_t ie_event_offset(void) { return offsetof(ie_path, event); }
+IE_API size_t ie_line_offset(void) { return offsetof(ie_path, line); }
+IE_API size_t ie_out_offset(void) { return offsetof(ie_path, out); }
+
+IE_API void ie_path_init(ie_path *p) {
+    memset(p, 0, sizeof *p);
+    p->pending_counter = -1;
+}
+
+IE_API void ie_set_packer(ie_path *p, int which, int frame_id, int n_bytes, int n_fields, const int32_t *starts,
+                          const int32_t *lengths, const int32_t *is_signed, const double *scales, const double *offsets) {
+    ie_packer *k = &p->packers[which];
+    k->frame_id = frame_id;
+    k->n_bytes = n_bytes;
+    k->n_fields = n_fields;
+    for (int i = 0; i < n_fields && i < MAX_FIELDS; i++) {
+        k->fields[i] = (ie_field){starts[i], lengths[i], is_signed[i], scales[i], offsets[i]};
+    }
+}
+
+IE_API void ie_set_limits(ie_path *p, const int32_t *output_ids, int counter_modulo, double gyro_saturation_rad_s,
+                          double accel_saturation_m_s2, double gyro_limit_rad_s, double quat_low, double quat_high,
+                          double position_low_m, double position_high_m) {
+    memcpy(p->output_ids, output_ids, sizeof p->output_ids);
+    p->counter_modulo = counter_modulo;
+    p->gyro_saturation_rad_s = gyro_saturation_rad_s;
+    p->accel_saturation_m_s2 = accel_saturation_m_s2;
+    p->gyro_limit_rad_s = gyro_limit_rad_s;
+    p->quat_low = quat_low;
+    p->quat_high = quat_high;
+    p->position_low_m = position_low_m;
+    p->position_high_m = position_high_m;
+}
+
+IE_API void ie_reset_pairing(ie_path *p) { p->pending_counter = -1; }
+
+/* ---- the receive buffer ------------------------------------------------------------------------------------- */
+
+/* Bytes read elsewhere (what python-can read while opening the port) put in front of what comes next. */
+IE_API int ie_rx_push(ie_path *p, const uint8_t *data, size_t n) {
+    if (n > RX_BYTES - p->used) return -1;
+    memcpy(p->buffer + p->used, data, n);
+    p->used += n;
+    return (int)n;
+}
+
+/* One read of what waits on the descriptor: > 0 bytes taken; 0 nothing waiting (EAGAIN, or the empty read of a tty
+ * in raw mode with VMIN = 0, as fast_slcan._read_waiting); −errno for a failed read (EIO: the device is gone). */
+IE_API int ie_rx_read_fd(ie_path *p, int fd) {
+    size_t room = RX_BYTES - p->used;
+    if (room > READ_BYTES) room = READ_BYTES;
+    if (room == 0) return 0;  /* unreachable while lines are bounded: ie_rx_next cuts a run without a terminator */
+    ssize_t n = read(fd, p->buffer + p->used, room);
+    if (n > 0) {
+        p->used += (size_t)n;
+        return (int)n;
+    }
+    if (n == 0 || errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) return 0;
+    return -errno;
+}
+
+/* A reopened port starts with an empty buffer (the pairing state stays: it is the decoder's, as in Python). */
+IE_API void ie_rx_clear(ie_path *p) { p->used = 0; }
+
+IE_API int ie_rx_has_line(const ie_path *p) {
+    return memchr(p->buffer, '\r', p->used) != NULL || memchr(p->buffer, '\a', p->used) != NULL;
+}
+
+static int hex_value(uint8_t c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    return -1;
+}
+
+static int all_hex(const uint8_t *s, size_t n) {
+    for (size_t i = 0; i < n; i++)
+        if (hex_value(s[i]) < 0) return 0;
+    return 1;
+}
+
+static const int FD_BYTES[16] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64};
+
+/* fast_slcan.well_formed_frame_line, for a line whose first byte starts a frame; n includes the '\r' */
+static int well_formed_frame_line(const uint8_t *s, size_t n) {
+    if (n < 2 || s[n - 1] != '\r') return 0;
+    uint8_t c = s[0];
+    size_t id_digits = (c == 't' || c == 'r' || c == 'd' || c == 'b') ? 3 : 8;
+    if (n < 1 + id_digits + 2 || !all_hex(s + 1, id_digits)) return 0;
+    uint8_t code = s[1 + id_digits];
+    const uint8_t *data = s + 2 + id_digits;
+    size_t data_digits = n - 3 - id_digits;
+    if (c == 'r' || c == 'R') return code >= '0' && code <= '8' && data_digits == 0;
+    if (!all_hex(data, data_digits)) return 0;
+    if (c == 't' || c == 'T' || c == 'x') return code >= '0' && code <= '8' && data_digits == 2u * (code - '0');
+    int fd_code = hex_value(code);
+    return fd_code >= 0 && data_digits == 2u * FD_BYTES[fd_code];
+}
+
+static int is_frame_start(uint8_t c) { return c && strchr("tTxrRdDbB", c) != NULL; }
+static int is_response_start(uint8_t c) { return c && strchr("\r\azZFVvN", c) != NULL; }
+
+/* ---- signals ------------------------------------------------------------------------------------------------- */
+
+static uint64_t little_endian_word(const uint8_t *data, int n_bytes) {
+    uint64_t word = 0;
+    for (int i = n_bytes - 1; i >= 0; i--) word = (word << 8) | data[i];
+    return word;
+}
+
+/* SignalPacker.decode: raw · scale + offset, two's complement for signed signals */
+static void unpack(const ie_packer *k, const uint8_t *data, double *values) {
+    uint64_t word = little_endian_word(data, k->n_bytes);
+    for (int i = 0; i < k->n_fields; i++) {
+        const ie_field *f = &k->fields[i];
+        uint64_t mask = f->length >= 64 ? ~0ULL : ((1ULL << f->length) - 1);
+        int64_t raw = (int64_t)((word >> f->start) & mask);
+        if (f->is_signed && (raw >> (f->length - 1)) & 1) raw -= (int64_t)1 << f->length;
+        values[i] = (double)raw * f->scale + f->offset;
+    }
+}
+
+/* SignalPacker.encode: round((value − offset) / scale), half to even as Python's round; -1 for a NaN (Python's
+ * round raises there: the send is counted as failed, never sent wrong) */
+static int pack(const ie_packer *k, const double *values, uint8_t *data) {
+    uint64_t word = 0;
+    for (int i = 0; i < k->n_fields; i++) {
+        const ie_field *f = &k->fields[i];
+        double scaled = (values[i] - f->offset) / f->scale;
+        if (isnan(scaled) || isinf(scaled)) return -1;
+        uint64_t mask = f->length >= 64 ? ~0ULL : ((1ULL << f->length) - 1);
+        word |= ((uint64_t)(int64_t)nearbyint(scaled) & mask) << f->start;
+    }
+    for (int i = 0; i < k->n_bytes; i++) data[i] = (uint8_t)(word >> (8 * i));
+    return 0;
+}
+
+/* ---- decode (CanImuDecoder, protocol imuedge) ---------------------------------------------------------------- */
+
+static int kind_of(const ie_path *p, int32_t frame_id) {
+    for (int i = 0; i < 4; i++)
+        if (p->output_ids[i] == frame_id) return KIND_OUTPUT;
+    if (frame_id == p->packers[P_GYRO].frame_id) return KIND_GYRO;
+    if (frame_id == p->packers[P_ACCEL].frame_id) return KIND_ACCEL;
+    if (frame_id == p->packers[P_DVL].frame_id) return KIND_DVL;
+    return KIND_NONE;
+}
+
+static int fault(ie_event *e, int code) {
+    e->fault = code;
+    return IE_FAULT;
+}
+
+/* One standard data frame (classic or FD): the event it makes, or IE_NEED_BYTES for a gyro half. */
+static int on_frame(ie_path *p, int32_t frame_id, const uint8_t *data, int n_bytes) {
+    ie_event *e = &p->event;
+    e->frames_in++;
+    e->frame_id = frame_id;
+    e->dlc = n_bytes;
+    int kind = kind_of(p, frame_id);
+    if (kind == KIND_NONE) return fault(e, IE_UNKNOWN_ID);
+    if (kind == KIND_OUTPUT) return IE_IGNORED_OUTPUT;
+    const ie_packer *k = &p->packers[kind == KIND_GYRO ? P_GYRO : kind == KIND_ACCEL ? P_ACCEL : P_DVL];
+    if (n_bytes != k->n_bytes) return fault(e, IE_BAD_DLC);
+    double s[MAX_FIELDS];
+    unpack(k, data, s);
+    if (kind == KIND_GYRO) {  /* counter, gyr_x, gyr_y, gyr_z */
+        int missing = p->pending_counter >= 0;
+        e->counter = p->pending_counter;
+        p->pending_counter = (int32_t)s[0];
+        memcpy(p->pending_gyr, s + 1, sizeof p->pending_gyr);
+        return missing ? fault(e, IE_MISSING_ACCEL) : IE_NEED_BYTES;
+    }
+    if (kind == KIND_DVL) {  /* counter, valid, vel_x, vel_y, vel_z, altitude */
+        e->valid = s[1] != 0.0;
+        memcpy(e->gyr_rad_s, s + 2, 3 * sizeof(double));
+        return IE_DVL;
+    }
+    /* accel: counter, acc_x, acc_y, acc_z, sample_time */
+    int32_t counter = (int32_t)s[0];
+    e->counter = counter;
+    if (p->pending_counter != counter) {
+        p->pending_counter = -1;
+        return fault(e, IE_MISSING_GYRO);
+    }
+    p->pending_counter = -1;
+    memcpy(e->gyr_rad_s, p->pending_gyr, sizeof p->pending_gyr);
+    memcpy(e->acc_m_s2, s + 1, 3 * sizeof(double));
+    e->clock_s = s[4] / 1000.0;
+    const double *g = e->gyr_rad_s, *a = e->acc_m_s2;
+    e->saturated = fabs(g[0]) >= p->gyro_saturation_rad_s || fabs(g[1]) >= p->gyro_saturation_rad_s
+                   || fabs(g[2]) >= p->gyro_saturation_rad_s || fabs(a[0]) >= p->accel_saturation_m_s2
+                   || fabs(a[1]) >= p->accel_saturation_m_s2 || fabs(a[2]) >= p->accel_saturation_m_s2;
+    return IE_SAMPLE;
+}
+
+static int decode_line(ie_path *p, const uint8_t *s) {
+    uint8_t c = s[0];
+    if (c != 't' && c != 'd' && c != 'b') return -1;  /* not a standard data frame: for Python */
+    int32_t frame_id = (hex_value(s[1]) << 8) | (hex_value(s[2]) << 4) | hex_value(s[3]);
+    int n_bytes = c == 't' ? s[4] - '0' : FD_BYTES[hex_value(s[4])];
+    uint8_t data[64];
+    for (int i = 0; i < n_bytes; i++) data[i] = (uint8_t)((hex_value(s[5 + 2 * i]) << 4) | hex_value(s[6 + 2 * i]));
+    return on_frame(p, frame_id, data, n_bytes);
+}
+
+static void take(ie_path *p, size_t n) {
+    memmove(p->buffer, p->buffer + n, p->used - n);
+    p->used -= n;
+}
+
+static int hand_back_line(ie_path *p, const uint8_t *s, size_t n, int event) {
+    memcpy(p->line, s, n);
+    p->event.line_length = (int32_t)n;
+    return event;
+}
+
+/* The next event from the buffer (FastSlcanBus._take_line, then the decoder): IE_NEED_BYTES when no complete line
+ * that makes one is left. */
+IE_API int ie_rx_next(ie_path *p) {
+    for (;;) {
+        uint8_t *cr = memchr(p->buffer, '\r', p->used);
+        size_t limit = cr ? (size_t)(cr - p->buffer) : p->used;
+        uint8_t *bell = memchr(p->buffer, '\a', limit);
+        uint8_t *end = bell ? bell : cr;
+        if (!end) {
+            if (p->used > MAX_LINE_BYTES) {  /* a run with no terminator: cut, its first 40 bytes reported */
+                size_t n = 40;
+                hand_back_line(p, p->buffer, n, IE_MALFORMED);
+                p->used = 0;
+                return IE_MALFORMED;
+            }
+            return IE_NEED_BYTES;
+        }
+        size_t n = (size_t)(end - p->buffer) + 1;
+        const uint8_t *line = p->buffer;
+        uint8_t c = line[0];
+        int frame = is_frame_start(c);
+        int event;
+        if ((!frame && !is_response_start(c)) || (frame && (n > MAX_LINE_BYTES || !well_formed_frame_line(line, n))))
+            event = hand_back_line(p, line, n, IE_MALFORMED);
+        else if (!frame || (event = decode_line(p, line)) < 0)
+            event = hand_back_line(p, line, n, IE_LINE);
+        take(p, n);
+        if (event != IE_NEED_BYTES) return event;
+    }
+}
+
+/* ---- encode (CanCodec.output_payloads + slcan_data_line) ----------------------------------------------------- */
+
+static double clip(double x, double low, double high) {
+    double y = low > x ? low : x;  /* Python's min(max(x, low), high), NaN kept */
+    return high < y ? high : y;
+}
+
+static char *slcan_line(char *out, int frame_id, const uint8_t *data, int n) {
+    static const char HEX[] = "0123456789ABCDEF";
+    *out++ = 't';
+    *out++ = HEX[(frame_id >> 8) & 0xF];
+    *out++ = HEX[(frame_id >> 4) & 0xF];
+    *out++ = HEX[frame_id & 0xF];
+    *out++ = (char)('0' + n);
+    for (int i = 0; i < n; i++) {
+        *out++ = HEX[data[i] >> 4];
+        *out++ = HEX[data[i] & 0xF];
+    }
+    *out++ = '\r';
+    return out;
+}
+
+/* The rate, attitude and (has_position) position frames of one sample as slcan lines in p->out: their length,
+ * or -1 where a value is NaN. */
+IE_API int ie_encode_outputs(ie_path *p, int counter, double r0, double r1, double r2, double qw, double qx, double qy,
+                             double qz, int has_position, double p0, double p1, double p2) {
+    int modulo = p->counter_modulo;
+    double c = (double)(((counter % modulo) + modulo) % modulo);
+    double lim = p->gyro_limit_rad_s;
+    double rate[4] = {c, clip(r0, -lim, lim), clip(r1, -lim, lim), clip(r2, -lim, lim)};
+    double quat[4] = {clip(qw, p->quat_low, p->quat_high), clip(qx, p->quat_low, p->quat_high),
+                      clip(qy, p->quat_low, p->quat_high), clip(qz, p->quat_low, p->quat_high)};
+    uint8_t data[8];
+    char *out = p->out;
+    if (pack(&p->packers[P_RATE], rate, data)) return -1;
+    out = slcan_line(out, p->packers[P_RATE].frame_id, data, p->packers[P_RATE].n_bytes);
+    if (pack(&p->packers[P_ATTITUDE], quat, data)) return -1;
+    out = slcan_line(out, p->packers[P_ATTITUDE].frame_id, data, p->packers[P_ATTITUDE].n_bytes);
+    if (has_position) {
+        double lo = p->position_low_m, hi = p->position_high_m;
+        double position[4] = {c, clip(p0, lo, hi), clip(p1, lo, hi), clip(p2, lo, hi)};
+        if (pack(&p->packers[P_POSITION], position, data)) return -1;
+        out = slcan_line(out, p->packers[P_POSITION].frame_id, data, p->packers[P_POSITION].n_bytes);
+    }
+    return (int)(out - p->out);
+}
+
+/* ---- strapdown (core/attitude_step.py) ----------------------------------------------------------------------- */
+
+/* q ← normalise(q ⊗ exp(ω·dt)) in place; q = [w, x, y, z] */
+IE_API void ie_integrate_attitude(double *q, double wx, double wy, double wz, double dt_s) {
+    double rx = wx * dt_s, ry = wy * dt_s, rz = wz * dt_s;
+    double angle = sqrt(rx * rx + ry * ry + rz * rz);
+    double half = 0.5 * angle;
+    double ew, ex, ey, ez;
+    if (angle > 1e-12) {
+        double s = sin(half) / angle;
+        ew = cos(half), ex = rx * s, ey = ry * s, ez = rz * s;
+    } else {
+        ew = 1.0 - half * half / 2.0, ex = 0.5 * rx, ey = 0.5 * ry, ez = 0.5 * rz;
+    }
+    double w = q[0], x = q[1], y = q[2], z = q[3];
+    double nw = w * ew - x * ex - y * ey - z * ez;
+    double nx = w * ex + x * ew + y * ez - z * ey;
+    double ny = w * ey - x * ez + y * ew + z * ex;
+    double nz = w * ez + x * ey - y * ex + z * ew;
+    double norm = sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
+    q[0] = nw / norm, q[1] = nx / norm, q[2] = ny / norm, q[3] = nz / norm;
+}

@@ -1,0 +1,176 @@
+"""The compiled per-sample path (runtime/native/sample_path.c) against the pure-Python reference: the same slcan
+bytes through a real pty, into ``VehicleLoop`` with ``sample_path: python`` and then ``native``, must give the same
+bytes back on the port, the same health counts and the same recording — clean samples, every input fault the
+decoder counts, and a few thousand random lines among them."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+
+from runtime_harness import SHIPPED_AUV_MODEL, auv_recording  # noqa: E402
+
+from imuedge.core.recording_file import read_recording  # noqa: E402
+from imuedge.runtime.native.library import NativeBuildError, build_library, load_library  # noqa: E402
+
+DPI_MODEL = SHIPPED_AUV_MODEL.parents[1] / "dpi_lstm_stateful_sim_uav" / "onnx"
+TIMING_COUNTS = ("deadline_miss", "fallback_steps", "stale")  # depend on the machine, not on the bytes
+
+
+@pytest.fixture(scope="module")
+def native_library(tmp_path_factory, request):
+    """The library as ``imuedge build-native`` builds it, in a folder of this test's (found through the variable
+    a user can set too)."""
+    out = tmp_path_factory.mktemp("native") / "libimuedge_sample_path.so"
+    try:
+        build_library(out)
+    except NativeBuildError as exc:
+        pytest.skip(f"no C compiler to build the compiled path: {exc}")
+    patch = pytest.MonkeyPatch()
+    patch.setenv("IMUEDGE_SAMPLE_PATH_LIB", str(out))
+    request.addfinalizer(patch.undo)
+    library, where = load_library()
+    assert library is not None and where == str(out), where
+    return out
+
+
+def _recording(model, seconds: float, seed: int):
+    """A simulated recording at the model's rate: the AUV preset for UGDN, the racing quadrotor's for DPI-LSTM."""
+    if model == SHIPPED_AUV_MODEL:
+        return auv_recording(seconds, seed)
+    from imuedge.firmware_sim.generate import simulate_sequence
+    from imuedge.firmware_sim.imu_error_model import draw_unit
+    from imuedge.firmware_sim.scenarios import scenario
+
+    sc = scenario("uav")
+    a, c = np.random.SeedSequence(seed).spawn(2)
+    return simulate_sequence(sc, seconds / 60.0, c, draw_unit(sc.imu(), np.random.default_rng(a)), None, f"uav_{seed}")
+
+
+def _chunks(recording, with_faults: bool, seed: int = 5) -> list[bytes]:
+    """The node's bytes, one chunk per sample: its two frames as the simulated adapter writes them, and (with_faults)
+    every fault kind the decoder counts, and random lines, in front of some."""
+    from imuedge.firmware_sim.slcan_adapter import slcan_line
+    from imuedge.firmware_sim.stream import CanSink
+
+    sink = CanSink(None)
+    rng = np.random.default_rng(seed)
+    alphabet = np.frombuffer(b"0123456789ABCDEFabcdef-+ tTrRxXdDbBzZ\x07\r", dtype=np.uint8)
+    faults = [b"hello\r", b"t10181234\r", b"t1G18" + b"0" * 16 + b"\r", b"Z" * 300, b"\x07", b"\r", b"z\r",
+              b"t7FF2ABCD\r", b"t2018" + b"1" * 16 + b"\r", b"r1018\r", b"T0CF02A808" + b"7D" * 8 + b"\r",
+              b"t1014ABCDEF01\r", b"t1108" + b"00" * 8 + b"\r", b"t1" + bytes([0xC3, 0xA9]) + b"8\r",
+              b"x0CF02D80" + b"8" + b"00" * 8 + b"\r"]
+    chunks = []
+    for k in range(recording.n_samples):
+        gyro, accel = (slcan_line(f) for f in sink.sample_frames(k, recording.t_s[k], recording.gyr_rad_s[k], recording.acc_m_s2[k]))
+        chunk = gyro + accel
+        if with_faults and k > 1600:
+            if k % 37 == 0:
+                chunk = faults[(k // 37) % len(faults)] + chunk
+            if k % 101 == 0:
+                chunk = gyro  # the accel half lost: missing_half on the next gyro
+            if k % 103 == 0:
+                chunk = accel + gyro + accel  # an accel without its gyro first
+            if k % 211 == 0:
+                chunk = b"d1018" + gyro[5:]  # the gyro as a CAN FD frame
+            if k % 307 == 0:
+                chunk = chunk + chunk  # the sample twice: a duplicate
+            if k % 5 == 0:
+                for _ in range(int(rng.integers(1, 6))):
+                    body = bytes(alphabet[rng.integers(0, len(alphabet), size=int(rng.integers(1, 40)))])
+                    chunk = (body if rng.random() < 0.1 else body.replace(b"\r", b"") + b"\r") + chunk
+        chunks.append(chunk)
+    return chunks
+
+
+def _run(model, chunks, sample_path: str, tmp_path):
+    """(bytes the loop wrote, its summary, its recording) for ``chunks`` written one at a time, each read to the end."""
+    from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
+    from imuedge.runtime.runtime_config import CanSourceConfig, EstimatorConfig, LogConfig, RuntimeConfig, SourceConfig
+    from imuedge.runtime.vehicle_loop import VehicleLoop
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    adapter = SlcanAdapter(tmp_path / "slcan")
+    can = CanSourceConfig(interface="slcan", channel=str(tmp_path / "slcan"), options={"sleep_after_open": 0, "tty_baudrate": 3_000_000})
+    loop = VehicleLoop(RuntimeConfig(model=str(model), source=SourceConfig(transport="can", can=can), sample_path=sample_path,
+                                     estimator=EstimatorConfig(deadline_s=5.0), log=LogConfig(recording=str(tmp_path / "r.imurec.npz"))))
+    assert loop.link.sample_path["used"] == sample_path, loop.link.sample_path
+    loop.link.recv(0.0)
+    assert adapter.wait_open(5.0)
+    adapter.link.read_available()  # the host's open commands
+    wrote = bytearray()
+    for chunk in chunks:
+        adapter.link.write(chunk)
+        deadline = time.monotonic() + 1.0
+        while True:
+            item = loop._receive(0.002)
+            if item is None:
+                if not loop.link.has_buffered() or time.monotonic() > deadline:
+                    break
+                continue
+            loop._handle(item, time.perf_counter())
+        wrote += adapter.link.read_available()
+    summary = loop.finish()
+    adapter.close()
+    return bytes(wrote), summary, read_recording(tmp_path / "r.imurec.npz")
+
+
+def _assert_same_run(python_run, native_run):
+    wrote_python, summary_python, rec_python = python_run
+    wrote_native, summary_native, rec_native = native_run
+    lines_python, lines_native = wrote_python.split(b"\r"), wrote_native.split(b"\r")
+    output_lines = [line for line in lines_python if line[:4] in (b"t201", b"t202", b"t203")]
+    assert len(output_lines) > 1000
+    assert [x for x in lines_python if x[:4] != b"t210"] == [x for x in lines_native if x[:4] != b"t210"]  # health frames: timed
+    counts_python = {k: v for k, v in summary_python["health"].items() if k not in (*TIMING_COUNTS, "total_faults", "mode")}
+    counts_native = {k: v for k, v in summary_native["health"].items() if k not in (*TIMING_COUNTS, "total_faults", "mode")}
+    assert counts_python == counts_native
+    assert rec_python.n_samples == rec_native.n_samples > 1000
+    np.testing.assert_array_equal(rec_python.gyr_rad_s, rec_native.gyr_rad_s)
+    np.testing.assert_array_equal(rec_python.acc_m_s2, rec_native.acc_m_s2)
+    np.testing.assert_array_equal(rec_python.t_s, rec_native.t_s)
+    for key in rec_python.extras:
+        if "latency" not in key:
+            np.testing.assert_array_equal(rec_python.extras[key], rec_native.extras[key], err_msg=key)
+    return summary_python["health"]
+
+
+@pytest.mark.parametrize("model", [SHIPPED_AUV_MODEL, DPI_MODEL], ids=["ugdn_auv", "dpi_lstm_position"])
+def test_the_compiled_path_writes_the_same_bytes_counts_and_recording_as_python(native_library, model, tmp_path):
+    recording = _recording(model, 26.0 if model == SHIPPED_AUV_MODEL else 12.0, seed=41)
+    chunks = _chunks(recording, with_faults=False)
+    _assert_same_run(_run(model, chunks, "python", tmp_path / "python"), _run(model, chunks, "native", tmp_path / "native"))
+
+
+def test_every_input_fault_and_random_lines_are_counted_as_python_counts_them(native_library, tmp_path):
+    recording = auv_recording(40.0, seed=43)
+    chunks = _chunks(recording, with_faults=True)
+    health = _assert_same_run(_run(SHIPPED_AUV_MODEL, chunks, "python", tmp_path / "python"),
+                              _run(SHIPPED_AUV_MODEL, chunks, "native", tmp_path / "native"))
+    for kind in ("malformed_line", "unknown_id", "bad_dlc", "missing_half", "duplicate", "ignored_output_frames"):
+        assert health[kind] > 0, (kind, health)
+
+
+def test_sample_path_native_without_the_library_is_a_config_error_naming_it(tmp_path, monkeypatch):
+    from imuedge.core.errors import ConfigError
+    from imuedge.runtime.health import Health
+    from imuedge.runtime.links import open_link
+    from imuedge.runtime.runtime_config import CanSourceConfig, RuntimeConfig, SourceConfig
+
+    monkeypatch.setenv("IMUEDGE_SAMPLE_PATH_LIB", str(tmp_path / "absent.so"))
+    monkeypatch.setattr("imuedge.runtime.native.library.candidate_paths", lambda: [tmp_path / "absent.so"])
+    can = CanSourceConfig(interface="slcan", channel=str(tmp_path / "slcan"))
+    cfg = RuntimeConfig(model=str(SHIPPED_AUV_MODEL), source=SourceConfig(transport="can", can=can), sample_path="native")
+    with pytest.raises(ConfigError, match="sample_path: native cannot run: no compiled sample path"):
+        open_link(cfg, Health(), 0.01)
+    cfg.sample_path = "auto"
+    link = open_link(cfg, Health(), 0.01)
+    assert link.sample_path["used"] == "python" and "imuedge build-native" in link.sample_path["why"]
+    cfg.log.can_log = str(tmp_path / "x.blf")
+    cfg.sample_path = "native"
+    with pytest.raises(ConfigError, match="log.can_log"):
+        open_link(cfg, Health(), 0.01)
