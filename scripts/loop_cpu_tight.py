@@ -70,7 +70,8 @@ def main() -> None:
         pstats.Stats(profile).sort_stats("tottime").print_stats(25)
     cpu_us = 1e6 * (time.thread_time() - started_cpu) / samples
     stages = {name: ns / 1e3 / samples for name, ns in zip(STAGES, loop.stages.ns)}
-    print(f"{model} ({loop.link.sample_path['used']} sample path): {samples} samples, CPU {cpu_us:.1f} µs per sample (wall {1e6 * (time.perf_counter() - started) / samples:.1f}); "
+    wall_us = 1e6 * (time.perf_counter() - started) / samples
+    print(f"{model} ({loop.link.sample_path['used']} sample path): {samples} samples, CPU {cpu_us:.1f} µs per sample (wall {wall_us:.1f}); "
           + ", ".join(f"{k} {v:.1f}" for k, v in stages.items()) + f", rest of the loop {cpu_us - sum(stages.values()):.1f}")
     loop.link.close()
     adapter.close()
