@@ -3,7 +3,9 @@
 Inside ``imuedge-bundle/``: ``wheels/`` (this project's wheel, built from the checkout, and the wheels of the vehicle
 install — the plain dependencies of pyproject.toml, no torch — for the target platform and Python, fetched by
 ``pip download --platform … --only-binary=:all:``), ``model/`` (the model directory, verified before it is packed),
-``runtime.yaml`` (the given config, checked, with ``model: model``), ``imuedge.service`` (a systemd unit for
+``native/`` (the compiled per-sample path, ``runtime/native/sample_path.c`` built for the target CPU by its cross
+compiler; without one the bundle says so and the vehicle runs the pure-Python path), ``runtime.yaml`` (the given
+config, checked, with ``model: model``), ``imuedge.service`` (a systemd unit for
 ``imuedge run``: restart on failure, after the CAN interface or serial device of the config is up), ``install.sh``
 (venv + ``pip install --no-index``, copies, ``imuedge verify``, the unit where systemd and root are there) and
 ``bundle.json`` (what is inside, with sha256).
@@ -29,6 +31,7 @@ import yaml
 from imuedge.core.config import read_yaml_mapping
 from imuedge.core.errors import ImuedgeError
 from imuedge.core.model_directory import open_model_directory
+from imuedge.runtime.native.library import NativeBuildError, build_library, library_name
 
 BUNDLE_ROOT = "imuedge-bundle"
 # manylinux tags a vehicle's glibc accepts (Debian 12 / Raspberry Pi OS 12: glibc 2.36; Ubuntu 22.04: 2.35)
@@ -67,6 +70,15 @@ def _dependency_wheels(wheels: Path, platform: str, python_version: str) -> None
     _run([sys.executable, "-m", "pip", "download", "--quiet", "--only-binary=:all:", *tags, "--python-version", python_version,
           "--implementation", "cp", "-d", str(wheels), *vehicle_requirements()],
          f"fetching the {platform} wheels for Python {python_version} (pip download; needs the package index once)")
+
+
+def _native_library(folder: Path, platform: str) -> str:
+    """The compiled per-sample path for ``platform`` in ``folder``, built now; what the vehicle will run, in words."""
+    try:
+        path = build_library(folder / library_name(platform), platform)
+    except NativeBuildError as exc:  # the bundle still installs and runs: the pure-Python path, said here and in run's summary
+        return f"pure Python: {exc}"
+    return f"compiled: native/{path.name}"
 
 
 def _bundle_config(config_path: Path) -> dict[str, Any]:
@@ -128,6 +140,11 @@ rm -rf "$PREFIX/model"
 cp -R "$HERE/model" "$PREFIX/model"
 cp "$HERE/runtime.yaml" "$PREFIX/runtime.yaml"
 sed "s#@PREFIX@#$PREFIX#g" "$HERE/imuedge.service" > "$PREFIX/imuedge.service"
+# the compiled per-sample path, where the bundle has it: <venv>/lib/imuedge/ is where the runtime looks
+if [ -f "$HERE/native/@NATIVE_LIB@" ]; then
+  mkdir -p "$PREFIX/venv/lib/imuedge"
+  cp "$HERE/native/@NATIVE_LIB@" "$PREFIX/venv/lib/imuedge/@NATIVE_LIB@"
+fi
 "$PREFIX/venv/bin/imuedge" verify --model "$PREFIX/model"
 if [ "$(id -u)" = 0 ] && [ -d /run/systemd/system ] && command -v systemctl >/dev/null 2>&1; then
   cp "$PREFIX/imuedge.service" /etc/systemd/system/imuedge.service
@@ -161,10 +178,13 @@ def build_bundle(model_dir: str | Path, config_path: str | Path, platform: str, 
                                            + yaml.safe_dump(config, sort_keys=False))
         (root / "imuedge.service").write_text(systemd_unit(config))
         install = root / "install.sh"
-        install.write_text(INSTALL_SH.replace("@ARCH@", platform).replace("@PYTHON_VERSION@", python_version))
+        native = _native_library(root / "native", platform)
+        install.write_text(INSTALL_SH.replace("@ARCH@", platform).replace("@PYTHON_VERSION@", python_version)
+                           .replace("@NATIVE_LIB@", library_name(platform)))
         install.chmod(0o755)
         contents = {str(p.relative_to(root)): _sha256(p) for p in sorted(root.rglob("*")) if p.is_file()}
         manifest = {"platform": platform, "python": python_version, "model_kind": directory.manifest.model_kind.value,
+                    "sample_path": native,
                     "requirements": vehicle_requirements(), "files": contents}
         (root / "bundle.json").write_text(json.dumps(manifest, indent=1) + "\n")
         out = Path(out)
@@ -174,4 +194,4 @@ def build_bundle(model_dir: str | Path, config_path: str | Path, platform: str, 
             archive.add(root, arcname=BUNDLE_ROOT)
         partial.replace(out)
     return {"out": str(out), "bytes": out.stat().st_size, "platform": platform, "python": python_version,
-            "wheels": sorted(n for n in contents if n.startswith("wheels/"))}
+            "wheels": sorted(n for n in contents if n.startswith("wheels/")), "sample_path": native}

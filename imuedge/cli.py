@@ -317,7 +317,8 @@ def _cmd_bundle(args: argparse.Namespace) -> int:
 
     result = build_bundle(args.model, args.config, args.platform, args.out, args.python)
     print(f"wrote {result['out']}: {result['bytes'] / 1e6:.1f} MB, {len(result['wheels'])} wheels for {result['platform']} / "
-          f"Python {result['python']}; on the vehicle: tar xzf {result['out']} && sudo imuedge-bundle/install.sh")
+          f"Python {result['python']}; per-sample path: {result['sample_path']}; on the vehicle: tar xzf {result['out']} && "
+          "sudo imuedge-bundle/install.sh")
     return 0
 
 

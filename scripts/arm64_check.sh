@@ -37,6 +37,15 @@ mountpoint -q /proc/sys/fs/binfmt_misc || mount binfmt_misc -t binfmt_misc /proc
 update-binfmts --enable qemu-aarch64 >/dev/null 2>&1 || true
 grep -q enabled /proc/sys/fs/binfmt_misc/qemu-aarch64 2>/dev/null || fail "binfmt handler qemu-aarch64 not enabled"
 
+# the cross compiler that builds the compiled per-sample path into the bundle (runtime/native/sample_path.c)
+if ! command -v aarch64-linux-gnu-gcc >/dev/null; then
+  step "installing gcc-aarch64-linux-gnu (apt)"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get install -y -q gcc-aarch64-linux-gnu >/dev/null 2>&1 \
+    || { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q gcc-aarch64-linux-gnu >/dev/null; } \
+    || fail "apt-get could not install gcc-aarch64-linux-gnu (the cross compiler of the compiled sample path)"
+fi
+
 # --- the arm64 root --------------------------------------------------------------------------------------
 if [ ! -x "$ROOT/usr/bin/python3" ] || [ ! -f "$ROOT/.imuedge-root-ok" ]; then
   step "debootstrap arm64 bookworm into $ROOT ($MIRROR)"
@@ -61,6 +70,7 @@ rm -rf "$OUT" && mkdir -p "$OUT"
 step "building the aarch64 bundle (ugdn_sim_auv + configs/runtime_auv_slcan.yaml)"
 "$PYTHON" -m imuedge.cli bundle --model models/ugdn_sim_auv/onnx --config configs/runtime_auv_slcan.yaml \
   --platform aarch64 --python "$ROOT_PY" --out "$OUT/imuedge-aarch64.tar.gz" | tee "$OUT/bundle.txt"
+grep -q "per-sample path: compiled" "$OUT/bundle.txt" || fail "the bundle has no compiled per-sample path for aarch64 (above)"
 rm -rf "$ROOT/work" "$ROOT/opt/imuedge" && mkdir -p "$ROOT/work"
 tar xzf "$OUT/imuedge-aarch64.tar.gz" -C "$ROOT/work"
 step "offline install in the arm64 root (network namespace with no interfaces: pip cannot reach out)"
@@ -86,14 +96,14 @@ done
 "$PYTHON" scripts/compare_arch_outputs.py "$OUT" | tee "$OUT/compare.txt" || fail "aarch64 and x86_64 outputs differ beyond tolerance"
 
 # --- a short run on the vehicle install, against a replayed recording over slcan on a pty -------------------
-step "imuedge run in the arm64 root against a replayed recording (int8, at 0.5x real time)"
+step "imuedge run in the arm64 root against a replayed recording (int8, the compiled sample path, at 0.5x real time)"
 "$PYTHON" -m imuedge.cli sim generate --preset auv --sequences 2 --test-sequences 1 --minutes 0.6 --seed 7 --out "$ROOT/work/replay" >/dev/null
 in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-slcan &&
   (/opt/imuedge/venv/bin/imuedge sim stream --replay /work/replay/auv_000.imurec.npz --interface slcan-pty \
      --link /tmp/imuedge-slcan --speed 0.5 --linger-s 2 > /work/node.json 2>/work/node.log &) &&
   for i in $(seq 200); do [ -e /tmp/imuedge-slcan ] && break; sleep 0.1; done &&
   /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set estimator.precision=int8 --set stop.idle_exit_s=3 \
-     --set log.can_log=null --set log.recording=/work/run.imurec.npz --set log.mcap=/work/run.mcap \
+     --set sample_path=native --set log.can_log=null --set log.recording=/work/run.imurec.npz --set log.mcap=/work/run.mcap \
      > /work/run.json 2>/work/run.log' \
   || { tail -20 "$ROOT/work/run.log" >&2; fail "imuedge run failed in the arm64 root"; }
 cp "$ROOT/work/run.json" "$OUT/run.aarch64.json"
@@ -104,7 +114,9 @@ h = s["health"]
 print(f"arm64 run: {h['samples_ok']} samples, lost {h['lost_samples']}, outputs sent {h['outputs_sent']}, "
       f"fallback steps {h['fallback_steps']}, deadline misses {h['deadline_miss']}, torch loaded: {s['torch_loaded']}, "
       f"latency p50 {s.get('latency_us', {}).get('p50', float('nan')):.0f} µs (emulated: means nothing for the vehicle)")
+print(f"arm64 run's per-sample path: {s['sample_path']['used']} ({s['sample_path']['why']})")
 assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] > 0 and not s["torch_loaded"], h
+assert s["sample_path"]["used"] == "native", s["sample_path"]
 EOF
 # the MCAP its writer process wrote (mcap and zstandard from the bundle's aarch64 wheels), read by mcap's reader there
 in_root /opt/imuedge/venv/bin/python - /work/run.mcap /work/run.json <<'EOF' | tee "$OUT/mcap.aarch64.txt" \

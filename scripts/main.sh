@@ -7,4 +7,5 @@ cd "$(dirname "$0")/.."
 python3 -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -e ".[train]"
+.venv/bin/imuedge build-native || echo "main.sh: no C compiler: the runtime runs its pure-Python path" >&2
 .venv/bin/imuedge demo --out "${1:-out/demo}"
