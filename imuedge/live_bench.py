@@ -24,15 +24,15 @@ REALTIME_ON = {"cpu": STEP_CORE, "fifo_priority": 50, "busy_poll_us": 150.0}  # 
 
 
 def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, realtime: dict | None = None,
-                  log: dict | None = None) -> dict[str, Any]:
+                  log: dict | None = None, sample_path: str | None = None) -> dict[str, Any]:
     """Node → slcan pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime process.
     ``log``: the runtime's ``log:`` section (default none: the figures come from its summary)."""
     run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, preset, log=log,
-                              node_core=NODE_CORE, runtime_core=STEP_CORE, realtime=realtime)
+                              node_core=NODE_CORE, runtime_core=STEP_CORE, realtime=realtime, sample_path=sample_path)
     summary = run["runtime"]
     health = summary["health"]
     return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": health["samples_ok"],
-            "log": sorted(log or {}),
+            "log": sorted(log or {}), "sample_path": summary.get("sample_path", {}).get("used"),
             "realtime": summary.get("realtime", {}), "cpu_us_per_sample": summary.get("cpu_us_per_sample"),
             "latency_us": summary["latency_us"],
             "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
@@ -73,20 +73,24 @@ def cpu_hog(core: int):
         hog.wait()
 
 
-VARIANTS = ("plain", "realtime", "recording", "recording_mcap", "cpu_hog", "cpu_hog_realtime", "naive_loop")
+VARIANTS = ("plain", "realtime", "recording", "recording_mcap", "cpu_hog", "cpu_hog_realtime", "python_path",
+            "recording_mcap_python_path", "naive_loop")
 
 
 def _variants(tmp: Path, preset: str, names: tuple[str, ...]):
-    """(row label, real-time options, log section, CPU hog on the loop's core) of each named variant: the loop
-    plain, with the real-time options, with the recording alone and with its MCAP (options off: what MCAP costs is
-    the difference of two rows), with a CPU hog on the loop's core (options off and on)."""
+    """(row label, real-time options, log section, CPU hog on the loop's core, sample path) of each named variant: the
+    loop plain, with the real-time options, with the recording alone and with its MCAP (options off: what MCAP costs
+    is the difference of two rows), with a CPU hog on the loop's core (options off and on), and on the pure-Python
+    per-sample path (plain and with recording + MCAP) beside the compiled one the others take where it is built."""
     recording = str(tmp / f"{preset}.imurec.npz")
-    table = {"plain": (preset, None, None, False), "realtime": (f"{preset}_realtime", REALTIME_ON, None, False),
-             "recording": (f"{preset}_recording", None, {"recording": recording}, False),
-             "recording_mcap": (f"{preset}_recording_mcap", None, {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")},
-                                False),
-             "cpu_hog": (f"{preset}_cpu_hog", None, None, True),
-             "cpu_hog_realtime": (f"{preset}_cpu_hog_realtime", REALTIME_ON, None, True)}
+    logs = {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}
+    table = {"plain": (preset, None, None, False, None), "realtime": (f"{preset}_realtime", REALTIME_ON, None, False, None),
+             "recording": (f"{preset}_recording", None, {"recording": recording}, False, None),
+             "recording_mcap": (f"{preset}_recording_mcap", None, logs, False, None),
+             "cpu_hog": (f"{preset}_cpu_hog", None, None, True, None),
+             "cpu_hog_realtime": (f"{preset}_cpu_hog_realtime", REALTIME_ON, None, True, None),
+             "python_path": (f"{preset}_python_path", None, None, False, "python"),
+             "recording_mcap_python_path": (f"{preset}_recording_mcap_python_path", None, logs, False, "python")}
     for name in names:
         if name in table:
             yield table[name]
@@ -118,10 +122,11 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
                 names = (variants or {}).get(preset, ("plain", "realtime"))
                 minutes = auv_runtime_minutes if preset == "auv" and auv_runtime_minutes else runtime_minutes
                 model_dir = models_dir / model / "onnx"
-                for label, realtime, log, hog in _variants(Path(tmp), preset, names):
+                for label, realtime, log, hog, sample_path in _variants(Path(tmp), preset, names):
                     progress(f"bench runtime: {label} ({minutes:g} min of frames in real time)")
                     with cpu_hog(STEP_CORE) if hog else contextlib.nullcontext():
-                        result["runtime"][label] = bench_runtime(model_dir, preset, minutes, Path(tmp), realtime, log)
+                        result["runtime"][label] = bench_runtime(model_dir, preset, minutes, Path(tmp), realtime, log,
+                                                                 sample_path)
                     result["runtime"][label]["cpu_hog_on_loop_core"] = hog
                 if "naive_loop" in names:
                     progress(f"bench runtime: {preset}_naive_loop ({minutes:g} min of frames in real time)")
@@ -150,7 +155,7 @@ def format_bench(result: dict[str, Any]) -> str:
                          f"imuedge run / this: {r['imuedge_over_naive_cpu'] or float('nan'):.2f}x")
             continue
         lat = r["latency_us"]
-        lines.append(f"runtime {preset}: {r['samples']:,} samples, "
+        lines.append(f"runtime {preset} ({r.get('sample_path') or 'unsaid'} sample path): {r['samples']:,} samples, "
                      f"latency p50 {lat['p50']:.0f} p99 {lat['p99']:.0f} max {lat['max']:.0f} µs, "
                      f"deadline misses {r['deadline_miss']}, lost {r['lost_samples']}, CPU {r['cpu_percent_of_one_core']:.1f} % of a core, "
                      f"peak RSS {r['peak_rss_mb']:.0f} MB, torch loaded: {r['torch_loaded']}")
@@ -210,7 +215,8 @@ def format_bench_markdown(result: dict[str, Any]) -> str:
             options = ", ".join(f"{k} {v}" for k, v in (r.get("realtime") or {}).items()) or "off"
             if r.get("cpu_hog_on_loop_core"):
                 options += "; CPU hog on the loop's core"
-            lines.append(f"| {label} ({Path(r['model']).parent.name}, {r['minutes_of_frames']:g} min) | {r['samples']:,} | "
+            path = f", {r['sample_path']} sample path" if r.get("sample_path") else ""
+            lines.append(f"| {label} ({Path(r['model']).parent.name}, {r['minutes_of_frames']:g} min{path}) | {r['samples']:,} | "
                          f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | {r['deadline_miss']} | {r['lost_samples']} | "
                          f"{_cpu(r)} | {r['peak_rss_mb']:.0f} MB | {options} | "
                          + " | ".join(f"{cpu[s]:.1f}" if s in cpu else "–" for s in stages) + " |")

@@ -42,19 +42,22 @@ def _wait_sampling_rss(proc: subprocess.Popen, every_s: float, until: subprocess
 def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, name: str, log: dict | None = None,
                         node_core: int | None = None, runtime_core: int | None = None, node_faults: str | None = None,
                         rss_every_s: float | None = None, sigkill_after_node: bool = False,
-                        realtime: dict | None = None, loop_argv: list[str] | None = None) -> dict[str, Any]:
+                        realtime: dict | None = None, loop_argv: list[str] | None = None,
+                        sample_path: str | None = None) -> dict[str, Any]:
     """``node_source``: ``["--replay", FILE]`` or ``["--preset", "auv", "--minutes", "10"]``. Returns the runtime's
     summary, the node's stats, the runtime's log lines and its CPU from start-up on; with ``rss_every_s`` also
     the runtime's resident set sampled that often (``rss_mb``: [(s, MB)]). ``sigkill_after_node``: once the node
     has sent its last sample the runtime is killed with SIGKILL instead of left to exit (no summary then:
     ``runtime`` is None; what it left on disk is the test). ``loop_argv``: another loop than ``imuedge run`` reads
-    the node (its arguments after the interpreter, ``{link}`` replaced by the pty's path; it prints a JSON summary)."""
+    the node (its arguments after the interpreter, ``{link}`` replaced by the pty's path; it prints a JSON summary).
+    ``sample_path``: the runtime config's (default its own, auto)."""
     link = work / f"slcan_{name}"
     config = work / f"runtime_{name}.yaml"
     config.write_text(json.dumps({
         "model": str(model_dir),
         "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS}},
-        "log": log or {}, "stop": {"idle_exit_s": 3.0}, **({"realtime": realtime} if realtime else {})}, indent=1))
+        "log": log or {}, "stop": {"idle_exit_s": 3.0}, **({"realtime": realtime} if realtime else {}),
+        **({"sample_path": sample_path} if sample_path else {})}, indent=1))
     node = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", *node_source, "--interface", "slcan-pty",
                              "--link", str(link), "--speed", "1", "--linger-s", "1",
                              *(["--faults", node_faults] if node_faults else [])],
