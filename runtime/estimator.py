@@ -87,7 +87,9 @@ class EstimatorState:
 
 
 class Estimator:
-    def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health, stages: StageClock | None = None):
+    def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health, stages: StageClock | None = None,
+                 native_library=None):
+        """``native_library``: the compiled per-sample path (runtime/native/), whose strapdown steps then run in C."""
         self.cfg, self.health = cfg, health
         self.stages = stages or StageClock()
         self.coefficients = c = EstimatorCoefficients.derive(directory, cfg)
@@ -97,12 +99,20 @@ class Estimator:
         self.rest = RestCalibrator(c.rest_window_s, directory.sample_rate_hz, c.rest_calibration)
         self.gaps = GapPolicy(c.max_fill_frames)
         self.attitude = make_attitude_filter(cfg.attitude, c.period_s)
+        self._quat_floats = [1.0, 0.0, 0.0, 0.0]
+        preintegrator = None
+        if native_library is not None:
+            from imuedge.runtime.native import strapdown
+
+            preintegrator = strapdown.NativeWindowPreintegrator(native_library)
+            if cfg.attitude.filter == "integrate":  # Mahony and VQF keep their own code, on the plain list
+                self.attitude = strapdown.NativeIntegrateAttitude(native_library)
+                self._quat_floats = strapdown.Quaternion(1.0, 0.0, 0.0, 0.0)
         manifest = directory.manifest
         self.navigator: Navigator = (DpiNavigator(cfg.initial_position_m, manifest.increment_window_frames, c.period_s,
-                                                  manifest.is_residual)
+                                                  manifest.is_residual, preintegrator)
                                      if manifest.is_dpi else DvlNavigator(cfg.initial_position_m))
         self.outputs = SampleOutputs()  # what the sample in hand produced (reused: no allocation per sample)
-        self._quat_floats = [1.0, 0.0, 0.0, 0.0]
         self.reset()
 
     def reset(self) -> None:

@@ -66,10 +66,12 @@ class DvlNavigator(Navigator):
 
 
 class DpiNavigator(Navigator):
-    def __init__(self, initial_position_m, window_frames: int, period_s: float, residual: bool = False):
+    def __init__(self, initial_position_m, window_frames: int, period_s: float, residual: bool = False,
+                 preintegrator: WindowPreintegrator | None = None):
+        """``preintegrator``: the compiled path's (runtime/native/strapdown.py), else the plain-float one."""
         self.window_frames, self.period_s, self.window_s = window_frames, period_s, window_frames * period_s
         self.residual = residual
-        self.preintegrator = WindowPreintegrator()
+        self.preintegrator = preintegrator or WindowPreintegrator()
         super().__init__(initial_position_m)
 
     def reset(self) -> None:

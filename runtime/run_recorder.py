@@ -37,6 +37,7 @@ from imuedge.core.recording_journal import (
     read_journal_checked,
 )
 from imuedge.runtime.mcap_stream import McapStream
+from imuedge.runtime.sample_output import VALUES as SAMPLE_VALUES
 from imuedge.runtime.sample_output import SampleOutput
 
 _FIELDS = {"sample_index": 1, "gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
@@ -50,6 +51,11 @@ for _name, _width in _FIELDS.items():
     _COLUMN[_name] = slice(_start, _start + _width)
     _start += _width
 ROW_WIDTH = _start
+# SampleOutput.values are the columns after sample_index up to latency_s, in its order; the rest are set one by one
+assert list(_FIELDS)[1:6] == ["gyr_in_rad_s", "acc_in_m_s2", "rate_out_rad_s", "quat_out", "position_out_m"]
+assert list(SAMPLE_VALUES.values()) == [_FIELDS[k] for k in list(_FIELDS)[1:6]]
+_VALUES = slice(_COLUMN["gyr_in_rad_s"].start, _COLUMN["position_out_m"].stop)
+_FLAGS = [_COLUMN[k].start for k in ("sample_index", "latency_s", "sent", "filled_or_catch_up", "fallback")]
 CHUNK_BUFFERS = 4  # one being filled, the rest queued for (or being written by) the writer thread
 # when the disk falls behind by every buffer (an fsync stalled), more are allocated up to this many — about a
 # minute of rows (≤ 6 MB at 500 Hz) — before a chunk is left out and counted: a stall costs memory, not rows
@@ -93,16 +99,11 @@ class RunRecorder:
         if self._row == self.chunk_rows:
             self._hand_over()
         row = self._buffers[self._current][self._row]
-        row[_COLUMN["sample_index"]] = output.sample_index
-        row[_COLUMN["gyr_in_rad_s"]] = output.gyr_in_rad_s
-        row[_COLUMN["acc_in_m_s2"]] = output.acc_in_m_s2
-        row[_COLUMN["rate_out_rad_s"]] = output.rate_rad_s
-        row[_COLUMN["quat_out"]] = output.quat_wxyz
-        row[_COLUMN["position_out_m"]] = output.position_m if output.position_known else np.nan
-        row[_COLUMN["latency_s"]] = np.nan if latency_s is None else latency_s
-        row[_COLUMN["sent"]] = latency_s is not None
-        row[_COLUMN["filled_or_catch_up"]] = output.catching_up
-        row[_COLUMN["fallback"]] = output.fallback
+        row[_VALUES] = output.values  # inputs, rate, attitude and position in one copy (SampleOutput's layout)
+        if not output.position_known:
+            row[_COLUMN["position_out_m"]] = np.nan
+        row[_FLAGS] = (output.sample_index, np.nan if latency_s is None else latency_s, latency_s is not None,
+                       output.catching_up, output.fallback)
         self._row += 1
         self.n += 1
 
@@ -191,7 +192,7 @@ class RunRecorder:
         """Everything recorded so far (written chunks and the chunk in hand): for tests and tools."""
         _, written = read_journal(self.journal_path)
         in_hand = self._buffers[self._current][: self._row]
-        return {k: np.concatenate([v.reshape(len(v), -1), in_hand[:, _COLUMN[k]]]).squeeze(-1) if _FIELDS[k] == 1
+        return {k: np.concatenate([v.reshape(len(v), 1), in_hand[:, _COLUMN[k]]]).squeeze(-1) if _FIELDS[k] == 1
                 else np.concatenate([v, in_hand[:, _COLUMN[k]]]) for k, v in written.items()}
 
 

@@ -11,17 +11,28 @@ from __future__ import annotations
 import numpy as np
 
 
+# The recorded values of one output, in the recording's column order after ``sample_index``
+# (runtime/run_recorder.py): the arrays below are views of one row, so the recorder stores a sample in one copy.
+VALUES = {"gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_rad_s": 3, "quat_wxyz": 4, "position_m": 3}
+VALUES_WIDTH = sum(VALUES.values())
+
+
 class SampleOutput:
-    __slots__ = ("sample_index", "gyr_in_rad_s", "acc_in_m_s2", "rate_rad_s", "quat_wxyz", "position_m",
+    __slots__ = ("sample_index", "values", "gyr_in_rad_s", "acc_in_m_s2", "rate_rad_s", "quat_wxyz", "position_m",
                  "position_known", "fallback", "catching_up")
 
     def __init__(self):
         self.sample_index = 0  # periods since the first sample (lost ones included): the sample's time is index × period
-        self.gyr_in_rad_s = np.zeros(3)  # the sample the model was given (before the rest bias is taken off)
-        self.acc_in_m_s2 = np.zeros(3)
-        self.rate_rad_s = np.zeros(3)  # corrected rate (the calibrated raw gyro on a fallback step and for DPI-LSTM)
-        self.quat_wxyz = np.array([1.0, 0.0, 0.0, 0.0])  # attitude at this sample, body → world
-        self.position_m = np.zeros(3)  # valid only where position_known
+        self.values = np.zeros(VALUES_WIDTH)
+        views, start = {}, 0
+        for name, width in VALUES.items():
+            views[name], start = self.values[start:start + width], start + width
+        self.gyr_in_rad_s = views["gyr_in_rad_s"]  # the sample the model was given (before the rest bias is taken off)
+        self.acc_in_m_s2 = views["acc_in_m_s2"]
+        self.rate_rad_s = views["rate_rad_s"]  # corrected rate (the calibrated raw gyro on a fallback step and for DPI-LSTM)
+        self.quat_wxyz = views["quat_wxyz"]  # attitude at this sample, body → world
+        self.quat_wxyz[0] = 1.0
+        self.position_m = views["position_m"]  # valid only where position_known
         self.position_known = False
         self.fallback = False  # the rate is the calibrated raw gyro, not the model's
         self.catching_up = False  # a held-filled or rest-window sample: recorded, never sent

@@ -31,6 +31,7 @@ from imuedge.runtime.health import Health
 from imuedge.runtime.imu_decoders import ImuSample
 from imuedge.runtime.latency_histogram import LatencyHistogram
 from imuedge.runtime.links import open_link
+from imuedge.runtime.native.selection import choose_sample_path
 from imuedge.runtime.realtime import FrameWaiter, apply_realtime_options
 from imuedge.runtime.run_recorder import RunRecorder
 from imuedge.runtime.runtime_config import RuntimeConfig
@@ -71,8 +72,9 @@ class VehicleLoop:
                          if cfg.log.recording else None)
         self._mcap_error_counted = False
         self.stages = StageClock()
-        self.estimator = Estimator(self.directory, cfg.estimator, self.health, self.stages)
-        self.link = open_link(cfg, self.health, self.period_s)
+        sample_path = choose_sample_path(cfg)  # (library or None, which, why): the link's and the estimator's
+        self.estimator = Estimator(self.directory, cfg.estimator, self.health, self.stages, native_library=sample_path[0])
+        self.link = open_link(cfg, self.health, self.period_s, sample_path)
         self._stop = False
         self._stale = False
         self._busy_poll_s = cfg.realtime.busy_poll_us * 1e-6

@@ -8,12 +8,13 @@ from __future__ import annotations
 from imuedge.runtime.links.base import Link
 
 
-def open_link(cfg, health, period_s: float) -> Link:
+def open_link(cfg, health, period_s: float, sample_path: tuple | None = None) -> Link:
     """The link ``cfg.source.transport`` names (the config loader has checked the name); over slcan with the
-    compiled per-sample path where ``sample_path`` and the library allow (``link.sample_path`` says which ran)."""
+    compiled per-sample path where ``sample_path`` and the library allow (``link.sample_path`` says which ran).
+    ``sample_path``: ``choose_sample_path(cfg)`` made already (the loop's estimator takes the same)."""
     from imuedge.runtime.native.selection import choose_sample_path
 
-    library, used, reason = choose_sample_path(cfg)
+    library, used, reason = sample_path or choose_sample_path(cfg)
     if cfg.source.transport == "can":
         if library is not None:
             from imuedge.runtime.links.native_slcan_link import NativeSlcanLink

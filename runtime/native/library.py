@@ -105,6 +105,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_rx_has_line": ([c_void_p], c_int), "ie_rx_clear": ([c_void_p], None), "ie_rx_next": ([c_void_p], c_int),
         "ie_encode_outputs": ([c_void_p, c_int, *[c_double] * 7, c_int, *[c_double] * 3], c_int),
         "ie_integrate_attitude": ([double_p, c_double, c_double, c_double, c_double], None),
+        "ie_preintegrate": ([double_p, double_p, double_p, *[c_double] * 7], None),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)

@@ -391,3 +391,27 @@ IE_API void ie_integrate_attitude(double *q, double wx, double wy, double wz, do
     double norm = sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
     q[0] = nw / norm, q[1] = nx / norm, q[2] = ny / norm, q[3] = nz / norm;
 }
+
+/* R(q)·v for a unit quaternion q = [w, x, y, z]: v + w·t + u × t with t = 2·u × v */
+static void rotate(const double *q, double vx, double vy, double vz, double *out) {
+    double w = q[0], x = q[1], y = q[2], z = q[3];
+    double tx = 2.0 * (y * vz - z * vy), ty = 2.0 * (z * vx - x * vz), tz = 2.0 * (x * vy - y * vx);
+    out[0] = vx + w * tx + (y * tz - z * ty);
+    out[1] = vy + w * ty + (z * tx - x * tz);
+    out[2] = vz + w * tz + (x * ty - y * tx);
+}
+
+/* WindowPreintegrator.add (core/window_increments.py): one sample held over dt_s, body frame at the window's start */
+IE_API void ie_preintegrate(double *dq, double *dv, double *dp, double wx, double wy, double wz, double ax, double ay,
+                            double az, double dt_s) {
+    double f[3];
+    rotate(dq, ax, ay, az, f);
+    double half_dt2 = 0.5 * dt_s * dt_s;
+    dp[0] += dv[0] * dt_s + f[0] * half_dt2;
+    dp[1] += dv[1] * dt_s + f[1] * half_dt2;
+    dp[2] += dv[2] * dt_s + f[2] * half_dt2;
+    dv[0] += f[0] * dt_s;
+    dv[1] += f[1] * dt_s;
+    dv[2] += f[2] * dt_s;
+    ie_integrate_attitude(dq, wx, wy, wz, dt_s);
+}
