@@ -116,14 +116,15 @@ class CanLink(Link):
         position_m = self._position_to_send(output)
         self._send(self.codec.output_payloads(counter, output.rate_rad_s, output.quat_wxyz, position_m))
 
-    def _position_to_send(self, output):
-        """The output's position, or None; one beyond the frame's range is sent at the limit, counted."""
-        position_m = output.position_or_none
-        if position_m is not None:
-            low, high = self.codec.position_range_m
-            p0, p1, p2 = position_m
-            if not (low <= p0 <= high and low <= p1 <= high and low <= p2 <= high):
-                self.health.fault("position_clipped", detail=lambda: f"{list(position_m)} m beyond the frame's ±{high:g} m")
+    def _position_to_send(self, output) -> list[float] | None:
+        """The output's position (Python floats), or None; one beyond the frame's range is sent at the limit, counted."""
+        if not output.position_known:
+            return None
+        position_m = output.position_m.tolist()
+        low, high = self.codec.position_range_m
+        p0, p1, p2 = position_m
+        if not (low <= p0 <= high and low <= p1 <= high and low <= p2 <= high):
+            self.health.fault("position_clipped", detail=lambda: f"{position_m} m beyond the frame's ±{high:g} m")
         return position_m
 
     def send_health(self, health) -> None:

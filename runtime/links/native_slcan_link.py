@@ -136,8 +136,7 @@ class NativeSlcanLink(CanLink):
     # --- send ---------------------------------------------------------------------------------------------
     def send_output(self, counter: int, sample_time_s: float, output) -> None:
         position_m = self._position_to_send(output)
-        lines = self.path.encode_outputs(counter, output.rate_rad_s.tolist(), output.quat_wxyz.tolist(),
-                                         None if position_m is None else position_m.tolist())
+        lines = self.path.encode_outputs(counter, output.rate_rad_s.tolist(), output.quat_wxyz.tolist(), position_m)
         if not self.connected:
             return
         try:
