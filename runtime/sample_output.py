@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 # The recorded values of one output, in the recording's column order after ``sample_index``
 # (runtime/run_recorder.py): the arrays below are views of one row, so the recorder stores a sample in one copy.
 VALUES = {"gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_rad_s": 3, "quat_wxyz": 4, "position_m": 3}
