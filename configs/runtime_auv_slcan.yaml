@@ -19,7 +19,10 @@ estimator:
                                 # (APE 9.9 m against 14.3 m through VQF, README); a filter bounds inclination.
 outputs: {send: true, health_rate_hz: 10}
 log:
-  can_log: out/runtime_auv.blf  # replay with `python -m can.player out/runtime_auv.blf`
+  # every frame in and out through python-can's writer (replay: `python -m can.player out/runtime_auv.blf`); it
+  # runs the pure-Python per-sample path (python-can's writer takes a message object per frame)
+  # can_log: out/runtime_auv.blf
   recording: out/runtime_auv.imurec.npz
   mcap: out/runtime_auv.mcap  # open in Foxglove or PlotJuggler
 stale_after_s: 0.1
+sample_path: auto               # the compiled per-sample path where built and covering the source; or native, python

@@ -86,6 +86,10 @@ class CanLink(Link):
             msg = self.bus.recv(timeout_s)
         except KNOWN_FAILURES as exc:
             raise TransportError(str(exc)) from exc
+        return self._not_an_error_frame(msg)
+
+    def _not_an_error_frame(self, msg):
+        """``msg``, or None for an error frame (counted as a bus error)."""
         if msg is not None and msg.is_error_frame:
             self.health.fault("bus_error", detail="error frame")
             return None

@@ -90,10 +90,7 @@ class NativeSlcanLink(CanLink):
             msg, _ = slcanBus._recv_internal(bus, 0)
         except KNOWN_FAILURES as exc:
             raise TransportError(str(exc)) from exc
-        if msg is not None and msg.is_error_frame:
-            self.health.fault("bus_error", detail="error frame")
-            return None
-        return msg
+        return self._not_an_error_frame(msg)
 
     # --- decode -------------------------------------------------------------------------------------------
     def _count_frames_in(self) -> None:
