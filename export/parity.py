@@ -155,6 +155,18 @@ def dpi_position_rmse_m(recording: Recording, given: ModelInput, outputs: dict[s
     return position_metrics_m(p, recording.pos_ref_m[ends], mask)["rmse"]
 
 
+def downstream_metric(is_dpi: bool, window_frames: int, recording: Recording, given: ModelInput,
+                      outputs: dict[str, np.ndarray]) -> float:
+    """What a step's outputs are scored by downstream: DPI-LSTM's position RMSE (m), a gyro model's AOE (°)."""
+    if is_dpi:
+        return dpi_position_rmse_m(recording, given, outputs, window_frames)
+    return gyro_aoe_deg(recording, outputs["gyr_corrected_rad_s"])
+
+
+def downstream_metric_name(is_dpi: bool) -> str:
+    return "position_rmse_m" if is_dpi else "aoe_deg"
+
+
 def _recording_parity(model, checkpoint: CheckpointDescription, directory, sessions, recording: Recording) -> dict[str, Any]:
     conventions = directory.manifest.input_conventions
     given = model_input(recording, conventions.rest_calibration, conventions.rest_window_s)
@@ -165,10 +177,9 @@ def _recording_parity(model, checkpoint: CheckpointDescription, directory, sessi
                           else stream_through(session, directory.manifest, imu, chunk).outputs)
     warmup = directory.manifest.warmup_frames
     errors = {label: output_errors(out, outputs[REFERENCE], warmup) for label, out in outputs.items() if label != REFERENCE}
-    if checkpoint.kind is ModelKind.DPI_LSTM:
-        metric = {label: dpi_position_rmse_m(recording, given, out, model.window_frames) for label, out in outputs.items()}
-    else:
-        metric = {label: gyro_aoe_deg(recording, out["gyr_corrected_rad_s"]) for label, out in outputs.items()}
+    is_dpi = checkpoint.kind is ModelKind.DPI_LSTM
+    metric = {label: downstream_metric(is_dpi, getattr(model, "window_frames", 0), recording, given, out)
+              for label, out in outputs.items()}
     return {"recording": recording.name, "frames": recording.n_samples - warmup, "errors": errors, "metric": metric}
 
 
@@ -208,7 +219,7 @@ def parity_report(model_dir: str | Path, data: str | Path, split: str = "test", 
         if progress:
             progress(r.name, n)
         rows.append(_recording_parity(model, checkpoint, directory, sessions, r.head(n - n % whole)))
-    metric_name = "position_rmse_m" if checkpoint.kind is ModelKind.DPI_LSTM else "aoe_deg"
+    metric_name = downstream_metric_name(checkpoint.kind is ModelKind.DPI_LSTM)
     result = _aggregate(rows, list(variants), metric_name)
     result.update({"model_dir": str(model_dir), "source_checkpoint": str(checkpoint_path), "data": str(data),
                    "split": split, "metric": metric_name, "recordings": rows,

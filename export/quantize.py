@@ -82,7 +82,7 @@ def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
 
 def _metric_of(directory: ModelDirectory, tests: list[tuple[Recording, ModelInput]]):
     """(metric name, file → mean downstream metric over ``tests`` streamed through that T = 1 step file)."""
-    from imuedge.export.parity import dpi_position_rmse_m, gyro_aoe_deg
+    from imuedge.export.parity import downstream_metric, downstream_metric_name
 
     manifest = directory.manifest
 
@@ -91,10 +91,9 @@ def _metric_of(directory: ModelDirectory, tests: list[tuple[Recording, ModelInpu
         values = []
         for recording, given in tests:
             outputs = stream_through(session, manifest, given.imu.astype(np.float32), 1).outputs
-            values.append(dpi_position_rmse_m(recording, given, outputs, manifest.increment_window_frames) if manifest.is_dpi
-                          else gyro_aoe_deg(recording, outputs["gyr_corrected_rad_s"]))
+            values.append(downstream_metric(manifest.is_dpi, manifest.increment_window_frames, recording, given, outputs))
         return float(np.mean(values))
-    return ("position_rmse_m" if manifest.is_dpi else "aoe_deg"), metric
+    return downstream_metric_name(manifest.is_dpi), metric
 
 
 def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test_data: str | Path,

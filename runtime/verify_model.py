@@ -27,12 +27,12 @@ from imuedge.core.stateful_step import stream_through
 _PRECISION = {FileRole.STREAMING_STEP: "float", FileRole.STREAMING_STEP_INT8: "int8"}
 
 
-def _stream_timed(directory: ModelDirectory, name: str, imu: np.ndarray, chunk: int
-                  ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """({output: [frames, width]}, µs per call) for ``imu`` streamed through one step file, state carried."""
+def _stream(directory: ModelDirectory, name: str, imu: np.ndarray, chunk: int, timed: bool
+            ) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    """({output: [frames, width]}, µs per call or None) for ``imu`` streamed through one step file, state carried."""
     path = directory.path / name
-    streamed = stream_through(open_session(path), directory.manifest, imu, chunk, timed=True, where=str(path))
-    return streamed.outputs, streamed.call_us
+    streamed = stream_through(open_session(path), directory.manifest, imu, chunk, timed=timed, where=str(path))
+    return streamed.outputs, streamed.call_us if timed else None
 
 
 def _tolerances(name: str, role: FileRole, record: dict[str, Any], outputs: list[str]) -> dict[str, float]:
@@ -45,21 +45,23 @@ def _tolerances(name: str, role: FileRole, record: dict[str, Any], outputs: list
     return {o: float(recorded[o]) for o in outputs}
 
 
-def _check_file(directory: ModelDirectory, name: str, golden) -> dict[str, Any]:
-    """One step file streamed through the golden frames and compared with PyTorch's outputs (after warm-up)."""
+def _check_file(directory: ModelDirectory, name: str, golden, timed: bool = True) -> dict[str, Any]:
+    """One step file streamed through the golden frames and compared with PyTorch's outputs (after warm-up);
+    ``timed``: each call's time too (verify's figures; the runtime's start check has no use for them)."""
     imu, reference, record = golden
     entry = directory.manifest.files[name]
     warmup = directory.manifest.warmup_frames
     tolerance = _tolerances(name, entry.role, record, directory.manifest.output_names)
-    outputs, call_us = _stream_timed(directory, name, imu, entry.chunk_frames)
+    outputs, call_us = _stream(directory, name, imu, entry.chunk_frames, timed)
     errors = {o: float(np.max(np.abs(v[warmup:].astype(np.float64) - reference[o][warmup:len(v)])))
               for o, v in outputs.items()}
     failed = [o for o, e in errors.items() if not e <= tolerance[o]]  # NaN fails
-    return {"file": name, "precision": _PRECISION[entry.role], "chunk_frames": entry.chunk_frames,
-            "frames": len(next(iter(outputs.values()))) - warmup, "max_abs_error": errors,
-            "tolerance": tolerance, "passed": not failed, "failed_outputs": failed,
-            "call_p50_us": float(np.percentile(call_us, 50)), "call_p99_us": float(np.percentile(call_us, 99)),
-            "outputs": outputs}
+    row = {"file": name, "precision": _PRECISION[entry.role], "chunk_frames": entry.chunk_frames,
+           "frames": len(next(iter(outputs.values()))) - warmup, "max_abs_error": errors,
+           "tolerance": tolerance, "passed": not failed, "failed_outputs": failed, "outputs": outputs}
+    if call_us is not None:
+        row.update(call_p50_us=float(np.percentile(call_us, 50)), call_p99_us=float(np.percentile(call_us, 99)))
+    return row
 
 
 def _read_golden_or_refuse(directory: ModelDirectory):
@@ -106,7 +108,7 @@ def check_step_files_at_start(directory: ModelDirectory, precision: str) -> list
     rows = []
     for name, entry in directory.manifest.files.items():
         if entry.role is role:
-            row = _check_file(directory, name, prefix)
+            row = _check_file(directory, name, prefix, timed=False)
             row.pop("outputs")
             if not row["passed"]:
                 worst = max(row["failed_outputs"], key=lambda o: row["max_abs_error"][o] / row["tolerance"][o])
