@@ -61,6 +61,11 @@ def j1939_axis_names() -> tuple[list[str], list[str]]:
             [s.name for s in db.get_message_by_name("J1939_ACCS").signals])
 
 
+def bad_dlc_message(name: str, frame_id: int, dlc: int, expected: int) -> str:
+    """A frame of a known id with the wrong length, in words (the decoders' bad_dlc detail)."""
+    return f"{name} (0x{frame_id:X}): DLC {dlc}, expected {expected}"
+
+
 def _floats(values) -> list[float]:
     """Python floats of a numpy array (one C call) or a sequence: min/max on numpy scalars cost 1 µs each."""
     return values.tolist() if hasattr(values, "tolist") else [float(v) for v in values]
@@ -195,7 +200,7 @@ class CanCodec:
         """Signals of a frame of known kind; ProtocolError on a wrong length."""
         packer = self._unpack[kind]
         if msg.dlc != packer.length or len(msg.data) != packer.length:
-            raise ProtocolError(f"{packer.name} (0x{msg.arbitration_id:X}): DLC {msg.dlc}, expected {packer.length}")
+            raise ProtocolError(bad_dlc_message(packer.name, msg.arbitration_id, msg.dlc, packer.length))
         return packer.decode(msg.data)
 
     def decode_output(self, msg: can.Message) -> tuple[str, dict[str, float]]:

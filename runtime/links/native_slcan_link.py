@@ -14,6 +14,7 @@ import time
 from can.interfaces.slcan import slcanBus
 
 from imuedge.core.errors import TransportError
+from imuedge.core.protocol.can_frames import bad_dlc_message
 from imuedge.runtime.links.base import SEND_TIMEOUT_S
 from imuedge.runtime.links.can_link import KNOWN_FAILURES, CanLink
 from imuedge.runtime.native import can_sample_path as native
@@ -103,8 +104,7 @@ class NativeSlcanLink(CanLink):
         if type(item) is not int:  # a frame python-can parsed: the Python decoder's
             return self.decoder.on_frame(item, arrival_s)
         event = self._event
-        self.health.event("frames_in", event.frames_in)
-        event.frames_in = 0
+        self._count_frames_in()
         if item == _SAMPLE:
             # sequenced by the wall clock at decode, as FastSlcanBus stamps each message (time.time())
             return self.decoder.take_paired(event.counter, event.clock_s, time.time(), event.saturated,
@@ -124,7 +124,7 @@ class NativeSlcanLink(CanLink):
             self.health.fault("unknown_id", detail=f"0x{event.frame_id:X}")
         elif code == native.BAD_DLC:
             name, length = self._decoded[event.frame_id]
-            self.health.fault("bad_dlc", detail=f"{name} (0x{event.frame_id:X}): DLC {event.dlc}, expected {length}")
+            self.health.fault("bad_dlc", detail=bad_dlc_message(name, event.frame_id, event.dlc, length))
         elif code == native.MISSING_ACCEL:
             self.health.fault("missing_half", detail=f"no IMU_ACCEL for counter {event.counter}")
         else:
