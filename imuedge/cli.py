@@ -18,6 +18,7 @@ int8, with parity against PyTorch), and run it on the vehicle over CAN or MAVLin
 COMMON_FLOWS = """common flows:
   see it work          imuedge demo --out out/demo
   train and choose     imuedge train --config C.yaml;  imuedge cv --config C.yaml --out out/cv
+  compare settings     imuedge sweep --config C.yaml --grid optim.lr=1e-3,3e-3 --out out/sweep [--backend ray]
   ship a model         imuedge export --model M --cv out/cv/cv.json --out M/onnx;  imuedge quantize --model M/onnx ...
   deploy               imuedge bundle --model M/onnx --config configs/runtime_*.yaml --platform aarch64 --out x.tar.gz
   on the vehicle       imuedge verify --model DIR;  imuedge run --config runtime.yaml
@@ -172,19 +173,38 @@ def _cmd_sim_allan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _declare_cv(subcommands) -> None:
-    p = subcommands.add_parser("cv", help="cross-validate a gyro training config: leave one bias cluster / recording out")
+def _add_cv_arguments(p) -> None:
+    """What ``imuedge cv`` and ``imuedge sweep`` share: the folds, the seeds, the output, where the tasks run."""
     p.add_argument("--config", required=True)
     p.add_argument("--folds", default="bias-clusters", choices=["bias-clusters", "recordings"],
                    help="bias-clusters: BROAD's power-ups (start-up rest bias); recordings: one recording each (TUM-VI rooms)")
     p.add_argument("--seeds", type=NON_NEGATIVE_INT, nargs="+", default=[0, 1, 2])
     p.add_argument("--max-folds", type=POSITIVE_INT, default=None, help="only the first N folds (smoke runs)")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
-    p.add_argument("--out", required=True, help="folder for the fold models and cv.json (a rerun resumes there)")
-    p.add_argument("--workers", type=POSITIVE_INT, default=1, help="tasks (fold × seed) run at once, in worker processes")
+    p.add_argument("--out", required=True, help="folder for the task results and models (a rerun resumes there; "
+                   "with --backend ray a folder every node sees, as the data path)")
+    p.add_argument("--backend", default="local", choices=["local", "ray"],
+                   help="local: this process or worker processes here; ray: tasks on a Ray cluster (pip install \".[cluster]\")")
+    p.add_argument("--workers", type=POSITIVE_INT, default=1,
+                   help="tasks run at once on this machine (local: worker processes; ray without --address: the CPUs of "
+                        "the Ray instance started for the run)")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="with --backend ray: a running cluster's address (HOST:PORT, or auto for one started here with "
+                        "`ray start --head`)")
     p.add_argument("--threads-per-task", type=POSITIVE_INT, default=1,
-                   help="training threads of each task (default 1: the same results however many workers run)")
+                   help="training threads of each task (default 1: the same results whatever runs them)")
     p.add_argument("--json", action="store_true")
+
+
+def _execution(args: argparse.Namespace):
+    from imuedge.train.cross_validation import Execution
+
+    return Execution(args.backend, args.workers, args.address, args.threads_per_task)
+
+
+def _declare_cv(subcommands) -> None:
+    p = subcommands.add_parser("cv", help="cross-validate a gyro training config: leave one bias cluster / recording out")
+    _add_cv_arguments(p)
     p.set_defaults(func=_cmd_cv)
 
 
@@ -200,8 +220,31 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     if args.max_folds:
         folds = folds[: args.max_folds]
     result = cross_validate(cfg, folds, args.seeds, args.out, progress=lambda t: print(t, file=sys.stderr, flush=True),
-                            workers=args.workers, threads_per_task=args.threads_per_task)
+                            execution=_execution(args))
     print(json.dumps(result, indent=1) if args.json else format_cv(result))
+    return 0
+
+
+def _declare_sweep(subcommands) -> None:
+    p = subcommands.add_parser("sweep", help="compare training settings (a grid or a random draw of it), each by the "
+                                             "same cross-validation as imuedge cv; best first")
+    _add_cv_arguments(p)
+    p.add_argument("--grid", action="append", required=True, metavar="SECTION.KEY=V1,V2",
+                   help="values of one setting (repeatable: every combination)")
+    p.add_argument("--samples", type=POSITIVE_INT, default=None, help="random search: this many combinations of the grid")
+    p.add_argument("--sample-seed", type=NON_NEGATIVE_INT, default=0)
+    p.add_argument("--rank-by", default=None, metavar="PIPELINE",
+                   help="the row that orders the settings (default: each setting's best model row, e.g. model+vqf)")
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from imuedge.train.sweep import format_sweep, parse_grid, sweep
+
+    result = sweep(args.config, args.set or [], parse_grid(args.grid), args.folds, args.seeds, args.out, _execution(args),
+                   max_folds=args.max_folds, samples=args.samples, sample_seed=args.sample_seed, rank_by=args.rank_by,
+                   progress=lambda t: print(t, file=sys.stderr, flush=True))
+    print(json.dumps(result, indent=1) if args.json else format_sweep(result))
     return 0
 
 
@@ -623,6 +666,7 @@ def build_parser() -> argparse.ArgumentParser:
     _declare_baselines(sub)
     _declare_train(sub)
     _declare_cv(sub)
+    _declare_sweep(sub)
     _declare_eval(sub)
     _declare_export(sub)
     _declare_verify(sub)

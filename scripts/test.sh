@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e ".[train,dev]"
+.venv/bin/python -m pip install --quiet -e ".[train,dev,cluster]"
 # the compiled per-sample path (a C compiler; without one the runtime runs its pure-Python path, and says so)
 .venv/bin/imuedge build-native || echo "test.sh: no compiled per-sample path; its tests skip" >&2
 .venv/bin/ruff check .   # lint (pyproject [tool.ruff]) before the tests

@@ -2,6 +2,7 @@
 fold from scratch and prints the table (model, model through the filter, Ĉω only, classical rows)."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -66,13 +67,13 @@ def _tiny_cv_config(data_dir, kind: str = "gyro_calibration"):
 
 @pytest.mark.slow
 def test_worker_processes_give_the_serial_metrics_and_a_rerun_resumes_only_what_is_missing(miscalibrated_gyro_dir, tmp_path):
-    from imuedge.train.cross_validation import cross_validate, make_folds
+    from imuedge.train.cross_validation import Execution, cross_validate, make_folds
 
     cfg = _tiny_cv_config(miscalibrated_gyro_dir, "ugdn")
     folds = make_folds("recordings", cfg.data.path, cfg.data.rest_window_s)[:2]
     serial = cross_validate(cfg, folds, [0, 1], tmp_path / "serial", progress=lambda _: None)
     lines = []
-    parallel = cross_validate(cfg, folds, [0, 1], tmp_path / "workers", progress=lines.append, workers=2)
+    parallel = cross_validate(cfg, folds, [0, 1], tmp_path / "workers", progress=lines.append, execution=Execution(workers=2))
     for a, b in zip(serial["runs"], parallel["runs"]):  # same order, same numbers, whatever ran them
         assert (a["fold"], a["seed"]) == (b["fold"], b["seed"])
         assert a["total_deg"].keys() == b["total_deg"].keys()
@@ -106,3 +107,52 @@ def test_a_task_that_fails_is_reported_with_its_error_and_the_rest_still_summari
     assert result["summary"]["rest_calibrated"]["runs"] == 1
     assert "FAILED 9_missing seed 0" in format_cv(result)
     assert isinstance(bad, Fold)
+
+
+def _spawned_worker_pids() -> list[int]:
+    """This process's children that are multiprocessing workers (spawned: their command line says spawn_main)."""
+    from pathlib import Path
+
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            if parent == os.getpid() and b"spawn_main" in (stat.parent / "cmdline").read_bytes():
+                pids.append(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return pids
+
+
+@pytest.mark.slow
+def test_a_worker_process_killed_mid_task_is_run_again_and_gives_the_serial_metrics(miscalibrated_gyro_dir, tmp_path):
+    import signal
+    import threading
+    import time
+
+    from imuedge.train.cross_validation import Execution, cross_validate, make_folds
+
+    cfg = _tiny_cv_config(miscalibrated_gyro_dir)
+    folds = make_folds("recordings", cfg.data.path, cfg.data.rest_window_s)[:2]
+    serial = cross_validate(cfg, folds, [0], tmp_path / "serial", progress=lambda _: None)
+    killed, done = [], threading.Event()
+
+    def kill_a_worker_once_a_task_has_started():
+        deadline = time.monotonic() + 120
+        while not done.is_set() and time.monotonic() < deadline:
+            if list((tmp_path / "workers").glob("*/seed0")) and (pids := _spawned_worker_pids()):
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+                return
+            time.sleep(0.02)
+
+    killer = threading.Thread(target=kill_a_worker_once_a_task_has_started)
+    killer.start()
+    try:
+        result = cross_validate(cfg, folds, [0], tmp_path / "workers", progress=lambda _: None,
+                                execution=Execution(workers=2))
+    finally:
+        done.set()
+        killer.join()
+    assert len(killed) == 1 and result["failed"] == []
+    assert result["summary"] == serial["summary"]

@@ -7,10 +7,11 @@ stopping never sees the fold's test. Per fold and seed: the model alone, the mod
 attitude filter, its learned calibration Ĉω alone through the filter, and the classical rows on the same
 recordings, all from ``imuedge eval``'s code; then the mean and spread over folds and seeds.
 
-Each (fold, seed) is a task: run in this process or in worker processes (``--workers``, one training thread
-each, so results do not depend on how many run at once), its ``result.json`` written atomically when it ends,
-so a rerun on the same output folder runs only what has no result yet. A task that raises is reported in
-the table as failed, with its error; the summary is over the tasks that finished.
+Each (fold, seed) is a task: run in this process, in worker processes or on a Ray cluster
+(``task_backends``; one training thread each, so results do not depend on what runs them), its
+``result.json`` written atomically when it ends, so a rerun on the same output folder runs only what has no
+result yet. A task that fails twice is reported in the table as failed, with its error; the summary is over
+the tasks that finished.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import check_rest
 from imuedge.train.config_schema import GyroTrainConfig
 from imuedge.train.datasets.load import iter_recordings
+from imuedge.train.task_backends import execute_tasks
 
 RESULT_FILE = "result.json"  # per task, written last: its presence means the task is done
 CLUSTER_DISTANCE_RAD_S = np.deg2rad(0.08)  # BROAD's power-ups differ by ≥ 0.15 °/s, trials of one by ≤ 0.05 °/s
@@ -125,20 +127,20 @@ def run_task(task: CvTask) -> dict[str, Any]:
     return result
 
 
-def _run_task_safely(task: CvTask) -> dict[str, Any]:
-    """run_task, with an exception turned into a failed row (a worker never takes the whole run down)."""
-    try:
-        return run_task(task)
-    except Exception as exc:  # noqa: BLE001 — reported in the table as failed, with its error
-        return {"fold": task.fold.name, "seed": task.seed, "failed": f"{type(exc).__name__}: {exc}", METRIC: {}}
+def failed_row(task: CvTask, error: str) -> dict[str, Any]:
+    """The row of a task that failed: in the table with its error, out of the summary."""
+    return {"fold": task.fold.name, "seed": task.seed, "failed": error, METRIC: {}}
 
 
 def make_tasks(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: Path, threads_per_task: int) -> list[CvTask]:
+    """One task per (fold, seed). Paths are made absolute: a worker's working directory is not the caller's
+    (a Ray worker starts where its node was started)."""
+    cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, path=str(Path(cfg.data.path).resolve())))
     all_names = [r.name for r in iter_recordings(cfg.data.path)]
     tasks = []
     for fold in folds:
         for seed in seeds:
-            model_dir = out_dir / fold.name / f"seed{seed}"
+            model_dir = Path(out_dir).resolve() / fold.name / f"seed{seed}"
             fold_cfg = dataclasses.replace(_fold_config(cfg, fold, all_names, seed, model_dir), threads=threads_per_task)
             tasks.append(CvTask(fold_cfg, fold, seed, str(model_dir)))
     return tasks
@@ -152,51 +154,59 @@ def _finished(task: CvTask) -> dict[str, Any] | None:
     return result if result.get("fold") == task.fold.name and result.get("seed") == task.seed else None
 
 
-def cross_validate(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: str | Path,
-                   progress=print, workers: int = 1, threads_per_task: int = 1) -> dict[str, Any]:
-    """Every (fold, seed) trained and scored — in ``workers`` processes, ``threads_per_task`` training threads
-    each — skipping those with a result already under ``out_dir``; then the summary, written as cv.json."""
-    out_dir = Path(out_dir)
-    tasks = make_tasks(cfg, folds, seeds, out_dir, threads_per_task)
-    done = {t.label: r for t in tasks if (r := _finished(t)) is not None}
-    todo = [t for t in tasks if t.label not in done]
-    if done:
-        progress(f"resuming: {len(done)} of {len(tasks)} tasks already have a result under {out_dir}")
+@dataclasses.dataclass(frozen=True)
+class Execution:
+    """Where and how the tasks run (``imuedge cv`` / ``imuedge sweep``'s --backend, --workers, --address)."""
+
+    backend: str = "local"
+    workers: int = 1
+    address: str | None = None
+    threads_per_task: int = 1
+
+
+def run_tasks(tasks: list[CvTask], execution: Execution, progress=print, names: list[str] | None = None) -> list[dict[str, Any]]:
+    """Every task's result, in the tasks' order: read back where ``result.json`` exists, run otherwise (one
+    progress line per finished task, with an estimate of what is left). ``names``: what each progress line
+    calls its task (default: fold and seed)."""
+    names = names or [t.label for t in tasks]
+    results: list[dict[str, Any] | None] = [_finished(t) for t in tasks]
+    todo = [i for i, r in enumerate(results) if r is None]
+    if len(todo) < len(tasks):
+        progress(f"resuming: {len(tasks) - len(todo)} of {len(tasks)} tasks already have a result")
     started = time.perf_counter()
-    for count, result in enumerate(_execute(todo, workers), 1):
-        done[f"{result['fold']} seed {result['seed']}"] = result
-        elapsed = time.perf_counter() - started
-        left_s = elapsed / count * (len(todo) - count)
-        what = (f"FAILED {result['failed']}" if "failed" in result else
-                ", ".join(f"{k} {v:.2f}" for k, v in result[METRIC].items()) + f" ({result['train_s']:.0f} s training)")
-        progress(f"[{len(done)}/{len(tasks)}] {result['fold']} seed {result['seed']}: {what}; about {left_s / 60:.0f} min left")
-    runs = [done[t.label] for t in tasks]
-    result = {"config": cfg.name, "model_kind": cfg.model.kind, "metric": METRIC,
-              "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds, "runs": runs,
-              "failed": [{"fold": r["fold"], "seed": r["seed"], "error": r["failed"]} for r in runs if "failed" in r],
-              "summary": summarize([r for r in runs if "failed" not in r])}
+    finished_count = len(tasks) - len(todo)
+    for count, (j, result) in enumerate(execute_tasks([tasks[i] for i in todo], run_task, failed_row, execution.backend,
+                                                      execution.workers, execution.address, execution.threads_per_task), 1):
+        i = todo[j]
+        results[i] = result
+        finished_count += 1
+        left_s = (time.perf_counter() - started) / count * (len(todo) - count)
+        progress(f"[{finished_count}/{len(tasks)}] {names[i]}: {_outcome(result)}; about {left_s / 60:.0f} min left")
+    return results  # type: ignore[return-value]  — every slot is filled: execute_tasks yields each task once
+
+
+def _outcome(result: dict[str, Any]) -> str:
+    if "failed" in result:
+        return f"FAILED {result['failed']}"
+    return ", ".join(f"{k} {v:.2f}" for k, v in result[METRIC].items()) + f" ({result['train_s']:.0f} s training)"
+
+
+def cv_result(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], runs: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"config": cfg.name, "model_kind": cfg.model.kind, "metric": METRIC,
+            "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds, "runs": runs,
+            "failed": [{"fold": r["fold"], "seed": r["seed"], "error": r["failed"]} for r in runs if "failed" in r],
+            "summary": summarize([r for r in runs if "failed" not in r])}
+
+
+def cross_validate(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: str | Path,
+                   progress=print, execution: Execution = Execution()) -> dict[str, Any]:
+    """Every (fold, seed) trained and scored where ``execution`` says, skipping those with a result already
+    under ``out_dir``; then the summary, written as cv.json."""
+    out_dir = Path(out_dir)
+    tasks = make_tasks(cfg, folds, seeds, out_dir, execution.threads_per_task)
+    result = cv_result(cfg, folds, seeds, run_tasks(tasks, execution, progress))
     write_text_atomic(out_dir / "cv.json", json.dumps(result, indent=1))
     return result
-
-
-def _execute(tasks: list[CvTask], workers: int):
-    """Results as tasks finish: in this process (``workers`` = 1) or in worker processes (spawned: a forked
-    child of a process that has started torch's threads can deadlock)."""
-    if workers <= 1 or len(tasks) <= 1:
-        yield from map(_run_task_safely, tasks)
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_run_task_safely, t): t for t in tasks}
-        for future in as_completed(futures):
-            try:
-                yield future.result()
-            except Exception as exc:  # noqa: BLE001 — a worker killed (out of memory, a signal): its tasks failed
-                task = futures[future]
-                yield {"fold": task.fold.name, "seed": task.seed, "failed": f"worker died: {type(exc).__name__}: {exc}",
-                       METRIC: {}}
 
 
 def _generic(method: str, kind: str) -> str:

@@ -1,0 +1,118 @@
+"""Where cross-validation tasks run: in this process, in worker processes on this machine, or on a Ray cluster.
+
+Every backend takes the same tasks and yields ``(index, result)`` as each finishes, in whatever order they end.
+A task's result is what ``run_task`` returned, or a failed row with its error: a task is tried at most twice
+(a raised error or a dead worker process), then reported, never silently missing. Tasks share the data path
+and the output folder through the filesystem (a shared filesystem on a cluster); they send back only their
+small result dictionary.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from imuedge.core.errors import ConfigError
+
+BACKENDS = ("local", "ray")
+ATTEMPTS = 2  # the first try and one retry, in every backend (Ray: max_retries=1)
+
+TaskResult = dict[str, Any]
+
+
+def execute_tasks(tasks: Sequence[Any], run: Callable[[Any], TaskResult], failed_row: Callable[[Any, str], TaskResult],
+                  backend: str = "local", workers: int = 1, address: str | None = None,
+                  cpus_per_task: int = 1) -> Iterator[tuple[int, TaskResult]]:
+    """``(index, result)`` per task as it finishes. ``run`` must be importable by name (worker processes and
+    Ray workers import it); ``failed_row(task, error)`` is the row of a task that failed twice."""
+    if backend == "ray":
+        return _run_on_ray(tasks, run, failed_row, workers, address, cpus_per_task)
+    if backend != "local":
+        raise ConfigError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if address is not None:
+        raise ConfigError("--address is the Ray cluster's address: it needs --backend ray")
+    if workers <= 1 or len(tasks) <= 1:
+        return ((i, _try_twice(run, failed_row, task)) for i, task in enumerate(tasks))
+    return _run_in_worker_processes(tasks, run, failed_row, workers)
+
+
+def _try_twice(run, failed_row, task) -> TaskResult:
+    """One retry of a task that raised; the second error is the reported one."""
+    try:
+        return run(task)
+    except Exception:  # noqa: BLE001 — retried once, as a Ray task is
+        pass
+    try:
+        return run(task)
+    except Exception as exc:  # noqa: BLE001 — reported in the table as failed, with its error
+        return failed_row(task, f"{type(exc).__name__}: {exc} (failed twice)")
+
+
+def _run_in_worker_processes(tasks, run, failed_row, workers: int) -> Iterator[tuple[int, TaskResult]]:
+    """A pool of spawned processes (a forked child of a process that has started torch's threads can deadlock).
+    A worker that dies (out of memory, a signal) breaks the pool: every task it had not finished is run again
+    once in a fresh pool, then reported failed."""
+    lost_count = [0] * len(tasks)
+    pending = list(range(len(tasks)))
+    while pending:
+        lost = []
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(_try_twice, run, failed_row, tasks[i]): i for i in pending}
+            for future in as_completed(futures):
+                i = futures[future]
+                try:
+                    yield i, future.result()
+                except BrokenProcessPool as exc:
+                    lost_count[i] += 1
+                    if lost_count[i] < ATTEMPTS:
+                        lost.append(i)
+                    else:
+                        yield i, failed_row(tasks[i], f"worker died twice: {type(exc).__name__}: {exc}")
+        pending = sorted(lost)
+
+
+def _run_on_ray(tasks, run, failed_row, workers: int, address: str | None,
+                cpus_per_task: int) -> Iterator[tuple[int, TaskResult]]:
+    """Each task one Ray task of ``cpus_per_task`` CPUs, retried once by Ray itself (a raised error or a dead
+    worker). ``address`` None starts a Ray instance of ``workers`` CPUs on this machine for this run; "auto" or
+    HOST:PORT joins a running cluster (``ray start --head``)."""
+    ray = _import_ray()
+    if address is None:
+        # "local": a new instance even where another runs on this machine (None would join that one)
+        ray.init(address="local", num_cpus=workers * cpus_per_task, include_dashboard=False, logging_level=logging.WARNING)
+    else:
+        try:
+            ray.init(address=address, logging_level=logging.WARNING)
+        except ConnectionError as exc:
+            raise ConfigError(f"--address {address}: no Ray cluster there ({exc})") from None
+    try:
+        remote = ray.remote(num_cpus=cpus_per_task, max_retries=ATTEMPTS - 1, retry_exceptions=True)(run)
+        refs = {remote.remote(task): i for i, task in enumerate(tasks)}
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1)
+            i = refs.pop(ready[0])
+            yield i, _ray_result(ray, ready[0], tasks[i], failed_row)
+    finally:
+        ray.shutdown()  # a job's tasks still running end with their driver
+
+
+def _ray_result(ray, ref, task, failed_row) -> TaskResult:
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayTaskError as exc:  # the task raised on both tries: its own error
+        cause = exc.cause if exc.cause is not None else exc
+        return failed_row(task, f"{type(cause).__name__}: {cause} (failed twice)")
+    except ray.exceptions.RayError as exc:  # the worker died on both tries, or the node was lost
+        return failed_row(task, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''} (failed twice)")
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError('--backend ray needs Ray: pip install "imuedge[cluster]" (or pip install ray)') from None
+    return ray
