@@ -213,6 +213,7 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     from imuedge.train.cross_validation import cross_validate, format_cv, make_folds
     from imuedge.train.run import resolve_config
 
+    execution = _execution(args)  # a backend that cannot run is refused before the recordings are read
     cfg = resolve_config(args.config, args.set or [])
     if cfg.task != "gyro":
         raise ConfigError(f"{args.config}: imuedge cv runs gyro-model configs (task: gyro), got task {cfg.task!r}")
@@ -220,7 +221,7 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     if args.max_folds:
         folds = folds[: args.max_folds]
     result = cross_validate(cfg, folds, args.seeds, args.out, progress=lambda t: print(t, file=sys.stderr, flush=True),
-                            execution=_execution(args))
+                            execution=execution)
     print(json.dumps(result, indent=1) if args.json else format_cv(result))
     return 0
 
@@ -241,7 +242,8 @@ def _declare_sweep(subcommands) -> None:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from imuedge.train.sweep import format_sweep, parse_grid, sweep
 
-    result = sweep(args.config, args.set or [], parse_grid(args.grid), args.folds, args.seeds, args.out, _execution(args),
+    grid, execution = parse_grid(args.grid), _execution(args)
+    result = sweep(args.config, args.set or [], grid, args.folds, args.seeds, args.out, execution,
                    max_folds=args.max_folds, samples=args.samples, sample_seed=args.sample_seed, rank_by=args.rank_by,
                    progress=lambda t: print(t, file=sys.stderr, flush=True))
     print(json.dumps(result, indent=1) if args.json else format_sweep(result))

@@ -31,7 +31,7 @@ from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import check_rest
 from imuedge.train.config_schema import GyroTrainConfig
 from imuedge.train.datasets.load import iter_recordings
-from imuedge.train.task_backends import execute_tasks
+from imuedge.train.task_backends import check_backend, execute_tasks
 
 RESULT_FILE = "result.json"  # per task, written last: its presence means the task is done
 CLUSTER_DISTANCE_RAD_S = np.deg2rad(0.08)  # BROAD's power-ups differ by ≥ 0.15 °/s, trials of one by ≤ 0.05 °/s
@@ -162,6 +162,10 @@ class Execution:
     workers: int = 1
     address: str | None = None
     threads_per_task: int = 1
+
+    def __post_init__(self) -> None:
+        """Refused before any recording is read or any task runs."""
+        check_backend(self.backend, self.address)
 
 
 def run_tasks(tasks: list[CvTask], execution: Execution, progress=print, names: list[str] | None = None) -> list[dict[str, Any]]:

@@ -9,6 +9,7 @@ small result dictionary.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import multiprocessing
 from collections.abc import Callable, Iterator, Sequence
@@ -29,15 +30,32 @@ def execute_tasks(tasks: Sequence[Any], run: Callable[[Any], TaskResult], failed
                   cpus_per_task: int = 1) -> Iterator[tuple[int, TaskResult]]:
     """``(index, result)`` per task as it finishes. ``run`` must be importable by name (worker processes and
     Ray workers import it); ``failed_row(task, error)`` is the row of a task that failed twice."""
+    check_backend(backend, address)
     if backend == "ray":
         return _run_on_ray(tasks, run, failed_row, workers, address, cpus_per_task)
-    if backend != "local":
-        raise ConfigError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
-    if address is not None:
-        raise ConfigError("--address is the Ray cluster's address: it needs --backend ray")
     if workers <= 1 or len(tasks) <= 1:
         return ((i, _try_twice(run, failed_row, task)) for i, task in enumerate(tasks))
     return _run_in_worker_processes(tasks, run, failed_row, workers)
+
+
+def check_backend(backend: str, address: str | None) -> None:
+    """A ConfigError for a backend that cannot run here, before any work."""
+    if backend not in BACKENDS:
+        raise ConfigError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ConfigError("--address is a Ray cluster's address: it needs --backend ray")
+    if backend == "ray" and not _ray_installed():
+        raise ConfigError(RAY_MISSING)
+
+
+RAY_MISSING = '--backend ray needs Ray: pip install "imuedge[cluster]" (or pip install ray)'
+
+
+def _ray_installed() -> bool:
+    try:
+        return importlib.util.find_spec("ray") is not None
+    except ValueError:  # a module entry without a spec (set to None to hide it)
+        return False
 
 
 def _try_twice(run, failed_row, task) -> TaskResult:
@@ -114,5 +132,5 @@ def _import_ray():
     try:
         import ray
     except ImportError:
-        raise ConfigError('--backend ray needs Ray: pip install "imuedge[cluster]" (or pip install ray)') from None
+        raise ConfigError(RAY_MISSING) from None
     return ray
