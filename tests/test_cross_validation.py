@@ -111,48 +111,23 @@ def test_a_task_that_fails_is_reported_with_its_error_and_the_rest_still_summari
 
 def _spawned_worker_pids() -> list[int]:
     """This process's children that are multiprocessing workers (spawned: their command line says spawn_main)."""
-    from pathlib import Path
+    from process_killer import process_ids
 
-    pids = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
-            if parent == os.getpid() and b"spawn_main" in (stat.parent / "cmdline").read_bytes():
-                pids.append(int(stat.parent.name))
-        except (OSError, ValueError, IndexError):
-            continue
-    return pids
+    return process_ids(lambda parent, cmdline: parent == os.getpid() and b"spawn_main" in cmdline)
 
 
 @pytest.mark.slow
 def test_a_worker_process_killed_mid_task_is_run_again_and_gives_the_serial_metrics(miscalibrated_gyro_dir, tmp_path):
-    import signal
-    import threading
-    import time
+    from process_killer import killing_one
 
     from imuedge.train.cross_validation import Execution, cross_validate, make_folds
 
     cfg = _tiny_cv_config(miscalibrated_gyro_dir)
     folds = make_folds("recordings", cfg.data.path, cfg.data.rest_window_s)[:2]
     serial = cross_validate(cfg, folds, [0], tmp_path / "serial", progress=lambda _: None)
-    killed, done = [], threading.Event()
-
-    def kill_a_worker_once_a_task_has_started():
-        deadline = time.monotonic() + 120
-        while not done.is_set() and time.monotonic() < deadline:
-            if list((tmp_path / "workers").glob("*/seed0")) and (pids := _spawned_worker_pids()):
-                os.kill(pids[0], signal.SIGKILL)
-                killed.append(pids[0])
-                return
-            time.sleep(0.02)
-
-    killer = threading.Thread(target=kill_a_worker_once_a_task_has_started)
-    killer.start()
-    try:
+    a_task_has_saved_its_model = lambda: bool(list((tmp_path / "workers").glob("*/seed0")))  # noqa: E731
+    with killing_one(_spawned_worker_pids, ready=a_task_has_saved_its_model) as killed:
         result = cross_validate(cfg, folds, [0], tmp_path / "workers", progress=lambda _: None,
                                 execution=Execution(workers=2))
-    finally:
-        done.set()
-        killer.join()
     assert len(killed) == 1 and result["failed"] == []
     assert result["summary"] == serial["summary"]

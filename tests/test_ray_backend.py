@@ -5,15 +5,13 @@ sweep through the same tasks. Needs the cluster extra (``pip install ".[cluster]
 import json
 import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
+from process_killer import killing_one, process_ids
 
 pytest.importorskip("torch")
 pytest.importorskip("ray", reason='Ray is the cluster extra: pip install ".[cluster]"')
@@ -91,40 +89,14 @@ def test_a_cross_validation_on_a_ray_cluster_gives_the_serial_metrics(ray_cluste
 
 def _ray_task_pids() -> list[int]:
     """Ray workers running a task of ours (Ray sets a worker's title to ray::<function>)."""
-    pids = []
-    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
-        try:
-            if cmdline.read_bytes().startswith(b"ray::run_task"):
-                pids.append(int(cmdline.parent.name))
-        except OSError:
-            continue
-    return pids
+    return process_ids(lambda _, cmdline: cmdline.startswith(b"ray::run_task"))
 
 
 def test_a_worker_killed_mid_task_is_retried_and_the_run_completes(ray_cluster, cv_config, serial_cv, tmp_path):
     from imuedge.cli import main
 
-    killed: list[int] = []
-    done = threading.Event()
-
-    def kill_the_first_running_task():
-        deadline = time.monotonic() + 120
-        while not done.is_set() and time.monotonic() < deadline:
-            pids = _ray_task_pids()
-            if pids:
-                time.sleep(1.0)  # into the training, not at its first line
-                os.kill(pids[0], signal.SIGKILL)
-                killed.append(pids[0])
-                return
-            time.sleep(0.05)
-
-    killer = threading.Thread(target=kill_the_first_running_task)
-    killer.start()
-    try:
+    with killing_one(_ray_task_pids, settle_s=1.0) as killed:  # a second into the training, not its first line
         code = main(_cv_arguments(cv_config, tmp_path / "cv") + ["--backend", "ray", "--address", ray_cluster])
-    finally:
-        done.set()
-        killer.join()
     assert code == 0 and len(killed) == 1, killed
     result = json.loads((tmp_path / "cv" / "cv.json").read_text())
     assert result["failed"] == []

@@ -103,10 +103,11 @@ def _run_on_ray(tasks, run, failed_row, workers: int, address: str | None,
         # "local": a new instance even where another runs on this machine (None would join that one)
         ray.init(address="local", num_cpus=workers * cpus_per_task, include_dashboard=False, logging_level=logging.WARNING)
     else:
+        _send_the_local_token_to_an_explicit_address(address)
         try:
             ray.init(address=address, logging_level=logging.WARNING)
         except ConnectionError as exc:
-            raise ConfigError(f"--address {address}: no Ray cluster there ({exc})") from None
+            raise ConfigError(f"--address {address}: cannot join a Ray cluster there ({exc})") from None
     try:
         remote = ray.remote(num_cpus=cpus_per_task, max_retries=ATTEMPTS - 1, retry_exceptions=True)(run)
         refs = {remote.remote(task): i for i, task in enumerate(tasks)}
@@ -116,6 +117,21 @@ def _run_on_ray(tasks, run, failed_row, workers: int, address: str | None,
             yield i, _ray_result(ray, ready[0], tasks[i], failed_row)
     finally:
         ray.shutdown()  # a job's tasks still running end with their driver
+
+
+def _send_the_local_token_to_an_explicit_address(address: str) -> None:
+    """Ray (2.5x–2.6x) turns token authentication on by itself where a token file exists (~/.ray/auth_token,
+    written by any local ``ray.init()``): ``ray start`` then wants the token, and ``ray.init(address="auto")``
+    sends it, but ``ray.init(address=HOST:PORT)`` does not, and is refused. Do as "auto" does for an explicit
+    address too, with Ray's own function (a cluster without authentication ignores the token; an explicit
+    RAY_AUTH_MODE is kept). A Ray without that function has no such rule: nothing to do."""
+    if address == "auto":
+        return
+    try:
+        from ray._private.authentication.authentication_token_setup import maybe_enable_token_auth_if_token_available
+    except ImportError:
+        return
+    maybe_enable_token_auth_if_token_available(warn_if_disabled=False)
 
 
 def _ray_result(ray, ref, task, failed_row) -> TaskResult:
