@@ -141,3 +141,20 @@ def test_a_sweep_on_ray_scores_each_setting_by_the_cross_validation_and_ranks_th
     swept = json.loads((out / three_steps["folder"] / "cv.json").read_text())
     _assert_same_metrics({"runs": per_run}, swept)
     assert table.splitlines()[0].startswith("sweep of") and "optim.steps=2" in table and "optim.steps=3" in table
+
+
+def test_a_task_that_fails_on_both_tries_on_ray_is_reported_with_its_error(ray_cluster, cv_config, tmp_path):
+    import dataclasses
+
+    from imuedge.train.cross_validation import Execution, cross_validate, format_cv, make_folds
+    from imuedge.train.run import resolve_config
+
+    cfg = resolve_config(str(cv_config), [])
+    good = make_folds("recordings", cfg.data.path, cfg.data.rest_window_s)[0]
+    bad = dataclasses.replace(good, name="9_missing", test=("no_such_recording",))
+    result = cross_validate(cfg, [good, bad], [0], tmp_path / "cv", progress=lambda _: None,
+                            execution=Execution(backend="ray", address=ray_cluster))
+    assert [f["fold"] for f in result["failed"]] == ["9_missing"]
+    assert "no_such_recording" in result["failed"][0]["error"] and "failed twice" in result["failed"][0]["error"]
+    assert result["summary"]["rest_calibrated"]["runs"] == 1
+    assert "FAILED 9_missing seed 0" in format_cv(result)
