@@ -2,8 +2,10 @@
 run's metrics to 1e-9, a worker killed mid-task and its task retried, a half-finished folder resumed, and a
 sweep through the same tasks. Needs the cluster extra (``pip install ".[cluster]"``)."""
 
+import importlib.util
 import json
 import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -14,7 +16,8 @@ import pytest
 from process_killer import killing_one, process_ids
 
 pytest.importorskip("torch")
-pytest.importorskip("ray", reason='Ray is the cluster extra: pip install ".[cluster]"')
+if importlib.util.find_spec("ray") is None:  # not imported here: the cluster's token must be set first
+    pytest.skip('Ray is the cluster extra: pip install ".[cluster]"', allow_module_level=True)
 
 pytestmark = [pytest.mark.slow, pytest.mark.ray]
 
@@ -29,17 +32,29 @@ def _free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def ray_cluster(tmp_path_factory):
-    """A head node of 2 CPUs on this machine, as a user starts one; its address. Stopped after the module."""
+def ray_cluster():
+    """A head node of 2 CPUs on this machine with token authentication, as a user starts one (Ray ≥ 2.61 will not
+    start without a token; 2.60 turns it on where a token file exists); its address. The token is this module's
+    own, given to the head and to this process (Ray reads it when it first connects), so ~/.ray is left alone."""
     ray_bin = Path(sys.executable).with_name("ray")
     port = _free_port()
+    auth = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+    saved = {key: os.environ.get(key) for key in auth}
+    os.environ.update(auth)
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
     started = subprocess.run([str(ray_bin), "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
                               "--num-cpus=2", "--include-dashboard=false", "--object-store-memory=100000000",
                               "--disable-usage-stats"], env=env, capture_output=True, text=True, timeout=120)
-    assert started.returncode == 0, started.stderr[-2000:]
-    yield f"127.0.0.1:{port}"
-    subprocess.run([str(ray_bin), "stop", "--force"], env=env, capture_output=True, timeout=120)
+    try:
+        assert started.returncode == 0, started.stderr[-2000:]
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([str(ray_bin), "stop", "--force"], env=env, capture_output=True, timeout=120)
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 @pytest.fixture(scope="module")
