@@ -42,6 +42,15 @@ def check_number(key: str, value: Any, low: float = 0.0, above: bool = True, hig
 OMIT_IF_NONE = {"omit_if_none": True}  # field metadata: ``to_plain_data`` leaves the key out while the value is None
 
 
+def file_key(key: str) -> dict[str, str]:
+    """Field metadata: the field is written ``key`` in the file (a Python keyword such as ``class``)."""
+    return {"key": key}
+
+
+def _key(f: dataclasses.Field) -> str:
+    return f.metadata.get("key", f.name)
+
+
 def _choice(value: Any, allowed: tuple, where: str, error: type[ImuedgeError]) -> Any:
     """A field with a fixed set of values (``typing.Literal``). YAML 1.1 reads unquoted on/off as
     booleans, so True/False are taken as "on"/"off" where those are the allowed values."""
@@ -116,16 +125,16 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "config", error: 
     if not isinstance(data, dict):
         raise error(f"{where}: expected a mapping for {cls.__name__}, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    fields = {_key(f): f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise error(f"{where}: unknown key(s) {unknown}; allowed: {sorted(fields)}")
     kwargs = {}
-    for name, field in fields.items():
-        if name in data:
-            kwargs[name] = _coerce(data[name], hints[name], f"{where}.{name}", error)
+    for key, field in fields.items():
+        if key in data:
+            kwargs[field.name] = _coerce(data[key], hints[field.name], f"{where}.{key}", error)
         elif field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
-            raise error(f"{where}: required key {name!r} is missing")
+            raise error(f"{where}: required key {key!r} is missing")
     try:
         return cls(**kwargs)
     except error as exc:  # a dataclass's own checks (__post_init__) name the key; add where it sits
@@ -136,7 +145,7 @@ def to_plain_data(value: Any) -> Any:
     """A (nested) dataclass as JSON-ready data, in field order: Enums by value, tuples as lists, and the fields
     marked ``OMIT_IF_NONE`` left out while None."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: to_plain_data(getattr(value, f.name)) for f in dataclasses.fields(value)
+        return {_key(f): to_plain_data(getattr(value, f.name)) for f in dataclasses.fields(value)
                 if not (f.metadata.get("omit_if_none") and getattr(value, f.name) is None)}
     if isinstance(value, Enum):
         return value.value
@@ -215,6 +224,12 @@ def load_config(path: str | Path, cls: type[T], overrides: list[str] | None = No
     return from_dict(cls, data, where=str(path))
 
 
-def config_to_dict(cfg: Any) -> dict[str, Any]:
-    """The resolved config as plain data (JSON/YAML-ready)."""
-    return dataclasses.asdict(cfg)
+def config_to_dict(cfg: Any) -> Any:
+    """The resolved config as plain data (JSON/YAML-ready), each field under its key in the file."""
+    if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
+        return {_key(f): config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+    if isinstance(cfg, (list, tuple)):
+        return type(cfg)(config_to_dict(v) for v in cfg)
+    if isinstance(cfg, dict):
+        return {k: config_to_dict(v) for k, v in cfg.items()}
+    return cfg

@@ -41,6 +41,7 @@ class ModelKind(str, Enum):
     GYROS_NET = "gyros_net"
     GYRO_CALIBRATION = "gyro_calibration"  # Ĉω·ω alone: a learned scale/misalignment matrix, no network
     DPI_LSTM = "dpi_lstm"
+    GYRO_NETWORK = "gyro_network"  # a user's class under the model contract (train/models/contract.py)
 
     @property
     def corrects_gyro(self) -> bool:
@@ -48,7 +49,7 @@ class ModelKind(str, Enum):
         return self in GYRO_KINDS
 
 
-GYRO_KINDS = frozenset({ModelKind.UGDN, ModelKind.GYROS_NET, ModelKind.GYRO_CALIBRATION})
+GYRO_KINDS = frozenset({ModelKind.UGDN, ModelKind.GYROS_NET, ModelKind.GYRO_CALIBRATION, ModelKind.GYRO_NETWORK})
 GYRO_DENOISER_KINDS = frozenset({ModelKind.UGDN, ModelKind.GYROS_NET})  # the ones with a network correction ω̃
 
 
@@ -173,6 +174,9 @@ class SourceCheckpoint:
     metrics: dict[str, Any] = field(default_factory=dict)
     parameters: int | None = None
     split: dict[str, list[str]] = field(default_factory=dict)
+    # the class the step was converted from ("pkg.module:Class" or "file.py:Class") and the hash of its source
+    model_class: str | None = field(default=None, metadata=OMIT_IF_NONE)
+    model_class_sha256: str | None = field(default=None, metadata=OMIT_IF_NONE)
 
     def __post_init__(self):
         _at_least("parameters", self.parameters, 0, allow_none=True)

@@ -12,8 +12,8 @@ Sub/Div, each head as Reshape/Gemm/Gelu/Gemm/Reshape with its output scale as a 
 - DPI-LSTM: the input normalisation folded into the first LSTM's input weights (W' = W/σ, b' = b − W'μ);
   the two heads as one MatMul (their first layers side by side), one Gelu, one block-diagonal MatMul with
   the output scales folded in, and one Split into the three outputs;
-- gyro denoisers: BatchNorm folded into each Conv (as before), the output Ĉω·ω + s·ω̃ as one MatMul of
-  [imu, ω̃] (no Slice, no Mul); the conv shift buffers stay one tensor per block (their shapes differ).
+- gyro models are not built here: ``streaming_converter`` converts any of them from its traced graph, reaching the
+  same compact form (BatchNorm folded, Ĉω·ω + s·ω̃ as one MatMul of [imu, ω̃]); it builds on ``_GraphBuilder``.
 
 - DPI-LSTM window form: the W-frame windows ending at each of the T frames gathered from [buffer, imu] with one
   Gather, one LSTM pass over all T windows as its batch (from zero state), the top layer's Y_h to the heads.
@@ -219,64 +219,6 @@ def _dpi_heads(b: _GraphBuilder, model, features: str, outputs: dict[str, int]) 
                                         [b.output(n, w) for n, w in list(outputs.items())[:2]] + [b.name("raw_quat")], axis=2)
         norm = b.one("ReduceL2", [raw_quat], axes=[2], keepdims=1)  # opset 17: axes an attribute
         b.node("Div", [raw_quat, norm], [b.output(names[2], widths[2])])
-
-
-# ---------------------------------------------------------------------------------------------- gyro denoisers
-
-
-def gyro_state_names(model) -> list[str]:
-    """Each block's shift buffer (a 1×1 block has none) and the LSTM's per-layer h/c."""
-    names = [f"conv{i}_buffer" for i, block in enumerate(model.blocks) if block.buffer_frames]
-    return names + (lstm_state_names(model.lstm.num_layers) if hasattr(model, "lstm") else [])
-
-
-def _conv_block(b: _GraphBuilder, block, index: int, x: str) -> str:
-    """One causal block on x [1, C_in, T]: the shift buffer in front, Conv (BatchNorm folded), GELU; the buffer
-    is the last (k−1)·d frames of what the Conv saw. A 1×1 block has no buffer."""
-    conv = block.conv
-    if block.buffer_frames:
-        buffer_in, buffer_out = b.state(f"conv{index}_buffer", [1, block.in_channels, block.buffer_frames])
-        x = b.one("Concat", [buffer_in, x], axis=2)
-        if b.frames is None:
-            b.last_frames(x, 2, block.buffer_frames, buffer_out)
-        else:  # a fixed T: the same frames by their fixed position (the steps as shipped)
-            b.node("Slice", [x, b.constant("start", [b.frames], np.int64),
-                             b.constant("end", [b.frames + block.buffer_frames], np.int64),
-                             b.constant("axes", [2], np.int64)], [buffer_out])
-    out = b.one("Conv", [x, b.constant("conv_w", _array(conv.weight)), b.constant("conv_b", _array(conv.bias))],
-                dilations=[conv.dilation[0]], kernel_shape=[conv.kernel_size[0]])
-    return b.gelu(out) if isinstance(block.activation, torch.nn.GELU) else out
-
-
-def gyro_step_model(folded, outputs: dict[str, int], frames: int | None) -> onnx.ModelProto:
-    """UGDN / Gyros-Net (BatchNorm folded, eval mode): imu [1, T, 6], conv buffers and per-layer h/c → the
-    corrected rate [1, T, 3] and the new state."""
-    b = _GraphBuilder(frames)
-    normalised = b.one("Div", [b.one("Sub", [IMU_INPUT, b.constant("mean", _array(folded.input_mean))]),
-                               b.constant("std", _array(folded.input_std))])
-    x = b.one("Transpose", [normalised], perm=[0, 2, 1])  # [1, 6, T]
-    for index, block in enumerate(folded.blocks):
-        x = _conv_block(b, block, index, x)
-    if hasattr(folded, "lstm"):
-        correction = b.batch_first(b.lstm_layers(folded.lstm, b.one("Transpose", [x], perm=[2, 0, 1])))
-    else:
-        correction = b.one("Transpose", [x], perm=[0, 2, 1])
-    # ω̂ = Ĉω·ω_imu + s·ω̃ as [ω_imu, f_imu, ω̃] @ [[Ĉωᵀ]; [0]; [s·I]]
-    calibration = _array(folded.calibration_matrix())
-    combine = np.concatenate([calibration.T, np.zeros((3, 3), np.float32), folded.correction_scale_rad_s * np.eye(3, dtype=np.float32)])
-    (name, width), = outputs.items()
-    b.node("MatMul", [b.one("Concat", [IMU_INPUT, correction], axis=2), b.constant("combine", combine)], [b.output(name, width)])
-    return b.model(f"{folded.kind}_step")
-
-
-def calibration_step_model(model, outputs: dict[str, int], frames: int | None) -> onnx.ModelProto:
-    """The learned calibration alone: imu [1, T, 6] → Ĉω·ω [1, T, 3] as one MatMul of the imu by [[Ĉωᵀ]; [0]]
-    (no state, no normalisation: there is no network to feed)."""
-    b = _GraphBuilder(frames)
-    weights = np.concatenate([_array(model.calibration_matrix()).T, np.zeros((3, 3), np.float32)])
-    (name, width), = outputs.items()
-    b.node("MatMul", [IMU_INPUT, b.constant("calibration", weights)], [b.output(name, width)])
-    return b.model(f"{model.kind}_step")
 
 
 # ---------------------------------------------------------------------------------------------- sequence graphs

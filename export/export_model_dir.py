@@ -42,6 +42,7 @@ from imuedge.export.compact_step import ONNX_OPSET
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.golden_vectors import write_golden_vectors
+from imuedge.export.module_check import check_graphs_against_module
 from imuedge.export.pipeline_choice import choose_pipeline, read_cv
 from imuedge.export.streaming_onnx import Graph, gyro_graph, write_onnx
 from imuedge.train.checkpoint import load_model
@@ -67,17 +68,21 @@ def _write_checked(graph: Graph, path: Path, frames: int, dynamic: bool = False)
     onnx.checker.check_model(str(path), full_check=True)
 
 
-def _receptive_field_frames(model, checkpoint: CheckpointDescription) -> int | None:
-    """Frames an output depends on; None where it is unbounded (an LSTM carrying state)."""
+def _receptive_field_frames(step: Graph, model, checkpoint: CheckpointDescription) -> int | None:
+    """Frames an output depends on, measured from the converted graph; None where it is unbounded (a recurrent layer)."""
     if checkpoint.kind is ModelKind.DPI_LSTM:
         return model.window_frames if checkpoint.form is ModelForm.WINDOW else None
-    return model.receptive_field_frames
+    return step.receptive_field_frames
 
 
-def _source(model_path: Path, out: Path, checkpoint: CheckpointDescription) -> SourceCheckpoint:
+def _source(model_path: Path, out: Path, checkpoint: CheckpointDescription, model) -> SourceCheckpoint:
+    from imuedge.train.models.contract import model_identity
+
+    identity = model_identity(model)
     return SourceCheckpoint(path=str(model_path), path_from_this_directory=os.path.relpath(model_path.resolve(), out.resolve()),
                             git_commit=checkpoint.git_commit, command=checkpoint.command, metrics=checkpoint.test_metrics,
-                            parameters=checkpoint.parameters, split={k: list(v) for k, v in checkpoint.split.items()})
+                            parameters=checkpoint.parameters, split={k: list(v) for k, v in checkpoint.split.items()},
+                            model_class=identity["model_class"], model_class_sha256=identity["model_class_sha256"])
 
 
 EXPORT_FORMS = ("model", "calibration")  # without a cross-validation; with one, its "identity" rows too
@@ -131,13 +136,15 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
     model = _model_of_form(model, checkpoint, form)
     out = Path(out_dir)
     # built beside the target and swapped in whole: a failure leaves the previous model directory as it was
+    step, sequence = _graph(model, checkpoint, "step"), _graph(model, checkpoint, "sequence")
+    # checked against the module before anything is written: a refused conversion leaves no directory
+    check_graphs_against_module(step, sequence, chunks, checkpoint.inputs.rate_hz)
     with replacing_directory(out) as staging:
-        step = _graph(model, checkpoint, "step")
         files = {}
         for chunk in chunks:
             _write_checked(step, staging / step_file_name(chunk), chunk)
             files[step_file_name(chunk)] = FileEntry(FileRole.STREAMING_STEP, chunk_frames=chunk)
-        _write_checked(_graph(model, checkpoint, "sequence"), staging / SEQUENCE_FILE, _SEQUENCE_TRACE_FRAMES, dynamic=True)
+        _write_checked(sequence, staging / SEQUENCE_FILE, _SEQUENCE_TRACE_FRAMES, dynamic=True)
         files[SEQUENCE_FILE] = FileEntry(FileRole.SEQUENCE, note="whole recording in one call, no state inputs (initial state)")
         kind = ModelKind(model.kind)
         manifest = Manifest(
@@ -150,9 +157,9 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
             increment_window_frames=model.window_frames if kind is ModelKind.DPI_LSTM else None,
             increment_form=(IncrementForm.RESIDUAL if model.residual else IncrementForm.ABSOLUTE) if kind is ModelKind.DPI_LSTM else None,
             chunk_sizes=tuple(sorted(chunks)),
-            receptive_field_frames=_receptive_field_frames(model, checkpoint),
+            receptive_field_frames=_receptive_field_frames(step, model, checkpoint),
             input_conventions=InputConventions(rest_calibration, checkpoint.inputs.rest_window_s),
-            source_checkpoint=_source(Path(model_path), out, checkpoint),
+            source_checkpoint=_source(Path(model_path), out, checkpoint, model),
             exported_with={"torch": torch.__version__, "onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
                            "opset": ONNX_OPSET, "python": platform.python_version()},
             files=files,

@@ -33,8 +33,9 @@ FLOAT_TOLERANCE = 1e-5
 INT8_MARGIN = 1.25  # over the largest int8 error measured at quantization: other CPUs' int8 kernels round differently
 
 
-def golden_frames(rate_hz: float, rest_calibration: bool, rest_window_s: float) -> tuple[np.ndarray, dict[str, Any]]:
-    """(frames [N, 6] float32, where the rest, the motion and the gap are) at ``rate_hz``."""
+def golden_frames(rate_hz: float, rest_calibration: bool, rest_window_s: float,
+                  min_frames: int = MIN_FRAMES) -> tuple[np.ndarray, dict[str, Any]]:
+    """(frames [N, 6] float32, where the rest, the motion and the gap are) at ``rate_hz``, at least ``min_frames``."""
     from imuedge.firmware_sim.generate import simulate_sequence
     from imuedge.firmware_sim.imu_error_model import draw_unit
     from imuedge.firmware_sim.scenarios import scenario
@@ -46,7 +47,7 @@ def golden_frames(rate_hz: float, rest_calibration: bool, rest_window_s: float) 
     seeds = np.random.SeedSequence(GOLDEN_SEED)
     unit_seed, flight_seed = seeds.spawn(2)
     unit = draw_unit(spec, np.random.default_rng(unit_seed))
-    duration_s = max(REST_S + FLIGHT_S, MIN_FRAMES / rate_hz)
+    duration_s = max(REST_S + FLIGHT_S, min_frames / rate_hz)
     recording = simulate_sequence(at_rate, duration_s / 60.0, flight_seed, unit, None, "golden")
     imu = model_input(recording, rest_calibration, rest_window_s).imu.astype(np.float32)
     gap_start, gap_frames = int(GAP_AT * len(imu)), max(1, int(round(GAP_S * rate_hz)))

@@ -40,10 +40,10 @@ from torch import nn
 from torch.nn import functional as F
 
 from imuedge.core.errors import ModelError
-from imuedge.core.manifest import FRAMES_AXIS, IMU_CHANNELS, IMU_INPUT, state_input_name, state_output_name
+from imuedge.core.manifest import FRAMES_AXIS, IMU_INPUT
+from imuedge.export.compact_step import _GraphBuilder
+from imuedge.train.models.contract import probe_imu
 
-ONNX_OPSET = 17
-DYNAMIC_FRAMES = None  # ``frames`` of a graph whose frame axis is symbolic (the sequence graphs)
 _TO_THE_END = np.iinfo(np.int64).max
 _PROBE_FRAMES = (23, 31)  # two lengths: what grows with T has a frame axis
 _UNBOUNDED = math.inf  # receptive field through a recurrent layer
@@ -150,14 +150,6 @@ def _what(node: fx.Node, modules: dict[str, nn.Module]) -> str:
 
 def _refuse(node: fx.Node, modules: dict[str, nn.Module], why: str) -> NotStreamable:
     return NotStreamable(f"{_what(node, modules)}: {why}")
-
-
-def probe_imu(frames: int, seed: int = 0) -> torch.Tensor:
-    """Plausible IMU frames [1, T, 6] (rad/s, m/s²) for tracing and the causality probe."""
-    rng = np.random.default_rng(seed)
-    imu = rng.normal(0.0, 1.0, (1, frames, IMU_CHANNELS))
-    imu[..., 5] += 9.81
-    return torch.from_numpy(imu.astype(np.float32))
 
 
 class _Recorder(fx.Interpreter):
@@ -284,45 +276,20 @@ def _rnn_gate_order(weights: np.ndarray, kind: str) -> np.ndarray:
     return np.concatenate([z, r, n], axis=0)
 
 
-class _Builder:
-    """Nodes, initializers, inputs and outputs of one step graph."""
+class _Builder(_GraphBuilder):
+    """The step graph being written, with the state tensors it declares and the edits the rules make afterwards
+    (BatchNorm folded into a Conv's initializers, an output named)."""
 
     def __init__(self, frames: int | None):
-        self.frames = frames
-        self.single = frames == 1
-        self.nodes: list[onnx.NodeProto] = []
-        self.initializers: list[onnx.TensorProto] = []
+        super().__init__(frames)
         self.frames_dim = frames if frames is not None else FRAMES_AXIS
-        self.inputs = [helper.make_tensor_value_info(IMU_INPUT, TensorProto.FLOAT, [1, self.frames_dim, IMU_CHANNELS])]
-        self.outputs: list[onnx.ValueInfoProto] = []
-        self.state_outputs: list[onnx.ValueInfoProto] = []
         self.states: list[StateTensor] = []
-        self._count = 0
 
-    def name(self, stem: str) -> str:
-        self._count += 1
-        return f"{stem}_{self._count}"
-
-    def constant(self, stem: str, value, dtype=np.float32) -> str:
-        name = self.name(stem)
-        self.initializers.append(numpy_helper.from_array(np.asarray(value, dtype), name))
-        return name
-
-    def node(self, op: str, inputs: list[str], outputs: int | list[str] = 1, **attributes) -> list[str]:
-        names = [self.name(op.lower()) for _ in range(outputs)] if isinstance(outputs, int) else outputs
-        self.nodes.append(helper.make_node(op, inputs, names, **attributes))
-        return names
-
-    def one(self, op: str, inputs: list[str], **attributes) -> str:
-        return self.node(op, inputs, 1, **attributes)[0]
-
-    def state(self, name: str, shape: tuple[int, ...]) -> tuple[str, str]:
+    def state(self, name: str, shape) -> tuple[str, str]:
         if any(s.name == name for s in self.states):
             raise ModelError(f"two state tensors named {name!r}")
         self.states.append(StateTensor(name, tuple(shape)))
-        self.inputs.append(helper.make_tensor_value_info(state_input_name(name), TensorProto.FLOAT, list(shape)))
-        self.state_outputs.append(helper.make_tensor_value_info(state_output_name(name), TensorProto.FLOAT, list(shape)))
-        return state_input_name(name), state_output_name(name)
+        return super().state(name, list(shape))
 
     def initializer(self, name: str) -> onnx.TensorProto | None:
         return next((i for i in self.initializers if i.name == name), None)
@@ -336,12 +303,6 @@ class _Builder:
         for node in self.nodes:
             node.input[:] = [new if i == old else i for i in node.input]
             node.output[:] = [new if o == old else o for o in node.output]
-
-    def model(self, graph_name: str) -> onnx.ModelProto:
-        graph = helper.make_graph(self.nodes, graph_name, self.inputs, self.outputs + self.state_outputs, self.initializers)
-        model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)], producer_name="imuedge")
-        onnx.checker.check_model(model, full_check=True)
-        return model
 
 
 # ---------------------------------------------------------------------------------------------- the rules
@@ -401,7 +362,7 @@ class _Converter:
         for node in self.t.graph.graph.nodes:
             self.node = node
             if node.op == "placeholder":
-                self.env[node] = Stream(IMU_INPUT, "BTC", IMU_CHANNELS)
+                self.env[node] = Stream(IMU_INPUT, "BTC", 6)
             elif node.op == "output":
                 self.outputs(self.value(node.args[0]))
             elif node not in self.t.from_imu:

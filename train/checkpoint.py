@@ -39,12 +39,15 @@ def git_commit() -> str:
 
 def save_model_dir(out_dir: str | Path, model: torch.nn.Module, model_args: dict[str, Any], payload: dict[str, Any]) -> Path:
     """Write the model directory; ``payload`` carries config, split, inputs, metrics, timings."""
+    from imuedge.train.models.contract import model_identity
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint = {
         "format": CHECKPOINT_FORMAT,
         "kind": model.kind,
         "model_args": model_args,
+        **model_identity(model),
         "state_dict": model.state_dict(),
         "git_commit": git_commit(),
         "command": " ".join(["imuedge", *sys.argv[1:]]) if Path(sys.argv[0]).name == "imuedge" else " ".join(sys.argv),
@@ -54,7 +57,7 @@ def save_model_dir(out_dir: str | Path, model: torch.nn.Module, model_args: dict
     with replacing_file(out / CHECKPOINT_FILE, "wb") as f:  # each file whole or not at all (core.atomic_files)
         torch.save(checkpoint, f)
     write_text_atomic(out / "config.yaml", yaml.safe_dump(payload["config"], sort_keys=False))
-    summary = {k: checkpoint[k] for k in ("kind", "git_commit", "command", "versions")}
+    summary = {k: checkpoint[k] for k in ("kind", "model_class", "model_output", "git_commit", "command", "versions")}
     summary.update({k: payload[k] for k in ("split", "metrics", "train_time_s", "parameters") if k in payload})
     write_text_atomic(out / "metrics.json", json.dumps(summary, indent=1, allow_nan=True) + "\n")
     return out
@@ -77,11 +80,18 @@ def load_model(path: str | Path, as_kind: str | None = None) -> tuple[torch.nn.M
     learned calibration Ĉω alone, network off (what ``imuedge export --form calibration`` ships)."""
     from imuedge.core.manifest import GYRO_DENOISER_KINDS, ModelKind
     from imuedge.train.models import build_model
+    from imuedge.train.models.contract import check_source_unchanged
     from imuedge.train.models.gyro_calibration import GyroCalibration
 
     checkpoint = load_checkpoint(path)
-    model = build_model(checkpoint["kind"], checkpoint["model_args"])
-    model.load_state_dict(checkpoint["state_dict"])
+    model = build_model(checkpoint["kind"], checkpoint["model_args"], checkpoint.get("model_class"),
+                        checkpoint.get("model_output", "correction"))
+    check_source_unchanged(model, checkpoint.get("model_class_sha256"), str(path))
+    try:
+        model.load_state_dict(checkpoint["state_dict"])
+    except RuntimeError as exc:
+        raise ModelError(f"{path}: the weights do not fit {checkpoint.get('model_class', checkpoint['kind'])} built from "
+                         f"the checkpoint's arguments ({str(exc).splitlines()[0]})") from None
     if as_kind is None or as_kind == checkpoint["kind"]:
         return model.eval(), checkpoint
     if as_kind == ModelKind.GYRO_CALIBRATION and checkpoint["kind"] in GYRO_DENOISER_KINDS:

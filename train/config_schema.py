@@ -7,9 +7,10 @@ Two tasks: ``gyro`` (UGDN, Gyros-Net: corrected rates under the rotation-increme
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from pathlib import Path
+from typing import Any, Literal, Optional
 
-from imuedge.core.config import check_number
+from imuedge.core.config import check_number, file_key
 from imuedge.core.errors import ConfigError
 from imuedge.core.sensor_limits import WIDEST_IMU, SensorLimits
 
@@ -53,15 +54,53 @@ class AugmentConfig:
         _check(self, 0, *self.__dataclass_fields__, above=False)
 
 
+def resolve_class_path(class_path: str, base: str | Path | None = None) -> str:
+    """A model class named "pkg.module:Class" (unchanged) or "path/to/file.py:Class" (made absolute against
+    ``base``, else the working directory, so worker processes and later commands find the same file)."""
+    where, sep, name = str(class_path).rpartition(":")
+    if not sep or not where or not name:
+        raise ConfigError(f"class: {class_path!r}, expected 'package.module:Class' or 'path/to/file.py:Class'")
+    if where.endswith(".py"):
+        path = Path(where).expanduser()
+        if not path.is_absolute():
+            path = (Path(base) if base else Path.cwd()) / path
+        return f"{path.resolve()}:{name}"
+    return class_path
+
+
+SHIPPED_GYRO_CLASSES = {  # ``kind:`` is shorthand for the class; its architecture goes under ``args``
+    "ugdn": "imuedge.train.models.gyro_denoiser:Ugdn",
+    "gyros_net": "imuedge.train.models.gyro_denoiser:GyrosNet",
+    "gyro_calibration": "imuedge.train.models.gyro_calibration:GyroCalibration",
+}
+
+
 @dataclass
 class GyroModelConfig:
-    kind: Literal["ugdn", "gyros_net", "gyro_calibration"]  # core.manifest.GYRO_KINDS (gyro_calibration: Ĉω alone)
-    dropout: float = 0.1
-    correction_scale_rad_s: float = 0.05
+    """One of the shipped kinds (``kind``; their architecture under ``args``: channels, kernel, dilations,
+    activation, norm, lstm_layers, lstm_hidden) or any class of the model contract (``class`` and ``args``; its
+    ``output`` a correction added to the gyro or the corrected rate itself: docs/bring_your_own_model.md)."""
+
+    kind: Optional[Literal["ugdn", "gyros_net", "gyro_calibration"]] = None  # core.manifest.GYRO_KINDS
+    class_path: Optional[str] = field(default=None, metadata=file_key("class"))  # "pkg.module:Class" | "file.py:Class"
+    args: dict[str, Any] = field(default_factory=dict)
+    output: Literal["correction", "rates"] = "correction"  # a class's output; the shipped kinds output rates
+    dropout: float = 0.1  # the shipped denoisers'
+    correction_scale_rad_s: float = 0.05  # the shipped denoisers'
 
     def __post_init__(self):
         _check(self, 0, "dropout", above=False, high=1)
         _check(self, 0, "correction_scale_rad_s")
+        if (self.kind is None) == (self.class_path is None):
+            raise ConfigError("model: give exactly one of kind (ugdn, gyros_net, gyro_calibration) and class "
+                              f"('pkg.module:Class' or 'file.py:Class'); got kind {self.kind!r}, class {self.class_path!r}")
+        if self.class_path is not None:
+            self.class_path = resolve_class_path(self.class_path)
+
+    @property
+    def model_kind(self) -> str:
+        """The checkpoint's kind: a shipped kind, or gyro_network for a class of the contract."""
+        return self.kind or "gyro_network"
 
 
 @dataclass

@@ -119,7 +119,7 @@ def run_task(task: CvTask) -> dict[str, Any]:
     train_gyro(task.cfg, progress=False)
     train_s = time.perf_counter() - started
     means = evaluate_models([task.model_dir], task.cfg.data.path, "test")["data"]["mean"]["attitude"]
-    rows = {_generic(method, task.cfg.model.kind): v[METRIC] for method, v in means.items() if METRIC in v}
+    rows = {_generic(method, task.cfg.model.model_kind): v[METRIC] for method, v in means.items() if METRIC in v}
     result = {"fold": task.fold.name, "seed": task.seed, "test": list(task.fold.test),
               "validation": list(task.fold.validation), "train_s": train_s,
               "task_s": time.perf_counter() - started, METRIC: rows}
@@ -196,7 +196,7 @@ def _outcome(result: dict[str, Any]) -> str:
 
 
 def cv_result(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], runs: list[dict[str, Any]]) -> dict[str, Any]:
-    return {"config": cfg.name, "model_kind": cfg.model.kind, "metric": METRIC,
+    return {"config": cfg.name, "model_kind": cfg.model.model_kind, "metric": METRIC,
             "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds, "runs": runs,
             "failed": [{"fold": r["fold"], "seed": r["seed"], "error": r["failed"]} for r in runs if "failed" in r],
             "summary": summarize([r for r in runs if "failed" not in r])}

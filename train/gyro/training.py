@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
 import time
 from typing import Any
 
@@ -17,7 +18,7 @@ import torch
 
 from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import config_to_dict
-from imuedge.core.errors import ConfigError
+from imuedge.core.errors import ConfigError, ModelError
 from imuedge.core.manifest import GYRO_KINDS, ModelKind
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import GyroTrainConfig
@@ -33,11 +34,31 @@ from imuedge.train.training_loop import WeightAverage, run_training_loop, seed_e
 
 
 def _model_args(cfg: GyroTrainConfig) -> dict[str, Any]:
+    if cfg.model.class_path is not None:  # a class of the model contract: its own arguments
+        return dict(cfg.model.args)
     if cfg.model.kind not in GYRO_KINDS:  # a config built in code skips the loader's Literal check
         raise ConfigError(f"model.kind: {cfg.model.kind!r} is not a gyro model {sorted(k.value for k in GYRO_KINDS)}")
     if cfg.model.kind == ModelKind.GYRO_CALIBRATION:  # nine numbers, no network: nothing to configure
+        if cfg.model.args:
+            raise ConfigError(f"model.args: {sorted(cfg.model.args)}: gyro_calibration has no architecture to set")
         return {}
-    return {"dropout": cfg.model.dropout, "correction_scale_rad_s": cfg.model.correction_scale_rad_s}
+    return {"dropout": cfg.model.dropout, "correction_scale_rad_s": cfg.model.correction_scale_rad_s, **cfg.model.args}
+
+
+def build_gyro_model(cfg: GyroTrainConfig) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """The model a config names (a shipped kind or a class of the contract), checked to give [B, T, 3]."""
+    from imuedge.train.models.contract import check_contract_output
+
+    model_args = _model_args(cfg)
+    try:
+        model = build_model(cfg.model.model_kind, model_args, cfg.model.class_path, cfg.model.output)
+    except ModelError as exc:
+        raise ConfigError(f"model: {exc}") from None
+    check_contract_output(model, f"model {cfg.model.class_path or cfg.model.kind}")
+    if cfg.loss.correction_mean_weight and not hasattr(model, "calibration_matrix"):
+        raise ConfigError("loss.correction_mean_weight: the model has no calibration matrix to take the network "
+                          "correction from (only the shipped denoisers do)")
+    return model, model_args
 
 
 def _training_sequences(recordings, rest_calibration: bool, rest_window_s: float) -> list[GyroTrainingSequence]:
@@ -106,8 +127,7 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     rate_hz = float(np.median([r.rate_hz for r in recordings["train"]]))
     sequences = _training_sequences(recordings["train"], cfg.data.rest_calibration, cfg.data.rest_window_s)
 
-    model_args = _model_args(cfg)
-    model = build_model(cfg.model.kind, model_args)
+    model, model_args = build_gyro_model(cfg)
     model.set_normalization(*map(torch.from_numpy, input_statistics([s.imu for s in sequences])))
     smallest_scale = cfg.loss.scales_frames[0]
     skip_blocks = math.ceil(model.receptive_field_frames / smallest_scale)
@@ -142,6 +162,11 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
         model.load_state_dict(average.model.state_dict())
     best.consider(model, cfg.optim.steps)
     best.restore(model)
+    nothing_learned = None
+    if best.step == 0 and best.recordings:
+        nothing_learned = (f"early stopping kept step 0 of {cfg.optim.steps}: the untrained model scored best on the "
+                           f"validation recordings ({', '.join(r.name for r in best.recordings)}); nothing was learned")
+        print(f"train {cfg.name}: warning: {nothing_learned}", file=sys.stderr)
     train_time_s = time.perf_counter() - started
     model.eval()
     metrics = score_on_recordings(model, recordings["test"], cfg.data.rest_calibration, cfg.data.rest_window_s)
@@ -154,7 +179,8 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
                    "receptive_field_frames": model.receptive_field_frames},
         "metrics": {"test": metrics["mean"], "test_recordings": metrics["recordings"], "test_baselines": baselines},
         "loss_history": losses,
-        "validation": {"history": best.history, "best_step": best.step, "metric": best.metric},
+        "validation": {"history": best.history, "best_step": best.step, "metric": best.metric,
+                       "nothing_learned": nothing_learned},
         "train_time_s": train_time_s,
         "parameters": sum(p.numel() for p in model.parameters()),
     }

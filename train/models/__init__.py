@@ -13,7 +13,15 @@ from imuedge.core.errors import ModelError
 from imuedge.core.manifest import ModelKind
 
 
-def build_model(kind: str, args: dict[str, Any]):
+def build_model(kind: str, args: dict[str, Any], class_path: str | None = None, output: str = "correction"):
+    """The model a checkpoint or config names: a class of the model contract (``kind`` gyro_network), or a shipped
+    kind with its arguments."""
+    if kind == ModelKind.GYRO_NETWORK:
+        from imuedge.train.models.contract import build_from_class
+
+        if not class_path:
+            raise ModelError("a gyro_network model without its class (model_class)")
+        return build_from_class(class_path, args, output)
     from imuedge.train.models.dpi_lstm import DpiLstm
     from imuedge.train.models.gyro_calibration import GyroCalibration
     from imuedge.train.models.gyro_denoiser import GyrosNet, Ugdn
@@ -21,5 +29,9 @@ def build_model(kind: str, args: dict[str, Any]):
     classes = {ModelKind.UGDN: Ugdn, ModelKind.GYROS_NET: GyrosNet, ModelKind.DPI_LSTM: DpiLstm,
                ModelKind.GYRO_CALIBRATION: GyroCalibration}
     if kind not in classes:
-        raise ModelError(f"unknown model kind {kind!r}; expected one of {sorted(k.value for k in classes)}")
-    return classes[kind](**args)
+        raise ModelError(f"unknown model kind {kind!r}; expected one of {sorted(k.value for k in classes)}, or a class of "
+                         "the model contract (model.class in the config)")
+    try:
+        return classes[kind](**args)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"model {kind}: {exc}") from None

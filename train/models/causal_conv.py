@@ -12,13 +12,40 @@ from torch import nn
 from torch.nn import functional as F
 
 
+ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "silu": nn.SiLU, "tanh": nn.Tanh, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
+NORMS = ("batch", "layer", "none")
+
+
+class ChannelLayerNorm(nn.Module):
+    """LayerNorm over the channels of a [B, C, T] tensor (each frame on its own: streamable)."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(channels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.norm(x.transpose(1, 2)).transpose(1, 2)
+
+
+def _norm(kind: str, channels: int) -> nn.Module:
+    if kind not in NORMS:
+        raise ValueError(f"norm {kind!r}, expected one of {list(NORMS)}")
+    return {"batch": lambda: nn.BatchNorm1d(channels), "layer": lambda: ChannelLayerNorm(channels), "none": nn.Identity}[kind]()
+
+
+def _activation(kind: str) -> nn.Module:
+    if kind not in ACTIVATIONS:
+        raise ValueError(f"activation {kind!r}, expected one of {sorted(ACTIVATIONS)}")
+    return ACTIVATIONS[kind]()
+
+
 class CausalConvBlock(nn.Module):
     def __init__(self, in_channels: int, out_channels: int, kernel: int, dilation: int, dropout: float,
-                 norm_and_activation: bool = True):
+                 norm_and_activation: bool = True, activation: str = "gelu", norm: str = "batch"):
         super().__init__()
         self.conv = nn.Conv1d(in_channels, out_channels, kernel, dilation=dilation)
-        self.norm = nn.BatchNorm1d(out_channels) if norm_and_activation else nn.Identity()
-        self.activation = nn.GELU() if norm_and_activation else nn.Identity()
+        self.norm = _norm(norm, out_channels) if norm_and_activation else nn.Identity()
+        self.activation = _activation(activation) if norm_and_activation else nn.Identity()
         self.dropout = nn.Dropout(dropout) if norm_and_activation else nn.Identity()
         self.buffer_frames = (kernel - 1) * dilation
         self.in_channels = in_channels

@@ -23,6 +23,14 @@ from imuedge.core.manifest import ModelKind
 from imuedge.train.models.causal_conv import CausalConvBlock, receptive_field_frames
 
 
+def _conv_stack(channels, kernel: int, dilations, dropout: float, activation: str, norm: str) -> list[CausalConvBlock]:
+    if len(dilations) != len(channels):
+        raise ValueError(f"{len(channels)} channel widths but {len(dilations)} dilations: one per block")
+    widths = (6, *channels)
+    return [CausalConvBlock(widths[i], widths[i + 1], kernel, dilations[i], dropout, activation=activation, norm=norm)
+            for i in range(len(channels))]
+
+
 class _GyroDenoiser(nn.Module):
     """Shared parts: normalisation buffers, calibration branch, the conv stack."""
 
@@ -76,9 +84,9 @@ class GyrosNet(_GyroDenoiser):
 
     def __init__(self, channels: tuple[int, ...] = (16, 32, 64, 128), kernel: int = 7,
                  dilations: tuple[int, ...] = (1, 4, 16, 64), dropout: float = 0.1,
-                 correction_scale_rad_s: float = 0.05):
+                 correction_scale_rad_s: float = 0.05, activation: str = "gelu", norm: str = "batch"):
+        blocks = _conv_stack(channels, kernel, dilations, dropout, activation, norm)
         widths = (6, *channels)
-        blocks = [CausalConvBlock(widths[i], widths[i + 1], kernel, dilations[i], dropout) for i in range(len(channels))]
         blocks.append(CausalConvBlock(widths[-1], 3, 1, 1, 0.0, norm_and_activation=False))
         super().__init__(blocks, correction_scale_rad_s)
         nn.init.zeros_(blocks[-1].conv.weight)  # start as plain integration of the input
@@ -98,29 +106,32 @@ class Ugdn(_GyroDenoiser):
 
     def __init__(self, channels: tuple[int, ...] = (16, 64, 128, 3), kernel: int = 7,
                  dilations: tuple[int, ...] = (1, 4, 16, 1), dropout: float = 0.1, lstm_layers: int = 2,
-                 correction_scale_rad_s: float = 0.05):
-        widths = (6, *channels)
-        blocks = [CausalConvBlock(widths[i], widths[i + 1], kernel, dilations[i], dropout) for i in range(len(channels))]
-        super().__init__(blocks, correction_scale_rad_s)
-        self.lstm = nn.LSTM(3, 3, num_layers=lstm_layers, batch_first=True)
-        self.lstm_layers = lstm_layers
-        top = lstm_layers - 1
+                 correction_scale_rad_s: float = 0.05, activation: str = "gelu", norm: str = "batch", lstm_hidden: int = 3):
+        super().__init__(_conv_stack(channels, kernel, dilations, dropout, activation, norm), correction_scale_rad_s)
+        self.lstm = nn.LSTM(channels[-1], lstm_hidden, num_layers=lstm_layers, batch_first=True)
+        self.lstm_layers, self.lstm_hidden = lstm_layers, lstm_hidden
+        # a wider LSTM is read out by a zero-initialised Linear; the paper's width (3) is the correction itself
+        self.head = nn.Identity() if lstm_hidden == 3 else nn.Linear(lstm_hidden, 3)
+        top, h = lstm_layers - 1, lstm_hidden
         with torch.no_grad():  # zero cell candidate (rows 2H:3H, gate order i, f, g, o) → h = 0 at start
             for name in (f"weight_ih_l{top}", f"weight_hh_l{top}", f"bias_ih_l{top}", f"bias_hh_l{top}"):
-                getattr(self.lstm, name)[6:9].zero_()
+                getattr(self.lstm, name)[2 * h:3 * h].zero_()
+            if isinstance(self.head, nn.Linear):
+                self.head.weight.zero_()
+                self.head.bias.zero_()
 
     def forward(self, imu: torch.Tensor) -> torch.Tensor:
         """imu [B, T, 6] SI → corrected rate [B, T, 3] rad/s (LSTM starts from zero state)."""
         correction, _ = self.lstm(self._conv_features(imu))
-        return self._calibrated(imu) + self.correction_scale_rad_s * correction
+        return self._calibrated(imu) + self.correction_scale_rad_s * self.head(correction)
 
     def step(self, imu: torch.Tensor, state: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """state = conv buffers…, h [L, B, 3], c [L, B, 3]."""
         *buffers, h, c = state
         features, new_buffers = self._conv_features_step(imu, buffers)
         correction, (h, c) = self.lstm(features, (h, c))
-        return self._calibrated(imu) + self.correction_scale_rad_s * correction, [*new_buffers, h, c]
+        return self._calibrated(imu) + self.correction_scale_rad_s * self.head(correction), [*new_buffers, h, c]
 
     def initial_state(self, batch: int = 1) -> list[torch.Tensor]:
-        zeros = torch.zeros(self.lstm_layers, batch, 3)
+        zeros = torch.zeros(self.lstm_layers, batch, self.lstm_hidden)
         return [*super().initial_state(batch), zeros, zeros.clone()]
