@@ -299,6 +299,35 @@ class _Builder(_GraphBuilder):
             if tensor.name == name:
                 self.initializers[index] = numpy_helper.from_array(_f32(value), name)
 
+    def model(self, graph_name: str) -> onnx.ModelProto:
+        self._fuse_transposes()
+        return super().model(graph_name)
+
+    def _fuse_transposes(self) -> None:
+        """Transpose of a Transpose read by nothing else is one Transpose (the layout changes around a Conv stack and
+        an RNN meet there); a Transpose that leaves the order as it is goes."""
+        readers: dict[str, int] = {}
+        for node in self.nodes:
+            for name in node.input:
+                readers[name] = readers.get(name, 0) + 1
+        graph_outputs = {o.name for o in self.outputs + self.state_outputs}
+        producer = {o: node for node in self.nodes for o in node.output}
+        for node in list(self.nodes):
+            inner = producer.get(node.input[0]) if node.op_type == "Transpose" else None
+            if inner is None or inner.op_type != "Transpose" or readers[inner.output[0]] != 1 or inner.output[0] in graph_outputs:
+                continue
+            first = list(helper.get_attribute_value(inner.attribute[0]))
+            second = list(helper.get_attribute_value(node.attribute[0]))
+            node.input[0] = inner.input[0]
+            del node.attribute[:]
+            node.attribute.append(helper.make_attribute("perm", [first[p] for p in second]))
+            self.nodes.remove(inner)
+        for node in list(self.nodes):
+            if node.op_type == "Transpose" and list(helper.get_attribute_value(node.attribute[0])) == list(range(3)) \
+                    and node.output[0] not in graph_outputs:
+                self.rename(node.output[0], node.input[0])
+                self.nodes.remove(node)
+
     def rename(self, old: str, new: str) -> None:
         for node in self.nodes:
             node.input[:] = [new if i == old else i for i in node.input]
