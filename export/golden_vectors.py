@@ -7,7 +7,8 @@ not the training data: BROAD and TUM-VI are not ours to ship, not even in pieces
 a step must get right: a still start (the rest window), fast motion (the flight reaches several rad/s), and a
 gap of ``GAP_S`` in which the last frame is repeated, as the runtime fills a short gap. The PyTorch outputs
 are the reference for every step file (T = 1, chunked, float, int8); the tolerances are in the manifest's
-entry for ``golden.npz``: 1e-5 for float, and for int8 what quantization measured (see ``int8_tolerances``).
+entry for ``golden.npz``: 1e-5 for float, and for int8 a quality bound (``int8_bounds``) — never the int8 file's
+own measured error, so a bad int8 file cannot certify itself.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from imuedge.core.atomic_files import replacing_directory
+from imuedge.core.errors import ModelError
 from imuedge.core.golden_file import GOLDEN_FILE, INPUT_KEY, output_key, read_golden
 from imuedge.core.manifest import FileEntry, FileRole
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
@@ -30,7 +32,11 @@ REST_S, FLIGHT_S = 2.0, 8.0  # the rest window is 1 s (REST_WINDOW_S); the quadr
 MIN_FRAMES = 2000  # a slow model (100 Hz) flies longer
 GAP_S, GAP_AT = 0.1, 0.7  # 0.1 s held, 70 % of the way through (in fast flight)
 FLOAT_TOLERANCE = 1e-5
-INT8_MARGIN = 1.25  # over the largest int8 error measured at quantization: other CPUs' int8 kernels round differently
+# the int8 quality bound where the user gives none: a gyro rate within 0.01 rad/s (0.57 °/s) of PyTorch float on
+# every golden frame — far above int8 rounding of a good file, far below a broken one (a clipped static range);
+# other outputs (DPI-LSTM's increments) within 5 % of their RMS over the golden frames
+INT8_GYRO_BOUND_RAD_S = 0.01
+INT8_RELATIVE_BOUND = 0.05
 
 
 def golden_frames(rate_hz: float, rest_calibration: bool, rest_window_s: float,
@@ -58,39 +64,64 @@ def golden_frames(rate_hz: float, rest_calibration: bool, rest_window_s: float,
     return imu, spans
 
 
-def int8_tolerances(directory: ModelDirectory, imu: np.ndarray, reference: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
-    """{int8 file: {output: max |error| allowed against PyTorch float}}: the largest of what quantization measured
-    on its test frames and what the file gives on the golden frames here, times ``INT8_MARGIN``; never below
-    the float tolerance (a model whose int8 twin is as exact as float is not held to less than float)."""
+def int8_bounds(reference: dict[str, np.ndarray], given: float | None = None) -> dict[str, float]:
+    """{output: the max |int8 − PyTorch float| an int8 step may have on the golden frames}: ``given`` (the user's,
+    in the output's units), else ``INT8_GYRO_BOUND_RAD_S`` for a rate and ``INT8_RELATIVE_BOUND`` of the output's
+    RMS otherwise; never below the float tolerance."""
+    if given is not None:
+        return {o: max(FLOAT_TOLERANCE, float(given)) for o in reference}
+    return {o: max(FLOAT_TOLERANCE, INT8_GYRO_BOUND_RAD_S if o.endswith("_rad_s")
+                   else INT8_RELATIVE_BOUND * float(np.sqrt(np.mean(np.square(v, dtype=np.float64)))))
+            for o, v in reference.items()}
+
+
+def int8_errors(directory: ModelDirectory, imu: np.ndarray, reference: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """{int8 file: {output: max |int8 − PyTorch float| on the golden frames}}."""
     manifest, out = directory.manifest, {}
     for name, entry in manifest.files.items():
-        if entry.role is not FileRole.STREAMING_STEP_INT8:
-            continue
-        outputs = stream_through(open_session(directory.path / name), manifest, imu, entry.chunk_frames).outputs
-        measured = (entry.parity_vs_float or {}).get("outputs", {})
-        out[name] = {o: max(FLOAT_TOLERANCE, INT8_MARGIN * max(float(np.max(np.abs(v - reference[o][:len(v)]))),
-                                                               float(measured.get(o, {}).get("max_abs", 0.0))))
-                     for o, v in outputs.items()}
+        if entry.role is FileRole.STREAMING_STEP_INT8:
+            outputs = stream_through(open_session(directory.path / name), manifest, imu, entry.chunk_frames).outputs
+            out[name] = {o: float(np.max(np.abs(v[manifest.warmup_frames:] - reference[o][manifest.warmup_frames:len(v)])))
+                         for o, v in outputs.items()}
     return out
 
 
+def int8_tolerances(directory: ModelDirectory, imu: np.ndarray, reference: dict[str, np.ndarray],
+                    given: float | None = None) -> dict[str, dict[str, float]]:
+    """{int8 file: {output: allowed max |error|}}: the quality bound, the same for every int8 file."""
+    bounds = int8_bounds(reference, given)
+    return {name: dict(bounds) for name, entry in directory.manifest.files.items() if entry.role is FileRole.STREAMING_STEP_INT8}
+
+
 def golden_entry(directory: ModelDirectory, imu: np.ndarray, reference: dict[str, np.ndarray],
-                 spans: dict[str, Any]) -> FileEntry:
-    spans = {k: v for k, v in spans.items() if k not in ("float_max_abs", "int8_max_abs")}
+                 spans: dict[str, Any], int8_bound: float | None = None) -> FileEntry:
+    spans = {k: v for k, v in spans.items() if k not in ("float_max_abs", "int8_max_abs", "int8_bound")}
+    bound = {"given": int8_bound} if int8_bound is not None else {"default_rate_rad_s": INT8_GYRO_BOUND_RAD_S,
+                                                                   "default_relative_to_rms": INT8_RELATIVE_BOUND}
     return FileEntry(FileRole.GOLDEN, note="model-input frames and the PyTorch float outputs for them (imuedge verify)",
-                     golden={**spans, "float_max_abs": FLOAT_TOLERANCE,
-                             "int8_max_abs": int8_tolerances(directory, imu, reference)})
+                     golden={**spans, "float_max_abs": FLOAT_TOLERANCE, "int8_bound": bound,
+                             "int8_max_abs": int8_tolerances(directory, imu, reference, int8_bound)})
 
 
-def renew_int8_tolerances(model_dir: str | Path) -> FileEntry | None:
-    """After ``imuedge quantize`` replaced the int8 files: their tolerances measured again on the golden frames
-    (the frames and PyTorch outputs stay as exported; no torch needed). None where there are no golden vectors."""
+def renew_int8_tolerances(model_dir: str | Path, int8_bound: float | None = None) -> FileEntry | None:
+    """After ``imuedge quantize`` replaced the int8 files: each held to the quality bound on the golden frames (the
+    frames and PyTorch outputs stay as exported; no torch needed); ModelError naming a file outside it. None where
+    there are no golden vectors."""
     directory = open_model_directory(model_dir)
     golden = read_golden(directory)
     if golden is None:
         return None
     imu, reference, record = golden
-    entry = golden_entry(directory, imu, reference, record)
+    if int8_bound is None:
+        int8_bound = (record.get("int8_bound") or {}).get("given")
+    entry = golden_entry(directory, imu, reference, record, int8_bound)
+    for name, errors in int8_errors(directory, imu, reference).items():
+        allowed = entry.golden["int8_max_abs"][name]
+        outside = {o: e for o, e in errors.items() if not e <= allowed[o]}
+        if outside:
+            o, e = next(iter(outside.items()))
+            raise ModelError(f"{name}: {o} is {e:.3g} off PyTorch float on the golden frames, outside the int8 quality bound "
+                             f"{allowed[o]:.3g}: not kept as the int8 step (give --int8-tolerance-rad-s to set the bound)")
     name = next(n for n, e in directory.manifest.files.items() if e.role is FileRole.GOLDEN)
     with replacing_directory(directory.path, keep_existing_files=True) as staging:
         directory.manifest.with_files({name: entry}).write(staging)

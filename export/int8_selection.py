@@ -77,6 +77,16 @@ def preprocessed(float_path: Path, work: Path) -> Path:
     return target
 
 
+# node kinds onnxruntime has no integer kernel for (GRU has no int8 op in onnxruntime 1.32): they stay float
+FLOAT_ONLY_KINDS = {"GRU": "onnxruntime has no integer GRU", "LayerNormalization": "onnxruntime has no integer LayerNorm"}
+
+
+def float_only_kinds(float_path: Path) -> dict[str, str]:
+    """{node kind the graph holds that stays float in every int8 file: why}."""
+    present = {node.op_type for node in onnx.load(float_path).graph.node}
+    return {k: why for k, why in FLOAT_ONLY_KINDS.items() if k in present}
+
+
 def candidate_op_sets(float_path: Path) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
     """(static ops, dynamic ops) for every set of the quantizable node kinds the graph holds; the first, empty,
     is the pre-processed float graph (what the int8 file is where no set keeps the metric)."""

@@ -27,7 +27,16 @@ from imuedge.core.onnx_session import open_session
 from imuedge.core.recording import Recording
 from imuedge.core.stateful_step import stream_through
 from imuedge.export.golden_vectors import renew_int8_tolerances
-from imuedge.export.int8_selection import Candidate, candidate_op_sets, choose, describe, preprocessed, quantize_step, score_candidates
+from imuedge.export.int8_selection import (
+    Candidate,
+    candidate_op_sets,
+    choose,
+    describe,
+    float_only_kinds,
+    preprocessed,
+    quantize_step,
+    score_candidates,
+)
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.training_data import ModelInput, model_input
 
@@ -97,9 +106,16 @@ def _metric_of(directory: ModelDirectory, tests: list[tuple[Recording, ModelInpu
 
 
 def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test_data: str | Path,
-                       calibration_frames: int = 20_000, test_frames: int = 20_000, report=print) -> dict[str, FileEntry]:
+                       calibration_frames: int = 20_000, test_frames: int = 20_000, report=print,
+                       int8_tolerance: float | None = None) -> dict[str, FileEntry]:
+    """``int8_tolerance``: the quality bound each int8 step is held to on the golden frames (in the outputs' units;
+    default ``golden_vectors.int8_bounds``)."""
     directory = open_model_directory(model_dir)
     manifest = directory.manifest
+    if int8_tolerance is not None and not int8_tolerance > 0:
+        raise ModelError(f"--int8-tolerance-rad-s {int8_tolerance}: expected a bound > 0")
+    for kind, why in float_only_kinds(directory.step_file(1)).items():
+        report(f"{kind}: float only in every int8 file ({why})")
     # Calibration feeds are spread over *every* training recording, streamed whole with the state carried: static
     # ranges taken from the first frames only (one slow trial) clipped on faster motion (0.047 rad/s on BROAD).
     calibration = model_inputs(directory, calibration_data, None, "train")
@@ -154,5 +170,5 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
                                  "calibration_spread_over_frames": total_frames,
                                  "test_data": str(test_data)})
         dataclasses.replace(manifest.with_files(added), precision_choice=choice).write(staging)
-    renew_int8_tolerances(directory.path)  # what verify allows each int8 file, measured on the golden frames
+    renew_int8_tolerances(directory.path, int8_tolerance)  # each int8 file held to the quality bound on the golden frames
     return added

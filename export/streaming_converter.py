@@ -529,6 +529,9 @@ class _Converter:
             if not np.allclose(diagonal, 1.0):
                 out = b.one("Mul", [out, b.constant("scale", diagonal)])
         else:
+            # pass-through terms (a 0/1 selection, e.g. the gyro itself) last: the MatMul sums the small network
+            # terms first and adds the large rates once, as PyTorch's own ``gyro + correction`` rounds
+            value = Affine(sorted(value.terms, key=lambda t: _is_selection(t[1])), value.bias)
             sources = [s.name for s, _ in value.terms]
             joined = sources[0] if len(sources) == 1 else b.one("Concat", sources, axis=2)
             out = b.one("MatMul", [joined, b.constant("weights", np.concatenate([w for _, w in value.terms]))])
@@ -974,6 +977,10 @@ def _is_number_like(value) -> bool:
     if isinstance(value, (tuple, list, torch.Size)):
         return all(_is_number_like(v) for v in value)
     return isinstance(value, (int, float, bool))
+
+
+def _is_selection(weights: np.ndarray) -> bool:
+    return bool(np.all((weights == 0) | (weights == 1)))
 
 
 def _is_selection_free(weights: np.ndarray) -> bool:

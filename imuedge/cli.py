@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from imuedge.core.errors import DataError, ImuedgeError
+from imuedge.core.errors import ConfigError, DataError, ImuedgeError
 
 DESCRIPTION = """imuedge: gyro-denoising and pose networks for MEMS IMUs, from PyTorch to the vehicle computer.
 Train on your recordings, choose what ships by cross-validation, export streaming ONNX (float and
@@ -209,7 +209,6 @@ def _declare_cv(subcommands) -> None:
 
 
 def _cmd_cv(args: argparse.Namespace) -> int:
-    from imuedge.core.errors import ConfigError
     from imuedge.train.cross_validation import cross_validate, format_cv, make_folds
     from imuedge.train.run import resolve_config
 
@@ -299,9 +298,21 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _declare_export(subcommands) -> None:
-    p = subcommands.add_parser("export", help="checkpoint -> streaming ONNX model directory with manifest.json")
-    p.add_argument("--model", required=True, help="model directory written by `imuedge train`")
+    p = subcommands.add_parser("export", help="checkpoint (or your own module and weights) -> streaming ONNX model "
+                                              "directory with manifest.json")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--model", help="model directory written by `imuedge train`")
+    source.add_argument("--module", metavar="PKG.MOD:CLASS", help="a model trained outside imuedge: its class "
+                        "('pkg.module:Class' or 'file.py:Class'; docs/bring_your_own_model.md), with --weights")
     p.add_argument("--out", required=True)
+    p.add_argument("--weights", metavar="W.pt", help="--module: its state dict (torch.save(model.state_dict(), W.pt))")
+    p.add_argument("--args", metavar="ARGS.yaml", help="--module: the class's arguments (its defaults otherwise)")
+    p.add_argument("--rate-hz", type=float, default=100.0, help="--module: the IMU rate it was trained at (default 100)")
+    p.add_argument("--output", choices=["correction", "rates"], default="correction",
+                   help="--module: what forward returns — a correction added to the gyro (default) or the rate itself")
+    p.add_argument("--rest-calibration", action="store_true",
+                   help="--module: it was trained on rest-calibrated gyro (start-up bias removed); off by default")
+    p.add_argument("--rest-window-s", type=float, default=2.0, help="--module with --rest-calibration: the rest averaged")
     p.add_argument("--chunks", type=POSITIVE_INT, nargs="+", default=[1, 10], help="frames per step to export (default: 1 10)")
     p.add_argument("--allow-worse", action="store_true",
                    help="export even if the model's test metric is worse than the no-model baseline (recorded in the manifest)")
@@ -317,7 +328,19 @@ def _declare_export(subcommands) -> None:
 def _cmd_export(args: argparse.Namespace) -> int:
     from imuedge.export.export_model_dir import export_model_dir
 
-    manifest = export_model_dir(args.model, args.out, tuple(args.chunks), args.allow_worse, args.form, args.cv)
+    if args.module:
+        from imuedge.export.module_export import export_user_module
+
+        if not args.weights:
+            raise ConfigError("--module needs --weights W.pt (its state dict)")
+        if args.cv or args.form:
+            raise ConfigError("--cv and --form choose among a checkpoint's pipelines; --module exports the module as it is")
+        manifest = export_user_module(args.module, args.weights, args.out, args.args, args.rate_hz, args.output,
+                                      args.rest_calibration, args.rest_window_s, tuple(args.chunks))
+    else:
+        if args.weights or args.args:
+            raise ConfigError("--weights and --args go with --module (a --model directory carries its own)")
+        manifest = export_model_dir(args.model, args.out, tuple(args.chunks), args.allow_worse, args.form, args.cv)
     print(f"exported {manifest.model_kind.value} -> {args.out}: {', '.join(manifest.files)} + manifest.json")
     g, p = manifest.deploy_gate, manifest.pipeline
     if p is not None:
@@ -406,6 +429,9 @@ def _declare_quantize(subcommands) -> None:
     p.add_argument("--test-data", default=None, help="recordings for the parity figures (default: the calibration data)")
     p.add_argument("--calibration-frames", type=POSITIVE_INT, default=20_000)
     p.add_argument("--test-frames", type=POSITIVE_INT, default=20_000)
+    p.add_argument("--int8-tolerance-rad-s", type=float, default=None, metavar="BOUND",
+                   help="the max |int8 − PyTorch float| every int8 step may have on the golden frames, which verify "
+                        "holds it to (in the outputs' units; default 0.01 rad/s for rates, 5%% of the RMS otherwise)")
     p.set_defaults(func=_cmd_quantize)
 
 
@@ -413,7 +439,7 @@ def _cmd_quantize(args: argparse.Namespace) -> int:
     from imuedge.export.quantize import quantize_model_dir
 
     added = quantize_model_dir(args.model, args.calibration_data, args.test_data or args.calibration_data,
-                               args.calibration_frames, args.test_frames)
+                               args.calibration_frames, args.test_frames, int8_tolerance=args.int8_tolerance_rad_s)
     for name, entry in added.items():
         p = entry.parity_vs_float
         errors = ", ".join(f"{n} max {e['max_abs']:.2e} rms {e['rms']:.2e}" for n, e in p["outputs"].items())
