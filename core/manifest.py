@@ -279,6 +279,8 @@ class Manifest:
     deploy_gate: DeployGate | None = field(default=None, metadata=OMIT_IF_NONE)  # written by export since the gate exists
     pipeline: ShippedPipeline | None = field(default=None, metadata=OMIT_IF_NONE)  # chosen by a cross-validation
     precision_choice: PrecisionChoice | None = field(default=None, metadata=OMIT_IF_NONE)  # written by quantize
+    # gyro models, measured at export: the RMS of the change to the gyro, identity or not, and the warnings
+    learned: dict[str, Any] | None = field(default=None, metadata=OMIT_IF_NONE)
     files: dict[str, FileEntry]
 
     def __post_init__(self):

@@ -42,7 +42,7 @@ from imuedge.export.compact_step import ONNX_OPSET
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.golden_vectors import write_golden_vectors
-from imuedge.export.module_check import check_graphs_against_module
+from imuedge.export.module_check import check_frames, check_graphs_against_module, what_it_learned
 from imuedge.export.pipeline_choice import choose_pipeline, read_cv
 from imuedge.export.streaming_onnx import Graph, gyro_graph, write_onnx
 from imuedge.train.checkpoint import load_model
@@ -51,6 +51,10 @@ from imuedge.train.checkpoint_description import CheckpointDescription, describe
 DEFAULT_CHUNKS = (1, 10)
 SEQUENCE_FILE = "model.sequence.onnx"
 _SEQUENCE_TRACE_FRAMES = 64
+
+
+def kind_of(model) -> ModelKind:
+    return ModelKind(model.kind)
 
 
 def step_file_name(chunk: int) -> str:
@@ -139,6 +143,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
     step, sequence = _graph(model, checkpoint, "step"), _graph(model, checkpoint, "sequence")
     # checked against the module before anything is written: a refused conversion leaves no directory
     check_graphs_against_module(step, sequence, chunks, checkpoint.inputs.rate_hz)
+    learned = what_it_learned(model, check_frames(checkpoint.inputs.rate_hz)) if kind_of(model).corrects_gyro else None
     with replacing_directory(out) as staging:
         files = {}
         for chunk in chunks:
@@ -146,7 +151,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
             files[step_file_name(chunk)] = FileEntry(FileRole.STREAMING_STEP, chunk_frames=chunk)
         _write_checked(sequence, staging / SEQUENCE_FILE, _SEQUENCE_TRACE_FRAMES, dynamic=True)
         files[SEQUENCE_FILE] = FileEntry(FileRole.SEQUENCE, note="whole recording in one call, no state inputs (initial state)")
-        kind = ModelKind(model.kind)
+        kind = kind_of(model)
         manifest = Manifest(
             model_kind=kind,
             form=checkpoint.form,
@@ -165,6 +170,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
             files=files,
             deploy_gate=gate,
             pipeline=pipeline,
+            learned=learned,
         )
         manifest.write(staging)
     # after the swap: the golden vectors are computed from the directory as the runtime will open it

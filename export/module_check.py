@@ -72,3 +72,31 @@ def check_graphs_against_module(step, sequence, chunks: tuple[int, ...], rate_hz
                              f"tolerance {FLOAT_TOLERANCE:g}); nothing written — a converter rule is wrong for this model")
         errors[label] = worst
     return errors
+
+
+NEGLIGIBLE_NETWORK_RAD_S = 1e-4  # a network correction this small beside the calibration changes no metric here
+
+
+@torch.no_grad()
+def what_it_learned(module, imu: np.ndarray) -> dict:
+    """A gyro model measured on the check frames: the RMS of its change to the gyro, whether it is the identity,
+    and for a denoiser with a calibration matrix the RMS of its network correction alone — with a sentence for each
+    finding a user must not miss (nothing learned; a network whose correction is negligible beside its calibration)."""
+    x = torch.from_numpy(imu).unsqueeze(0)
+    out = module.eval()(x)[0].double().numpy()
+    gyro = imu[:, :3].astype(np.float64)
+    change = float(np.sqrt(np.mean((out - gyro) ** 2)))
+    found = {"change_to_gyro_rms_rad_s": change, "identity": bool(np.max(np.abs(out - gyro)) <= FLOAT_TOLERANCE / 10),
+             "warnings": []}
+    if found["identity"]:
+        found["warnings"].append("the step computes the identity: its output is its gyro input (nothing was learned, "
+                                 "or a classical pipeline ships as an identity step)")
+    if hasattr(module, "calibration_matrix") and hasattr(module, "blocks") and len(module.blocks):
+        calibrated = gyro @ module.calibration_matrix().double().numpy().T
+        network = float(np.sqrt(np.mean((out - calibrated) ** 2)))
+        found["network_correction_rms_rad_s"] = network
+        if network < NEGLIGIBLE_NETWORK_RAD_S and not found["identity"]:
+            found["warnings"].append(f"the network's correction is {network:.2g} rad/s RMS beside its calibration's "
+                                     f"{float(np.sqrt(np.mean((calibrated - gyro) ** 2))):.2g}: the gain is the learned "
+                                     "calibration matrix, not the network")
+    return found

@@ -346,8 +346,13 @@ def _cmd_export(args: argparse.Namespace) -> int:
     if p is not None:
         figure = f", cross-validated {p.chosen_by['metric']} {p.chosen_by['value']:.3f}" if p.chosen_by else ""
         print(f"pipeline: {p.name} (attitude filter: {p.attitude_filter}{figure})")
-    verdict = "passes" if g.passes else "FAILS (exported with --allow-worse)"
-    print(f"deploy gate {verdict}: {g.metric} {g.model_value} vs {g.baseline} {g.baseline_value}")
+    if g.model_value is None:
+        print("deploy gate: not judged (the checkpoint records no test metric; exported as given)")
+    else:
+        verdict = "passes" if g.passes else "FAILS (exported with --allow-worse)"
+        print(f"deploy gate {verdict}: {g.metric} {g.model_value} vs {g.baseline} {g.baseline_value}")
+    for warning in (manifest.learned or {}).get("warnings", []):
+        print(f"warning: {warning}")
     return 0
 
 

@@ -90,7 +90,8 @@ def verify_model(model_dir: str | Path, outputs_to: str | Path | None = None, ma
     if outputs_to is not None:
         np.savez(outputs_to, **saved)
     return {"model": str(directory.path), "model_kind": directory.manifest.model_kind.value, "golden": record,
-            "frames_checked": len(imu), "files": rows, "passed": bool(rows) and all(r["passed"] for r in rows)}
+            "frames_checked": len(imu), "files": rows, "passed": bool(rows) and all(r["passed"] for r in rows),
+            "warnings": list((directory.manifest.learned or {}).get("warnings", []))}
 
 
 # Frames past the warm-up the runtime checks at start: enough for any wrong graph or weights to show (a model
@@ -131,6 +132,7 @@ def format_verify(report: dict[str, Any]) -> str:
         lines.append(f"  {'ok  ' if r['passed'] else 'FAIL'} {r['file']:22s} {r['precision']:5s} T{r['chunk_frames']:<3d} "
                      f"step p50 {r['call_p50_us']:8.1f} µs p99 {r['call_p99_us']:8.1f} µs  max |error| vs PyTorch: {errors}")
     failed = [r["file"] for r in report["files"] if not r["passed"]]
+    lines += [f"note: {w}" for w in report.get("warnings", [])]
     lines.append("VERIFIED: every step file computes what PyTorch computed, on this machine" if report["passed"]
                  else f"FAILED: {', '.join(failed) or 'no step files'} — do not deploy this model on this machine")
     return "\n".join(lines)
