@@ -45,7 +45,7 @@ from imuedge.export.compact_step import _GraphBuilder
 from imuedge.train.models.contract import probe_imu
 
 _TO_THE_END = np.iinfo(np.int64).max
-_PROBE_FRAMES = (23, 31)  # two lengths: what grows with T has a frame axis
+_PROBE_FRAMES = (24, 32)  # two lengths: what grows with T has a frame axis
 _UNBOUNDED = math.inf  # receptive field through a recurrent layer
 
 
@@ -176,16 +176,17 @@ class TracedModule:
 
 def trace(module: nn.Module) -> TracedModule:
     module = module.eval()
+    name = type(getattr(module, "net", module)).__name__
     try:
         graph = fx.symbolic_trace(module)
     except Exception as exc:  # noqa: BLE001 - fx raises many kinds; the user needs its words and the class
-        raise NotStreamable(f"{type(module).__name__}: torch.fx cannot trace its forward ({type(exc).__name__}: "
+        raise NotStreamable(f"{name}: torch.fx cannot trace its forward ({type(exc).__name__}: "
                             f"{str(exc).splitlines()[0] if str(exc) else ''}); the converter needs a forward without "
                             "Python control flow on tensor values") from None
     modules = dict(graph.named_modules())
     placeholders = [n for n in graph.graph.nodes if n.op == "placeholder"]
     if len(placeholders) != 1:
-        raise NotStreamable(f"{type(module).__name__}.forward takes {[p.target for p in placeholders]}: the model contract "
+        raise NotStreamable(f"{name}.forward takes {[p.target for p in placeholders]}: the model contract "
                             "is one input, imu [B, T, 6]")
     values = {}
     for frames in _PROBE_FRAMES:
@@ -194,8 +195,8 @@ def trace(module: nn.Module) -> TracedModule:
             try:
                 recorder.run(probe_imu(frames))
             except Exception as exc:  # noqa: BLE001
-                raise NotStreamable(f"{type(module).__name__}: forward fails on imu [1, {frames}, 6] "
-                                    f"({type(exc).__name__}: {exc})") from None
+                first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+                raise NotStreamable(f"{name}: forward fails on imu [1, {frames}, 6] ({type(exc).__name__}: {first_line})") from None
         values[frames] = recorder.values
     from_imu = set(placeholders)
     for node in graph.graph.nodes:
@@ -208,7 +209,7 @@ def trace(module: nn.Module) -> TracedModule:
     for index, out in enumerate(outputs):
         if not isinstance(out, torch.Tensor) or out.dim() != 3 or out.shape[:2] != (1, _PROBE_FRAMES[0]):
             shape = list(out.shape) if isinstance(out, torch.Tensor) else type(out).__name__
-            raise NotStreamable(f"{type(module).__name__}: output {index} is {shape} for imu [1, {_PROBE_FRAMES[0]}, 6]; "
+            raise NotStreamable(f"{name}: output {index} is {shape} for imu [1, {_PROBE_FRAMES[0]}, 6]; "
                                 "the model contract is [B, T, width] with T the input's frames")
         widths.append(int(out.shape[2]))
     return TracedModule(graph, modules, values, from_imu, widths)
@@ -250,7 +251,8 @@ def _first_output(out) -> torch.Tensor:
 def check_causal(module: nn.Module) -> None:
     ahead = lookahead_frames(module)
     if ahead > 0:
-        raise NotStreamable(f"{type(module).__name__}: output frame t changes when frame t + {ahead} changes: the module "
+        name = type(getattr(module, "net", module)).__name__
+        raise NotStreamable(f"{name}: output frame t changes when frame t + {ahead} changes: the module "
                             f"looks {ahead} frames ahead, and a streaming step cannot see the future (pad only on the left)")
 
 
@@ -1042,13 +1044,13 @@ class StreamingModule:
 def convert(module: nn.Module, output_names: list[str]) -> StreamingModule:
     """Trace ``module``, check it is causal and that every node has a streaming rule (``NotStreamable`` naming the
     first that has none), and return its step graph builder. Nothing is written."""
-    check_causal(module)
     traced = trace(module)
     if len(traced.output_widths) != len(output_names):
         raise NotStreamable(f"{type(module).__name__} returns {len(traced.output_widths)} outputs; expected "
                             f"{len(output_names)} ({', '.join(output_names)})")
     probe = _Converter(traced, 1, list(output_names))
-    probe.run()
+    probe.run()  # every node has a rule: a refusal names its layer
+    check_causal(module)  # and, measured, nothing looks ahead that the rules did not see
     states = {s.name: np.zeros(s.shape, np.float32) for s in probe.b.states}
     receptive = None if math.isinf(probe.output_history) else int(probe.output_history) + 1
     return StreamingModule(module, traced, dict(zip(output_names, traced.output_widths)), states, receptive)
