@@ -199,3 +199,39 @@ def test_verify_fails_an_int8_file_outside_the_quality_bound_even_with_renewed_h
     assert rows["model.int8.onnx"]["tolerance"]["gyr_corrected_rad_s"] == 0.01
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["files"]["golden.npz"]["golden"]["int8_bound"]["default_rate_rad_s"] == 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["CausalTcn", "GruNet", "SeparableConvLstm", "GatedTcn"])
+def test_a_users_module_goes_from_train_config_to_imuedge_run_over_slcan(name, tiny_auv_dir, tmp_path):
+    """No code of the user's beyond the module file: a config naming the class, `imuedge train`, export, quantize,
+    verify, and `imuedge run` over slcan on a pty — 2,000 samples, none lost, each output the offline module's."""
+    from runtime_harness import LoopThread, offline_rates, runtime_config, save, start_node, wired
+
+    from imuedge.runtime.verify_model import verify_model
+    from imuedge.train.datasets.load import iter_recordings
+
+    config = tmp_path / "mine.yaml"
+    config.write_text(f"task: gyro\nname: {name}\ndata: {{path: {tiny_auv_dir}}}\n"
+                      f"model: {{class: '{EXAMPLES}:{name}', output: correction}}\n"
+                      "optim: {steps: 2, batch_sequences: 2, sequence_frames: 1024}\n")
+    model, out = tmp_path / "m", tmp_path / "onnx"
+    assert main(["train", "--config", str(config), "--out", str(model)]) == 0
+    assert main(["export", "--model", str(model), "--out", str(out), "--allow-worse"]) == 0
+    assert main(["quantize", "--model", str(out), "--calibration-data", str(tiny_auv_dir), "--calibration-frames", "3000",
+                 "--test-frames", "3000"]) == 0
+    assert verify_model(out)["passed"]
+    recording = next(iter(iter_recordings(tiny_auv_dir))).head(2000)
+    link = tmp_path / "slcan"
+    node = start_node(["--replay", str(save(recording, tmp_path / "r.imurec.npz")), "--transport", "can", "--interface",
+                       "slcan-pty", "--link", str(link), "--speed", "4", "--linger-s", "1.5"], link)
+    loop = LoopThread(runtime_config(out, tmp_path, interface="slcan", channel=link, deadline_s=0.05)).start()
+    summary = loop.join()
+    node.communicate(timeout=30)
+    health = summary["health"]
+    assert health["samples_ok"] == 2000 and health["lost_samples"] == 0
+    rec = loop.recording()
+    model_rows = ~rec.extras["fallback"]
+    assert model_rows.mean() >= 0.99
+    reference = offline_rates(out, wired(recording, "can"))
+    assert np.max(np.abs(rec.extras["rate_out_rad_s"][model_rows] - reference[model_rows])) <= 1e-5

@@ -8,7 +8,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnx")
 ort = pytest.importorskip("onnxruntime")
 
-from imuedge.export.streaming_onnx import fold_batchnorm, gyro_graph, write_onnx  # noqa: E402
+from imuedge.export.streaming_onnx import gyro_graph, write_onnx  # noqa: E402
 from imuedge.train.models import build_model  # noqa: E402
 
 
@@ -45,11 +45,11 @@ def _stream(path, imu, chunk, state_shapes):
 
 
 @pytest.mark.parametrize("kind", ["ugdn", "gyros_net"])
-def test_batchnorm_folding_changes_nothing(kind):
+def test_batchnorm_is_folded_into_each_conv(kind):
+    """No normalisation node of its own: each block is one Conv (the streaming test below checks the numbers)."""
     model = _model_with_trained_looking_weights(kind)
-    imu = torch.from_numpy(_imu(600)).float().unsqueeze(0)
-    with torch.no_grad():
-        assert torch.allclose(fold_batchnorm(model)(imu), model(imu), atol=1e-5)
+    ops = [n.op_type for n in gyro_graph(model, "step").build(1).graph.node]
+    assert ops.count("Conv") == len(model.blocks) and "BatchNormalization" not in ops
 
 
 @pytest.mark.parametrize("kind", ["ugdn", "gyros_net"])
