@@ -81,10 +81,12 @@ def test_export_command_writes_checked_onnx_and_a_manifest_with_hashes(miscalibr
                  "--allow-worse"]) == 0  # 2 training steps: the gate is tested on its own
     manifest = json.loads((tmp_path / "dir" / "manifest.json").read_text())
     assert manifest["schema_version"] == 1 and manifest["model_kind"] == "ugdn"
-    assert manifest["chunk_sizes"] == [1, 10] and manifest["receptive_field_frames"] == 133
-    assert [(s["name"], s["shape"]) for s in manifest["state"]] == [
-        ("conv0_buffer", [1, 6, 6]), ("conv1_buffer", [1, 16, 24]), ("conv2_buffer", [1, 64, 96]), ("conv3_buffer", [1, 128, 6]),
-        ("lstm0_h", [1, 1, 3]), ("lstm0_c", [1, 1, 3]), ("lstm1_h", [1, 1, 3]), ("lstm1_c", [1, 1, 3])]
+    # measured from the converted graph: the LSTM carries state, so an output reaches back without bound
+    assert manifest["chunk_sizes"] == [1, 10] and manifest["receptive_field_frames"] is None
+    assert [(s["name"], s["shape"]) for s in manifest["state"]] == [  # named by each layer's path in the model
+        ("blocks_0_buffer", [1, 6, 6]), ("blocks_1_buffer", [1, 16, 24]), ("blocks_2_buffer", [1, 64, 96]),
+        ("blocks_3_buffer", [1, 128, 6]), ("lstm_l0_h", [1, 1, 3]), ("lstm_l0_c", [1, 1, 3]), ("lstm_l1_h", [1, 1, 3]),
+        ("lstm_l1_c", [1, 1, 3])]
     assert [n for n, e in manifest["files"].items() if e["role"] == "golden_vectors"] == ["golden.npz"]
     for name, entry in manifest["files"].items():
         assert entry["sha256"] == sha256_file(tmp_path / "dir" / name)
