@@ -47,10 +47,13 @@ def _array(tensor) -> np.ndarray:
     return tensor.detach().cpu().numpy().astype(np.float32) if isinstance(tensor, torch.Tensor) else np.asarray(tensor, np.float32)
 
 
-def _onnx_gate_order(weights: np.ndarray) -> np.ndarray:
-    """PyTorch stacks LSTM gates i, f, g, o; ONNX i, o, f, c (c = PyTorch's g)."""
-    i, f, g, o = np.split(weights, 4, axis=0)
-    return np.concatenate([i, o, f, g], axis=0)
+def rnn_gate_order(weights: np.ndarray, kind: str = "LSTM") -> np.ndarray:
+    """PyTorch stacks LSTM gates i, f, g, o, ONNX i, o, f, c (c = PyTorch's g); GRU r, z, n → ONNX z, r, h."""
+    if kind == "LSTM":
+        i, f, g, o = np.split(weights, 4, axis=0)
+        return np.concatenate([i, o, f, g], axis=0)
+    r, z, n = np.split(weights, 3, axis=0)
+    return np.concatenate([z, r, n], axis=0)
 
 
 DYNAMIC_FRAMES = None  # ``frames`` of a graph whose frame axis is symbolic (the sequence graphs)
@@ -124,9 +127,9 @@ class _GraphBuilder:
             if layer == 0 and input_weight_scale is not None:  # normalisation folded in: W(x−μ)/σ = (W/σ)x − (W/σ)μ
                 w_input = w_input * input_weight_scale[None, :]
                 bias_input = bias_input + w_input @ input_bias_shift
-            bias = np.concatenate([_onnx_gate_order(bias_input), _onnx_gate_order(_array(getattr(lstm, f"bias_hh_l{layer}")))])
-            weights = [x, self.constant("W", _onnx_gate_order(w_input)[None]),
-                       self.constant("R", _onnx_gate_order(_array(getattr(lstm, f"weight_hh_l{layer}")))[None]),
+            bias = np.concatenate([rnn_gate_order(bias_input), rnn_gate_order(_array(getattr(lstm, f"bias_hh_l{layer}")))])
+            weights = [x, self.constant("W", rnn_gate_order(w_input)[None]),
+                       self.constant("R", rnn_gate_order(_array(getattr(lstm, f"weight_hh_l{layer}")))[None]),
                        self.constant("B", bias[None]), ""]
             if not carried_state:
                 top = layer == lstm.num_layers - 1

@@ -53,10 +53,6 @@ SEQUENCE_FILE = "model.sequence.onnx"
 _SEQUENCE_TRACE_FRAMES = 64
 
 
-def kind_of(model) -> ModelKind:
-    return ModelKind(model.kind)
-
-
 def step_file_name(chunk: int) -> str:
     return "model.onnx" if chunk == 1 else f"model.T{chunk}.onnx"
 
@@ -143,7 +139,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
     step, sequence = _graph(model, checkpoint, "step"), _graph(model, checkpoint, "sequence")
     # checked against the module before anything is written: a refused conversion leaves no directory
     check_graphs_against_module(step, sequence, chunks, checkpoint.inputs.rate_hz)
-    learned = what_it_learned(model, check_frames(checkpoint.inputs.rate_hz)) if kind_of(model).corrects_gyro else None
+    learned = what_it_learned(model, check_frames(checkpoint.inputs.rate_hz)) if ModelKind(model.kind).corrects_gyro else None
     with replacing_directory(out) as staging:
         files = {}
         for chunk in chunks:
@@ -151,7 +147,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
             files[step_file_name(chunk)] = FileEntry(FileRole.STREAMING_STEP, chunk_frames=chunk)
         _write_checked(sequence, staging / SEQUENCE_FILE, _SEQUENCE_TRACE_FRAMES, dynamic=True)
         files[SEQUENCE_FILE] = FileEntry(FileRole.SEQUENCE, note="whole recording in one call, no state inputs (initial state)")
-        kind = kind_of(model)
+        kind = ModelKind(model.kind)
         manifest = Manifest(
             model_kind=kind,
             form=checkpoint.form,

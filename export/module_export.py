@@ -20,8 +20,7 @@ from imuedge.core.errors import ModelError
 from imuedge.core.manifest import Manifest
 from imuedge.core.rest_calibration import REST_WINDOW_S
 from imuedge.train.checkpoint import save_model_dir
-from imuedge.train.config_schema import resolve_class_path
-from imuedge.train.models.contract import GyroNetwork, check_contract_output, load_class
+from imuedge.train.models.contract import GyroNetwork, build_from_class, check_contract_output
 
 
 def _weights(path: Path) -> dict[str, torch.Tensor]:
@@ -39,16 +38,13 @@ def _weights(path: Path) -> dict[str, torch.Tensor]:
 
 
 def build_user_model(class_path: str, args: dict[str, Any], weights: Path, output: str) -> GyroNetwork:
-    cls = load_class(class_path)
+    model = build_from_class(class_path, args, output)
     try:
-        net = cls(**args)
-    except TypeError as exc:
-        raise ModelError(f"--module {class_path}: {exc} (give its arguments with --args ARGS.yaml)") from None
-    try:
-        net.load_state_dict(_weights(weights))
+        model.net.load_state_dict(_weights(weights))
     except RuntimeError as exc:
-        raise ModelError(f"--weights {weights}: they do not fit {class_path}({args}): {str(exc).splitlines()[0]}") from None
-    model = GyroNetwork(net, output, resolve_class_path(class_path)).eval()
+        raise ModelError(f"--weights {weights}: they do not fit {class_path}({args}) (give its arguments with --args "
+                         f"ARGS.yaml): {str(exc).splitlines()[0]}") from None
+    model.eval()
     check_contract_output(model, f"--module {class_path}")
     return model
 

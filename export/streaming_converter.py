@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,13 +34,13 @@ import numpy as np
 import onnx
 import torch
 import torch.fx as fx
-from onnx import TensorProto, helper, numpy_helper
+from onnx import helper, numpy_helper
 from torch import nn
 from torch.nn import functional as F
 
 from imuedge.core.errors import ModelError
-from imuedge.core.manifest import FRAMES_AXIS, IMU_INPUT
-from imuedge.export.compact_step import _GraphBuilder
+from imuedge.core.manifest import IMU_INPUT
+from imuedge.export.compact_step import _GraphBuilder, rnn_gate_order
 from imuedge.train.models.contract import probe_imu
 
 _TO_THE_END = np.iinfo(np.int64).max
@@ -200,7 +199,7 @@ def trace(module: nn.Module) -> TracedModule:
         values[frames] = recorder.values
     from_imu = set(placeholders)
     for node in graph.graph.nodes:
-        if any(isinstance(a, fx.Node) and a in from_imu for a in node.all_input_nodes):
+        if any(a in from_imu for a in node.all_input_nodes):
             from_imu.add(node)
     out_node = next(n for n in graph.graph.nodes if n.op == "output")
     outputs = values[_PROBE_FRAMES[0]][out_node]
@@ -269,22 +268,12 @@ def _f32(value) -> np.ndarray:
     return np.asarray(value, np.float32)
 
 
-def _rnn_gate_order(weights: np.ndarray, kind: str) -> np.ndarray:
-    """PyTorch LSTM gates i, f, g, o → ONNX i, o, f, c; GRU r, z, n → ONNX z, r, h."""
-    if kind == "LSTM":
-        i, f, g, o = np.split(weights, 4, axis=0)
-        return np.concatenate([i, o, f, g], axis=0)
-    r, z, n = np.split(weights, 3, axis=0)
-    return np.concatenate([z, r, n], axis=0)
-
-
 class _Builder(_GraphBuilder):
     """The step graph being written, with the state tensors it declares and the edits the rules make afterwards
     (BatchNorm folded into a Conv's initializers, an output named)."""
 
     def __init__(self, frames: int | None):
         super().__init__(frames)
-        self.frames_dim = frames if frames is not None else FRAMES_AXIS
         self.states: list[StateTensor] = []
 
     def state(self, name: str, shape) -> tuple[str, str]:
@@ -514,7 +503,7 @@ class _Converter:
         raise self.refuse(f"the tensor method .{method}() is not an operation the streaming converter knows")
 
     # -- streams
-    def materialize(self, value, name: str | None = None) -> Stream:
+    def materialize(self, value) -> Stream:
         """The value as a tensor of the graph (an Affine is built: one MatMul of its sources side by side)."""
         if isinstance(value, Stream):
             return value
@@ -539,7 +528,7 @@ class _Converter:
             out = b.one("MatMul", [joined, b.constant("weights", np.concatenate([w for _, w in value.terms]))])
         if np.any(value.bias != 0):
             out = b.one("Add", [out, b.constant("bias", value.bias)])
-        if out == first.name and value.terms[0][0] is first and len(value.terms) == 1:
+        if out == first.name:  # the identity map of one source: the source itself
             return first
         return Stream(out, first.layout, value.channels, first.past, first.future, history)
 
@@ -613,7 +602,7 @@ class _Converter:
         if op in ("add", "sub") and xs.layout == "BTC" and _channels(x) == _channels(y):
             right = self.affine(y) if op == "add" else self.affine(y).scaled(-np.ones(_channels(y)))
             left = self.affine(x)
-            return Affine(left.terms + right.terms, left.bias + right.bias)
+            return _merge_terms(Affine(left.terms + right.terms, left.bias + right.bias))
         xs, ys = self.materialize(x), self.materialize(y)
         onnx_op = {"add": "Add", "sub": "Sub", "mul": "Mul", "div": "Div"}[op]
         channels = max(xs.channels, ys.channels)
@@ -925,9 +914,9 @@ class _Converter:
             if layer == 0 and scale is not None:  # W(xA + c) = (W Aᵀ... ) x + W c
                 b_input = b_input + w_input @ shift
                 w_input = w_input @ scale.T
-            bias = np.concatenate([_rnn_gate_order(b_input, kind), _rnn_gate_order(b_hidden, kind)])
-            inputs = [sequence, b.constant("W", _rnn_gate_order(w_input, kind)[None]),
-                      b.constant("R", _rnn_gate_order(_array(getattr(rnn, f"weight_hh_l{layer}")), kind)[None]),
+            bias = np.concatenate([rnn_gate_order(b_input, kind), rnn_gate_order(b_hidden, kind)])
+            inputs = [sequence, b.constant("W", rnn_gate_order(w_input, kind)[None]),
+                      b.constant("R", rnn_gate_order(_array(getattr(rnn, f"weight_hh_l{layer}")), kind)[None]),
                       b.constant("B", bias[None]), ""]
             stem = self.state_name(f"l{layer}")
             h_in, h_out = b.state(f"{stem}_h", (1, 1, hidden))
@@ -961,7 +950,7 @@ class _Converter:
                 self.b.rename(stream.name, name)
             used.add(name)
             self.output_history = max(self.output_history, stream.history)
-            self.b.outputs.append(helper.make_tensor_value_info(name, TensorProto.FLOAT, [1, self.b.frames_dim, stream.channels]))
+            self.b.output(name, stream.channels)
 
 
 def _merge_terms(affine: Affine) -> Affine:
@@ -1055,5 +1044,3 @@ def convert(module: nn.Module, output_names: list[str]) -> StreamingModule:
     receptive = None if math.isinf(probe.output_history) else int(probe.output_history) + 1
     return StreamingModule(module, traced, dict(zip(output_names, traced.output_widths)), states, receptive)
 
-
-Builder = Callable[[int | None], onnx.ModelProto]

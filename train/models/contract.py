@@ -124,13 +124,14 @@ class GyroNetwork(nn.Module):
         return effective_receptive_field_frames(self)
 
 
-def build_from_class(class_path: str, args: dict[str, Any], output: str = "correction") -> nn.Module:
+def build_from_class(class_path: str, args: dict[str, Any], output: str = "correction") -> GyroNetwork:
+    """The class built with ``args`` under the contract, named as resolved (a file form made absolute)."""
     cls = load_class(class_path)
     try:
         net = cls(**(args or {}))
     except TypeError as exc:
-        raise ModelError(f"model class {class_path}: {exc}") from None
-    return GyroNetwork(net, output, class_path)
+        raise ModelError(f"model class {class_path}: {exc} (its arguments go under args, or --args ARGS.yaml)") from None
+    return GyroNetwork(net, output, resolve_class_path(class_path))
 
 
 def model_identity(model: nn.Module) -> dict[str, str]:
