@@ -75,15 +75,22 @@ def int8_bounds(reference: dict[str, np.ndarray], given: float | None = None) ->
             for o, v in reference.items()}
 
 
+def golden_errors(path: Path, manifest, imu: np.ndarray, reference: dict[str, np.ndarray], chunk: int) -> dict[str, float]:
+    """{output: max |step − PyTorch float|} of the step file at ``path`` over the golden frames (after warm-up)."""
+    outputs = stream_through(open_session(path), manifest, imu, chunk).outputs
+    first = manifest.warmup_frames
+    return {o: float(np.max(np.abs(v[first:] - reference[o][first:len(v)]))) for o, v in outputs.items()}
+
+
+def outside_bound(errors: dict[str, float], bounds: dict[str, float]) -> dict[str, float]:
+    """The outputs whose error is not within their bound (NaN is outside)."""
+    return {o: e for o, e in errors.items() if not e <= bounds[o]}
+
+
 def int8_errors(directory: ModelDirectory, imu: np.ndarray, reference: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
     """{int8 file: {output: max |int8 − PyTorch float| on the golden frames}}."""
-    manifest, out = directory.manifest, {}
-    for name, entry in manifest.files.items():
-        if entry.role is FileRole.STREAMING_STEP_INT8:
-            outputs = stream_through(open_session(directory.path / name), manifest, imu, entry.chunk_frames).outputs
-            out[name] = {o: float(np.max(np.abs(v[manifest.warmup_frames:] - reference[o][manifest.warmup_frames:len(v)])))
-                         for o, v in outputs.items()}
-    return out
+    return {name: golden_errors(directory.path / name, directory.manifest, imu, reference, entry.chunk_frames)
+            for name, entry in directory.manifest.files.items() if entry.role is FileRole.STREAMING_STEP_INT8}
 
 
 def int8_tolerances(directory: ModelDirectory, imu: np.ndarray, reference: dict[str, np.ndarray],
@@ -117,7 +124,7 @@ def renew_int8_tolerances(model_dir: str | Path, int8_bound: float | None = None
     entry = golden_entry(directory, imu, reference, record, int8_bound)
     for name, errors in int8_errors(directory, imu, reference).items():
         allowed = entry.golden["int8_max_abs"][name]
-        outside = {o: e for o, e in errors.items() if not e <= allowed[o]}
+        outside = outside_bound(errors, allowed)
         if outside:
             o, e = next(iter(outside.items()))
             raise ModelError(f"{name}: {o} is {e:.3g} off PyTorch float on the golden frames, outside the int8 quality bound "

@@ -49,6 +49,7 @@ class Candidate:
     step_us: float = float("nan")
     metric: float = float("nan")
     size_bytes: int = 0
+    within_bound: bool = True  # its T = 1 step within the int8 quality bound on the golden frames
 
     @property
     def label(self) -> str:
@@ -159,7 +160,7 @@ def choose(float_us: float, float_metric: float, metric_name: str, candidates: l
         return (c.metric - float_metric) / abs(float_metric) if float_metric else 0.0
 
     quantized = [c for c in candidates if c.static_ops or c.dynamic_ops]
-    qualifying = [c for c in quantized if abs(change(c)) <= METRIC_TOLERANCE]
+    qualifying = [c for c in quantized if abs(change(c)) <= METRIC_TOLERANCE and c.within_bound]
     faster = [c for c in qualifying if c.step_us <= float_us]
     if faster:
         # sets within 5 % of the fastest are a tie on a machine that moves: the one closest to float's metric wins
@@ -175,7 +176,8 @@ def choose(float_us: float, float_metric: float, metric_name: str, candidates: l
         default = Precision.FLOAT
         if chosen is unquantized:
             why = ("no int8 node set is faster than float, none keeps the metric in a smaller file" if qualifying else
-                   f"every int8 node set moves the metric by more than {METRIC_TOLERANCE:.0%}")
+                   f"every int8 node set moves the metric by more than {METRIC_TOLERANCE:.0%} or leaves the int8 "
+                   "quality bound")
             why += ": nothing is quantized, the int8 file is the float graph"
         else:
             why = "no int8 node set is faster than float here: the int8 file is the smallest that keeps the metric"
@@ -184,7 +186,8 @@ def choose(float_us: float, float_metric: float, metric_name: str, candidates: l
     rows = tuple({"static_qdq_ops": list(c.static_ops), "dynamic_ops": list(c.dynamic_ops), "step_us": c.step_us,
                   "float_step_us": float_us, "ratio_vs_float": c.step_us / float_us, metric_name: c.metric,
                   f"float_{metric_name}": float_metric, "relative_change": change(c), "size_bytes": c.size_bytes,
-                  "qualifies": c in qualifying, "chosen": c is chosen} for c in candidates)
+                  "within_int8_bound": c.within_bound, "qualifies": c in qualifying, "chosen": c is chosen}
+                 for c in candidates)
     machine = f"{platform.machine()} {platform.processor() or platform.platform()}".strip()
     return chosen, PrecisionChoice(default=default, reason=reason, measured_on=machine, metric=metric_name, candidates=rows)
 

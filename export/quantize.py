@@ -21,12 +21,13 @@ import onnx
 
 from imuedge.core.atomic_files import replacing_directory
 from imuedge.core.errors import ModelError
+from imuedge.core.golden_file import read_golden
 from imuedge.core.manifest import FileEntry, FileRole
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
 from imuedge.core.recording import Recording
 from imuedge.core.stateful_step import stream_through
-from imuedge.export.golden_vectors import renew_int8_tolerances
+from imuedge.export.golden_vectors import golden_errors, int8_bounds, outside_bound, renew_int8_tolerances
 from imuedge.export.int8_selection import (
     Candidate,
     candidate_op_sets,
@@ -145,6 +146,11 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
                       for i, (static, dynamic) in enumerate(candidate_op_sets(directory.step_file(1)))]
         metric_name, metric_of = _metric_of(directory, tests)
         float_us, float_metric = score_candidates(directory, directory.step_file(1), candidates, metric_of)
+        golden = read_golden(directory)
+        bounds = int8_bounds(golden[1], int8_tolerance if int8_tolerance is not None else
+                             ((golden[2].get("int8_bound") or {}).get("given"))) if golden else None
+        for c in candidates:  # a node set outside the quality bound does not qualify, however fast
+            c.within_bound = golden is None or not outside_bound(golden_errors(c.path, manifest, golden[0], golden[1], 1), bounds)
         chosen, choice = choose(float_us, float_metric, metric_name, candidates)
         for line in describe(choice):
             report(line)
@@ -156,6 +162,12 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
                                       staging / int8_file_name(float_path.name), feeds_for(chunk, chosen.static_ops),
                                       chosen.static_ops, chosen.dynamic_ops)
             onnx.checker.check_model(str(int8_path), full_check=True)
+            if golden is not None:  # checked before the swap: a file outside the bound never enters the directory
+                outside = outside_bound(golden_errors(int8_path, manifest, golden[0], golden[1], chunk), bounds)
+                if outside:
+                    o, e = next(iter(outside.items()))
+                    raise ModelError(f"{int8_path.name}: {o} is {e:.3g} off PyTorch float on the golden frames, outside the "
+                                     f"int8 quality bound {bounds[o]:.3g}; the directory is left as it was")
             float_session, int8_session = open_session(float_path), open_session(int8_path)
             reference = _concat([stream_through(float_session, manifest, x, chunk).outputs for x in test_inputs])
             quantized = _concat([stream_through(int8_session, manifest, x, chunk).outputs for x in test_inputs])

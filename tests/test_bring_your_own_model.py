@@ -218,12 +218,12 @@ def test_a_users_module_goes_from_train_config_to_imuedge_run_over_slcan(name, t
     model, out = tmp_path / "m", tmp_path / "onnx"
     assert main(["train", "--config", str(config), "--out", str(model)]) == 0
     assert main(["export", "--model", str(model), "--out", str(out), "--allow-worse"]) == 0
-    # CausalTcn's static-Conv int8 is 0.04 rad/s off on the golden flight's 28 rad/s: outside the default bound
-    # (quantize refuses it, as it should); the user sets the bound their vehicle accepts
-    bound = ["--int8-tolerance-rad-s", "0.05"] if name == "CausalTcn" else []
+    # a node set outside the int8 quality bound (CausalTcn's static Conv: 0.04 rad/s off at 28 rad/s) is not chosen
     assert main(["quantize", "--model", str(out), "--calibration-data", str(tiny_auv_dir), "--calibration-frames", "3000",
-                 "--test-frames", "3000", *bound]) == 0
+                 "--test-frames", "3000"]) == 0
     assert verify_model(out)["passed"]
+    choice = json.loads((out / "manifest.json").read_text())["precision_choice"]
+    assert all(c["within_int8_bound"] for c in choice["candidates"] if c["chosen"])
     recording = next(iter(iter_recordings(tiny_auv_dir))).head(2000)
     link = tmp_path / "slcan"
     node = start_node(["--replay", str(save(recording, tmp_path / "r.imurec.npz")), "--transport", "can", "--interface",
