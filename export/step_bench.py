@@ -77,6 +77,8 @@ def bench_session_options(models_dir: Path, calls: int, models=("dpi_lstm_statef
     """p50 µs of the float T = 1 step under each session setting, interleaved with the default in one run."""
     out: dict[str, dict[str, float]] = {}
     for name in models:
+        if not (models_dir / name / "onnx" / "manifest.json").is_file():  # a --models folder of the user's own
+            continue
         directory = open_model_directory(models_dir / name / "onnx")
         path = directory.step_file(1)
         row = {"default": float(np.percentile(time_calls(_onnx_stepper(path, directory, 1), calls), 50) * 1e6)}
@@ -93,6 +95,12 @@ def _torch_stepper(model, checkpoint):
 
     torch.set_num_threads(1)
     x = torch.randn(1, 1, 6)
+    if not hasattr(model, "step") and checkpoint["kind"] != ModelKind.DPI_LSTM:
+        # a class of the model contract has only its whole-sequence forward: one frame of it is the eager cost
+        def call():
+            with torch.no_grad():
+                model(x)
+        return call
     if checkpoint["kind"] != ModelKind.DPI_LSTM:
         state = [model.initial_state(1)]
 

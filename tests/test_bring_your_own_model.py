@@ -238,3 +238,22 @@ def test_a_users_module_goes_from_train_config_to_imuedge_run_over_slcan(name, t
     assert model_rows.mean() >= 0.99
     reference = offline_rates(out, wired(recording, "can"))
     assert np.max(np.abs(rec.extras["rate_out_rad_s"][model_rows] - reference[model_rows])) <= 1e-5
+
+
+@pytest.mark.slow
+def test_bench_times_a_users_model_directory(tmp_path):
+    """`imuedge bench --models DIR` over a directory of the user's own: no shipped names needed, the eager row from
+    the class's whole-sequence forward."""
+    from imuedge.export.module_export import export_user_module
+    from imuedge.export.step_bench import bench_models
+
+    root = tmp_path / "models" / "gru"
+    torch.save(load_class(f"{EXAMPLES}:GruNet")(hidden=8, layers=1).state_dict(), tmp_path / "w.pt")
+    (tmp_path / "args.yaml").write_text("hidden: 8\nlayers: 1\n")
+    export_user_module(f"{EXAMPLES}:GruNet", tmp_path / "w.pt", root / "onnx", tmp_path / "args.yaml", chunks=(1,))
+    for item in (root / "onnx-checkpoint").iterdir():  # the checkpoint where bench looks: beside onnx/
+        shutil.copy(item, root / item.name)
+    result = bench_models(tmp_path / "models", calls=200, progress=lambda _: None)
+    variants = result["models"]["gru"]["variants"]
+    assert variants["onnx_float_T1"]["p50_us"] > 0 and variants["pytorch_eager_T1"]["p50_us"] > 0
+    assert result["session_options_p50_us"] == {}
