@@ -1,27 +1,21 @@
-"""Streaming steps built node by node from a model's weights instead of traced: the fewest nodes per call.
+"""The step-graph builder every export writes with, and the one graph still built by hand: DPI-LSTM's window form.
 
-Why not the tracer: it writes what the Python does. For DPI-LSTM's T = 1 step that is 65 nodes, 30 after
-onnxruntime's own fusion — the [layers, 1, H] state split per layer and concatenated back, a Transpose,
-Squeeze and Reshape around each LSTM (batch-first PyTorch against sequence-first ONNX), normalisation as
-Sub/Div, each head as Reshape/Gemm/Gelu/Gemm/Reshape with its output scale as a Mul — and measured here
-(scripts/step_node_profile.py) those small nodes cost about as much as both LSTM kernels. Built here:
+Why not torch's tracer: it writes what the Python does. For DPI-LSTM's T = 1 step that was 65 nodes, 30 after
+onnxruntime's own fusion — the [layers, 1, H] state split per layer and concatenated back, a Transpose, Squeeze
+and Reshape around each LSTM, normalisation as Sub/Div, each head as Reshape/Gemm/Gelu/Gemm/Reshape — and
+measured here (scripts/step_node_profile.py) those small nodes cost about as much as both LSTM kernels. Every
+streaming model (gyro models, DPI-LSTM stateful) is converted from its traced graph by ``streaming_converter``,
+which writes with ``_GraphBuilder`` and reaches the compact form: per-layer h/c state in ONNX's layout, the
+input normalisation folded into the first LSTM, BatchNorm into the Conv, linear maps fused, DPI-LSTM's two heads
+as one MatMul, one GELU and one block-diagonal MatMul (``graph_fusion``).
 
-- each LSTM layer's h and c are state tensors of their own, in ONNX's layout [1, 1, H]: no Split/Concat;
-- at T = 1 a layer's ``Y_h`` [1, 1, H] is both the next layer's input (ONNX's [T, B, H] at T = B = 1) and
-  the features the heads read: no Squeeze/Transpose/Reshape (T > 1 keeps the Transpose/Squeeze it needs);
-- DPI-LSTM: the input normalisation folded into the first LSTM's input weights (W' = W/σ, b' = b − W'μ);
-  the two heads as one MatMul (their first layers side by side), one Gelu, one block-diagonal MatMul with
-  the output scales folded in, and one Split into the three outputs;
-- gyro models are not built here: ``streaming_converter`` converts any of them from its traced graph, reaching the
-  same compact form (BatchNorm folded, Ĉω·ω + s·ω̃ as one MatMul of [imu, ω̃]); it builds on ``_GraphBuilder``.
-
-- DPI-LSTM window form: the W-frame windows ending at each of the T frames gathered from [buffer, imu] with one
-  Gather, one LSTM pass over all T windows as its batch (from zero state), the top layer's Y_h to the heads.
-
-Every graph of a model directory is built here, none traced: the sequence graphs (a whole recording in one call,
-a dynamic frame axis, from the initial state) are the step built for a symbolic T with each state input made a
-constant of its initial value (``without_state``). Parity against PyTorch is tested for every graph
-(tests/test_export_parity.py, tests/test_streaming_export.py).
+The window form is built here: the W-frame windows ending at each of the T frames gathered from [buffer, imu]
+with one Gather, one LSTM pass over all T windows as its batch (from zero state), the top layer's Y_h to the
+heads. Re-running an LSTM from zero over each window is not the streaming rule of any layer, so no converter
+rule makes it. The sequence graphs (a whole recording in one call, a dynamic frame axis, from the initial state)
+are the step built for a symbolic T with each state input made a constant of its initial value
+(``without_state``). Parity against PyTorch is tested for every graph (tests/test_export_parity.py,
+tests/test_streaming_export.py, tests/test_bring_your_own_model.py).
 """
 
 from __future__ import annotations
@@ -36,11 +30,6 @@ from onnx import TensorProto, helper, numpy_helper
 from imuedge.core.manifest import FRAMES_AXIS, IMU_CHANNELS, IMU_INPUT, state_input_name, state_output_name
 
 ONNX_OPSET = 17
-
-
-def lstm_state_names(layers: int) -> list[str]:
-    """Per-layer h and c, in the order the step graphs take them."""
-    return [f"lstm{layer}_{part}" for layer in range(layers) for part in ("h", "c")]
 
 
 def _array(tensor) -> np.ndarray:
@@ -114,44 +103,31 @@ class _GraphBuilder:
         erf_plus_one = self.one("Add", [self.one("Erf", [scaled]), self.constant("one", 1.0)])
         return self.one("Mul", [self.one("Mul", [x, erf_plus_one]), self.constant("half", 0.5)])
 
-    def lstm_layers(self, lstm: torch.nn.LSTM, x_sequence_first: str, input_weight_scale=None, input_bias_shift=None,
-                    carried_state: bool = True) -> str:
-        """Every layer of ``lstm`` over ``x`` [T, 1, in]; each layer's h/c its own state. Returns the top layer's
-        output, [T, 1, H] (T = 1: its Y_h, which has that shape already). ``carried_state=False``: ``x`` is
-        [W, B, in] (B sequences of W steps, each from zero state) and the top layer's last step [1, B, H] is returned."""
-        hidden = lstm.hidden_size
-        x = x_sequence_first
+    def window_lstm(self, lstm: torch.nn.LSTM, windows: str, input_weight_scale, input_bias_shift) -> str:
+        """Every layer of ``lstm`` over ``windows`` [W, B, in] (B sequences of W steps, each from zero state, the
+        input normalisation folded into the first layer: W(x−μ)/σ = (W/σ)x − (W/σ)μ); the top layer's last step
+        [1, B, H]."""
+        x = windows
         for layer in range(lstm.num_layers):
             w_input = _array(getattr(lstm, f"weight_ih_l{layer}"))
             bias_input = _array(getattr(lstm, f"bias_ih_l{layer}"))
-            if layer == 0 and input_weight_scale is not None:  # normalisation folded in: W(x−μ)/σ = (W/σ)x − (W/σ)μ
+            if layer == 0:
                 w_input = w_input * input_weight_scale[None, :]
                 bias_input = bias_input + w_input @ input_bias_shift
             bias = np.concatenate([rnn_gate_order(bias_input), rnn_gate_order(_array(getattr(lstm, f"bias_hh_l{layer}")))])
             weights = [x, self.constant("W", rnn_gate_order(w_input)[None]),
                        self.constant("R", rnn_gate_order(_array(getattr(lstm, f"weight_hh_l{layer}")))[None]),
                        self.constant("B", bias[None]), ""]
-            if not carried_state:
-                top = layer == lstm.num_layers - 1
-                sequence, last = ("", self.name("lstm_y_h")) if top else (self.name("lstm_y"), "")
-                self.node("LSTM", weights, [sequence, last], hidden_size=hidden)
-                x = last if top else self.one("Squeeze", [sequence, self.constant("axes", [1], np.int64)])
-                continue
-            h_in, h_out = self.state(f"lstm{layer}_h", [1, 1, hidden])
-            c_in, c_out = self.state(f"lstm{layer}_c", [1, 1, hidden])
-            sequence = "" if self.single else self.name("lstm_y")
-            self.node("LSTM", [*weights, h_in, c_in], [sequence, h_out, c_out], hidden_size=hidden)
-            x = h_out if self.single else self.one("Squeeze", [sequence, self.constant("axes", [1], np.int64)])
+            top = layer == lstm.num_layers - 1
+            sequence, last = ("", self.name("lstm_y_h")) if top else (self.name("lstm_y"), "")
+            self.node("LSTM", weights, [sequence, last], hidden_size=lstm.hidden_size)
+            x = last if top else self.one("Squeeze", [sequence, self.constant("axes", [1], np.int64)])
         return x
 
     def last_frames(self, x: str, axis: int, count: int, out: str) -> None:
         """``out`` = the last ``count`` entries of ``x`` along ``axis`` (a shift buffer's next value)."""
         self.node("Slice", [x, self.constant("start", [-count], np.int64), self.constant("end", [_TO_THE_END], np.int64),
                             self.constant("axes", [axis], np.int64)], [out])
-
-    def batch_first(self, x_sequence_first: str) -> str:
-        """[T, 1, C] → [1, T, C] (at T = 1 the same array)."""
-        return x_sequence_first if self.single else self.one("Transpose", [x_sequence_first], perm=[1, 0, 2])
 
 
 # ---------------------------------------------------------------------------------------------- DPI-LSTM
@@ -177,17 +153,6 @@ def _dpi_head_weights(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return first_w, first_b, second_w * scale[None, :], second_b * scale + shift
 
 
-def dpi_stateful_step_model(model, outputs: dict[str, int], frames: int | None) -> onnx.ModelProto:
-    """DPI-LSTM stateful: imu [1, T, 6] and per-layer h/c → ``outputs`` [1, T, width] (residual: the three
-    corrections; absolute: Δp, Δv and the unit quaternion) and the new h/c."""
-    b = _GraphBuilder(frames)
-    std = _array(model.input_std)
-    x = IMU_INPUT if b.single else b.one("Transpose", [IMU_INPUT], perm=[1, 0, 2])
-    features = b.batch_first(b.lstm_layers(model.encoder, x, 1.0 / std, -_array(model.input_mean)))
-    _dpi_heads(b, model, features, outputs)
-    return b.model("dpi_lstm_stateful_step")
-
-
 def dpi_window_step_model(model, outputs: dict[str, int], frames: int | None) -> onnx.ModelProto:
     """DPI-LSTM window form: imu [1, T, 6] and the last W − 1 raw frames → for each of the T frames the heads'
     outputs over the W-frame window ending there (the LSTM from zero state, as ``forward_window``), and the new
@@ -204,7 +169,7 @@ def dpi_window_step_model(model, outputs: dict[str, int], frames: int | None) ->
     frames_2d = b.one("Squeeze", [joined, b.constant("axes", [0], np.int64)])  # [W − 1 + T, 6]
     windows = b.one("Transpose", [b.one("Gather", [frames_2d, indices], axis=0)], perm=[1, 0, 2])  # [W, T, 6]
     std = _array(model.input_std)
-    features = b.lstm_layers(model.encoder, windows, 1.0 / std, -_array(model.input_mean), carried_state=False)  # [1, T, H]
+    features = b.window_lstm(model.encoder, windows, 1.0 / std, -_array(model.input_mean))  # [1, T, H]
     _dpi_heads(b, model, features, outputs)
     return b.model("dpi_lstm_window_step")
 

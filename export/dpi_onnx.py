@@ -8,9 +8,12 @@ model outputs the corrections to the runtime's own preintegration of those frame
 (``delta_p_correction_m``, ``delta_v_correction_m_s``, ``delta_rotvec_correction_rad``, each [1, T, 3];
 ``core.window_increments``): the preintegration stays outside the graph, one cheap float update a sample.
 
-- **stateful**: each encoder layer's h and c (each [1, 1, hidden]) are the state; one LSTM step a frame.
-  Its graphs are built from the weights (``compact_step``), as the window form's are.
-- **window**: the last W−1 raw frames are the state (``window_buffer`` [1, W−1, 6]); every frame
+- **stateful**: each encoder layer's h and c (each [1, 1, hidden]) are the state; one LSTM step a frame. Its
+  graphs are converted from the module (``streaming_converter``), as every gyro model's are: the normalisation
+  folds into the first LSTM, and the two heads fuse into one MatMul, one GELU and one block-diagonal MatMul.
+- **window** stays built by hand (``compact_step.dpi_window_step_model``): each output re-runs the LSTM from zero
+  state over its own W-frame window, which is not a streaming rule of any layer.
+  The last W−1 raw frames are the state (``window_buffer`` [1, W−1, 6]); every frame
   the W-frame window ending there is run from zero LSTM state (W LSTM steps a frame). The buffer
   starts as zeros, so the first W−1 outputs are warm-up (``warmup_frames``), not estimates.
 """
@@ -21,7 +24,8 @@ import torch
 from torch import nn
 
 from imuedge.core.window_increments import ABSOLUTE_OUTPUTS, RESIDUAL_OUTPUTS
-from imuedge.export.compact_step import dpi_stateful_step_model, dpi_window_step_model, lstm_state_names
+from imuedge.export.compact_step import dpi_window_step_model
+from imuedge.export.streaming_converter import convert
 from imuedge.export.streaming_onnx import Graph, sequence_of
 
 
@@ -79,10 +83,12 @@ def dpi_graph(model, form: str, role: str) -> Graph:
     """``form`` = "stateful" | "window"; ``role`` = "step" | "sequence"."""
     model = model.eval()
     outputs = dpi_output_names(model)
-    if form == "stateful":
-        state = {name: torch.zeros(1, 1, model.hidden) for name in lstm_state_names(model.layers)}
-        step = Graph(model, outputs, lambda frames: dpi_stateful_step_model(model, outputs, frames), state)
-        return step if role == "step" else sequence_of(step, _StatefulSequence(model), "dpi_lstm_stateful_sequence")
+    if form == "stateful":  # an ordinary causal module: the converter's, like every gyro model
+        sequence = _StatefulSequence(model)
+        converted = convert(sequence, list(outputs))
+        state = {name: torch.from_numpy(value) for name, value in converted.state.items()}
+        step = Graph(sequence, converted.outputs, converted.build, state)
+        return step if role == "step" else sequence_of(step, sequence, "dpi_lstm_stateful_sequence")
     warmup = model.window_frames - 1
     step = Graph(_WindowStep(model), outputs, lambda frames: dpi_window_step_model(model, outputs, frames),
                  {"window_buffer": torch.zeros(1, warmup, 6)}, warmup)

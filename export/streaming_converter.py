@@ -41,6 +41,7 @@ from torch.nn import functional as F
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import IMU_INPUT
 from imuedge.export.compact_step import _GraphBuilder, rnn_gate_order
+from imuedge.export.graph_fusion import fuse
 from imuedge.train.models.contract import probe_imu
 
 _TO_THE_END = np.iinfo(np.int64).max
@@ -292,6 +293,7 @@ class _Builder(_GraphBuilder):
 
     def model(self, graph_name: str) -> onnx.ModelProto:
         self._fuse_transposes()
+        fuse(self)
         return super().model(graph_name)
 
     def _fuse_transposes(self) -> None:
@@ -459,6 +461,8 @@ class _Converter:
             return self.binary("mul", args[0], -1.0)
         if target is operator.getitem:
             return self.getitem(args[0], args[1])
+        if target in (torch.linalg.norm, torch.norm, torch.linalg.vector_norm):
+            return self.l2_norm(args[0], kwargs, args[1:])
         if target is F.pad:
             return self.pad(args[0], tuple(args[1] if len(args) > 1 else kwargs["pad"]), kwargs.get("mode", "constant"),
                             kwargs.get("value", args[3] if len(args) > 3 else None))
@@ -491,6 +495,8 @@ class _Converter:
             return self.binary(_BINARY_METHODS[method], x, args[1])
         if method == "neg":
             return self.binary("mul", x, -1.0)
+        if method == "norm":
+            return self.l2_norm(x, kwargs, args[1:])
         if method == "transpose":
             return self.transpose(x, args[1], args[2])
         if method == "permute":
@@ -574,10 +580,7 @@ class _Converter:
                                       b.constant("k", math.sqrt(2.0 / math.pi))])
                 one_plus = b.one("Add", [b.one("Tanh", [inner]), b.constant("one", 1.0)])
                 return self.same_shape(x, b.one("Mul", [b.one("Mul", [x.name, one_plus]), b.constant("half", 0.5)]))
-            # exact (erf) GELU as PyTorch's exporter writes it: onnxruntime fuses this pattern into one Gelu
-            scaled = b.one("Div", [x.name, b.constant("sqrt2", math.sqrt(2.0))])
-            erf_plus_one = b.one("Add", [b.one("Erf", [scaled]), b.constant("one", 1.0)])
-            return self.same_shape(x, b.one("Mul", [b.one("Mul", [x.name, erf_plus_one]), b.constant("half", 0.5)]))
+            return self.same_shape(x, b.gelu(x.name))  # exact (erf), the pattern onnxruntime fuses into one Gelu
         raise self.refuse(f"activation {kind}")
 
     def binary(self, op: str, x, y):
@@ -632,6 +635,17 @@ class _Converter:
 
     def layout_of(self, value) -> str:
         return value.first.layout if isinstance(value, Affine) else self.materialize(value).layout
+
+    def l2_norm(self, x, kwargs: dict, positional: tuple) -> Stream:
+        """The Euclidean norm over channels, kept as an axis of one (a quaternion's length, to normalise it)."""
+        order = kwargs.get("ord", kwargs.get("p", positional[0] if positional and not isinstance(positional[0], int) else 2))
+        dim = kwargs.get("dim", positional[1] if len(positional) > 1 else None)
+        stream = self.materialize(x)
+        if order not in (2, None) or dim is None or stream.layout[dim % 3] != "C" or not kwargs.get("keepdim", False):
+            raise self.refuse(f"a norm of order {order!r} over dim {dim!r} (keepdim {kwargs.get('keepdim', False)}): only "
+                              "the 2-norm over the channel axis with keepdim=True is streamable")
+        out = self.b.one("ReduceL2", [stream.name], axes=[stream.channel_axis], keepdims=1)  # opset 17: axes an attribute
+        return Stream(out, stream.layout, 1, stream.past, stream.future, stream.history)
 
     def linear(self, x, weight, bias) -> Affine | Stream:
         w = _array(weight).T

@@ -127,8 +127,9 @@ def test_a_changed_class_source_is_one_clear_error(tmp_path):
         load_model(tmp_path / "onnx-checkpoint")
 
 
-def test_shipped_ugdn_through_the_converter_equals_the_shipped_files(tmp_path):
-    """The shipped UGDN re-exported: outputs equal today's step files, no more nodes."""
+@pytest.mark.parametrize("shipped", ["ugdn_sim_auv", "dpi_lstm_stateful_sim_uav"])
+def test_a_shipped_model_through_the_converter_equals_the_shipped_files(shipped, tmp_path):
+    """Re-exported through the converter: every output equals today's step files to 1e-6, no more nodes."""
     import onnx
 
     from imuedge.core.model_directory import open_model_directory
@@ -137,17 +138,17 @@ def test_shipped_ugdn_through_the_converter_equals_the_shipped_files(tmp_path):
     from imuedge.export.export_model_dir import export_model_dir
     from imuedge.export.module_check import check_frames
 
-    shipped = REPO / "models" / "ugdn_sim_auv"
-    export_model_dir(shipped, tmp_path / "onnx", allow_worse=True)
-    old, new = open_model_directory(shipped / "onnx"), open_model_directory(tmp_path / "onnx")
-    imu = check_frames(100.0)
+    export_model_dir(REPO / "models" / shipped, tmp_path / "onnx", allow_worse=True)
+    old, new = open_model_directory(REPO / "models" / shipped / "onnx"), open_model_directory(tmp_path / "onnx")
+    imu = check_frames(old.manifest.sample_rate_hz)
     for name, chunk in (("model.onnx", 1), ("model.T10.onnx", 10)):
-        a = stream_through(open_session(old.path / name), old.manifest, imu, chunk).outputs["gyr_corrected_rad_s"]
-        b = stream_through(open_session(new.path / name), new.manifest, imu, chunk).outputs["gyr_corrected_rad_s"]
-        assert np.max(np.abs(a - b)) <= 1e-6
+        a = stream_through(open_session(old.path / name), old.manifest, imu, chunk).outputs
+        b = stream_through(open_session(new.path / name), new.manifest, imu, chunk).outputs
+        assert max(float(np.max(np.abs(a[k] - b[k]))) for k in a) <= 1e-6
         assert len(onnx.load(new.path / name).graph.node) <= len(onnx.load(old.path / name).graph.node)
-    warnings = new.manifest.learned["warnings"]
-    assert any("the gain is the learned calibration matrix" in w for w in warnings), warnings
+    if shipped == "ugdn_sim_auv":
+        warnings = new.manifest.learned["warnings"]
+        assert any("the gain is the learned calibration matrix" in w for w in warnings), warnings
 
 
 def test_an_identity_step_is_named_at_export_and_by_verify(tmp_path, capsys):

@@ -150,7 +150,7 @@ def test_parity_of_a_dpi_lstm_trained_here(tiny_uav_dir, tmp_path, capsys, form)
 
 
 def test_the_t1_steps_are_built_without_layout_nodes(tmp_path):
-    """The compact steps (export/compact_step.py): per-layer state and Y_h chaining leave no Split, Concat,
+    """The compact steps (export/streaming_converter.py): per-layer state and Y_h chaining leave no Split, Concat,
     Squeeze, Transpose or Reshape in the DPI-LSTM T = 1 step; the gyro step keeps one Concat per conv buffer."""
     import onnx
 
@@ -161,8 +161,9 @@ def test_the_t1_steps_are_built_without_layout_nodes(tmp_path):
     write_onnx(dpi_graph(residual, "stateful", "step"), tmp_path / "dpi.onnx", 1)
     ops = [n.op_type for n in onnx.load(str(tmp_path / "dpi.onnx")).graph.node]
     assert ops.count("LSTM") == 2 and not {"Split", "Concat", "Squeeze", "Transpose", "Reshape"} & set(ops[:-1])
-    # 2 LSTM, MatMul+Add, GELU as 5 nodes (onnxruntime fuses them into one), MatMul+Add, the Split into the outputs
-    assert ops[-1] == "Split" and len(ops) == 12, ops
+    # 2 LSTM, MatMul+Add, GELU as 5 nodes (onnxruntime fuses them into one), one MatMul for both heads (an untrained
+    # residual model's output bias is zero: no Add), the Split into the outputs
+    assert ops == ["LSTM", "LSTM", "MatMul", "Add", "Div", "Erf", "Add", "Mul", "Mul", "MatMul", "Split"], ops
     write_onnx(gyro_graph(Ugdn().eval(), "step"), tmp_path / "ugdn.onnx", 1)
     ops = [n.op_type for n in onnx.load(str(tmp_path / "ugdn.onnx")).graph.node]
     assert ops.count("Concat") == 5 and ops.count("Slice") == 4 and "Squeeze" not in ops and ops[-1] == "MatMul", ops
