@@ -488,12 +488,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import logging
 
     from imuedge.runtime.runtime_config import load_runtime_config
-    from imuedge.runtime.vehicle_loop import run_vehicle_loop
+    from imuedge.runtime.vehicle_loop import run_failures, run_vehicle_loop
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     summary = run_vehicle_loop(load_runtime_config(args.config, args.set))
     print(json.dumps(summary, indent=1))
-    return 0
+    failures = run_failures(summary)
+    for failure in failures:
+        print(f"imuedge run: {failure}", file=sys.stderr)
+    return 1 if failures else 0
 
 
 def _declare_soak(subcommands) -> None:
@@ -552,7 +555,7 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     from imuedge.core.recording_file import write_recording
     from imuedge.runtime.run_recorder import recover_from_journal
 
-    recording, readout, implausible = recover_from_journal(args.journal, {"recovered_from": str(args.journal)})
+    recording, readout, left_out = recover_from_journal(args.journal, {"recovered_from": str(args.journal)})
     out = args.out or str(args.journal).removesuffix(".imurec.journal") + ".imurec.npz"
     if out.endswith(".mcap"):  # the MCAP a killed writer left is read up to its last chunk; this one is whole
         from imuedge.core.mcap_log import write_recording_mcap
@@ -564,9 +567,13 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     if readout.stopped:
         print(f"imuedge recover: kept the {readout.rows} rows of the first {readout.chunks} whole chunks; stopped at "
               f"{readout.stopped}: {readout.bytes_left} bytes after them not kept", file=sys.stderr)
-    if implausible:
-        print(f"imuedge recover: {implausible} rows left out: their IMU input is non-finite or beyond what an IMU "
-              "measures (damage, not samples)", file=sys.stderr)
+    if left_out.get("implausible_input"):
+        print(f"imuedge recover: {left_out['implausible_input']} rows left out: their IMU input is non-finite or beyond "
+              "what an IMU measures (damage, not samples)", file=sys.stderr)
+    if left_out.get("out_of_order"):
+        print(f"imuedge recover: {left_out['out_of_order']} rows left out: their sample_index is not a whole number "
+              "after the row before it (backwards, repeated, or further ahead than any outage: damage, not samples)",
+              file=sys.stderr)
     return 0
 
 
@@ -725,6 +732,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except ImuedgeError as exc:
         print(f"imuedge {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file the command was told to read or write that the system refuses
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"imuedge {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
 
 

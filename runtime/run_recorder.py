@@ -17,6 +17,7 @@ the loop hands over with ``note_health``); the MCAP is complete after ``finish``
 
 from __future__ import annotations
 
+import math
 import os
 import queue
 import threading
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imuedge.core.errors import ConfigError
+from imuedge.core.errors import ConfigError, DataError
 from imuedge.core.recording import SENSOR_LIMITS, Recording
 from imuedge.core.recording_file import write_recording
 from imuedge.core.recording_journal import (
@@ -86,6 +87,8 @@ class RunRecorder:
         self._full: queue.SimpleQueue[tuple | None] = queue.SimpleQueue()
         self._current, self._row = 0, 0
         self.n = 0  # rows recorded so far
+        self.finished = False  # the recording was written at the end and its journal removed
+        self.rows_in_journal = 0  # rows the writer has written and fsynced (what `imuedge recover` gets back)
         self.dropped_rows = 0  # rows lost because the disk could not keep up (every buffer waiting to be written)
         self.error: BaseException | None = None
         self._writer = threading.Thread(target=self._write_chunks, name="imuedge-recorder", daemon=True)
@@ -152,9 +155,11 @@ class RunRecorder:
             index, rows = item
             chunk = self._buffers[index][:rows]
             try:
-                self._file.write(chunk_bytes(chunk))
-                self._file.flush()
-                os.fsync(self._file.fileno())
+                if self.error is None:  # after a failure the journal ends at its last whole chunk
+                    self._file.write(chunk_bytes(chunk))
+                    self._file.flush()
+                    os.fsync(self._file.fileno())
+                    self.rows_in_journal += rows
             except (OSError, ValueError) as exc:
                 self.error = exc
             if self.mcap is not None:
@@ -180,12 +185,16 @@ class RunRecorder:
     def finish(self, meta: dict) -> Path | None:
         """The whole run as ``.imurec.npz`` (read back from the journal), then the journal removed; None (and
         no file) when the run stopped before its first output."""
-        self.close_journal()
-        if self.n == 0:
+        try:
+            self.close_journal()
+            path = None
+            if self.n:
+                path = write_recording(recording_from_journal(self.journal_path, meta), self.path)
             self.journal_path.unlink()
-            return None
-        path = write_recording(recording_from_journal(self.journal_path, meta), self.path)
-        self.journal_path.unlink()
+        except BaseException as exc:
+            self.error = self.error or exc  # the journal stays: `imuedge recover` rebuilds from it
+            raise
+        self.finished = True
         return path
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -201,19 +210,58 @@ def recording_from_journal(journal_path: str | Path, meta: dict | None = None) -
     return recover_from_journal(journal_path, meta)[0]
 
 
-def recover_from_journal(journal_path: str | Path, meta: dict | None = None) -> tuple[Recording, JournalReadout, int]:
-    """(the recording, how much of the journal was whole, rows left out because their input is no IMU's: non-finite
-    or beyond ``SENSOR_LIMITS`` — the runtime never writes such rows, so they are damage the checksum cannot see in
-    a version-1 journal)."""
+def recover_from_journal(journal_path: str | Path, meta: dict | None = None) -> tuple[Recording, JournalReadout, dict[str, int]]:
+    """(the recording, how much of the journal was whole, rows left out by reason). A row is left out when its
+    input is no IMU's (non-finite or beyond ``SENSOR_LIMITS``: the runtime never writes such rows, so they are damage
+    the checksum cannot see in a version-1 journal) or its ``sample_index`` is out of order (not a whole number, not
+    after the last row kept, or further ahead of it than ``MAX_GAP_S``). DataError on a header that is not a run's."""
     header, a, readout = read_journal_checked(journal_path)
+    period_s = check_journal_header(journal_path, header)
     plausible = np.ones(len(a["sample_index"]), bool)
     for name in ("gyr_in_rad_s", "acc_in_m_s2"):
         values = a[name]
         plausible &= np.all(np.isfinite(values), axis=1) & np.all(np.abs(values) <= SENSOR_LIMITS[name.replace("_in", "")], axis=1)
-    implausible = int((~plausible).sum())
-    if implausible:
-        a = {k: v[plausible] for k, v in a.items()}
-    return _recording(header, a, meta), readout, implausible
+    left_out = {"implausible_input": int((~plausible).sum())}
+    in_order = rows_in_order(a["sample_index"], int(MAX_GAP_S / period_s)) & plausible
+    left_out["out_of_order"] = int((plausible & ~in_order).sum())
+    if not in_order.all():
+        a = {k: v[in_order] for k, v in a.items()}
+    return _recording(header, a, meta), readout, {k: v for k, v in left_out.items() if v}
+
+
+# No outage a run survives is longer than this: a sample_index further ahead of the row before is damage
+MAX_GAP_S = 7 * 24 * 3600.0
+
+
+def rows_in_order(sample_index: np.ndarray, max_gap_periods: int) -> np.ndarray:
+    """Which rows continue the run: a whole, non-negative index after the last row kept and at most
+    ``max_gap_periods`` ahead of it (the first row kept may start anywhere below ``max_gap_periods``)."""
+    keep = np.zeros(len(sample_index), bool)
+    last = -1.0
+    for i, index in enumerate(sample_index.tolist()):
+        if math.isfinite(index) and index == int(index) and last < index <= last + max_gap_periods + 1:
+            keep[i], last = True, index
+    return keep
+
+
+def check_journal_header(path, header: dict) -> float:
+    """The period a run's journal header gives, checked with its name, rate and columns (DataError naming what is wrong)."""
+    period_s, rate_hz = header.get("period_s"), header.get("rate_hz")
+    for key, value in (("period_s", period_s), ("rate_hz", rate_hz)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise DataError(f"{path}: header {key} is {value!r}, expected a finite number > 0")
+    if abs(rate_hz * period_s - 1.0) > 1e-6:
+        raise DataError(f"{path}: header rate_hz {rate_hz!r} and period_s {period_s!r} disagree")
+    if not isinstance(header.get("name"), str):
+        raise DataError(f"{path}: header name is {header.get('name')!r}, expected a string")
+    if not isinstance(header.get("meta", {}), dict):
+        raise DataError(f"{path}: header meta is {header.get('meta')!r}, expected a mapping")
+    columns = header["columns"]
+    for name, width in _FIELDS.items():
+        if columns.get(name) != width:
+            raise DataError(f"{path}: header column {name!r} is {columns.get(name)!r} wide, expected {width}: "
+                            "not a journal imuedge run writes")
+    return float(period_s)
 
 
 def _recording(header: dict, a: dict, meta: dict | None) -> Recording:
@@ -224,7 +272,8 @@ def _recording(header: dict, a: dict, meta: dict | None) -> Recording:
     extras["latency_s"] = np.nan_to_num(extras["latency_s"], nan=-1.0)  # −1: not sent
     extras["position_out_m"] = np.nan_to_num(extras["position_out_m"], nan=0.0)
     period_s = float(header["period_s"])
+    # the one clock: sample periods since the first sample, lost ones included (the MCAP stamps the same)
     return Recording(name=str(header["name"]), source="imuedge-runtime", rate_hz=float(header["rate_hz"]),
-                     t_s=np.arange(n) * period_s, gyr_rad_s=np.array(a["gyr_in_rad_s"]), acc_m_s2=np.array(a["acc_in_m_s2"]),
+                     t_s=np.asarray(a["sample_index"], float) * period_s, gyr_rad_s=np.array(a["gyr_in_rad_s"]), acc_m_s2=np.array(a["acc_in_m_s2"]),
                      extras={k: np.array(v) for k, v in extras.items()},
                      meta={**header.get("meta", {}), **(meta or {}), "extra_units": {k: _UNITS[k] for k in extras}})

@@ -146,9 +146,12 @@ class LogConfig:
     mcap: Optional[str] = None  # the same, and the health, streamed as MCAP for Foxglove / PlotJuggler (needs recording)
     status: Optional[str] = None  # a JSON file of the health counters, rewritten every status_every_s
     status_every_s: float = 1.0
+    keep_runs: int = 20  # earlier runs kept beside these paths (runtime/run_logs.py); the oldest recovered go first
 
     def __post_init__(self):
         _check_range("status_every_s", self.status_every_s, 0.01, 3600.0, allow_none=False)
+        if isinstance(self.keep_runs, bool) or not isinstance(self.keep_runs, int) or not 0 <= self.keep_runs <= 100_000:
+            raise ConfigError(f"keep_runs: {self.keep_runs!r}, expected a whole number of earlier runs from 0 to 100000")
         if self.mcap is not None and self.recording is None:
             raise ConfigError("mcap needs log.recording: the MCAP is written from the recording's chunks")
         self._check_paths()

@@ -33,6 +33,7 @@ from imuedge.runtime.latency_histogram import LatencyHistogram
 from imuedge.runtime.links import open_link
 from imuedge.runtime.native.selection import choose_sample_path
 from imuedge.runtime.realtime import FrameWaiter, apply_realtime_options
+from imuedge.runtime.run_logs import set_aside_earlier_run
 from imuedge.runtime.run_recorder import RunRecorder
 from imuedge.runtime.runtime_config import RuntimeConfig
 from imuedge.runtime.sample_output import SampleOutput
@@ -67,10 +68,12 @@ class VehicleLoop:
         _warn_if_not_the_shipped_pipeline(self.directory.manifest, cfg.estimator.attitude)
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()
+        self.earlier_run = set_aside_earlier_run(cfg.log)  # before any log is opened: never over an earlier run's
         # created now, so an unwritable path fails at start-up; dropped by this loop if it fails
         self.recorder = (RunRecorder(cfg.log.recording, self.period_s, meta={"model": str(cfg.model)}, mcap_path=cfg.log.mcap)
                          if cfg.log.recording else None)
         self._mcap_error_counted = False
+        self._failed_recorder: RunRecorder | None = None  # a recording dropped mid-run: its journal is what is left
         self.stages = StageClock()
         sample_path = choose_sample_path(cfg)  # (library or None, which, why): the link's and the estimator's
         self.estimator = Estimator(self.directory, cfg.estimator, self.health, self.stages, native_library=sample_path[0])
@@ -149,6 +152,7 @@ class VehicleLoop:
         had written stays in its journal (``imuedge recover``)."""
         self.health.contained("log_error", exc)
         recorder, self.recorder = self.recorder, None
+        self._failed_recorder = recorder
         try:
             recorder.close_journal()
         except Exception:  # noqa: BLE001, S110 — the failure is already counted; the journal keeps what reached it
@@ -275,12 +279,7 @@ class VehicleLoop:
             self._contained("log_error", recorder.finish, {"model": str(self.cfg.model), "health": self.health.summary()})
             self._mcap_failed()  # a failure found only at the end (the last chunk, the summary)
         latency = self.latency.summary()
-        # rows the recorder left out when the disk fell behind by every buffer are not in the file: said here
-        dropped = recorder.dropped_rows if recorder else 0
-        if dropped:
-            log.warning("log.recording: %d rows left out (the disk fell behind by every buffer)", dropped)
-        summary = {"health": self.health.summary(), "samples_recorded": recorder.n - dropped if recorder else 0,
-                   "recording_dropped_rows": dropped,
+        summary = {"health": self.health.summary(), **self._recording_summary(),
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
                    "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied,
@@ -298,11 +297,56 @@ class VehicleLoop:
             self.status.stop(summary)
         return summary
 
+    def _recording_summary(self) -> dict[str, Any]:
+        """Rows recorded and rows lost, honest after a disk fault: a recording dropped mid-run has its rows in the
+        journal (``imuedge recover`` rebuilds the recording and the MCAP from it), the rest were never written."""
+        out: dict[str, Any] = {}
+        if self.earlier_run is not None and self.earlier_run.unrecovered_journal is not None:
+            out["earlier_run_unrecovered_journal"] = str(self.earlier_run.unrecovered_journal)
+        recorder, failed = self.recorder, self._failed_recorder
+        if recorder is None and failed is None:
+            return {**out, "samples_recorded": 0, "recording_dropped_rows": 0}
+        if recorder is not None and self._recorder_finished_ok(recorder):
+            # rows the recorder left out when the disk fell behind by every buffer are not in the file: said here
+            if recorder.dropped_rows:
+                log.warning("log.recording: %d rows left out (the disk fell behind by every buffer)", recorder.dropped_rows)
+            return {**out, "samples_recorded": recorder.n - recorder.dropped_rows, "recording_dropped_rows": recorder.dropped_rows}
+        failed = failed or recorder
+        journal = failed.journal_path
+        lost = failed.n - failed.rows_in_journal
+        recover = f"imuedge recover {journal}" + (f"  and  imuedge recover {journal} --out {self.cfg.log.mcap}"
+                                                  if self.cfg.log.mcap else "")
+        log.error("log.recording failed (%s): %d rows are in %s, %d were never written; rebuild the recording with: %s",
+                  failed.error, failed.rows_in_journal, journal, lost, recover)
+        return {**out, "samples_recorded": failed.rows_in_journal, "recording_dropped_rows": lost,
+                "recording_failed": {"error": str(failed.error), "journal": str(journal), "rows_in_journal": failed.rows_in_journal,
+                                     "recover": recover}}
+
+    @staticmethod
+    def _recorder_finished_ok(recorder: RunRecorder) -> bool:
+        return recorder.error is None and recorder.finished
+
     def _status_snapshot(self) -> dict[str, Any]:
         """What the status thread writes each period (read under the GIL; counters are plain ints)."""
         recorder = self.recorder
         return {"health": self.health.summary(), "samples_recorded": recorder.n if recorder else 0,
                 "latency_us": self.latency.summary(), **self._resource_use()}
+
+
+def run_failures(summary: dict[str, Any]) -> list[str]:
+    """Why a run is not a pass (its exit status is then non-zero): its recording failed or lost rows, or its
+    source was refused. Faults of the input are counted, not failures of the run."""
+    failures = []
+    failed = summary.get("recording_failed")
+    if failed:
+        failures.append(f"the recording failed ({failed['error']}); {failed['rows_in_journal']} rows are in "
+                        f"{failed['journal']}: {failed['recover']}")
+    elif summary.get("recording_dropped_rows"):
+        failures.append(f"the recording left out {summary['recording_dropped_rows']} rows (the disk fell behind)")
+    source = summary.get("source_rate") or {}
+    if source.get("refused"):
+        failures.append(source["refused"])
+    return failures
 
 
 def run_vehicle_loop(cfg: RuntimeConfig) -> dict[str, Any]:
