@@ -34,6 +34,7 @@ class FaultConfig:
     outlier_at_s: float = -1.0  # one sample here carries a wrong stamp (outlier_ms off) and counter (outlier_counter off)
     outlier_ms: float = 0.0
     outlier_counter: int = 0
+    outlier_samples: int = 1  # consecutive samples carrying the outlier
     silence_at_s: float = -1.0  # the node goes silent here (once) for silence_s
     silence_s: float = 0.0
     saturate: float = 0.0  # probability a sample's gyro reads beyond the wire's range
@@ -72,7 +73,7 @@ class FaultInjector:
                                               "missing_accel", "unknown_id", "time_jump", "silence", "saturate", "stall",
                                               "garbage", "not_updated", "outlier")}
         self.active = False  # set per sample: t ≥ start_s
-        self._jumped = self._silenced = self._outlier_sent = False
+        self._jumped = self._silenced = False
 
     def chance(self, probability: float, name: str) -> bool:
         if self.active and probability > 0 and self.rng.random() < probability:
@@ -107,9 +108,8 @@ class FaultInjector:
         return 0.0
 
     def outlier_now(self, t_s: float) -> tuple[float, int]:
-        """(stamp offset s, counter offset) for the one sample at outlier_at_s; (0, 0) for every other."""
-        if not self._outlier_sent and self.cfg.outlier_at_s >= 0 and t_s >= self.cfg.outlier_at_s:
-            self._outlier_sent = True
+        """(stamp offset s, counter offset) for the ``outlier_samples`` samples from outlier_at_s; (0, 0) for every other."""
+        if self.injected["outlier"] < self.cfg.outlier_samples and self.cfg.outlier_at_s >= 0 and t_s >= self.cfg.outlier_at_s:
             self.injected["outlier"] += 1
             return self.cfg.outlier_ms / 1000.0, self.cfg.outlier_counter
         return 0.0, 0

@@ -22,6 +22,7 @@ The estimator counts faults and events in ``Health`` but never sets its mode (th
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from time import perf_counter_ns
@@ -39,6 +40,8 @@ from imuedge.runtime.rest_calibrator import RestCalibrator
 from imuedge.runtime.runtime_config import EstimatorConfig
 from imuedge.runtime.sample_output import SampleOutputs
 from imuedge.runtime.stage_clock import ATTITUDE_POSITION, MODEL_STEP, StageClock
+
+log = logging.getLogger("imuedge.runtime")
 
 FAILURES_BEFORE_RESET = 10
 DEFAULT_DEADLINE_PERIODS = 0.8
@@ -99,6 +102,7 @@ class Estimator:
         self.rest = RestCalibrator(c.rest_window_s, directory.sample_rate_hz, c.rest_calibration)
         self.gaps = GapPolicy(c.max_fill_frames)
         self.attitude = make_attitude_filter(cfg.attitude, c.period_s)
+        self.integration_period_s = c.period_s  # the model's, until the source's own is measured (set_source_period)
         self._quat_floats = [1.0, 0.0, 0.0, 0.0]
         preintegrator = None
         if native_library is not None:
@@ -122,6 +126,18 @@ class Estimator:
         self.rest.reset()
         self.stepper.reset()
         self.navigator.reset()
+
+    def set_source_period(self, period_s: float) -> None:
+        """The source's measured period (within the tolerance of the model's): what every attitude and position
+        step integrates from now on. VQF fixes its sample time when made: remade here if it has not started."""
+        self.integration_period_s = period_s
+        self.navigator.set_period(period_s)
+        if self.cfg.attitude.filter == "vqf":
+            if self.state.attitude_started:
+                log.warning("estimator.attitude.filter vqf started before the source's rate was measured: it keeps the "
+                            "model's sample time %.6g s (the source's is %.6g s)", self.coefficients.period_s, period_s)
+            else:
+                self.attitude = make_attitude_filter(self.cfg.attitude, period_s)
 
     # --- read-outs for the loop's mode -----------------------------------------------------
     @property
@@ -189,7 +205,7 @@ class Estimator:
         self.health.fault("state_reset", detail=f"gap of {lost} samples > {self.gaps.max_fill_frames}")
         self.stepper.reset()
         self.state.sample_index += lost
-        self._advance_attitude_and_position(lost * self.coefficients.period_s)  # best available over the gap
+        self._advance_attitude_and_position(lost * self.integration_period_s)  # best available over the gap
 
     def _process(self, gyr, acc, catching_up: bool = False) -> None:
         self._begin(gyr, acc)
@@ -247,7 +263,7 @@ class Estimator:
         self.stages.add(ATTITUDE_POSITION, perf_counter_ns() - started)
         self._emit(catching_up)
         started = perf_counter_ns()
-        self._advance_attitude_and_position(self.coefficients.period_s)
+        self._advance_attitude_and_position(self.integration_period_s)
         self.stages.add(ATTITUDE_POSITION, perf_counter_ns() - started)
 
     def _emit(self, catching_up: bool) -> None:

@@ -19,7 +19,9 @@ FAULT_CODES = {"unknown_id": 1, "bad_dlc": 2, "lost_samples": 3, "duplicate": 4,
                # the start-up rest was not still: running without its calibration (mode uncalibrated)
                "rest_rejected": 22, "position_clipped": 23,
                # MAVLink: a HIGHRES_IMU of our IMU that does not mark its gyro and accel as updated
-               "not_updated": 24}
+               "not_updated": 24,
+               # the source's measured rate is off the model's (refused at start) or drifted during the run
+               "source_rate": 25}
 # Events that are counted but are not faults of the input
 EVENTS = ("frames_in", "samples_ok", "samples_filled", "outputs_sent", "reconnects", "fallback_steps", "dvl_frames",
           "ignored_output_frames", "other_imu_frames")

@@ -14,6 +14,7 @@ from imuedge.core.protocol import can_frames as cf
 from imuedge.core.protocol.mavlink_frames import CORRECTED_IMU_ID, HIGHRES_IMU_ACC_GYRO_FIELDS, SENSOR_IMU_ID, frd_to_flu
 from imuedge.runtime.sample_sequence import DUPLICATE, SampleSequence
 
+_NO_CLOCK = float("nan")
 NOTHING = None  # the frame completed nothing (half a sample, a rejected or foreign frame)
 
 
@@ -26,6 +27,7 @@ class ImuSample:
         self.periods_since_last = 1  # sample periods since the previous accepted sample (> 1: samples were lost)
         self.counter = 0
         self.arrival_s = 0.0
+        self.clock_s = float("nan")  # the sensor's clock for this sample (s; modulo its rollover on CAN), NaN: none
 
 
 class DvlMeasurement:
@@ -42,6 +44,7 @@ def _accept(sample: ImuSample, sequence: SampleSequence, health, counter, clock_
     if periods > 1:
         health.fault("lost_samples", periods - 1)
     sample.periods_since_last, sample.counter, sample.arrival_s = periods, counter if counter is not None else 0, arrival_s
+    sample.clock_s = clock_s if clock_s is not None else _NO_CLOCK
     health.event("samples_ok")
     return sample
 

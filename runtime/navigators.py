@@ -33,6 +33,9 @@ class Navigator:
     def set_specific_force_bias(self, bias_m_s2: np.ndarray) -> None:
         """The start-up rest's specific-force error (ignored by navigators that do not preintegrate)."""
 
+    def set_period(self, period_s: float) -> None:
+        """The source's measured sample period (navigators that integrate with a fixed one take it)."""
+
     def on_model_outputs(self, frame_outputs, quat_wxyz: np.ndarray, gyr_in_rad_s: np.ndarray,
                          acc_m_s2: np.ndarray) -> None:
         """This sample's model outputs (None: a fallback step) and model input (ignored by navigators that do
@@ -73,6 +76,9 @@ class DpiNavigator(Navigator):
         self.residual = residual
         self.preintegrator = preintegrator or WindowPreintegrator()
         super().__init__(initial_position_m)
+
+    def set_period(self, period_s: float) -> None:
+        self.period_s, self.window_s = period_s, self.window_frames * period_s
 
     def reset(self) -> None:
         super().reset()

@@ -265,7 +265,6 @@ def check_journal_header(path, header: dict) -> float:
 
 
 def _recording(header: dict, a: dict, meta: dict | None) -> Recording:
-    n = len(a["sample_index"])
     extras = {k: v for k, v in a.items() if k not in ("gyr_in_rad_s", "acc_in_m_s2")}
     for k in ("sent", "filled_or_catch_up", "fallback"):
         extras[k] = extras[k].astype(bool)
@@ -274,6 +273,7 @@ def _recording(header: dict, a: dict, meta: dict | None) -> Recording:
     period_s = float(header["period_s"])
     # the one clock: sample periods since the first sample, lost ones included (the MCAP stamps the same)
     return Recording(name=str(header["name"]), source="imuedge-runtime", rate_hz=float(header["rate_hz"]),
-                     t_s=np.asarray(a["sample_index"], float) * period_s, gyr_rad_s=np.array(a["gyr_in_rad_s"]), acc_m_s2=np.array(a["acc_in_m_s2"]),
+                     t_s=np.asarray(a["sample_index"], float) * period_s,
+                     gyr_rad_s=np.array(a["gyr_in_rad_s"]), acc_m_s2=np.array(a["acc_in_m_s2"]),
                      extras={k: np.array(v) for k, v in extras.items()},
                      meta={**header.get("meta", {}), **(meta or {}), "extra_units": {k: _UNITS[k] for k in extras}})

@@ -102,6 +102,14 @@ class SourceConfig:
     transport: Literal["can", "mavlink"] = "can"
     can: CanSourceConfig = field(default_factory=CanSourceConfig)
     mavlink: MavlinkSourceConfig = field(default_factory=MavlinkSourceConfig)
+    # the source's rate is measured over its first rate_window_s (runtime/source_rate.py): off the model's by
+    # more than rate_tolerance (a fraction) it is refused, within it its measured period is integrated
+    rate_tolerance: float = 0.02
+    rate_window_s: float = 2.0
+
+    def __post_init__(self):
+        _check_range("rate_tolerance", self.rate_tolerance, 1e-4, 0.5, allow_none=False)
+        _check_range("rate_window_s", self.rate_window_s, 0.1, 60.0, allow_none=False)
 
 
 @dataclass

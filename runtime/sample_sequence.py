@@ -22,6 +22,8 @@ _LATE_LIMIT_PERIODS = 8
 # An absolute stamp more than this many periods ahead of what its arrival shows is suspect (a burst delivers late,
 # never early; up to here it is arrival jitter)
 _AHEAD_TOLERANCE_PERIODS = 3
+# Stamps ahead by one steady offset on this many samples in a row, each arriving on time, are a clock step
+CLOCK_STEP_SAMPLES = 8
 # Clock and arrival agree within this many periods (plus 5 % of the gap: the two clocks' drift over a long outage)
 _ARRIVAL_AGREES_PERIODS = 2
 # A silence longer than this that neither counter nor clock accounts for is an outage measured by arrival time
@@ -37,8 +39,13 @@ class SampleSequence:
         self.arrivals = ArrivalSchedule(period_s)
         self.reset()
 
+    def set_period(self, period_s: float) -> None:
+        """The source's measured period (runtime/source_rate.py): samples are placed by it from now on."""
+        self.period_s = self.arrivals.period_s = period_s
+
     def reset(self) -> None:
         self._suspect_clock_s: float | None = None
+        self._suspect_run = 0  # consecutive samples whose stamps the arrival has outvoted
         self._clock_reference: float | None = None
         self._counter_reference: int | None = None
         self.last_counter = None
@@ -96,8 +103,8 @@ class SampleSequence:
         self._clock_reference = clock_s
         suspect, self._suspect_clock_s = self._suspect_clock_s, None
         if suspect is not None and abs(clock_s - suspect - self.period_s) < _JITTER_FRACTION * self.period_s:
-            # the jump was real: the samples it skipped are placed now, one sample late (the suspect one stood in)
-            return max(1, round((clock_s - self.last_clock_s) / self.period_s))
+            return self._continues_the_suspect_stamp(clock_s, arrival_s)
+        self._suspect_run = 0
         elapsed_s = clock_s - self.last_clock_s
         arrival_gap_s = arrival_s - self.last_arrival_s
         ahead_s = elapsed_s - max(arrival_gap_s, self.period_s)
@@ -108,6 +115,27 @@ class SampleSequence:
             self._clock_reference = self.last_clock_s + self.period_s
             return 1
         return self._periods_from_clock(clock_s, arrival_s)
+
+    def _continues_the_suspect_stamp(self, clock_s: float, arrival_s: float) -> int:
+        """This stamp continues the suspect one. Inside a burst (a backlog read at once: the arrival says nothing) the
+        two stamps are the evidence: the samples the jump skipped were lost, placed now, one sample late (the suspect
+        one stood in). Where the arrival says this sample came one period after the last, the arrival outvotes any
+        number of stamps: this one is an outlier too, counted, taken as the next sample. Stamps that stay ahead by
+        the same offset for ``CLOCK_STEP_SAMPLES`` samples arriving on time are a clock that stepped: resynchronised
+        on, nothing lost."""
+        by_arrival = self._arrival_periods(arrival_s)
+        if by_arrival is None:
+            return max(1, round((clock_s - self.last_clock_s) / self.period_s))
+        self._suspect_run += 1
+        if self._suspect_run >= CLOCK_STEP_SAMPLES:
+            self._suspect_run = 0
+            self.health.fault("time_jump", detail=lambda: f"the sensor clock stepped {(clock_s - self.last_clock_s) * 1e3:.1f} "
+                                                          "ms with samples arriving on time: resynchronised on it, nothing lost")
+            return 1
+        self.health.fault("time_jump", detail="stamps ahead of their arrival again: taken as the next sample")
+        self._suspect_clock_s = clock_s
+        self._clock_reference = self.last_clock_s + self.period_s
+        return 1
 
     def _periods_from_clock(self, clock_s: float, arrival_s: float) -> int:
         elapsed_s = clock_s - self.last_clock_s

@@ -37,6 +37,7 @@ from imuedge.runtime.run_logs import set_aside_earlier_run
 from imuedge.runtime.run_recorder import RunRecorder
 from imuedge.runtime.runtime_config import RuntimeConfig
 from imuedge.runtime.sample_output import SampleOutput
+from imuedge.runtime.source_rate import SourceRate
 from imuedge.runtime.stage_clock import DECODE, ENCODE_SEND, RECORD, StageClock
 from imuedge.runtime.status_file import StatusFile
 from imuedge.runtime.verify_model import check_step_files_at_start
@@ -78,6 +79,8 @@ class VehicleLoop:
         sample_path = choose_sample_path(cfg)  # (library or None, which, why): the link's and the estimator's
         self.estimator = Estimator(self.directory, cfg.estimator, self.health, self.stages, native_library=sample_path[0])
         self.link = open_link(cfg, self.health, self.period_s, sample_path)
+        self.source_rate = SourceRate(self.period_s, self.link.decoder.sequence.clock_modulo_s, cfg.source.rate_tolerance,
+                                      cfg.source.rate_window_s, self.health)
         self._stop = False
         self._stale = False
         self._busy_poll_s = cfg.realtime.busy_poll_us * 1e-6
@@ -100,6 +103,9 @@ class VehicleLoop:
     # --- one iteration ----------------------------------------------------------------------
     def _on_sample(self, sample: ImuSample, arrival_s: float) -> None:
         est = self.estimator
+        if self.source_rate.add(sample.clock_s, sample.arrival_s, sample.periods_since_last):
+            if self._source_rate_refused():
+                return
         try:
             outputs = est.on_sample(sample)
         except Exception as exc:  # noqa: BLE001 — contained: this sample is lost, counted, the next one goes on
@@ -113,6 +119,22 @@ class VehicleLoop:
             if not output.catching_up:
                 latency_s = self._send(sample, output, arrival_s)
             self._record(output, latency_s)
+
+    def _source_rate_refused(self) -> bool:
+        """The start-up measurement is done: a source off the model's rate stops the run (its outputs would be
+        the model's answer to samples it was never trained on, integrated with the wrong dt); within the
+        tolerance its period is what the sequence and the estimator use from now on."""
+        rate = self.source_rate
+        if rate.refused:
+            self.health.fault("source_rate", detail=rate.refused)
+            log.error("source refused: %s", rate.refused)
+            self._stop = True
+            return True
+        self.link.decoder.sequence.set_period(rate.period_s)
+        self.estimator.set_source_period(rate.period_s)
+        log.info("source rate %.4f Hz by its %s (model %.4f Hz): its period %.9g s is integrated",
+                 1 / rate.period_s, rate.by, 1 / self.period_s, rate.period_s)
+        return False
 
     def _send(self, sample: ImuSample, output: SampleOutput, arrival_s: float) -> float | None:
         """A live output to the link (contained: an encoder or port failure loses this output only); its
@@ -283,7 +305,7 @@ class VehicleLoop:
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
                    "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied,
-                   "sample_path": self.link.sample_path}
+                   "sample_path": self.link.sample_path, "source_rate": self.source_rate.summary()}
         if latency is not None:
             summary["latency_us"] = latency
         if recorder is not None:  # the MCAP writer process's CPU is not in the loop's own clock: the run's cost is the sum

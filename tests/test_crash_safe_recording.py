@@ -68,10 +68,22 @@ def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp
     _, rows = read_journal(journal)
     n = len(rows["sample_index"])
     assert n >= len(before_kill["sample_index"]) >= ROWS_BEFORE_KILL
+    _finished_mcap_sample_indices(tmp_path / "run.mcap")  # the orphaned MCAP writer is done with its file
+    # the unit's Restart=on-failure starts the run again; nothing arrives (the node is gone) and it exits idle
+    restarted = subprocess.run([sys.executable, "-m", "imuedge.cli", "run", "--config", str(_runtime_config(tmp_path, link)),
+                                "--set", "stop.idle_exit_s=1"], capture_output=True, text=True, timeout=120)
+    killed = [p for p in tmp_path.glob("run.*.imurec.journal")]
+    assert len(killed) == 1, sorted(p.name for p in tmp_path.iterdir())
+    journal = killed[0]
+    tag = journal.name.removeprefix("run.").removesuffix(".imurec.journal")
+    assert f"imuedge recover {journal}" in restarted.stderr, restarted.stderr
+    assert json.loads(restarted.stdout[restarted.stdout.index("{"):])["earlier_run_unrecovered_journal"] == str(journal)
+    assert (tmp_path / f"status.{tag}.json").is_file() and (tmp_path / f"run.{tag}.mcap").is_file()
+    assert np.array_equal(read_journal(journal)[1]["sample_index"], rows["sample_index"])  # untouched by the restart
     out = subprocess.run([sys.executable, "-m", "imuedge.cli", "recover", str(journal)], capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0, out.stderr
-    recovered = read_recording(tmp_path / "run.imurec.npz")
+    recovered = read_recording(tmp_path / f"run.{tag}.imurec.npz")
     assert recovered.n_samples == n  # every journalled row, exactly as journalled
     assert np.array_equal(recovered.extras["sample_index"], rows["sample_index"])
     assert np.array_equal(recovered.gyr_rad_s, rows["gyr_in_rad_s"])
@@ -80,9 +92,14 @@ def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp
     assert np.max(np.abs(recovered.gyr_rad_s)) <= np.max(np.abs(recording.gyr_rad_s)) + 2e-4
     # the MCAP: the writer process outlived the runtime and finished the file with the rows handed to it, the
     # journal's first rows (at most the two chunks in flight at the kill are missing: 100 rows each at 100 Hz)
-    mcap_rows = _finished_mcap_sample_indices(tmp_path / "run.mcap")
+    mcap_rows = _finished_mcap_sample_indices(tmp_path / f"run.{tag}.mcap")
     assert n - 200 <= len(mcap_rows) <= n
     assert np.array_equal(mcap_rows, rows["sample_index"][: len(mcap_rows)])
+    # and the complete MCAP, every journalled row, rebuilt from the journal
+    out = subprocess.run([sys.executable, "-m", "imuedge.cli", "recover", str(journal), "--out", str(tmp_path / "whole.mcap")],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert np.array_equal(_finished_mcap_sample_indices(tmp_path / "whole.mcap"), rows["sample_index"])
 
 
 def _finished_mcap_sample_indices(path, wait_s: float = 30.0) -> np.ndarray:

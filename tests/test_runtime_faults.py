@@ -251,20 +251,23 @@ def test_over_mavlink_a_second_imu_and_samples_not_updated_never_reach_the_estim
 
 
 @pytest.mark.slow
-def test_one_stamp_in_the_future_over_mavlink_is_one_fault_and_the_outputs_stay_a_clean_runs(tmp_path):
-    """One HIGHRES_IMU stamped 0.4 s ahead, below the resync threshold: one time_jump, nothing hold-filled, nothing
-    discarded as late, and every output equals a clean run's to 1e-5 rad/s from the sample after it on."""
+def test_stamps_in_the_future_over_mavlink_are_counted_faults_and_the_outputs_stay_a_clean_runs(tmp_path):
+    """One, then two consecutive HIGHRES_IMU stamped 0.4 s ahead, below the resync threshold, arriving on time: one
+    time_jump each, nothing lost, hold-filled or discarded as late, and every output equals a clean run's to 1e-5
+    rad/s from the sample after them on — two stamps do not outvote the arrival clock."""
     from imuedge.firmware_sim.faults import FaultConfig
 
     recording = auv_recording(35.0, seed=41)
     _, clean, _ = _run_mavlink(recording, tmp_path, "clean", FaultConfig(), speed=1.0)
-    summary, out, stats = _run_mavlink(recording, tmp_path, "outlier", FaultConfig(outlier_at_s=27.0, outlier_ms=400.0),
-                                       speed=1.0)
-    health = summary["health"]
-    assert stats.injected["outlier"] == 1
-    assert health["time_jump"] == 1 and health["samples_filled"] == 0 and health["out_of_order"] == 0, health
-    assert out.n_samples == clean.n_samples
-    _assert_recovered(out, clean, recovered_from_s=27.0 + 0.02)
+    for outliers in (1, 2):
+        summary, out, stats = _run_mavlink(recording, tmp_path, f"outlier{outliers}",
+                                           FaultConfig(outlier_at_s=27.0, outlier_ms=400.0, outlier_samples=outliers), speed=1.0)
+        health = summary["health"]
+        assert stats.injected["outlier"] == outliers
+        assert health["time_jump"] == outliers and health["samples_filled"] == 0 and health["lost_samples"] == 0, health
+        assert health["out_of_order"] == 0 and health["duplicate"] == 0, health
+        assert out.n_samples == clean.n_samples
+        _assert_recovered(out, clean, recovered_from_s=27.0 + 0.01 * outliers + 0.01)
 
 
 @pytest.mark.slow

@@ -121,6 +121,32 @@ def test_one_stamp_in_the_future_is_one_fault_not_fakes_then_discards():
     assert health.counts["time_jump"] == 1 and health.counts["out_of_order"] == 0
 
 
+def test_two_consecutive_stamps_in_the_future_cannot_outvote_the_arrival_clock():
+    """Two HIGHRES_IMU in a row stamped 0.4 s ahead, arriving on time: the second continues the first, but the arrival
+    says one period each — two time_jumps, every sample one period, nothing lost, filled or late."""
+    health = Health()
+    seq = SampleSequence(PERIOD_S, None, None, health)
+    clocks = [k * PERIOD_S for k in range(300)]
+    clocks[150] += 0.4
+    clocks[151] += 0.4
+    steps = _feed(seq, clocks, [k * PERIOD_S for k in range(300)])
+    assert steps == [1] * 300
+    assert health.counts["time_jump"] == 2 and health.counts["out_of_order"] == 0 and health.counts["duplicate"] == 0
+
+
+def test_a_clock_that_steps_ahead_with_samples_on_time_is_resynchronised_without_losses():
+    """The stamps jump 0.3 s ahead for good while samples keep arriving every period: a handful of outliers, then the
+    step is taken as the clock's (resynchronised), and every later sample is the next one."""
+    from imuedge.runtime.sample_sequence import CLOCK_STEP_SAMPLES
+
+    health = Health()
+    seq = SampleSequence(PERIOD_S, None, None, health)
+    clocks = [k * PERIOD_S + (0.3 if k >= 100 else 0.0) for k in range(400)]
+    steps = _feed(seq, clocks, [k * PERIOD_S for k in range(400)])
+    assert steps == [1] * 400
+    assert health.counts["time_jump"] == CLOCK_STEP_SAMPLES + 1 and health.counts["out_of_order"] == 0
+
+
 def test_a_real_jump_of_the_stamps_is_confirmed_by_the_next_sample_and_its_losses_placed():
     """The host read a backlog (arrivals together) in which 40 samples had been lost in transit: the first stamp
     after the loss is suspect, the next one continues it, so the 40 are counted there and the timeline catches up."""

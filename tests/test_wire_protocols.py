@@ -99,3 +99,15 @@ def test_the_per_frame_packer_equals_cantools_bit_for_bit(codec):
             assert decoded.keys() == reference.keys()
             for name in reference:
                 assert decoded[name] == pytest.approx(reference[name], abs=1e-12), (message.name, name)
+
+
+def test_every_sensor_time_wraps_into_the_sample_time_field_the_rollover_band_included(codec):
+    """Stamps in the 1023.75–1024 ms band (a replayed log's jitter lands there) and far past many rollovers: each
+    encodes (never a range error) to the field's nearest value modulo 1024 ms."""
+    band_ms = np.linspace(1023.70, 1024.0, 61)
+    times_s = np.concatenate([band_ms, band_ms + 1024.0 * 7, [1023.8333333, 5 * 1024 - 0.1]]) / 1000.0
+    for t_s in times_s:
+        _, accel = codec.encode_imu(3, np.zeros(3), np.zeros(3), float(t_s))
+        decoded_ms = codec.accel.decode(accel.data)["sample_time"]
+        expected_ms = (round(t_s * 1000.0 / 0.25) * 0.25) % 1024.0
+        assert decoded_ms == pytest.approx(expected_ms, abs=1e-9), (t_s, decoded_ms)

@@ -85,6 +85,7 @@ class CanCodec:
         sample_time_max_ms = signal_range(self.accel, "sample_time")[1]
         self.sample_time_step_ms = signal_step(self.accel, "sample_time")
         self.sample_time_modulo_ms = sample_time_max_ms + self.sample_time_step_ms
+        self._sample_time_steps = int(round(self.sample_time_modulo_ms / self.sample_time_step_ms))
         self.gyro_limit_rad_s = self._symmetric_limit(self.gyro, "gyr_x")
         self.accel_limit_m_s2 = self._symmetric_limit(self.accel, "acc_x")
         self.gyro_step_rad_s, self.accel_step_m_s2 = signal_step(self.gyro, "gyr_x"), signal_step(self.accel, "acc_x")
@@ -123,9 +124,10 @@ class CanCodec:
         g = np.clip(gyr_rad_s, -self.gyro_limit_rad_s, self.gyro_limit_rad_s)
         a = np.clip(acc_m_s2, -self.accel_limit_m_s2, self.accel_limit_m_s2)
         c = counter % self.counter_modulo
-        t_ms = (sample_time_s * 1000.0) % self.sample_time_modulo_ms
-        if t_ms > self.sample_time_modulo_ms - self.sample_time_step_ms / 2:  # would round to the modulo → wraps to 0
-            t_ms = 0.0
+        # to the field's step first, then modulo: every time (a jittery stamp just under the rollover included)
+        # lands on one of the field's values, never past its range
+        steps = round(sample_time_s * 1000.0 / self.sample_time_step_ms) % self._sample_time_steps
+        t_ms = steps * self.sample_time_step_ms
         gyro = self.gyro.encode({"counter": c, "gyr_x": g[0], "gyr_y": g[1], "gyr_z": g[2]})
         accel = self.accel.encode({"counter": c, "acc_x": a[0], "acc_y": a[1], "acc_z": a[2], "sample_time": t_ms})
         return (can.Message(arbitration_id=self.gyro.frame_id, data=gyro, is_extended_id=False),
