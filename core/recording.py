@@ -109,7 +109,8 @@ class Recording:
                 f"{where}: field 't_s' is not strictly increasing at sample {k + 1} "
                 f"({t[k]:.9f} s then {t[k + 1]:.9f} s)"
             )
-        _check_time_base(where, t, steps)
+        # a run's own recording counts its outages in sample_index: a gap there is the run's, not two files glued
+        _check_time_base(where, t, steps, gaps_counted="sample_index" in self.extras)
         for name, width in _VECTOR_WIDTH.items():
             value = getattr(self, name)
             if value is None:
@@ -150,12 +151,12 @@ MIN_PERIOD_S, MAX_PERIOD_S = 1e-4, 1.0
 MAX_GAP_S, MAX_GAP_PERIODS = 5.0, 100
 
 
-def _check_time_base(where: str, t: np.ndarray, steps: np.ndarray) -> None:
+def _check_time_base(where: str, t: np.ndarray, steps: np.ndarray, gaps_counted: bool = False) -> None:
     period = float(np.median(steps))
     if not MIN_PERIOD_S <= period <= MAX_PERIOD_S:
         raise DataError(f"{where}: field 't_s' has a median sample period of {period:.3g} s ({1 / period:.3g} Hz), outside "
                         f"{MIN_PERIOD_S:g}–{MAX_PERIOD_S:g} s: are the timestamps in another unit (ns, µs, ms)?")
     gap = int(np.argmax(steps))
-    if steps[gap] > MAX_GAP_S and steps[gap] > MAX_GAP_PERIODS * period:
+    if not gaps_counted and steps[gap] > MAX_GAP_S and steps[gap] > MAX_GAP_PERIODS * period:
         raise DataError(f"{where}: field 't_s' has a gap of {steps[gap]:.1f} s after sample {gap} (t = {t[gap]:.3f} s); "
                         "split the recording there")

@@ -538,8 +538,11 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     topics = None
     if args.imu_topic or args.reference_topic is not None or args.dvl_topic:
         topics = BagTopics(imu=args.imu_topic, reference=args.reference_topic, dvl=args.dvl_topic)
-    for name, path in convert(args.source, args.out, args.to, topics, _sensor_limits(args)):
-        print(f"{name} -> {path}")
+    try:
+        for name, path in convert(args.source, args.out, args.to, topics, _sensor_limits(args)):
+            print(f"{name} -> {path}")
+    except OSError as exc:
+        raise DataError(f"--out {args.out}: cannot write it ({exc.strerror or exc})") from None
     return 0
 
 
@@ -557,12 +560,15 @@ def _cmd_recover(args: argparse.Namespace) -> int:
 
     recording, readout, left_out = recover_from_journal(args.journal, {"recovered_from": str(args.journal)})
     out = args.out or str(args.journal).removesuffix(".imurec.journal") + ".imurec.npz"
-    if out.endswith(".mcap"):  # the MCAP a killed writer left is read up to its last chunk; this one is whole
-        from imuedge.core.mcap_log import write_recording_mcap
+    try:
+        if out.endswith(".mcap"):  # the MCAP a killed writer left is read up to its last chunk; this one is whole
+            from imuedge.core.mcap_log import write_recording_mcap
 
-        path = write_recording_mcap(recording, out)
-    else:
-        path = write_recording(recording, out)
+            path = write_recording_mcap(recording, out)
+        else:
+            path = write_recording(recording, out)
+    except OSError as exc:
+        raise DataError(f"--out {out}: cannot write it ({exc.strerror or exc})") from None
     print(f"recovered {recording.n_samples} samples ({recording.n_samples / recording.rate_hz:.1f} s) from {args.journal} -> {path}")
     if readout.stopped:
         print(f"imuedge recover: kept the {readout.rows} rows of the first {readout.chunks} whole chunks; stopped at "

@@ -75,6 +75,7 @@ class VehicleLoop:
                          if cfg.log.recording else None)
         self._mcap_error_counted = False
         self._failed_recorder: RunRecorder | None = None  # a recording dropped mid-run: its journal is what is left
+        self._rows_unrecorded = 0  # outputs after the recording was dropped
         self.stages = StageClock()
         sample_path = choose_sample_path(cfg)  # (library or None, which, why): the link's and the estimator's
         self.estimator = Estimator(self.directory, cfg.estimator, self.health, self.stages, native_library=sample_path[0])
@@ -157,11 +158,13 @@ class VehicleLoop:
 
     def _record(self, output: SampleOutput, latency_s: float | None) -> None:
         if self.recorder is None:
+            self._rows_unrecorded += 1  # counted: the summary says what the recording lacks
             return
         started = perf_counter_ns()
         try:
             self.recorder.add(output, latency_s)
         except Exception as exc:  # noqa: BLE001 — contained: the recording is dropped, navigation goes on
+            self._rows_unrecorded += 1
             self._drop_recorder(exc)
         self.stages.add(RECORD, perf_counter_ns() - started)
 
@@ -335,7 +338,7 @@ class VehicleLoop:
             return {**out, "samples_recorded": recorder.n - recorder.dropped_rows, "recording_dropped_rows": recorder.dropped_rows}
         failed = failed or recorder
         journal = failed.journal_path
-        lost = failed.n - failed.rows_in_journal
+        lost = failed.n - failed.rows_in_journal + self._rows_unrecorded
         recover = f"imuedge recover {journal}" + (f"  and  imuedge recover {journal} --out {self.cfg.log.mcap}"
                                                   if self.cfg.log.mcap else "")
         log.error("log.recording failed (%s): %d rows are in %s, %d were never written; rebuild the recording with: %s",

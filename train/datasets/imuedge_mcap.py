@@ -4,7 +4,7 @@
 Told apart from a ROS 2 bag's ``.mcap`` by the file header's library (``imuedge``). Two layouts:
 - the runtime's: ``/imuedge/sample`` (every sample: what was read and what was sent) → a recording shaped as the
   runtime's own (``extras``: sample_index, rate_out_rad_s, quat_out, position_out_m, sent, fallback,
-  filled_or_catch_up, latency_s), its period from the stamps (start + sample_index × period);
+  filled_or_catch_up, latency_s), its period from the stamps (start + sample_index × period), t_s = sample_index × period;
 - a dataset's: ``/imu`` and, where there is one, ``/reference/pose`` on the IMU stamps it was valid on.
 Everything is read from the messages (JSON); DVL rows and the ``eval`` poses are not carried back.
 """
@@ -86,8 +86,8 @@ def _runtime_recording(path: Path, samples: list) -> Recording:
     extras = {"sample_index": index.astype(float), "rate_out_rad_s": _xyz(samples, "rate_corrected"),
               "quat_out": _wxyz(m["orientation"] for _, m in samples), "position_out_m": _xyz(samples, "position"),
               "latency_s": np.where(latency_ms < 0, -1.0, latency_ms * 1e-3), **flags}
-    # as the runtime's own recording: one row per sample it processed, t = row × period (lost ones in sample_index)
-    return Recording(name=path.stem, source="imuedge-runtime", rate_hz=1.0 / period_s, t_s=np.arange(len(index)) * period_s,
+    # as the runtime's own recording: one row per sample it processed, t = sample_index × period (an outage in both)
+    return Recording(name=path.stem, source="imuedge-runtime", rate_hz=1.0 / period_s, t_s=index * period_s,
                      gyr_rad_s=_xyz(samples, "gyr_in"), acc_m_s2=_xyz(samples, "acc_in"), extras=extras,
                      meta={"t0_ns": int(stamps[0]), "read_from": "imuedge MCAP (/imuedge/sample)"})
 
