@@ -12,6 +12,7 @@ and whether its input is rest-calibrated. Rows no model directory can carry (the
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,14 +46,37 @@ SHIPPABLE = {
 
 
 def read_cv(path: str | Path) -> dict[str, Any]:
+    """A cv.json, checked before anything is ranked or shipped from it: every row of its summary a mapping whose
+    mean and std are finite numbers ≥ 0 (the metric is an error in degrees) and whose runs a count ≥ 0."""
     path = Path(path)
     try:
-        cv = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ModelError(f"{path}: cannot read the cross-validation ({exc})") from None
-    if not isinstance(cv, dict) or not isinstance(cv.get("summary"), dict) or "metric" not in cv:
+        cv = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ModelError(f"{path}: cannot read the cross-validation ({type(exc).__name__}: {exc})") from None
+    if not isinstance(cv, dict) or not isinstance(cv.get("summary"), dict) or not isinstance(cv.get("metric"), str):
         raise ModelError(f"{path}: not a cv.json written by `imuedge cv` (no summary/metric)")
+    for row, scores in cv["summary"].items():
+        problem = _row_problem(scores)
+        if problem:
+            raise ModelError(f"{path}: summary row {row!r}: {problem}; not a cross-validation to ship from")
     return cv
+
+
+def _is_metric(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+
+
+def _row_problem(scores: Any) -> str | None:
+    if not isinstance(scores, dict):
+        return f"a {type(scores).__name__}, expected a mapping of mean, std and runs"
+    if not _is_metric(scores.get("mean")):
+        return f"mean is {scores.get('mean')!r}, expected a finite number ≥ 0"
+    if "std" in scores and scores["std"] is not None and not _is_metric(scores["std"]):
+        return f"std is {scores['std']!r}, expected a finite number ≥ 0"
+    runs = scores.get("runs")
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 0:
+        return f"runs is {runs!r}, expected a count"
+    return None
 
 
 def choose_pipeline(cv: dict[str, Any], cv_path: str, checkpoint_kind: str, form: str | None,

@@ -4,6 +4,7 @@ that verify, quantize and the vehicle runtime take as they are; ``export --cv`` 
 pipeline and names it in the manifest; the gate refuses a chosen form worse than the best classical row."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -223,3 +224,29 @@ def test_a_calibration_checkpoint_ships_its_own_calibration_or_the_identity(tmp_
 
         weights = numpy_helper.to_array(onnx.load(str(out / "model.onnx")).graph.initializer[0])
         np.testing.assert_allclose(weights[:3] - np.eye(3), delta, atol=1e-7)
+
+
+@pytest.mark.parametrize("damage, says", [
+    (lambda s: s["model+vqf"].update(mean=-5.0), "mean is -5.0"),  # a gate would pass anything against it
+    (lambda s: s["rest_calibrated+vqf"].update(mean=float("nan")), "mean is nan"),
+    (lambda s: s["rest_calibrated+vqf"].update(mean=float("-inf")), "mean is -inf"),
+    (lambda s: s["model+vqf"].update(mean="1.0"), "mean is '1.0'"),
+    (lambda s: s["model+vqf"].pop("mean") and None, "mean is None"),
+    (lambda s: s.update({"vqf_6d": [1.0, 2.0]}), "a list, expected a mapping"),
+    (None, "UnicodeDecodeError"),
+])
+def test_export_cv_refuses_a_damaged_cross_validation_in_one_line(tmp_path, capsys, damage, says):
+    from imuedge.cli import main
+
+    checkpoint, _ = _checkpoint_with_delta(tmp_path)
+    cv = _cv_file(tmp_path, {"model+vqf": 1.0, "rest_calibrated+vqf": 2.5, "vqf_6d": 2.8})
+    if damage is None:
+        Path(cv).write_bytes(b"\xff\xfe" + bytes(range(256)))
+    else:
+        content = json.loads(Path(cv).read_text())
+        damage(content["summary"])
+        Path(cv).write_text(json.dumps(content))  # json writes NaN and -Infinity as Python reads them back
+    assert main(["export", "--model", str(checkpoint), "--cv", cv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and "Traceback" not in err, err
+    assert not (tmp_path / "out").exists()

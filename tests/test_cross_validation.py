@@ -52,9 +52,54 @@ def test_a_tiny_cross_validation_trains_each_fold_and_prints_its_table(miscalibr
     result = json.loads((tmp_path / "cv" / "cv.json").read_text())
     assert [len(r["test"]) for r in result["runs"]] == [1, 1]
     for run in result["runs"]:  # the fold's test recording was never trained or validated on (the checkpoint's split)
-        split = json.loads((tmp_path / "cv" / run["fold"] / "seed0" / "metrics.json").read_text())["split"]
+        split = json.loads((_task_dir(tmp_path / "cv" / run["fold"], 0) / "metrics.json").read_text())["split"]
         assert split["test"] == run["test"] and split["validation"] == run["validation"]
         assert not set(run["test"]) & (set(split["train"]) | set(split["validation"]))
+
+
+@pytest.mark.slow
+def test_a_rerun_with_other_settings_runs_every_task_and_a_result_that_is_not_its_tasks_is_refused(
+        miscalibrated_gyro_dir, tmp_path, capsys):
+    from imuedge.cli import main
+
+    config = tmp_path / "cv.yaml"
+    config.write_text(json.dumps({
+        "task": "gyro", "name": "cv_resume", "data": {"path": str(miscalibrated_gyro_dir), "rest_window_s": 2.0},
+        "model": {"kind": "gyro_calibration"}, "loss": {"scales_frames": [16, 32]},
+        "optim": {"steps": 2, "batch_sequences": 2, "sequence_frames": 1024, "validate_every_steps": 1}}))
+    args = ["cv", "--config", str(config), "--folds", "recordings", "--seeds", "0", "--max-folds", "2", "--out", str(tmp_path / "cv")]
+
+    def tasks_run(extra):
+        assert main(args + extra) == 0
+        return len([line for line in capsys.readouterr().err.splitlines() if line.startswith("[")])
+
+    assert tasks_run([]) == 2
+    assert tasks_run([]) == 0  # the same settings: resumed
+    fold = json.loads((tmp_path / "cv" / "cv.json").read_text())["runs"][0]["fold"]
+    result_file = _task_dir(tmp_path / "cv" / fold, 0) / "result.json"
+    original = result_file.read_text()
+    for edit, says in ((lambda r: r["total_deg"].update(model=-5.0), "expected a finite number ≥ 0"),
+                       (lambda r: r["total_deg"].update(model="1.0"), "expected a finite number ≥ 0"),
+                       (lambda r: r.pop("total_deg") and None, "expected the rows' metrics"),
+                       (lambda r: r.update(total_deg=[1.0]), "expected the rows' metrics"),
+                       (lambda r: r.update(settings_sha256="0" * 64), "the result of other settings"),
+                       (lambda r: [r], "a list, not a task's result")):
+        edited = json.loads(original)
+        edited = edit(edited) or edited
+        result_file.write_text(json.dumps(edited))
+        code = main(args)
+        err = capsys.readouterr().err
+        lines = [line for line in err.splitlines() if not line.startswith(("resuming", "["))]
+        assert code == 2 and len(lines) == 1 and says in lines[0] and "Traceback" not in err, err
+    result_file.write_bytes(bytes(range(256)))  # binary damage: no result, the task runs again
+    assert tasks_run([]) == 1
+    assert tasks_run(["--set", "optim.steps=3"]) == 2  # other settings: every task again
+
+
+def _task_dir(fold_dir, seed: int):
+    """A task's folder: its seed and the hash of its settings."""
+    (found,) = fold_dir.glob(f"seed{seed}_*")
+    return found
 
 
 def _tiny_cv_config(data_dir, kind: str = "gyro_calibration"):
@@ -81,10 +126,10 @@ def test_worker_processes_give_the_serial_metrics_and_a_rerun_resumes_only_what_
             assert abs(a["total_deg"][row] - b["total_deg"][row]) <= 1e-9, row
     assert len([line for line in lines if line.startswith("[")]) == 4 and "min left" in lines[-1]
     # half-finished folder: two results removed, one torn; the rerun runs exactly those three
-    (tmp_path / "workers" / folds[0].name / "seed0" / "result.json").unlink()
-    (tmp_path / "workers" / folds[1].name / "seed1" / "result.json").unlink()
-    (tmp_path / "workers" / folds[1].name / "seed0" / "result.json").write_text('{"fold": ')
-    kept = tmp_path / "workers" / folds[0].name / "seed1" / "result.json"
+    (_task_dir(tmp_path / "workers" / folds[0].name, 0) / "result.json").unlink()
+    (_task_dir(tmp_path / "workers" / folds[1].name, 1) / "result.json").unlink()
+    (_task_dir(tmp_path / "workers" / folds[1].name, 0) / "result.json").write_text('{"fold": ')
+    kept = _task_dir(tmp_path / "workers" / folds[0].name, 1) / "result.json"
     kept_before = kept.stat().st_mtime_ns
     lines.clear()
     resumed = cross_validate(cfg, folds, [0, 1], tmp_path / "workers", progress=lines.append)
@@ -125,7 +170,7 @@ def test_a_worker_process_killed_mid_task_is_run_again_and_gives_the_serial_metr
     cfg = _tiny_cv_config(miscalibrated_gyro_dir)
     folds = make_folds("recordings", cfg.data.path, cfg.data.rest_window_s)[:2]
     serial = cross_validate(cfg, folds, [0], tmp_path / "serial", progress=lambda _: None)
-    a_task_has_saved_its_model = lambda: bool(list((tmp_path / "workers").glob("*/seed0")))  # noqa: E731
+    a_task_has_saved_its_model = lambda: bool(list((tmp_path / "workers").glob("*/seed0_*")))  # noqa: E731
     with killing_one(_spawned_worker_pids, ready=a_task_has_saved_its_model) as killed:
         result = cross_validate(cfg, folds, [0], tmp_path / "workers", progress=lambda _: None,
                                 execution=Execution(workers=2))

@@ -124,9 +124,9 @@ def test_a_half_finished_folder_resumes_on_ray_and_runs_only_what_is_missing(ray
     serial, serial_out = serial_cv
     out = tmp_path / "cv"
     shutil.copytree(serial_out, out)
-    kept = [out / r["fold"] / f"seed{r['seed']}" / "result.json" for r in serial["runs"][1:3]]
+    kept = [next((out / r["fold"]).glob(f"seed{r['seed']}_*")) / "result.json" for r in serial["runs"][1:3]]
     for r in (serial["runs"][0], serial["runs"][3]):
-        (out / r["fold"] / f"seed{r['seed']}" / "result.json").unlink()
+        (next((out / r["fold"]).glob(f"seed{r['seed']}_*")) / "result.json").unlink()
     kept_mtimes = [p.stat().st_mtime_ns for p in kept]
     assert main(_cv_arguments(cv_config, out) + ["--backend", "ray", "--address", ray_cluster]) == 0
     err = capsys.readouterr().err.splitlines()

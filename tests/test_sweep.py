@@ -21,12 +21,27 @@ def test_a_grid_is_every_combination_in_order_and_a_random_draw_a_repeatable_sub
     assert settings_of(grid, samples=10) == every
 
 
-@pytest.mark.parametrize("items", [[], ["optim.lr"], ["optim.lr="], ["=1,2"], ["data.path=a,b"], ["optim.lr=1", "optim.lr=2"]])
+@pytest.mark.parametrize("items", [[], ["optim.lr"], ["optim.lr="], ["=1,2"], ["data.path=a,b"], ["optim.lr=1", "optim.lr=2"],
+                                   ["seed=1,2"], ["out=a,b"], ["threads=1,2"]])
 def test_a_bad_grid_is_refused_by_name(items):
     from imuedge.train.sweep import parse_grid
 
     with pytest.raises(ConfigError):
         parse_grid(items)
+
+
+def test_every_setting_has_its_own_folder_whatever_its_names_length():
+    """Settings whose names agree on their first 200 characters, or differ only in characters a file name cannot
+    hold, still get a folder each (the overrides' hash)."""
+    from imuedge.train.sweep import MAX_FOLDER_CHARACTERS, Setting
+
+    long_name = "model.args.note=" + "x" * 250
+    settings = [Setting((long_name, "optim.lr=1e-3")), Setting((long_name, "optim.lr=0.1")),
+                Setting(("optim.note=a b",)), Setting(("optim.note=a_b",)), Setting(("optim.lr=1e-3",))]
+    folders = [s.folder for s in settings]
+    assert len(set(folders)) == len(folders) and all(len(f) <= MAX_FOLDER_CHARACTERS for f in folders)
+    assert folders[-1] == "optim.lr=1e-3"  # a short, plain name stays readable
+    assert Setting((long_name, "optim.lr=0.1")).folder == folders[1]  # the same setting finds its folder again
 
 
 def test_settings_rank_best_first_by_their_best_model_row_or_the_row_asked():

@@ -9,15 +9,19 @@ recordings, all from ``imuedge eval``'s code; then the mean and spread over fold
 
 Each (fold, seed) is a task: run in this process, in worker processes or on a Ray cluster
 (``task_backends``; one training thread each, so results do not depend on what runs them), its
-``result.json`` written atomically when it ends, so a rerun on the same output folder runs only what has no
-result yet. A task that fails twice is reported in the table as failed, with its error; the summary is over
+``result.json`` written atomically when it ends in a folder keyed by the hash of its resolved settings, so a
+rerun on the same output folder runs only what has no result yet, and a rerun with other settings runs every
+task again; a result that is not its task's (other settings, a metric that is no metric) is refused by name.
+A task that fails twice is reported in the table as failed, with its error; the summary is over
 the tasks that finished.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -26,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from imuedge.core.atomic_files import write_text_atomic
-from imuedge.core.errors import ConfigError
+from imuedge.core.errors import ConfigError, DataError
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import check_rest
 from imuedge.train.config_schema import GyroTrainConfig
@@ -120,7 +124,7 @@ def run_task(task: CvTask) -> dict[str, Any]:
     train_s = time.perf_counter() - started
     means = evaluate_models([task.model_dir], task.cfg.data.path, "test")["data"]["mean"]["attitude"]
     rows = {_generic(method, task.cfg.model.model_kind): v[METRIC] for method, v in means.items() if METRIC in v}
-    result = {"fold": task.fold.name, "seed": task.seed, "test": list(task.fold.test),
+    result = {"fold": task.fold.name, "seed": task.seed, "settings_sha256": settings_sha256(task.cfg), "test": list(task.fold.test),
               "validation": list(task.fold.validation), "train_s": train_s,
               "task_s": time.perf_counter() - started, METRIC: rows}
     write_text_atomic(task.result_file, json.dumps(result, indent=1))
@@ -132,26 +136,64 @@ def failed_row(task: CvTask, error: str) -> dict[str, Any]:
     return {"fold": task.fold.name, "seed": task.seed, "failed": error, METRIC: {}}
 
 
+def settings_sha256(cfg: GyroTrainConfig) -> str:
+    """The hash of a task's resolved settings (every override, its fold's split and its seed), without what does not
+    change its result (where it writes, its threads): the key of its folder, so a result is never reused for
+    other settings."""
+    settings = dataclasses.asdict(cfg)
+    for key in ("out", "threads", "name"):
+        settings.pop(key, None)
+    return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def make_tasks(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: Path, threads_per_task: int) -> list[CvTask]:
-    """One task per (fold, seed). Paths are made absolute: a worker's working directory is not the caller's
-    (a Ray worker starts where its node was started)."""
+    """One task per (fold, seed), in a folder keyed by its settings' hash. Paths are made absolute: a worker's
+    working directory is not the caller's (a Ray worker starts where its node was started)."""
     cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, path=str(Path(cfg.data.path).resolve())))
     all_names = [r.name for r in iter_recordings(cfg.data.path)]
     tasks = []
     for fold in folds:
         for seed in seeds:
-            model_dir = Path(out_dir).resolve() / fold.name / f"seed{seed}"
-            fold_cfg = dataclasses.replace(_fold_config(cfg, fold, all_names, seed, model_dir), threads=threads_per_task)
+            fold_cfg = _fold_config(cfg, fold, all_names, seed, Path("."))
+            model_dir = Path(out_dir).resolve() / fold.name / f"seed{seed}_{settings_sha256(fold_cfg)[:12]}"
+            fold_cfg = dataclasses.replace(fold_cfg, out=str(model_dir), threads=threads_per_task)
             tasks.append(CvTask(fold_cfg, fold, seed, str(model_dir)))
     return tasks
 
 
 def _finished(task: CvTask) -> dict[str, Any] | None:
+    """The task's result where it has one (None: run it); DataError for a result.json that is not this task's."""
+    path = task.result_file
+    if not path.is_file():
+        return None
     try:
-        result = json.loads(task.result_file.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None  # absent or torn: run it again
-    return result if result.get("fold") == task.fold.name and result.get("seed") == task.seed else None
+        result = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None  # torn or damaged bytes (results are written atomically): no result, the task runs again
+    problem = result_problem(result, task)
+    if problem:
+        raise DataError(f"{path}: {problem}; remove it to run the task again")
+    return result
+
+
+def result_problem(result: Any, task: CvTask) -> str | None:
+    """What makes ``result`` not this task's result, or None: the fold, seed and settings it was run with, and
+    every metric a finite number ≥ 0 under a row name."""
+    if not isinstance(result, dict):
+        return f"a {type(result).__name__}, not a task's result"
+    if result.get("fold") != task.fold.name or result.get("seed") != task.seed:
+        return f"the result of fold {result.get('fold')!r} seed {result.get('seed')!r}, not {task.fold.name!r} seed {task.seed}"
+    if result.get("settings_sha256") != settings_sha256(task.cfg):
+        return "the result of other settings (its settings_sha256 differs)"
+    rows = result.get(METRIC)
+    if not isinstance(rows, dict) or not rows:
+        return f"{METRIC!r} is {rows!r}, expected the rows' metrics"
+    for row, value in rows.items():
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
+            return f"{METRIC} of {row!r} is {value!r}, expected a finite number ≥ 0"
+    if not any(row.startswith("model") for row in rows):
+        return f"no row of the model among {sorted(rows)}"
+    return None
 
 
 @dataclasses.dataclass(frozen=True)

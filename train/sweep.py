@@ -13,6 +13,7 @@ algorithm or scheduler, only the tasks, which Ray core runs directly.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
 import json
 import re
@@ -26,6 +27,11 @@ from imuedge.core.errors import ConfigError
 from imuedge.train.cross_validation import Execution, cv_result, make_folds, make_tasks, run_tasks
 from imuedge.train.run import resolve_config
 
+MAX_FOLDER_CHARACTERS = 200
+# keys a config has that the cross-validation sets per task, or that change no result
+NOT_TRAINING_SETTINGS = {"seed": "each setting is trained with every seed of --seeds",
+                         "out": "each setting's models go in its own folder under --out",
+                         "name": "a name changes no result", "threads": "threads change no result"}
 MODEL_ROW_PREFIX = "model"  # the rows a training setting changes; the classical rows are the same for all
 
 
@@ -39,8 +45,14 @@ class Setting:
 
     @property
     def folder(self) -> str:
-        """A folder name from the overrides themselves, so a rerun finds a setting's results whatever the grid's order."""
-        return re.sub(r"[^A-Za-z0-9._=+-]", "_", ",".join(self.overrides))[:200]
+        """A folder name from the overrides themselves, so a rerun finds a setting's results whatever the grid's order;
+        where the name would be cut (over MAX_FOLDER_CHARACTERS) or changed (characters a file name cannot hold), the
+        hash of the overrides makes it this setting's alone."""
+        joined = ",".join(self.overrides)
+        readable = re.sub(r"[^A-Za-z0-9._=+-]", "_", joined)
+        if readable == joined and len(readable) <= MAX_FOLDER_CHARACTERS:
+            return readable
+        return readable[: MAX_FOLDER_CHARACTERS - 13] + "-" + hashlib.sha256(joined.encode()).hexdigest()[:12]
 
 
 def parse_grid(items: list[str]) -> dict[str, list[str]]:
@@ -54,6 +66,8 @@ def parse_grid(items: list[str]) -> dict[str, list[str]]:
             raise ConfigError(f"--grid {key.strip()}: given twice")
         if key.strip().startswith("data.") or key.strip() == "task":
             raise ConfigError(f"--grid {key.strip()}: the folds come from the data; sweep training settings, not the data")
+        if key.strip() in NOT_TRAINING_SETTINGS:
+            raise ConfigError(f"--grid {key.strip()}: {NOT_TRAINING_SETTINGS[key.strip()]}; sweep training settings")
         grid[key.strip()] = choices
     if not grid:
         raise ConfigError("imuedge sweep needs at least one --grid KEY=V1,V2")
