@@ -167,6 +167,8 @@ def safe_load_yaml(text: str, where: str) -> Any:
             for key_node, _ in node.value:
                 key = self.construct_object(key_node, deep=True)
                 line = key_node.start_mark.line + 1
+                if not isinstance(key, (str, int, float, bool)) and key is not None:  # `? [a, b]`: no config key
+                    raise ConfigError(f"{where}: line {line}: a key must be a name, got {type(key).__name__} {key!r}")
                 if key in seen:
                     raise ConfigError(f"{where}: key {key!r} given twice (lines {seen[key]} and {line}); keep one")
                 seen[key] = line

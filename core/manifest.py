@@ -107,11 +107,25 @@ def _positive(key: str, value: float | None, allow_none: bool = False) -> None:
         raise ModelError(f"{key}: {value!r}, expected a finite number > 0")
 
 
-def _at_least(key: str, value: int | None, minimum: int, allow_none: bool = False) -> None:
+def _at_least(key: str, value: int | None, minimum: int, allow_none: bool = False, maximum: int | None = None) -> None:
     if value is None and allow_none:
         return
-    if value is None or value < minimum:
-        raise ModelError(f"{key}: {value!r}, expected an integer ≥ {minimum}" + (" or null" if allow_none else ""))
+    if value is None or isinstance(value, bool) or not isinstance(value, int) or value < minimum \
+            or (maximum is not None and value > maximum):
+        bound = f"an integer ≥ {minimum}" + (f" and ≤ {maximum:,}" if maximum is not None else "")
+        raise ModelError(f"{key}: {value!r}, expected {bound}" + (" or null" if allow_none else ""))
+
+
+def _at_most(key: str, value: float | None, maximum: float, why: str) -> None:
+    """A value that sizes memory the runtime allocates at start: bounded, so a damaged manifest is an error, not an
+    allocation of terabytes."""
+    if value is not None and value > maximum:
+        raise ModelError(f"{key}: {value!r}, expected ≤ {maximum:g} ({why})")
+
+
+# Bounds on what a manifest sizes: an IMU runs at ≤ 10 kHz, a start-up rest is ≤ 10 min, a window or receptive field
+# of ≤ 1,000,000 frames, a state of ≤ 10,000,000 numbers
+MAX_SAMPLE_RATE_HZ, MAX_REST_WINDOW_S, MAX_FRAMES, MAX_STATE_NUMBERS = 10_000.0, 600.0, 1_000_000, 10_000_000
 
 
 @dataclass(frozen=True)
@@ -139,8 +153,9 @@ class StateSpec:
     initial_value: float = 0.0
 
     def __post_init__(self):
-        if not self.shape or any(d < 0 for d in self.shape):  # a conv with kernel 1 buffers 0 frames
-            raise ModelError(f"shape: {list(self.shape)!r}, expected integers ≥ 0")
+        if not self.shape or any(isinstance(d, bool) or not isinstance(d, int) or d < 0 for d in self.shape):
+            raise ModelError(f"shape: {list(self.shape)!r}, expected integers ≥ 0")  # a conv with kernel 1 buffers 0 frames
+        _at_most("shape's numbers", math.prod(self.shape), MAX_STATE_NUMBERS, "the runtime allocates the state at start")
         if not math.isfinite(self.initial_value):
             raise ModelError(f"initial_value: {self.initial_value!r}, expected a finite number")
 
@@ -163,6 +178,7 @@ class InputConventions:
 
     def __post_init__(self):
         _positive("rest_window_s", self.rest_window_s)
+        _at_most("rest_window_s", self.rest_window_s, MAX_REST_WINDOW_S, "the runtime buffers the whole window at start")
 
 
 @dataclass(frozen=True)
@@ -224,7 +240,7 @@ class FileEntry:
     sha256: str | None = field(default=None, metadata=OMIT_IF_NONE)
 
     def __post_init__(self):
-        _at_least("chunk_frames", self.chunk_frames, 1, allow_none=True)
+        _at_least("chunk_frames", self.chunk_frames, 1, allow_none=True, maximum=MAX_FRAMES)
         if self.golden is not None:
             _check_golden_record(self.golden)
 
@@ -285,9 +301,10 @@ class Manifest:
 
     def __post_init__(self):
         _positive("sample_rate_hz", self.sample_rate_hz)
-        _at_least("warmup_frames", self.warmup_frames, 0)
-        _at_least("increment_window_frames", self.increment_window_frames, 1, allow_none=True)
-        _at_least("receptive_field_frames", self.receptive_field_frames, 1, allow_none=True)
+        _at_most("sample_rate_hz", self.sample_rate_hz, MAX_SAMPLE_RATE_HZ, "no IMU the runtime reads is faster")
+        _at_least("warmup_frames", self.warmup_frames, 0, maximum=MAX_FRAMES)
+        _at_least("increment_window_frames", self.increment_window_frames, 1, allow_none=True, maximum=MAX_FRAMES)
+        _at_least("receptive_field_frames", self.receptive_field_frames, 1, allow_none=True, maximum=MAX_FRAMES)
 
     # --- derived views ---------------------------------------------------------------------
     @property

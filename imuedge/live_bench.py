@@ -31,6 +31,12 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
                               node_core=NODE_CORE, runtime_core=STEP_CORE, realtime=realtime, sample_path=sample_path)
     summary = run["runtime"]
     health = summary["health"]
+    if "latency_us" not in summary:
+        from imuedge.core.errors import DataError
+        from imuedge.runtime.vehicle_loop import run_failures
+
+        raise DataError(f"bench runtime {preset}: the runtime sent no output to time ({health['samples_ok']} samples "
+                        f"in, mode {health['mode']}{'; ' + '; '.join(run_failures(summary)) if run_failures(summary) else ''})")
     return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": health["samples_ok"],
             "log": sorted(log or {}), "sample_path": summary.get("sample_path", {}).get("used"),
             "realtime": summary.get("realtime", {}), "cpu_us_per_sample": summary.get("cpu_us_per_sample"),
@@ -102,6 +108,21 @@ def variant_names(log_variants: bool, hog_variants: bool, naive_loop: bool) -> t
             *(("cpu_hog", "cpu_hog_realtime") if hog_variants else ()), *(("naive_loop",) if naive_loop else ()))
 
 
+# seconds of live outputs a runtime run needs after the preset's start-up rest for a latency worth reporting
+MIN_LIVE_S = 10.0
+
+
+def _check_long_enough(preset: str, minutes: float) -> None:
+    """Refused before any work: a run that ends inside the preset's start-up rest sends no output to time."""
+    from imuedge.core.errors import ConfigError
+    from imuedge.firmware_sim.scenarios import scenario
+
+    needed_min = (scenario(preset).rest_s + MIN_LIVE_S) / 60.0
+    if minutes < needed_min:
+        raise ConfigError(f"--runtime-minutes {minutes:g}: the {preset} preset rests {scenario(preset).rest_s:g} s at "
+                          f"start, when nothing is sent; give at least {needed_min:.2f} minutes (or 0 to skip the runtime)")
+
+
 def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minutes: float = 10.0,
               progress=print, steps: bool = True, presets: tuple[str, ...] = ("auv", "uav"),
               variants: dict[str, tuple[str, ...]] | None = None, auv_runtime_minutes: float | None = None) -> dict[str, Any]:
@@ -112,6 +133,9 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
     from imuedge.export.step_bench import bench_models
 
     models_dir = Path(models_dir)
+    if runtime_minutes > 0:
+        for preset in presets:
+            _check_long_enough(preset, auv_runtime_minutes if preset == "auv" and auv_runtime_minutes else runtime_minutes)
     result = bench_models(models_dir, calls, progress) if steps else {"models": {}, "machine": {}}
     if runtime_minutes > 0:
         with tempfile.TemporaryDirectory() as tmp:

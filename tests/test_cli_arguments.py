@@ -61,3 +61,11 @@ def test_the_bench_tables_are_regenerated_from_the_saved_result(capsys):
     out = capsys.readouterr().out
     assert "| runtime run |" in out
     assert all(f"| {label} (" in out for label in json.loads(saved.read_text())["runtime"])
+
+
+def test_a_bench_runtime_run_shorter_than_the_presets_rest_is_refused_before_any_work(capsys):
+    from imuedge.cli import main
+
+    assert main(["bench", "--runtime-minutes", "0.25"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "rests 20 s at start" in err, err

@@ -152,3 +152,30 @@ def test_every_enumerated_bad_input_is_one_error_line_never_a_traceback(tmp_path
         if result.returncode != 2 or "Traceback" in result.stderr or f"imuedge {args[0]}: error:" not in result.stderr:
             failures.append(f"{what}: exit {result.returncode}: {result.stderr.strip()[-400:]}")
     assert not failures, "\n".join(failures)
+
+
+@pytest.mark.parametrize("edit, names", [
+    (lambda m: m["input_conventions"].update(rest_window_s=1e9), "rest_window_s: 1000000000.0, expected ≤ 600"),
+    (lambda m: m.update(sample_rate_hz=1e7), "sample_rate_hz: 10000000.0, expected ≤ 10000"),
+    (lambda m: m["state"][0].update(shape=[1, 100000, 100000]), "shape's numbers"),
+])
+def test_a_manifest_value_that_sizes_memory_is_bounded_in_run_and_verify(tmp_path, edit, names):
+    """Hand-edited with its hash renewed: one error line, never an allocation of terabytes."""
+    import json
+
+    from imuedge.core.manifest import write_manifest_hash
+
+    directory = tmp_path / "model"
+    shutil.copytree(UGDN_AUV, directory)
+    manifest = json.loads((directory / "manifest.json").read_text())
+    edit(manifest)
+    (directory / "manifest.json").write_text(json.dumps(manifest))
+    write_manifest_hash(directory)
+    _assert_one_error_line(_imuedge("verify", "--model", str(directory)), "verify", names)
+    _assert_one_error_line(_run_on(directory), "run", names)
+
+
+def test_a_config_with_a_key_that_is_no_name_is_one_error_line(tmp_path):
+    config = tmp_path / "runtime.yaml"
+    config.write_text("model: models/ugdn_sim_auv/onnx\n? [a, b]\n: 1\n")
+    _assert_one_error_line(_imuedge("run", "--config", str(config)), "run", "line 2: a key must be a name")
