@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from imuedge.core.errors import TransportError
 from imuedge.core.proc_status import proc_status_mb
 
 SLCAN_OPTIONS = {"sleep_after_open": 0, "tty_baudrate": 3000000}
@@ -78,6 +79,9 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     output, log_lines = runtime.communicate()  # reaps the runtime only: the node is still running or unreaped
     after, wall_s = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic() - started
     node_out, node_err = node.communicate(timeout=60)
+    if node.returncode != 0:  # a rehearsal whose node died is not a pass, whatever the runtime counted
+        raise TransportError(f"the simulated node (imuedge sim stream) failed with exit {node.returncode}: "
+                             f"{(node_err.strip().splitlines() or ['no message'])[-1]}")
     if runtime.returncode != 0 and not killed:
         raise RuntimeError(f"imuedge run failed:\n{log_lines[-2000:]}")
     cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
