@@ -301,7 +301,8 @@ class VehicleLoop:
         self._contained("send_error", self.link.close)
         recorder = self.recorder
         if recorder is not None:
-            self._contained("log_error", recorder.finish, {"model": str(self.cfg.model), "health": self.health.summary()})
+            self._contained("log_error", recorder.finish, {"model": str(self.cfg.model), "health": self.health.summary(),
+                                                           "source_rate": self.source_rate.summary()})
             self._mcap_failed()  # a failure found only at the end (the last chunk, the summary)
         latency = self.latency.summary()
         summary = {"health": self.health.summary(), **self._recording_summary(),

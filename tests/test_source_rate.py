@@ -111,6 +111,7 @@ def test_a_199_4_hz_source_under_a_200_hz_model_integrates_the_sensors_period(tm
     rate = summary["source_rate"]
     assert "refused" not in rate and abs(rate["measured_hz"] / true_hz - 1) < 1e-7, rate
     out = loop.recording()
+    assert out.meta["source_rate"] == rate  # the recording says which period its attitude was integrated with
     assert summary["health"]["lost_samples"] == 0 and summary["health"]["time_jump"] == 0, summary["health"]
     k0 = int(np.ceil(2.0 * true_hz))  # the sample that completed the 2-s measurement: integrated with it from there
     rates, quats = out.extras["rate_out_rad_s"][k0:], out.extras["quat_out"][k0:]
