@@ -64,6 +64,24 @@ def uav_recording(seconds: float, seed: int):
     return simulate_sequence(sc, seconds / 60.0, c, draw_unit(sc.imu(), np.random.default_rng(a)), None, f"uav_{seed}")
 
 
+def test_a_rate_that_drifts_during_the_run_is_counted():
+    """After the start-up verdict, a 10-s window whose period is 3 % off the one in use is one source_rate fault."""
+    health = Health()
+    rate = SourceRate(0.01, None, 0.02, 2.0, health)
+    t_s, k = 0.0, 0
+    while not rate.add(t_s, t_s, 1 if k else 0):
+        t_s, k = t_s + 0.01, k + 1
+    assert rate.refused is None and health.counts["source_rate"] == 0
+    for _ in range(1200):  # 12 s at 100 Hz: no fault
+        t_s += 0.01
+        rate.add(t_s, t_s, 1)
+    assert health.counts["source_rate"] == 0
+    for _ in range(1200):  # then the sensor's clock runs 3 % slow per sample
+        t_s += 0.0103
+        rate.add(t_s, t_s, 1)
+    assert health.counts["source_rate"] >= 1
+
+
 def _relabelled(recording, rate_hz):
     """The same samples played at another rate: what a sensor set to ``rate_hz`` sends."""
     return dataclasses.replace(recording, rate_hz=rate_hz, t_s=np.arange(recording.n_samples) / rate_hz)
@@ -135,3 +153,29 @@ def test_shipped_auv_model_at_its_own_rate_is_measured_as_its_own(tmp_path):
     summary = loop.join()
     bus.shutdown()
     assert summary["source_rate"]["period_used_s"] == 0.01 and "refused" not in summary["source_rate"]
+
+
+@pytest.mark.slow
+def test_tumvi_room1_replayed_over_mavlink_is_measured_at_its_own_rate(tumvi_dir, tmp_path):
+    """The real TUM-VI IMU ("200 Hz") replayed with its own stamps: the runtime measures the rate its first 2 s of
+    stamps fit, ~199.36 Hz, and runs it (within the tolerance) with that period, no sample lost."""
+    from imuedge.firmware_sim.pty_link import PtyLink
+    from imuedge.firmware_sim.stream import MavlinkSink, stream_recording
+    from imuedge.train.datasets.load import find_recordings
+
+    ((path, reader),) = find_recordings(tumvi_dir / "dataset-room1_512_16.csv")
+    recording = reader(path)
+    first_2s = recording.t_s[recording.t_s - recording.t_s[0] <= 2.0]
+    fitted_hz = 1.0 / np.polyfit(np.arange(len(first_2s)), first_2s - first_2s[0], 1)[0]
+    link = PtyLink(tmp_path / "mavlink.pty")
+    loop = LoopThread(runtime_config(REPO / "models" / "ugdn_tumvi" / "onnx", tmp_path, transport="mavlink",
+                                     channel=tmp_path / "mavlink.pty", deadline_s=1.0)).start()
+    stream_recording(recording, MavlinkSink(link), speed=4.0)
+    summary = loop.join()
+    link.close()
+    rate = summary["source_rate"]
+    print(f"TUM-VI room1: measured {rate['measured_hz']:.4f} Hz (its first 2 s of stamps fit {fitted_hz:.4f} Hz), "
+          f"model {rate['model_hz']:g} Hz")
+    assert "refused" not in rate and abs(rate["measured_hz"] / fitted_hz - 1) < 1e-5, rate
+    assert 199.2 < rate["measured_hz"] < 199.5
+    assert summary["health"]["lost_samples"] == 0 and summary["health"]["source_rate"] == 0
