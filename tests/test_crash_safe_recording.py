@@ -100,6 +100,8 @@ def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert np.array_equal(_finished_mcap_sample_indices(tmp_path / "whole.mcap"), rows["sample_index"])
+    print(f"killed at {len(before_kill['sample_index'])}+ journalled rows; after the restart its journal ({journal.name}) "
+          f"recovered {recovered.n_samples} of {n} rows, its own MCAP kept {len(mcap_rows)}, the rebuilt MCAP {n}")
 
 
 def _finished_mcap_sample_indices(path, wait_s: float = 30.0) -> np.ndarray:
