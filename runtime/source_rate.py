@@ -100,11 +100,12 @@ class SourceRate:
         off = self.period_s / self.model_period_s - 1.0
         if abs(off) < _SAME_PERIOD:  # the model's period, up to the fit's rounding: integrated as the model's
             self.period_s, off = self.model_period_s, 0.0
-        if abs(off) > self.tolerance or self._n < _MIN_SAMPLES:
+        rate_off = self.model_period_s / self.period_s - 1.0  # the rate's offset, as the user reads the two rates
+        if abs(rate_off) > self.tolerance or self._n < _MIN_SAMPLES:
             self.refused = (f"the source runs at {1 / self.period_s:.2f} Hz (measured by its {self.by} over "
                             f"{times_s[-1] - times_s[0]:.1f} s), the model expects {1 / self.model_period_s:.2f} Hz "
-                            f"({off * 100:+.1f} %, beyond source.rate_tolerance {self.tolerance:g}): run a model trained "
-                            "at the source's rate, or set the sensor's output rate to the model's")
+                            f"({rate_off * 100:+.1f} %, beyond source.rate_tolerance {self.tolerance:g}): run a model "
+                            "trained at the source's rate, or set the sensor's output rate to the model's")
 
     def _check_drift(self, t_s: float, periods: int) -> None:
         self._drift_periods += periods

@@ -30,6 +30,7 @@ def _measure(true_hz, model_hz, stamp_step_s, modulo_s=None, seconds=3.0, tolera
 def test_a_source_off_the_models_rate_is_refused_naming_both_rates():
     refused = _measure(480.0, 500.0, 1e-6)
     assert refused.refused and "480.00 Hz" in refused.refused and "500.00 Hz" in refused.refused
+    assert "(-4.0 %" in refused.refused  # the rate's offset, as the user reads the two rates
     slow = _measure(100.0, 285.7142857142857, 2.5e-4, modulo_s=1.024)  # CAN: 1/4-ms clock modulo 1024 ms
     assert slow.refused and "100.00 Hz" in slow.refused and "285.71 Hz" in slow.refused
 
