@@ -118,7 +118,9 @@ def test_cli_prints_json_rows_and_a_mean_row(tmp_path):
     report = json.loads(out.stdout)
     assert [r["recording"] for r in report["recordings"]] == ["rec0", "rec1"]
     mean = report["mean"]["attitude"]
-    assert set(mean) == {"raw", "rest_calibrated", "mahony", "vqf_6d"}
+    assert set(mean) == {"raw", "rest_calibrated", "mahony", "vqf_6d", "vqf_9d"}
+    assert mean["vqf_9d"] == {"note": "not applicable on any recording"}  # no magnetometer: no number, never a 6D one
+    assert report["recordings"][0]["attitude"]["vqf_9d"] == {"note": "n/a (no magnetometer)"}
     expected = np.mean([r["attitude"]["raw"]["aoe_deg"] for r in report["recordings"]])
     assert mean["raw"]["aoe_deg"] == pytest.approx(expected)
     assert mean["rest_calibrated"]["aoe_deg"] < mean["raw"]["aoe_deg"]
@@ -139,3 +141,28 @@ def test_on_a_real_broad_trial_calibration_and_vqf_beat_raw(broad_dir):
     assert result["rest_calibrated"]["aoe_deg"] < result["raw"]["aoe_deg"]
     assert result["vqf_6d"]["inclination_deg"] < result["raw"]["inclination_deg"]
     assert result["vqf_6d"]["inclination_deg"] < 3.0
+
+
+def test_vqf_9d_holds_heading_with_the_magnetometer_where_6d_drifts_with_the_bias():
+    """A rotating body with a gyro bias: the magnetometer (Earth's field in ENU, rotated into the body) observes
+    heading, so VQF 9D's heading error stays small while VQF 6D's grows; inclination is the same stage's."""
+    from imuedge.core.rotations import quat_conjugate, quat_rotate
+    from imuedge.train.evaluation.classical_baselines import evaluate_baselines
+
+    rec = rotating_recording(duration_s=120.0, gyro_bias_rad_s=(0.0, 0.0, 0.01), seed=3)
+    field_enu_uT = np.array([0.0, 20.0, -44.0])  # north and down, about Berlin's
+    rec.mag_uT = quat_rotate(quat_conjugate(rec.quat_ref), field_enu_uT)
+    result = evaluate_baselines(rec)["attitude"]
+    print({m: round(result[m]["heading_deg"], 3) for m in ("vqf_6d", "vqf_9d")})
+    assert result["vqf_9d"]["heading_deg"] < 0.5
+    assert result["vqf_9d"]["heading_deg"] < 0.5 * result["vqf_6d"]["heading_deg"]
+
+
+def test_on_a_real_broad_trial_vqf_9d_beats_vqf_6d_in_heading(broad_dir):
+    from imuedge.train.datasets.broad import read_broad_trial
+    from imuedge.train.evaluation.classical_baselines import evaluate_baselines
+
+    rec = read_broad_trial(broad_dir / "07_undisturbed_fast_rotation_B.hdf5")
+    result = evaluate_baselines(rec)["attitude"]
+    assert result["vqf_9d"]["heading_deg"] < result["vqf_6d"]["heading_deg"]
+    assert result["vqf_9d"]["inclination_deg"] == pytest.approx(result["vqf_6d"]["inclination_deg"], abs=0.5)

@@ -1,6 +1,7 @@
 """Run every classical baseline on a recording and score it against the reference.
 
-Attitude: raw integration, rest-calibrated integration, Mahony 6D, VQF 6D.
+Attitude: raw integration, rest-calibrated integration, Mahony 6D, VQF 6D, VQF 9D (where the recording has a
+magnetometer: heading observed, VQF's own bias estimation and magnetic disturbance rejection).
 Position (DPI-LSTM's baselines): Direct INS (raw attitude, raw specific force), Bias INS
 (rest-calibrated gyro, specific force with its rest-norm error removed), Mahony INS (Mahony
 attitude, raw specific force). A method that cannot apply (no rest at the start, no reference
@@ -20,7 +21,7 @@ from imuedge.core.rotations import integrate_rates
 from imuedge.train.evaluation.alignment import start_from_reference
 from imuedge.train.evaluation.metrics import ape_translation_m, orientation_errors_deg, position_metrics_m
 from imuedge.train.evaluation.strapdown import strapdown_positions_m
-from imuedge.train.evaluation.vqf_filter import vqf_6d
+from imuedge.train.evaluation.vqf_filter import vqf_6d, vqf_9d
 
 POSITION_METHODS = ("direct_ins", "bias_ins", "mahony_ins")
 MAHONY = AttitudeConfig(filter="mahony")  # the Mahony baseline: default gains, the vehicle's code
@@ -57,6 +58,11 @@ def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_
         )
     estimates["mahony"] = fused_from_reference(recording, recording.gyr_rad_s, MAHONY)
     estimates["vqf_6d"] = start_from_reference(vqf_6d(recording, k0), recording.n_samples, k0)
+    if recording.mag_uT is not None and np.all(np.isfinite(recording.mag_uT[k0:])):
+        estimates["vqf_9d"] = start_from_reference(vqf_9d(recording, k0), recording.n_samples, k0)
+    else:  # never a silent 6D in a 9D row
+        estimates["vqf_9d"] = None
+        notes["vqf_9d"] = "n/a (no magnetometer)" if recording.mag_uT is None else "n/a (non-finite magnetometer samples)"
     return estimates, notes
 
 

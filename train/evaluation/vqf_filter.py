@@ -23,3 +23,22 @@ def vqf_6d(recording: Recording, k0: int = 0) -> np.ndarray:
         np.ascontiguousarray(recording.acc_m_s2[k0:], dtype=np.float64),
     )
     return np.asarray(out["quat6D"], float)
+
+
+def vqf_9d(recording: Recording, k0: int = 0) -> np.ndarray:
+    """VQF's 9D orientation (N − k0, 4): the magnetometer observes heading, with VQF's own gyro-bias estimation and
+    magnetic disturbance rejection at their defaults. Started as ``vqf_6d`` from the reference at ``k0``; VQF's
+    heading correction then aligns heading with the magnetic field at once (its fast initial gain), so the reference
+    must be in a frame whose north is magnetic (BROAD's ENU is)."""
+    from vqf import VQF  # train extra
+
+    vqf = VQF(float(np.mean(np.diff(recording.t_s[k0:]))))
+    state = vqf.state
+    state["gyrQuat"] = np.asarray(recording.quat_ref[k0], float)
+    vqf.state = state
+    out = vqf.updateBatch(
+        np.ascontiguousarray(recording.gyr_rad_s[k0:], dtype=np.float64),
+        np.ascontiguousarray(recording.acc_m_s2[k0:], dtype=np.float64),
+        np.ascontiguousarray(recording.mag_uT[k0:], dtype=np.float64),
+    )
+    return np.asarray(out["quat9D"], float)
