@@ -5,14 +5,17 @@ sample at a time, the same code offline (``fused_attitude``, used by ``imuedge e
 - ``integrate``: q ← q ⊗ exp(ω·Δt), open loop (inclination drifts with any rate error);
 - ``mahony``: Mahony's complementary filter (own code, ``core/mahony_filter.py``): the accelerometer bounds
   inclination; numpy-free floats, so it runs on the aarch64 vehicle install;
-- ``vqf``: VQF 6D through the ``vqf`` package (Laidig & Seel 2023). It has no aarch64 wheel on the registry:
-  workstation evaluation, or a vehicle where it was built from source; asking for it without the package is a
-  ConfigError at load. Its own gyro-bias estimation (rest and motion) is a switch, off by default where a model
-  corrects the gyro: the model owns the bias (measured: the shipped BROAD UGDN's rates through VQF gave 2.02° with
-  it off, 2.66° with it on, BROAD test split).
+- ``vqf``: VQF 6D (Laidig & Seel 2023); ``vqf9d``: VQF 9D, the magnetometer observing heading, with VQF's
+  magnetic disturbance rejection (a switch, on by default). Both run VQF's own C++: the ``vqf`` package offline,
+  the same source compiled into the runtime's native library on the vehicle (``runtime/native/vqf/``: the package
+  has no aarch64 wheel), held to 1e-6 rad apart by the tests. Without either it is a ConfigError at load. VQF's
+  gyro-bias estimation (rest and motion) is a switch, off by default where a model corrects the gyro: the model
+  owns the bias (measured: the shipped BROAD UGDN's rates through VQF gave 2.02° with it off, 2.66° with it on,
+  BROAD test split).
 
-Convention (all three): the attitude output at sample k uses the samples before k; ``advance`` with sample k's
-rate and specific force moves it to k + 1 — as the open-loop integration has always done here.
+Convention (all of them): the attitude output at sample k uses the samples before k; ``advance`` with sample k's
+rate, specific force (and magnetometer, NaN where it has no new reading) moves it to k + 1 — as the open-loop
+integration has always done here.
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ from imuedge.core.attitude_step import integrate_attitude
 from imuedge.core.errors import ConfigError
 from imuedge.core.mahony_filter import DEFAULT_KI_PER_S2, DEFAULT_KP_PER_S, MahonyFilter, MahonyParams
 
-AttitudeFilterName = Literal["integrate", "mahony", "vqf"]
+AttitudeFilterName = Literal["integrate", "mahony", "vqf", "vqf9d"]
+VQF_FILTERS = ("vqf", "vqf9d")
+NAN = float("nan")
 
 
 @dataclass
@@ -35,6 +40,7 @@ class AttitudeConfig:
     mahony_kp_per_s: float = DEFAULT_KP_PER_S
     mahony_ki_per_s2: float = DEFAULT_KI_PER_S2  # > 0: Mahony estimates a gyro bias too
     vqf_bias_estimation: bool = False  # VQF's rest and motion bias estimation
+    vqf_mag_dist_rejection: bool = True  # vqf9d: VQF's magnetic disturbance rejection
 
     def __post_init__(self):
         if not self.mahony_kp_per_s >= 0 or not self.mahony_ki_per_s2 >= 0:
@@ -45,7 +51,7 @@ class IntegrateAttitude:
     def reset(self, q0) -> None:
         pass
 
-    def advance(self, q: list[float], gx, gy, gz, ax, ay, az, dt_s: float) -> None:
+    def advance(self, q: list[float], gx, gy, gz, ax, ay, az, dt_s: float, mx=NAN, my=NAN, mz=NAN) -> None:
         integrate_attitude(q, gx, gy, gz, dt_s)
 
 
@@ -56,65 +62,103 @@ class MahonyAttitude:
     def reset(self, q0) -> None:
         self.filter.reset(q0)
 
-    def advance(self, q: list[float], gx, gy, gz, ax, ay, az, dt_s: float) -> None:
+    def advance(self, q: list[float], gx, gy, gz, ax, ay, az, dt_s: float, mx=NAN, my=NAN, mz=NAN) -> None:
         f = self.filter
         f.q[:] = q  # the estimator owns the attitude; the filter keeps its integral term
         q[:] = f.update(gx, gy, gz, ax, ay, az, dt_s)
 
 
-class VqfAttitude:
-    """VQF keeps its own attitude, started from the attitude it is reset to; its sample time is fixed."""
+class PackageVqf:
+    """VQF through the ``vqf`` package: the workstation's and the reference of the vehicle's compiled copy. Its
+    buffers (``gyr``, ``acc``, ``mag``, ``quat``) are filled and read in place: no allocation per sample."""
 
-    def __init__(self, cfg: AttitudeConfig, sample_time_s: float):
+    def __init__(self, sample_time_s: float, bias_estimation: bool, mag_dist_rejection: bool):
         try:
             from vqf import VQF
         except ImportError:
-            raise ConfigError("estimator.attitude.filter: 'vqf' needs the `vqf` package (pip install vqf; no aarch64 "
-                              "wheel: build it from source there), or use 'mahony', which needs nothing") from None
-        self._vqf = VQF(sample_time_s)
-        self._bias_estimation = cfg.vqf_bias_estimation
-        self._gyr, self._acc = np.zeros(3), np.zeros(3)
-        self.reset(None)
+            raise ConfigError("estimator.attitude.filter: VQF needs the runtime's native library (imuedge "
+                              "build-native; the vehicle bundle carries it) or the `vqf` package (pip install vqf), "
+                              "or use 'mahony', which needs nothing") from None
+        self._vqf = VQF(sample_time_s, motionBiasEstEnabled=bias_estimation, restBiasEstEnabled=bias_estimation,
+                        magDistRejectionEnabled=mag_dist_rejection)
+        self.gyr, self.acc, self.mag, self.quat = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(4)
 
     def reset(self, q0) -> None:
-        """Fresh state; from ``q0`` (w, x, y, z, heading included) where given, else from VQF's own start."""
+        """Fresh state; from ``q0`` (w, x, y, z, heading included) where given, else from VQF's own start. VQF's 6D
+        attitude is accQuat ⊗ gyrQuat, accQuat starting at identity: gyrQuat = q0 starts it there."""
         self._vqf.resetState()
-        self._vqf.setMotionBiasEstEnabled(self._bias_estimation)
-        self._vqf.setRestBiasEstEnabled(self._bias_estimation)
-        if q0 is not None:  # VQF's 6D attitude is accQuat ⊗ gyrQuat, accQuat starting at identity
+        if q0 is not None:
             state = self._vqf.state
             state["gyrQuat"] = np.asarray(q0, float)
             self._vqf.state = state
 
-    def advance(self, q: list[float], gx, gy, gz, ax, ay, az, dt_s: float) -> None:
-        g, a = self._gyr, self._acc
+    def step(self, nine_d: bool) -> bool:
+        """One sample from the buffers (the magnetometer where finite); ``quat`` ← the 6D or 9D attitude. True where
+        VQF holds the magnetometer disturbed."""
+        v = self._vqf
+        v.updateGyr(self.gyr)
+        v.updateAcc(self.acc)
+        if np.isfinite(self.mag).all():
+            v.updateMag(self.mag)
+        self.quat[:] = v.getQuat9D() if nine_d else v.getQuat6D()
+        return bool(v.getMagDistDetected())
+
+
+class VqfAttitude:
+    """VQF 6D or 9D on a backend (``PackageVqf``, or the native library's ``NativeVqf``: the same C++). VQF keeps
+    its own attitude, started from the attitude it is reset to; its sample time is fixed. ``mag_disturbed``: VQF
+    held the last magnetometer reading disturbed (9D)."""
+
+    def __init__(self, cfg: AttitudeConfig, backend):
+        self._backend = backend
+        self.nine_d = cfg.filter == "vqf9d"
+        self.mag_disturbed = False
+        self.reset(None)
+
+    def reset(self, q0) -> None:
+        self._backend.reset(q0)
+        self.mag_disturbed = False
+
+    def advance(self, q: list[float], gx, gy, gz, ax, ay, az, dt_s: float, mx=NAN, my=NAN, mz=NAN) -> None:
+        b = self._backend
+        g, a, m = b.gyr, b.acc, b.mag
         g[0], g[1], g[2] = gx, gy, gz
         a[0], a[1], a[2] = ax, ay, az
-        self._vqf.update(g, a)
-        q[:] = self._vqf.getQuat6D().tolist()
+        m[0], m[1], m[2] = mx, my, mz
+        self.mag_disturbed = b.step(self.nine_d)
+        quat = b.quat
+        q[0], q[1], q[2], q[3] = quat[0], quat[1], quat[2], quat[3]
 
 
-def make_attitude_filter(cfg: AttitudeConfig, sample_time_s: float):
+def make_attitude_filter(cfg: AttitudeConfig, sample_time_s: float, vqf_backend=None):
+    """``vqf_backend(sample_time_s, bias_estimation, mag_dist_rejection)``: VQF's backend (default the package)."""
     if cfg.filter == "mahony":
         return MahonyAttitude(cfg)
-    if cfg.filter == "vqf":
-        return VqfAttitude(cfg, sample_time_s)
+    if cfg.filter in VQF_FILTERS:
+        backend = (vqf_backend or PackageVqf)(sample_time_s, cfg.vqf_bias_estimation, cfg.vqf_mag_dist_rejection)
+        return VqfAttitude(cfg, backend)
     return IntegrateAttitude()
 
 
-def fused_attitude(cfg: AttitudeConfig, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, dt_s, q0) -> np.ndarray:
+def fused_attitude(cfg: AttitudeConfig, gyr_rad_s: np.ndarray, acc_m_s2: np.ndarray, dt_s, q0,
+                   mag_uT: np.ndarray | None = None, vqf_backend=None) -> np.ndarray:
     """(N, 4) attitudes of the stage run over a whole recording from ``q0`` (out[0] = q0), exactly as the vehicle.
     ``dt_s``: the sample period (the vehicle's fixed one), or the (N − 1,) steps of a recording (VQF's fixed
-    sample time is then their mean)."""
+    sample time is then their mean). ``mag_uT`` (N, 3), NaN rows where the magnetometer had no new reading:
+    needed by ``vqf9d``, which refuses to run without it (never a silent 6D)."""
     n = len(gyr_rad_s)
+    if cfg.filter == "vqf9d" and mag_uT is None:
+        raise ConfigError("attitude filter vqf9d: the recording has no magnetometer")
     steps = np.broadcast_to(np.asarray(dt_s, float), (n - 1,))
-    stage = make_attitude_filter(cfg, float(np.mean(steps)) if n > 1 else float(np.mean(dt_s)))
+    stage = make_attitude_filter(cfg, float(np.mean(steps)) if n > 1 else float(np.mean(dt_s)), vqf_backend)
     q = [float(v) for v in q0]
     stage.reset(q)
     out = np.empty((n, 4))
     out[0] = q
     gyr, acc, dt = np.asarray(gyr_rad_s, float).tolist(), np.asarray(acc_m_s2, float).tolist(), steps.tolist()
+    mag = np.full((n, 3), np.nan) if mag_uT is None else np.asarray(mag_uT, float)
+    mag = mag.tolist()
     for k in range(n - 1):
-        stage.advance(q, *gyr[k], *acc[k], dt[k])
+        stage.advance(q, *gyr[k], *acc[k], dt[k], *mag[k])
         out[k + 1] = q
     return out

@@ -499,6 +499,48 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 1 if failures else 0
 
 
+def _declare_replay(subcommands) -> None:
+    p = subcommands.add_parser("replay", help="a recording through the vehicle runtime as fast as it goes, with the model "
+                               "directory's own pipeline: what the vehicle would have computed")
+    p.add_argument("--recording", required=True, help="an .imurec.npz (imuedge convert makes one of a log or dataset)")
+    p.add_argument("--config", default=None, help="a runtime config (default: the runtime's defaults)")
+    p.add_argument("--model", default=None, help="model directory (default: the config's)")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
+    p.add_argument("--out", default=None, help="the run's recording (.imurec.npz; default: the config's log.recording)")
+    p.add_argument("--max-samples", type=POSITIVE_INT, default=None, help="only the recording's first samples")
+    p.add_argument("--config-attitude", action="store_true",
+                   help="the config's estimator.attitude, not the attitude stage the model directory ships")
+    p.set_defaults(func=_cmd_replay)
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    import json
+    import logging
+
+    from imuedge.core.config import apply_overrides, from_dict
+    from imuedge.replay import replay
+    from imuedge.runtime.runtime_config import RuntimeConfig, load_runtime_config
+    from imuedge.runtime.vehicle_loop import run_failures
+
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    overrides = list(args.set or [])
+    if args.model:
+        overrides.append(f"model={args.model}")
+    if args.out:
+        overrides.append(f"log.recording={args.out}")
+    if args.config is None and not args.model:
+        raise ConfigError("imuedge replay: --model or --config (which names the model)")
+    cfg = (load_runtime_config(args.config, overrides) if args.config
+           else from_dict(RuntimeConfig, apply_overrides({}, overrides), where="--model/--set"))
+    summary = replay(cfg, args.recording, args.max_samples,
+                     use_shipped_pipeline=not args.config_attitude)
+    print(json.dumps(summary, indent=1))
+    failures = run_failures(summary)
+    for failure in failures:
+        print(f"imuedge replay: {failure}", file=sys.stderr)
+    return 1 if failures else 0
+
+
 def _declare_soak(subcommands) -> None:
     p = subcommands.add_parser("soak", help="the 500 Hz loop over slcan for a long time with faults injected: RSS, counts, losses")
     p.add_argument("--model", default="models/dpi_lstm_stateful_sim_uav/onnx")
@@ -718,6 +760,7 @@ def build_parser() -> argparse.ArgumentParser:
     _declare_verify(sub)
     _declare_bundle(sub)
     _declare_build_native(sub)
+    _declare_replay(sub)
     _declare_golden(sub)
     _declare_quantize(sub)
     _declare_parity(sub)

@@ -29,9 +29,11 @@ from time import perf_counter_ns
 
 import numpy as np
 
-from imuedge.core.attitude_filter import make_attitude_filter
+from imuedge.core.attitude_filter import VQF_FILTERS, make_attitude_filter
+from imuedge.core.errors import ConfigError
 from imuedge.core.model_directory import ModelDirectory
 from imuedge.core.rotations import level_from_accelerometer
+from imuedge.runtime.attitude_stage_support import VQF9D_NEEDS_MAGNETOMETER
 from imuedge.runtime.gap_policy import FILL, GapPolicy
 from imuedge.runtime.imu_decoders import DvlMeasurement, ImuSample
 from imuedge.runtime.model_stepper import ModelStepper
@@ -89,6 +91,24 @@ class EstimatorState:
     consecutive_failures: int = 0
 
 
+def vqf_backend_for(attitude_cfg, native_library):
+    """VQF's backend for the runtime: the native library's copy of VQF's C++ wherever the library loads (the
+    vehicle's, and the same on every machine), else the ``vqf`` package; None where the stage is no VQF."""
+    if attitude_cfg.filter not in VQF_FILTERS:
+        return None
+    if attitude_cfg.filter == "vqf9d":
+        raise ConfigError(f"estimator.attitude.filter: {VQF9D_NEEDS_MAGNETOMETER}")
+    if native_library is None:
+        from imuedge.runtime.native.library import load_library
+
+        native_library, _ = load_library()
+    if native_library is None:
+        return None  # the package, or a ConfigError naming both at make_attitude_filter
+    from imuedge.runtime.native.vqf_attitude import native_vqf_backend
+
+    return native_vqf_backend(native_library)
+
+
 class Estimator:
     def __init__(self, directory: ModelDirectory, cfg: EstimatorConfig, health, stages: StageClock | None = None,
                  native_library=None):
@@ -101,7 +121,8 @@ class Estimator:
         self.stepper = ModelStepper(directory, self.precision)
         self.rest = RestCalibrator(c.rest_window_s, directory.sample_rate_hz, c.rest_calibration)
         self.gaps = GapPolicy(c.max_fill_frames)
-        self.attitude = make_attitude_filter(cfg.attitude, c.period_s)
+        self._vqf_backend = vqf_backend_for(cfg.attitude, native_library)
+        self.attitude = make_attitude_filter(cfg.attitude, c.period_s, self._vqf_backend)
         self.integration_period_s = c.period_s  # the model's, until the source's own is measured (set_source_period)
         self._quat_floats = [1.0, 0.0, 0.0, 0.0]
         preintegrator = None
@@ -132,12 +153,13 @@ class Estimator:
         step integrates from now on. VQF fixes its sample time when made: remade here if it has not started."""
         self.integration_period_s = period_s
         self.navigator.set_period(period_s)
-        if self.cfg.attitude.filter == "vqf":
-            if self.state.attitude_started:
-                log.warning("estimator.attitude.filter vqf started before the source's rate was measured: it keeps the "
-                            "model's sample time %.6g s (the source's is %.6g s)", self.coefficients.period_s, period_s)
+        if self.cfg.attitude.filter in VQF_FILTERS:
+            if self.state.attitude_started and period_s != self.coefficients.period_s:
+                log.warning("estimator.attitude.filter %s started before the source's rate was measured: it keeps the "
+                            "model's sample time %.6g s (the source's is %.6g s)", self.cfg.attitude.filter,
+                            self.coefficients.period_s, period_s)
             else:
-                self.attitude = make_attitude_filter(self.cfg.attitude, period_s)
+                self.attitude = make_attitude_filter(self.cfg.attitude, period_s, self._vqf_backend)
 
     # --- read-outs for the loop's mode -----------------------------------------------------
     @property

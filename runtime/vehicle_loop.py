@@ -24,6 +24,7 @@ import time
 from time import perf_counter_ns
 from typing import Any
 
+from imuedge.core.attitude_filter import VQF_FILTERS
 from imuedge.core.model_directory import open_model_directory
 from imuedge.core.proc_status import proc_status_mb
 from imuedge.runtime.estimator import Estimator
@@ -47,7 +48,7 @@ log = logging.getLogger("imuedge.runtime")
 
 def attitude_filter_name(cfg) -> str:
     """The config's attitude stage in the manifest's ``pipeline.attitude_filter`` words."""
-    return "vqf+bias_estimation" if cfg.filter == "vqf" and cfg.vqf_bias_estimation else cfg.filter
+    return f"{cfg.filter}+bias_estimation" if cfg.filter in VQF_FILTERS and cfg.vqf_bias_estimation else cfg.filter
 
 
 def _warn_if_not_the_shipped_pipeline(manifest, attitude_cfg) -> None:

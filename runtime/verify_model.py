@@ -23,6 +23,7 @@ from imuedge.core.manifest import FileRole
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
 from imuedge.core.stateful_step import stream_through
+from imuedge.runtime.attitude_stage_support import attitude_stage_backend, pipeline_problem
 
 _PRECISION = {FileRole.STREAMING_STEP: "float", FileRole.STREAMING_STEP_INT8: "int8"}
 
@@ -89,9 +90,20 @@ def verify_model(model_dir: str | Path, outputs_to: str | Path | None = None, ma
             rows.append(row)
     if outputs_to is not None:
         np.savez(outputs_to, **saved)
+    pipeline = _pipeline_row(directory.manifest)
     return {"model": str(directory.path), "model_kind": directory.manifest.model_kind.value, "golden": record,
-            "frames_checked": len(imu), "files": rows, "passed": bool(rows) and all(r["passed"] for r in rows),
+            "frames_checked": len(imu), "files": rows, "pipeline": pipeline,
+            "passed": bool(rows) and all(r["passed"] for r in rows) and (pipeline is None or pipeline["problem"] is None),
             "warnings": list((directory.manifest.learned or {}).get("warnings", []))}
+
+
+def _pipeline_row(manifest) -> dict[str, Any] | None:
+    """The shipped pipeline's attitude stage and what runs it on this install (problem: why nothing can)."""
+    if manifest.pipeline is None:
+        return None
+    backend, _ = attitude_stage_backend(manifest.pipeline.attitude_filter)
+    return {"name": manifest.pipeline.name, "attitude_filter": manifest.pipeline.attitude_filter, "runs_with": backend,
+            "problem": pipeline_problem(manifest)}
 
 
 # Frames past the warm-up the runtime checks at start: enough for any wrong graph or weights to show (a model
@@ -132,7 +144,15 @@ def format_verify(report: dict[str, Any]) -> str:
         lines.append(f"  {'ok  ' if r['passed'] else 'FAIL'} {r['file']:22s} {r['precision']:5s} T{r['chunk_frames']:<3d} "
                      f"step p50 {r['call_p50_us']:8.1f} µs p99 {r['call_p99_us']:8.1f} µs  max |error| vs PyTorch: {errors}")
     failed = [r["file"] for r in report["files"] if not r["passed"]]
+    p = report.get("pipeline")
+    if p is not None and p["problem"] is None:
+        lines.append(f"  ok   pipeline {p['name']}: attitude filter {p['attitude_filter']} runs with {p['runs_with']}")
     lines += [f"note: {w}" for w in report.get("warnings", [])]
-    lines.append("VERIFIED: every step file computes what PyTorch computed, on this machine" if report["passed"]
-                 else f"FAILED: {', '.join(failed) or 'no step files'} — do not deploy this model on this machine")
+    if p is not None and p["problem"] is not None:
+        lines.append(f"REFUSED: {p['problem']} — do not deploy this model on this machine")
+    elif report["passed"]:
+        lines.append("VERIFIED: every step file computes what PyTorch computed, on this machine"
+                     + ("" if p is None else ", and its pipeline's attitude stage runs here"))
+    else:
+        lines.append(f"FAILED: {', '.join(failed) or 'no step files'} — do not deploy this model on this machine")
     return "\n".join(lines)

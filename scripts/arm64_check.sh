@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The vehicle is 64-bit ARM: install the aarch64 bundle with no network in an arm64 Debian root under qemu-user,
-# run `imuedge verify` on every shipped model there, compare its outputs with this machine's, and run a short
-# `imuedge run` against a replayed recording over slcan on a pty — all inside the arm64 root.
+# run `imuedge verify` on every shipped model there, `imuedge replay` of a recording through every shipped model with
+# its own pipeline (its precision, its attitude stage: VQF's C++ in the native library where it ships VQF), compare
+# both with this machine's, and run a short `imuedge run` against a replayed recording over slcan on a pty — all
+# inside the arm64 root.
 #
 # Needs root (apt, binfmt_misc, chroot). Not skippable: anything that cannot be set up fails with its reason.
 # The root is kept in $ARM64_ROOT and reused (debootstrap ~3 min the first time); wheels need the package index.
@@ -17,6 +19,9 @@ MIRROR=${DEBIAN_MIRROR:-$(python3 scripts/apt_debian_mirror.py bookworm)} || { e
 # a window-form model recomputes 40 frames per step (700 us here, ~0.35 s emulated): fewer
 EMULATED_FRAMES=${EMULATED_FRAMES:-1000}
 EMULATED_WINDOW_FRAMES=${EMULATED_WINDOW_FRAMES:-200}
+# outputs per model in the replays (after its rest window, which costs no model step)
+EMULATED_REPLAY_OUTPUTS=${EMULATED_REPLAY_OUTPUTS:-600}
+EMULATED_WINDOW_REPLAY_OUTPUTS=${EMULATED_WINDOW_REPLAY_OUTPUTS:-60}
 started=$(date +%s)
 fail() { echo "arm64_check: FAILED: $*" >&2; exit 1; }
 step() { echo "arm64_check [$(( $(date +%s) - started )) s]: $*"; }
@@ -37,13 +42,14 @@ mountpoint -q /proc/sys/fs/binfmt_misc || mount binfmt_misc -t binfmt_misc /proc
 update-binfmts --enable qemu-aarch64 >/dev/null 2>&1 || true
 grep -q enabled /proc/sys/fs/binfmt_misc/qemu-aarch64 2>/dev/null || fail "binfmt handler qemu-aarch64 not enabled"
 
-# the cross compiler that builds the compiled per-sample path into the bundle (runtime/native/sample_path.c)
-if ! command -v aarch64-linux-gnu-gcc >/dev/null; then
-  step "installing gcc-aarch64-linux-gnu (apt)"
+# the cross compilers that build the native library into the bundle (runtime/native/: the per-sample path in C,
+# VQF's C++)
+if ! command -v aarch64-linux-gnu-gcc >/dev/null || ! command -v aarch64-linux-gnu-g++ >/dev/null; then
+  step "installing gcc-aarch64-linux-gnu, g++-aarch64-linux-gnu (apt)"
   export DEBIAN_FRONTEND=noninteractive
-  apt-get install -y -q gcc-aarch64-linux-gnu >/dev/null 2>&1 \
-    || { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q gcc-aarch64-linux-gnu >/dev/null; } \
-    || fail "apt-get could not install gcc-aarch64-linux-gnu (the cross compiler of the compiled sample path)"
+  apt-get install -y -q gcc-aarch64-linux-gnu g++-aarch64-linux-gnu >/dev/null 2>&1 \
+    || { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q gcc-aarch64-linux-gnu g++-aarch64-linux-gnu >/dev/null; } \
+    || fail "apt-get could not install gcc/g++-aarch64-linux-gnu (the cross compilers of the native library)"
 fi
 
 # --- the arm64 root --------------------------------------------------------------------------------------
@@ -94,6 +100,25 @@ for model in models/*/onnx; do
   cp "$ROOT/work/outputs/$name.aarch64.npz" "$OUT/"
 done
 "$PYTHON" scripts/compare_arch_outputs.py "$OUT" | tee "$OUT/compare.txt" || fail "aarch64 and x86_64 outputs differ beyond tolerance"
+
+# --- every shipped model with its own pipeline over a recording at its rate: aarch64 (emulated) and x86_64 --------
+step "recordings for the replays (each model's own test data where it is here, else its simulator preset)"
+rm -rf "$ROOT/work/replay_inputs" && mkdir -p "$ROOT/work/replay_inputs"
+"$PYTHON" scripts/arm64_replay_inputs.py "$ROOT/work/replay_inputs" | tee "$OUT/replay_inputs.txt"
+for model in models/*/onnx; do
+  name=$(basename "$(dirname "$model")")
+  samples=$("$PYTHON" -c "import json, math, sys; m = json.load(open(sys.argv[1])); rest = m['input_conventions']['rest_window_s'] * m['sample_rate_hz']; print(math.ceil(rest) + ($EMULATED_WINDOW_REPLAY_OUTPUTS if m['form'] == 'window' else $EMULATED_REPLAY_OUTPUTS))" "$model/manifest.json")
+  step "replay $name with its pipeline: aarch64 (emulated) and x86_64, $samples samples"
+  in_root /opt/imuedge/venv/bin/imuedge replay --model "/work/models/$name/onnx" --recording "/work/replay_inputs/$name.imurec.npz" \
+    --max-samples "$samples" --out "/work/outputs/$name.replay.aarch64.imurec.npz" > "$OUT/replay_$name.aarch64.json" \
+    2>"$OUT/replay_$name.aarch64.log" || { tail -5 "$OUT/replay_$name.aarch64.log" >&2; fail "imuedge replay failed for $name on aarch64"; }
+  "$PYTHON" -m imuedge.cli replay --model "$model" --recording "$ROOT/work/replay_inputs/$name.imurec.npz" --max-samples "$samples" \
+    --out "$OUT/$name.replay.x86_64.imurec.npz" > "$OUT/replay_$name.x86_64.json" 2>"$OUT/replay_$name.x86_64.log" \
+    || { tail -5 "$OUT/replay_$name.x86_64.log" >&2; fail "imuedge replay failed for $name on x86_64"; }
+  cp "$ROOT/work/outputs/$name.replay.aarch64.imurec.npz" "$OUT/"
+done
+"$PYTHON" scripts/compare_arch_replays.py "$OUT" | tee "$OUT/compare_replays.txt" \
+  || fail "aarch64 and x86_64 replays differ beyond tolerance"
 
 # --- a short run on the vehicle install, against a replayed recording over slcan on a pty -------------------
 step "imuedge run in the arm64 root against a replayed recording (int8, the compiled sample path, at 0.5x real time)"

@@ -1,8 +1,10 @@
-"""The compiled per-sample path (``sample_path.c``): where its shared library is, how it is built, and loading it.
+"""The compiled per-sample path (``sample_path.c``) and VQF's C++ (``vqf/``, behind ``vqf_bridge.cpp``): where
+their shared library is, how it is built, and loading it.
 
-A plain C library loaded with ctypes, not a CPython extension: it has no Python headers to match, so one C
-compiler for the vehicle (``aarch64-linux-gnu-gcc`` on a workstation, ``cc`` on the vehicle itself) builds it for
-every Python version, and ``imuedge bundle`` cross-builds it with no arm64 Python at hand.
+A plain C-ABI library loaded with ctypes, not a CPython extension: it has no Python headers to match, so one
+compiler pair for the vehicle (``aarch64-linux-gnu-gcc``/``-g++`` on a workstation, ``cc``/``c++`` on the vehicle
+itself) builds it for every Python version, and ``imuedge bundle`` cross-builds it with no arm64 Python at hand.
+VQF is in it because the ``vqf`` package has no aarch64 wheel: the vehicle's attitude stage is the same C++.
 
 Where it is looked for, first found wins: ``$IMUEDGE_SAMPLE_PATH_LIB``; ``<venv>/lib/imuedge/`` (where the bundle's
 install.sh puts it); this package folder (``imuedge build-native`` writes it there for a checkout).
@@ -16,16 +18,22 @@ import platform
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from imuedge.core.errors import ImuedgeError
 
 SOURCE = Path(__file__).with_name("sample_path.c")
-ABI_VERSION = 1  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
+ABI_VERSION = 2  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
-CFLAGS = ("-O2", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-std=c11", "-D_DEFAULT_SOURCE",
-          "-Wall", "-Wextra", "-Werror")
-CROSS_COMPILERS = {"aarch64": "aarch64-linux-gnu-gcc", "x86_64": "x86_64-linux-gnu-gcc"}
+COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
+CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")
+CXXFLAGS = (*COMMON_FLAGS, "-std=c++11", "-fno-exceptions", "-fno-rtti")
+# libstdc++ linked in: the vehicle's needs no particular version of it
+LDFLAGS = ("-shared", "-static-libstdc++", "-static-libgcc", "-lm")
+CROSS_COMPILERS = {"aarch64": ("aarch64-linux-gnu-gcc", "aarch64-linux-gnu-g++"),
+                   "x86_64": ("x86_64-linux-gnu-gcc", "x86_64-linux-gnu-g++")}
 
 
 class NativeBuildError(ImuedgeError):
@@ -45,31 +53,48 @@ def candidate_paths() -> list[Path]:
     return paths
 
 
-def compiler_for(machine: str) -> str | None:
-    """This machine's ``cc`` for its own CPU, else the Debian cross compiler for ``machine``, if installed."""
+def compilers_for(machine: str) -> tuple[str, str] | None:
+    """(C, C++) compilers: this machine's own for its CPU, else the Debian cross pair for ``machine``, if installed."""
     if machine == platform.machine():
-        for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
-            if name and shutil.which(name):
-                return name
+        c = next((n for n in (os.environ.get("CC"), "cc", "gcc", "clang") if n and shutil.which(n)), None)
+        cxx = next((n for n in (os.environ.get("CXX"), "c++", "g++", "clang++") if n and shutil.which(n)), None)
+        if c and cxx:
+            return c, cxx
     cross = CROSS_COMPILERS.get(machine)
-    return cross if cross and shutil.which(cross) else None
+    return cross if cross and all(shutil.which(n) for n in cross) else None
+
+
+def _compile(command: list[str], what: str) -> None:
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise NativeBuildError(f"{command[0]} failed on {what}:\n{result.stderr[-2000:]}")
 
 
 def build_library(out: Path | None = None, machine: str | None = None) -> Path:
-    """Compile ``sample_path.c`` for ``machine`` (default this one) to ``out`` (default this package folder)."""
+    """Compile ``sample_path.c`` and VQF for ``machine`` (default this one) to ``out`` (default this package folder)."""
     machine = machine or platform.machine()
-    compiler = compiler_for(machine)
-    if compiler is None:
-        wanted = "a C compiler (cc)" if machine == platform.machine() else f"{CROSS_COMPILERS.get(machine, 'a cross compiler')}"
-        raise NativeBuildError(f"no compiler for {machine}: install {wanted} (Debian: apt install "
-                               f"{'gcc' if machine == platform.machine() else 'gcc-' + machine + '-linux-gnu'})")
+    compilers = compilers_for(machine)
+    if compilers is None:
+        own = machine == platform.machine()
+        wanted = "a C and a C++ compiler (cc, c++)" if own else " and ".join(CROSS_COMPILERS.get(machine, ("a cross compiler",)))
+        debian = "gcc g++" if own else f"gcc-{machine}-linux-gnu g++-{machine}-linux-gnu"
+        raise NativeBuildError(f"no compilers for {machine}: install {wanted} (Debian: apt install {debian})")
+    c, cxx = compilers
     out = Path(out) if out is not None else Path(__file__).with_name(library_name(machine))
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(out.name + ".partial")
-    result = subprocess.run([compiler, *CFLAGS, "-o", str(partial), str(SOURCE), "-lm"], capture_output=True, text=True)
-    if result.returncode != 0:
-        partial.unlink(missing_ok=True)
-        raise NativeBuildError(f"{compiler} failed on {SOURCE.name}:\n{result.stderr[-2000:]}")
+    with tempfile.TemporaryDirectory(prefix="imuedge-native-") as scratch:
+        objects = []
+        for source in (SOURCE, *CXX_SOURCES):
+            obj = str(Path(scratch) / (source.stem + ".o"))
+            flags = CFLAGS if source.suffix == ".c" else CXXFLAGS
+            _compile([c if source.suffix == ".c" else cxx, *flags, "-c", "-o", obj, str(source)], source.name)
+            objects.append(obj)
+        try:
+            _compile([cxx, *COMMON_FLAGS, "-o", str(partial), *objects, *LDFLAGS], out.name)
+        except NativeBuildError:
+            partial.unlink(missing_ok=True)
+            raise
     partial.replace(out)
     return out
 
@@ -106,6 +131,9 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_encode_outputs": ([c_void_p, c_int, *[c_double] * 7, c_int, *[c_double] * 3], c_int),
         "ie_integrate_attitude": ([double_p, c_double, c_double, c_double, c_double], None),
         "ie_preintegrate": ([double_p, double_p, double_p, *[c_double] * 7], None),
+        "ie_vqf_new": ([c_double, c_int, c_int], c_void_p), "ie_vqf_free": ([c_void_p], None),
+        "ie_vqf_reset": ([c_void_p, double_p], None),
+        "ie_vqf_update": ([c_void_p, double_p, double_p, double_p, c_int, double_p], c_int),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)
