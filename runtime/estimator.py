@@ -154,10 +154,11 @@ class Estimator:
         self.integration_period_s = period_s
         self.navigator.set_period(period_s)
         if self.cfg.attitude.filter in VQF_FILTERS:
-            if self.state.attitude_started and period_s != self.coefficients.period_s:
-                log.warning("estimator.attitude.filter %s started before the source's rate was measured: it keeps the "
-                            "model's sample time %.6g s (the source's is %.6g s)", self.cfg.attitude.filter,
-                            self.coefficients.period_s, period_s)
+            if self.state.attitude_started:
+                if period_s != self.coefficients.period_s:
+                    log.warning("estimator.attitude.filter %s started before the source's rate was measured: it keeps the "
+                                "model's sample time %.6g s (the source's is %.6g s)", self.cfg.attitude.filter,
+                                self.coefficients.period_s, period_s)
             else:
                 self.attitude = make_attitude_filter(self.cfg.attitude, period_s, self._vqf_backend)
 

@@ -100,3 +100,45 @@ def test_a_prefix_of_the_golden_frames_is_checked_against_the_prefix_of_the_refe
     report = verify_model(MODELS / "dpi_lstm_window_sim_uav" / "onnx", max_frames=200)
     assert report["passed"] and report["frames_checked"] == 200
     assert all(r["frames"] == 200 - 39 for r in report["files"] if r["chunk_frames"] == 1)  # after the 39 warm-up frames
+
+
+def _with_pipeline_filter(tmp_path: Path, attitude_filter: str) -> Path:
+    import json
+
+    target = _copy("ugdn_broad", tmp_path)
+    manifest = json.loads((target / "manifest.json").read_text())
+    manifest["pipeline"]["attitude_filter"] = attitude_filter
+    (target / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    from imuedge.core.manifest import sha256_file
+
+    (target / "manifest.sha256").write_text(f"{sha256_file(target / 'manifest.json')}  manifest.json\n")  # an edit meant
+    return target
+
+
+def test_verify_names_what_runs_the_shipped_pipelines_attitude_stage():
+    report = verify_model(MODELS / "ugdn_broad" / "onnx", max_frames=300)
+    p = report["pipeline"]
+    assert report["passed"] and p["attitude_filter"] == "vqf" and p["problem"] is None
+    assert p["runs_with"].startswith("VQF's C++ in the native library") or p["runs_with"] == "the vqf package"
+
+
+def test_verify_refuses_a_pipeline_this_install_cannot_run(tmp_path, monkeypatch, capsys):
+    """A VQF pipeline on an install with neither the native library nor the vqf package (an aarch64 install
+    before VQF was compiled in), and a 9D pipeline with no source of magnetometer readings: refused in one line,
+    exit 1 — install.sh runs verify, so the install stops there, not the service at its first start."""
+    from imuedge.cli import main
+    from imuedge.runtime import attitude_stage_support
+    from imuedge.runtime.native import library
+
+    model = _with_pipeline_filter(tmp_path / "a", "vqf9d")
+    report = verify_model(model, max_frames=300)
+    assert not report["passed"] and "vqf9d needs the source's magnetometer" in report["pipeline"]["problem"]
+    assert all(r["passed"] for r in report["files"])  # the step files are fine: the pipeline is what is refused
+
+    monkeypatch.setattr(library, "load_library", lambda: (None, "no native library here"))
+    monkeypatch.setattr(attitude_stage_support.importlib.util, "find_spec", lambda name: None)
+    assert main(["verify", "--model", str(MODELS / "ugdn_broad" / "onnx"), "--max-frames", "300"]) == 1
+    refused = [line for line in capsys.readouterr().out.splitlines() if line.startswith("REFUSED")]
+    assert refused == ["REFUSED: the shipped pipeline rest_calibrated+vqf cannot run here: attitude filter vqf needs VQF: "
+                       "neither the native library (no native library here) nor the vqf package is installed — do not "
+                       "deploy this model on this machine"]
