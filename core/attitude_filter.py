@@ -20,6 +20,7 @@ integration has always done here.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -41,10 +42,15 @@ class AttitudeConfig:
     mahony_ki_per_s2: float = DEFAULT_KI_PER_S2  # > 0: Mahony estimates a gyro bias too
     vqf_bias_estimation: bool = False  # VQF's rest and motion bias estimation
     vqf_mag_dist_rejection: bool = True  # vqf9d: VQF's magnetic disturbance rejection
+    # vqf9d: the site's declination (magnetic north east of true north, a world magnetic model's value): VQF's 9D
+    # heading is magnetic; the stage's output is true
+    magnetic_declination_deg: float = 0.0
 
     def __post_init__(self):
         if not self.mahony_kp_per_s >= 0 or not self.mahony_ki_per_s2 >= 0:
             raise ConfigError(f"mahony gains: kp {self.mahony_kp_per_s!r}, ki {self.mahony_ki_per_s2!r}; expected ≥ 0")
+        if not -180.0 <= self.magnetic_declination_deg <= 180.0:
+            raise ConfigError(f"magnetic_declination_deg: {self.magnetic_declination_deg!r}, expected −180 to 180 (east positive)")
 
 
 class IntegrateAttitude:
@@ -107,15 +113,20 @@ class PackageVqf:
 class VqfAttitude:
     """VQF 6D or 9D on a backend (``PackageVqf``, or the native library's ``NativeVqf``: the same C++). VQF keeps
     its own attitude, started from the attitude it is reset to; its sample time is fixed. ``mag_disturbed``: VQF
-    held the last magnetometer reading disturbed (9D)."""
+    held the last magnetometer reading disturbed (9D). 9D: VQF's frame has magnetic north; the output is turned
+    by the declination about the vertical into true north's (and the start turned into VQF's)."""
 
     def __init__(self, cfg: AttitudeConfig, backend):
         self._backend = backend
         self.nine_d = cfg.filter == "vqf9d"
+        half = math.radians(cfg.magnetic_declination_deg) / 2.0 if self.nine_d else 0.0
+        self._turn_c, self._turn_s = math.cos(half), math.sin(half)  # true ← magnetic: about z by −declination
         self.mag_disturbed = False
         self.reset(None)
 
     def reset(self, q0) -> None:
+        if q0 is not None and self._turn_s != 0.0:
+            q0 = _turn_about_z(list(q0), self._turn_c, self._turn_s)  # magnetic ← true: about z by +declination
         self._backend.reset(q0)
         self.mag_disturbed = False
 
@@ -128,6 +139,15 @@ class VqfAttitude:
         self.mag_disturbed = b.step(self.nine_d)
         quat = b.quat
         q[0], q[1], q[2], q[3] = quat[0], quat[1], quat[2], quat[3]
+        if self._turn_s != 0.0:
+            _turn_about_z(q, self._turn_c, -self._turn_s)
+
+
+def _turn_about_z(q: list[float], c: float, s: float) -> list[float]:
+    """q ← (c, 0, 0, s) ⊗ q in place (a turn of the world frame about the vertical), returned."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    q[0], q[1], q[2], q[3] = c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w
+    return q
 
 
 def make_attitude_filter(cfg: AttitudeConfig, sample_time_s: float, vqf_backend=None):

@@ -8,6 +8,7 @@ same seed gives identical files and a held-out sequence never shares a power-up 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -18,18 +19,21 @@ from imuedge.core.recording import Recording
 from imuedge.core.recording_file import write_recording
 from imuedge.firmware_sim.dvl import simulate_dvl
 from imuedge.firmware_sim.imu_error_model import SensorUnit, draw_unit, measure
+from imuedge.firmware_sim.magnetometer import simulate_magnetometer
 from imuedge.firmware_sim.scenarios import Scenario, scenario
 
 _EXTRA_UNITS = {
     "true_gyr_rad_s": "rad/s", "true_acc_m_s2": "m/s^2", "gyro_bias_rad_s": "rad/s", "accel_bias_m_s2": "m/s^2",
     "temperature_delta_k": "K", "ref_gyr_rad_s": "rad/s", "ref_acc_m_s2": "m/s^2",
     "dvl_vel_body_m_s": "m/s", "dvl_altitude_m": "m", "dvl_valid": "bool",
+    "mag_disturbance_uT": "uT", "mag_disturbed": "bool",
 }
 
 
 def simulate_sequence(sc: Scenario, minutes: float, seed_sequence: np.random.SeedSequence, unit: SensorUnit,
                       reference_unit: SensorUnit | None, name: str) -> Recording:
-    rng_traj, rng_imu, rng_ref, rng_dvl = (np.random.default_rng(s) for s in seed_sequence.spawn(4))
+    # one child per part; a part added later takes a child after the others, so earlier recordings stay the same
+    rng_traj, rng_imu, rng_ref, rng_dvl, rng_mag = (np.random.default_rng(s) for s in seed_sequence.spawn(5))
     spec = sc.imu()
     traj = sc.trajectory(rng_traj, minutes * 60.0, spec.rate_hz, sc.rest_s)
     imu = measure(spec, unit, traj.gyr_rad_s, traj.acc_m_s2, rng_imu)
@@ -47,10 +51,17 @@ def simulate_sequence(sc: Scenario, minutes: float, seed_sequence: np.random.See
     if sc.has_dvl:
         dvl = simulate_dvl(traj, rng_dvl)
         extras["dvl_vel_body_m_s"], extras["dvl_altitude_m"], extras["dvl_valid"] = dvl.vel_body_m_s, dvl.altitude_m, dvl.valid
+    mag_uT = None
+    if sc.magnetometer is not None:
+        mag = simulate_magnetometer(traj, rng_mag, sc.magnetometer)
+        mag_uT, extras["mag_disturbance_uT"], extras["mag_disturbed"] = mag.mag_uT, mag.disturbance_uT, mag.disturbed
+        meta["magnetometer"] = {"rate_hz": sc.magnetometer.rate_hz, "site": dataclasses.asdict(sc.magnetometer.site)}
+        meta["magnetic_declination_deg"] = sc.magnetometer.site.declination_deg
     meta["extra_units"] = {k: _EXTRA_UNITS[k] for k in extras}
     n = traj.t_s.shape[0]
     return Recording(
         name=name, source="sim", rate_hz=spec.rate_hz, t_s=traj.t_s, gyr_rad_s=imu.gyr_rad_s, acc_m_s2=imu.acc_m_s2,
+        mag_uT=mag_uT,
         quat_ref=traj.quat, pos_ref_m=traj.pos_m, vel_ref_m_s=traj.vel_m_s, ref_valid=np.ones(n, bool),
         eval_mask=traj.t_s >= sc.rest_s, world_frame="ENU", meta=meta, extras=extras,
     ).validate()

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imuedge.core.protocol.can_frames import CanCodec
-from imuedge.core.protocol.mavlink_frames import HIGHRES_IMU_ACC_GYRO_FIELDS, new_mavlink, send_imu
+from imuedge.core.protocol.mavlink_frames import HIGHRES_IMU_ACC_GYRO_FIELDS, SENSOR_IMU_ID, new_mavlink, send_imu
 from imuedge.core.recording import Recording
 from imuedge.firmware_sim.faults import FaultConfig, FaultInjector
 
@@ -51,6 +51,23 @@ def wire_values(recording: Recording, transport: str, codec: CanCodec | None = N
     return gyr, acc
 
 
+def wire_mag_uT(recording: Recording, transport: str, codec: CanCodec | None = None) -> np.ndarray | None:
+    """The magnetometer as the runtime decodes it off the wire (NaN rows where none was sent): IMU_MAG's
+    resolution, or HIGHRES_IMU's float32 gauss."""
+    if recording.mag_uT is None:
+        return None
+    out = np.full_like(recording.mag_uT, np.nan)
+    sent = np.isfinite(recording.mag_uT).all(axis=1)
+    if transport == "serial":
+        out[sent] = (recording.mag_uT[sent] / 100.0).astype(np.float32).astype(float) * 100.0
+        return out
+    codec = codec or CanCodec()
+    for k in np.flatnonzero(sent):
+        s = codec.mag.decode(bytes(codec.encode_mag(int(k), recording.mag_uT[k]).data))
+        out[k] = (s["mag_x"], s["mag_y"], s["mag_z"])
+    return out
+
+
 class CanSink:
     """CAN frames to a python-can bus or an slcan adapter (anything with ``send(can.Message)``)."""
 
@@ -66,6 +83,10 @@ class CanSink:
 
     def dvl_frame(self, k: int, valid: bool, vel, altitude):
         return self.codec.encode_dvl(k, valid, vel, altitude)
+
+    def with_mag(self, k: int, frames: list, mag_uT) -> list:
+        """IMU_MAG before the sample's frames (J1939 has no magnetometer PGN: none sent)."""
+        return frames if self.protocol == "j1939" else [self.codec.encode_mag(k, mag_uT), *frames]
 
     def corrupt(self, frame):
         import can
@@ -108,6 +129,12 @@ class MavlinkSink:
         self._time_usec = int(round(t_s * 1e6))
         return [(self._time_usec, np.asarray(gyr, float), np.asarray(acc, float))]
 
+    def with_mag(self, k: int, frames: list, mag_uT) -> list:
+        """The sample's HIGHRES_IMU with its magnetometer fields (and their fields_updated bits)."""
+        time_usec, gyr, acc, *rest = frames[0]
+        fields_updated = rest[0] if rest else HIGHRES_IMU_ACC_GYRO_FIELDS
+        return [(time_usec, gyr, acc, fields_updated, SENSOR_IMU_ID, mag_uT), *frames[1:]]
+
     def not_updated(self, frames: list) -> list:
         """This sample as a HIGHRES_IMU whose fields_updated marks no gyro or accel axis (zeros in them)."""
         return [(time_usec, np.zeros(3), np.zeros(3), 0) for time_usec, *_ in frames[:1]] + frames[1:]
@@ -139,11 +166,14 @@ class MavlinkSink:
 
 def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: FaultConfig | None = None,
                      progress=None) -> StreamStats:
-    """Send every sample of ``recording`` (gyro, accel, DVL where it reported) with ``faults`` applied."""
+    """Send every sample of ``recording`` (gyro, accel, magnetometer and DVL where they reported) with ``faults``
+    applied."""
     inject = FaultInjector(faults or FaultConfig())
     stats = StreamStats()
     t0 = float(recording.t_s[0])
     dvl = recording.extras.get("dvl_valid")
+    mag = recording.mag_uT
+    mag_at = np.zeros(recording.n_samples, bool) if mag is None else np.isfinite(mag).all(axis=1)
     started = time.perf_counter()
     held: list = []  # a sample held back to be sent after the next (reordering)
     last_gyr, last_acc = recording.gyr_rad_s[0], recording.acc_m_s2[0]
@@ -177,6 +207,8 @@ def stream_recording(recording: Recording, sink, speed: float = 1.0, faults: Fau
             frames = frames[:1]
         if hasattr(sink, "not_updated") and inject.chance(inject.cfg.not_updated, "not_updated"):
             frames = sink.not_updated(frames)
+        if mag_at[k]:
+            frames = sink.with_mag(k + counter_off, frames, mag[k])
         if dvl is not None and dvl[k]:
             frame = sink.dvl_frame(k // 20, True, recording.extras["dvl_vel_body_m_s"][k], recording.extras["dvl_altitude_m"][k])
             if frame is not None:

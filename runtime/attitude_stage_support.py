@@ -10,8 +10,16 @@ import importlib.util
 from imuedge.core.attitude_filter import VQF_FILTERS
 
 KNOWN_FILTERS = ("integrate", "mahony", *VQF_FILTERS)
-VQF9D_NEEDS_MAGNETOMETER = ("vqf9d needs the source's magnetometer, and neither the CAN nor the MAVLink source "
-                            "delivers one to the estimator; use vqf (6D) or mahony")
+# which sources carry a magnetometer: the project's CAN frames (IMU_MAG) and MAVLink's HIGHRES_IMU (xmag/ymag/zmag)
+VQF9D_NEEDS_MAGNETOMETER = ("vqf9d needs the source's magnetometer: the imuedge CAN protocol's IMU_MAG or MAVLink "
+                            "HIGHRES_IMU's xmag/ymag/zmag; J1939 has no magnetometer PGN")
+
+
+def source_magnetometer_problem(source_cfg) -> str | None:
+    """Why this source cannot deliver a magnetometer reading (None: it can)."""
+    if source_cfg.transport == "can" and source_cfg.can.protocol == "j1939":
+        return f"source.can.protocol j1939: {VQF9D_NEEDS_MAGNETOMETER}"
+    return None
 
 
 def filter_of(attitude_filter: str) -> str:
@@ -24,8 +32,6 @@ def attitude_stage_backend(attitude_filter: str) -> tuple[str | None, str | None
     name = filter_of(attitude_filter)
     if name not in KNOWN_FILTERS:
         return None, f"attitude filter {attitude_filter!r} is none this runtime has ({', '.join(KNOWN_FILTERS)})"
-    if name == "vqf9d":
-        return None, VQF9D_NEEDS_MAGNETOMETER
     if name not in VQF_FILTERS:
         return "imuedge's own code", None
     from imuedge.runtime.native.library import load_library

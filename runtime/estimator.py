@@ -30,10 +30,8 @@ from time import perf_counter_ns
 import numpy as np
 
 from imuedge.core.attitude_filter import VQF_FILTERS, make_attitude_filter
-from imuedge.core.errors import ConfigError
 from imuedge.core.model_directory import ModelDirectory
 from imuedge.core.rotations import level_from_accelerometer
-from imuedge.runtime.attitude_stage_support import VQF9D_NEEDS_MAGNETOMETER
 from imuedge.runtime.gap_policy import FILL, GapPolicy
 from imuedge.runtime.imu_decoders import DvlMeasurement, ImuSample
 from imuedge.runtime.model_stepper import ModelStepper
@@ -42,6 +40,9 @@ from imuedge.runtime.rest_calibrator import RestCalibrator
 from imuedge.runtime.runtime_config import EstimatorConfig
 from imuedge.runtime.sample_output import SampleOutputs
 from imuedge.runtime.stage_clock import ATTITUDE_POSITION, MODEL_STEP, StageClock
+
+NAN = float("nan")
+MAG_STALE_AFTER_S = 2.0  # vqf9d: no magnetometer reading for this long is counted (heading is then unobserved)
 
 log = logging.getLogger("imuedge.runtime")
 
@@ -96,8 +97,6 @@ def vqf_backend_for(attitude_cfg, native_library):
     vehicle's, and the same on every machine), else the ``vqf`` package; None where the stage is no VQF."""
     if attitude_cfg.filter not in VQF_FILTERS:
         return None
-    if attitude_cfg.filter == "vqf9d":
-        raise ConfigError(f"estimator.attitude.filter: {VQF9D_NEEDS_MAGNETOMETER}")
     if native_library is None:
         from imuedge.runtime.native.library import load_library
 
@@ -123,6 +122,14 @@ class Estimator:
         self.gaps = GapPolicy(c.max_fill_frames)
         self._vqf_backend = vqf_backend_for(cfg.attitude, native_library)
         self.attitude = make_attitude_filter(cfg.attitude, c.period_s, self._vqf_backend)
+        # vqf9d: the live sample's magnetometer reading (NaN: none, and for every sample caught up on), the samples
+        # since the last reading, and whether VQF held the field disturbed at the sample before
+        self.nine_d = cfg.attitude.filter == "vqf9d"
+        self._mag_uT = [NAN, NAN, NAN]
+        self._mag_stale_after = max(1, int(round(MAG_STALE_AFTER_S / c.period_s)))
+        self._samples_since_mag = 0
+        self._mag_was_disturbed = False
+        self._rest_mag_uT = np.full((self.rest.window_frames, 3), np.nan)  # the rest window's, for its catch-up
         self.integration_period_s = c.period_s  # the model's, until the source's own is measured (set_source_period)
         self._quat_floats = [1.0, 0.0, 0.0, 0.0]
         preintegrator = None
@@ -147,6 +154,9 @@ class Estimator:
         self.rest.reset()
         self.stepper.reset()
         self.navigator.reset()
+        self._rest_mag_uT[:] = np.nan
+        self._mag_uT[:] = (NAN, NAN, NAN)
+        self._samples_since_mag, self._mag_was_disturbed = 0, False
 
     def set_source_period(self, period_s: float) -> None:
         """The source's measured period (within the tolerance of the model's): what every attitude and position
@@ -186,6 +196,8 @@ class Estimator:
                 if self.rest.add_held():
                     self._finish_calibration()
             if not self.rest.done:
+                if self.nine_d:
+                    self._rest_mag_uT[self.rest.collected] = sample.mag_uT
                 if self.rest.add(gyr_rad_s, acc_m_s2):
                     self._finish_calibration()
                 return self.outputs
@@ -195,6 +207,9 @@ class Estimator:
         try:
             if periods > 1:
                 self._bridge_gap(periods - 1)
+            if self.nine_d:
+                m = sample.mag_uT
+                self._mag_uT[0], self._mag_uT[1], self._mag_uT[2] = float(m[0]), float(m[1]), float(m[2])
             self._process(gyr_rad_s, acc_m_s2)
         except Exception:
             # the loop contains it; the sample still takes its place in time, so later samples keep their index
@@ -217,7 +232,8 @@ class Estimator:
         self.navigator.set_specific_force_bias(self.rest.specific_force_bias_m_s2)
         if s.quat is None:
             s.quat = level_from_accelerometer(rest.acc_mean_m_s2)
-        self._process_block(self.rest.rows)  # catch up: the model sees the rest window as offline
+        # catch up: the model sees the rest window as offline, VQF 9D its magnetometer readings too
+        self._process_block(self.rest.rows, self._rest_mag_uT if self.nine_d else None)
 
     def _bridge_gap(self, lost: int) -> None:
         if self.gaps.decide(lost) == FILL:
@@ -235,10 +251,12 @@ class Estimator:
         outputs = self._step(self.state.model_in_rad_s, acc)
         self._finish(None if outputs is None else [o[0, 0] for o in outputs], catching_up)
 
-    def _process_block(self, rows: np.ndarray) -> None:
+    def _process_block(self, rows: np.ndarray, mag_rows: np.ndarray | None = None) -> None:
         """Samples that are not live (the rest window, held-filled gaps): chunked steps where the model
-        directory has them (T = 10 makes a 1,500-sample catch-up ~8× faster), the same state throughout."""
+        directory has them (T = 10 makes a 1,500-sample catch-up ~8× faster), the same state throughout.
+        ``mag_rows``: their magnetometer readings (VQF 9D; NaN rows: none)."""
         chunk = self.stepper.chunk_frames
+        take_mag = self._take_mag_row if mag_rows is not None else _no_mag_row
         whole = len(rows) - len(rows) % chunk if chunk > 1 else 0
         for start in range(0, whole, chunk):
             block = rows[start:start + chunk].astype(np.float32)
@@ -247,16 +265,23 @@ class Estimator:
                 outputs = self.stepper.step_chunk(block)
             except Exception as exc:  # noqa: BLE001 — counted; these samples go through the T = 1 path instead
                 self.health.fault("step_failed", detail=f"chunked step: {exc!r}")
-                for row in rows[start:start + chunk]:
-                    self._process(row[:3], row[3:], catching_up=True)
+                for k in range(start, start + chunk):
+                    take_mag(mag_rows, k)
+                    self._process(rows[k, :3], rows[k, 3:], catching_up=True)
                 continue
             for i, row in enumerate(rows[start:start + chunk]):
                 self._begin(row[:3], row[3:])
+                take_mag(mag_rows, start + i)
                 self._finish([o[0, i] for o in outputs], catching_up=True)
-        for row in rows[whole:]:
-            self._process(row[:3], row[3:], catching_up=True)
+        for k in range(whole, len(rows)):
+            take_mag(mag_rows, k)
+            self._process(rows[k, :3], rows[k, 3:], catching_up=True)
         if whole:
             self._warm_single_step()
+
+    def _take_mag_row(self, mag_rows: np.ndarray, k: int) -> None:
+        m = mag_rows[k]
+        self._mag_uT[0], self._mag_uT[1], self._mag_uT[2] = float(m[0]), float(m[1]), float(m[2])
 
     def _warm_single_step(self) -> None:
         try:
@@ -345,8 +370,37 @@ class Estimator:
             s.attitude_started = True
         self.navigator.advance(q, dt_s)
         r, a = s.rate_rad_s, s.last_acc_m_s2
-        self.attitude.advance(q, float(r[0]), float(r[1]), float(r[2]), float(a[0]), float(a[1]), float(a[2]), dt_s)
+        if self.nine_d:
+            self._advance_nine_d(q, r, a, dt_s)
+        else:
+            self.attitude.advance(q, float(r[0]), float(r[1]), float(r[2]), float(a[0]), float(a[1]), float(a[2]), dt_s)
         s.quat[:] = q
+
+    def _advance_nine_d(self, q, r, a, dt_s: float) -> None:
+        """VQF 9D with the live sample's magnetometer reading (used once), and what the health must say of it."""
+        m = self._mag_uT
+        self.attitude.advance(q, float(r[0]), float(r[1]), float(r[2]), float(a[0]), float(a[1]), float(a[2]), dt_s,
+                              m[0], m[1], m[2])
+        if m[0] == m[0]:  # a reading (not NaN)
+            self._samples_since_mag = 0
+            m[0] = m[1] = m[2] = NAN
+        else:
+            self._samples_since_mag += 1
+            if self._samples_since_mag >= self._mag_stale_after:
+                if self._samples_since_mag == self._mag_stale_after:
+                    self.health.fault("mag_stale", detail=f"no magnetometer reading for {MAG_STALE_AFTER_S:g} s: "
+                                      "heading unobserved (VQF 9D runs as 6D until one comes)")
+                self.health.event("mag_stale_samples")
+        disturbed = self.attitude.mag_disturbed
+        if disturbed:
+            self.health.event("mag_disturbed_samples")
+            if not self._mag_was_disturbed:
+                self.health.fault("mag_disturbed", detail="VQF holds the magnetometer disturbed: heading from the gyro")
+        self._mag_was_disturbed = disturbed
+
+
+def _no_mag_row(mag_rows, k: int) -> None:
+    pass
 
 
 def _all_finite(outputs) -> bool:

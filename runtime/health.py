@@ -21,10 +21,13 @@ FAULT_CODES = {"unknown_id": 1, "bad_dlc": 2, "lost_samples": 3, "duplicate": 4,
                # MAVLink: a HIGHRES_IMU of our IMU that does not mark its gyro and accel as updated
                "not_updated": 24,
                # the source's measured rate is off the model's (refused at start) or drifted during the run
-               "source_rate": 25}
+               "source_rate": 25,
+               # vqf9d: VQF holds the magnetometer disturbed (each onset counted; the samples as an event), or no
+               # magnetometer reading came for MAG_STALE_AFTER_S (heading is then unobserved: 6D until one comes)
+               "mag_disturbed": 26, "mag_stale": 27}
 # Events that are counted but are not faults of the input
 EVENTS = ("frames_in", "samples_ok", "samples_filled", "outputs_sent", "reconnects", "fallback_steps", "dvl_frames",
-          "ignored_output_frames", "other_imu_frames")
+          "ignored_output_frames", "other_imu_frames", "mag_frames", "mag_disturbed_samples", "mag_stale_samples")
 
 log = logging.getLogger("imuedge.runtime")
 

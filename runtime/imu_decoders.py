@@ -11,7 +11,14 @@ import numpy as np
 
 from imuedge.core.errors import ProtocolError
 from imuedge.core.protocol import can_frames as cf
-from imuedge.core.protocol.mavlink_frames import CORRECTED_IMU_ID, HIGHRES_IMU_ACC_GYRO_FIELDS, SENSOR_IMU_ID, frd_to_flu
+from imuedge.core.protocol.mavlink_frames import (
+    CORRECTED_IMU_ID,
+    HIGHRES_IMU_ACC_GYRO_FIELDS,
+    HIGHRES_IMU_MAG_FIELDS,
+    SENSOR_IMU_ID,
+    UT_PER_GAUSS,
+    frd_to_flu,
+)
 from imuedge.runtime.sample_sequence import DUPLICATE, SampleSequence
 
 _NO_CLOCK = float("nan")
@@ -28,6 +35,7 @@ class ImuSample:
         self.counter = 0
         self.arrival_s = 0.0
         self.clock_s = float("nan")  # the sensor's clock for this sample (s; modulo its rollover on CAN), NaN: none
+        self.mag_uT = np.full(3, np.nan)  # the magnetometer reading taken with this sample (µT, body); NaN: none
 
 
 class DvlMeasurement:
@@ -37,6 +45,7 @@ class DvlMeasurement:
 
 
 def _accept(sample: ImuSample, sequence: SampleSequence, health, counter, clock_s, arrival_s) -> ImuSample | None:
+    sample.mag_uT[:] = np.nan  # none until a decoder attaches the reading that came with this sample
     periods = sequence.place(counter, clock_s, arrival_s)
     if periods <= 0:
         health.fault("duplicate" if periods == DUPLICATE else "out_of_order")
@@ -62,6 +71,8 @@ class CanImuDecoder:
                                        None if j1939 else codec.sample_time_modulo_ms / 1000.0, health)
         self._pending_gyro = None  # counter of a gyro half waiting for its accel half (imuedge), True (J1939)
         self._pending = np.zeros(3)
+        self._pending_mag_uT = np.full(3, np.nan)  # IMU_MAG's reading, attached to the next sample completed
+        self._pending_mag_counter = -1
         # a value within one bit of the DBC's range limit is the sensor (or the encoder) clipping
         self._gyro_saturation = codec.gyro_limit_rad_s - codec.gyro_step_rad_s
         self._accel_saturation = codec.accel_limit_m_s2 - codec.accel_step_m_s2
@@ -95,6 +106,8 @@ class CanImuDecoder:
             return self._on_accel(signals, arrival_s)
         if kind == cf.DVL:
             return self._on_dvl(signals)
+        if kind == cf.MAG:
+            return self.take_mag(int(signals["counter"]), (signals["mag_x"], signals["mag_y"], signals["mag_z"]))
         if self.protocol != "j1939":
             self.health.fault("unknown_id", detail="J1939 frame while protocol is imuedge")
             return NOTHING
@@ -124,6 +137,10 @@ class CanImuDecoder:
         """A whole sample, both halves paired (here, or by the compiled path): placed in the sequence, and its
         values taken unless one is clipped."""
         result = _accept(self.sample, self.sequence, self.health, counter, clock_s, arrival_s)
+        if self._pending_mag_counter >= 0:
+            if result is not None and self._pending_mag_counter == counter:
+                self.sample.mag_uT[:] = self._pending_mag_uT
+            self._pending_mag_counter = -1  # a reading of another sample (its sample lost) is not this one's
         if result is not None:
             if saturated:
                 self.health.fault("saturated")  # a clipped value is not the motion: the last sample is held instead
@@ -131,6 +148,13 @@ class CanImuDecoder:
             self.sample.gyr_rad_s[:] = gyr_rad_s
             self.sample.acc_m_s2[:] = acc_m_s2
         return result
+
+    def take_mag(self, counter: int, mag_uT) -> None:
+        """IMU_MAG (here, or from the compiled path): held for the sample ``counter``, which comes next."""
+        self.health.event("mag_frames")
+        self._pending_mag_uT[:] = mag_uT
+        self._pending_mag_counter = counter
+        return NOTHING
 
     def _on_dvl(self, s) -> DvlMeasurement:
         return self.take_dvl(bool(s["valid"]), (s["vel_x"], s["vel_y"], s["vel_z"]))
@@ -180,6 +204,7 @@ class MavlinkImuDecoder:
         self.sequence = SampleSequence(period_s, None, None, health)
         self._gyro_range, self._accel_range = gyro_range_rad_s, accel_range_m_s2
         self._values = np.zeros(6)
+        self._mag = np.zeros(3)
 
     def on_message(self, msg, arrival_s: float) -> ImuSample | None:
         self.health.event("frames_in")
@@ -206,4 +231,16 @@ class MavlinkImuDecoder:
                 return result
             self.sample.gyr_rad_s[:] = frd_to_flu(v[:3])
             self.sample.acc_m_s2[:] = frd_to_flu(v[3:])
+            if msg.fields_updated & HIGHRES_IMU_MAG_FIELDS == HIGHRES_IMU_MAG_FIELDS:
+                self._take_mag(msg)
         return result
+
+    def _take_mag(self, msg) -> None:
+        """HIGHRES_IMU's magnetometer (gauss, FRD) where fields_updated marks all three axes new."""
+        m = self._mag
+        m[:] = (msg.xmag, msg.ymag, msg.zmag)
+        if not np.all(np.isfinite(m)):
+            self.health.fault("non_finite", detail=f"HIGHRES_IMU magnetometer at {msg.time_usec} us")
+            return
+        self.health.event("mag_frames")
+        self.sample.mag_uT[:] = frd_to_flu(m) * UT_PER_GAUSS

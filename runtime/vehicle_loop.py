@@ -25,8 +25,10 @@ from time import perf_counter_ns
 from typing import Any
 
 from imuedge.core.attitude_filter import VQF_FILTERS
+from imuedge.core.errors import ConfigError
 from imuedge.core.model_directory import open_model_directory
 from imuedge.core.proc_status import proc_status_mb
+from imuedge.runtime.attitude_stage_support import source_magnetometer_problem
 from imuedge.runtime.estimator import Estimator
 from imuedge.runtime.health import Health
 from imuedge.runtime.imu_decoders import ImuSample
@@ -68,6 +70,8 @@ class VehicleLoop:
         log.info("golden vectors: %s compute what PyTorch computed (%d frames)", ", ".join(r["file"] for r in checked),
                  checked[0]["frames"] if checked else 0)
         _warn_if_not_the_shipped_pipeline(self.directory.manifest, cfg.estimator.attitude)
+        if cfg.estimator.attitude.filter == "vqf9d" and source_magnetometer_problem(cfg.source):
+            raise ConfigError(f"estimator.attitude.filter vqf9d: {source_magnetometer_problem(cfg.source)}")
         self.period_s = 1.0 / self.directory.sample_rate_hz
         self.health = Health()
         self.earlier_run = set_aside_earlier_run(cfg.log)  # before any log is opened: never over an earlier run's

@@ -117,10 +117,10 @@ def start_node(args: list[str], link: Path | None = None) -> subprocess.Popen:
 
 
 def wired(recording, transport: str):
-    from imuedge.firmware_sim.stream import wire_values
+    from imuedge.firmware_sim.stream import wire_mag_uT, wire_values
 
     gyr, acc = wire_values(recording, transport)
-    return dataclasses.replace(recording, gyr_rad_s=gyr, acc_m_s2=acc)
+    return dataclasses.replace(recording, gyr_rad_s=gyr, acc_m_s2=acc, mag_uT=wire_mag_uT(recording, transport))
 
 
 def offline_rates(model_dir: Path, recording) -> np.ndarray:

@@ -176,11 +176,13 @@ def _vqf_available() -> bool:
     return True
 
 
-@pytest.mark.parametrize("attitude_filter", ["mahony", pytest.param("vqf", marks=pytest.mark.skipif(
-    not _vqf_available(), reason="the vqf package is not installed (workstation extra)"))])
+@pytest.mark.parametrize("attitude_filter", ["mahony", *[pytest.param(name, marks=pytest.mark.skipif(
+    not _vqf_available(), reason="the vqf package is not installed (workstation extra)")) for name in ("vqf", "vqf9d")]])
 def test_runtime_fused_attitude_equals_offline_fused_attitude(tmp_path, attitude_filter):
     """The attitude stage fed by the model's rates: the runtime's attitude frames equal the offline stage
-    (``core.attitude_filter.fused_attitude``, as ``imuedge eval`` runs it) on the same wire-quantised inputs."""
+    (``core.attitude_filter.fused_attitude``, as ``imuedge eval`` runs it, through the ``vqf`` package) on the same
+    wire-quantised inputs — the magnetometer too, at its own rate, for VQF 9D (the runtime's VQF: the native
+    library's where it is built)."""
     import can
 
     from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
@@ -200,7 +202,7 @@ def test_runtime_fused_attitude_equals_offline_fused_attitude(tmp_path, attitude
     wire = wired(recording, "can")
     window_s = loop.loop.estimator.coefficients.rest_window_s
     q0 = level_from_accelerometer(check_rest(wire, window_s).acc_mean_m_s2)
-    offline = fused_attitude(cfg, offline_rates(SHIPPED_AUV_MODEL, wire), wire.acc_m_s2, 1.0 / wire.rate_hz, q0)
+    offline = fused_attitude(cfg, offline_rates(SHIPPED_AUV_MODEL, wire), wire.acc_m_s2, 1.0 / wire.rate_hz, q0, wire.mag_uT)
     assert not np.any(out.extras["fallback"])
     angle = quat_angle_rad(quat_multiply(quat_conjugate(offline), out.extras["quat_out"]))
     print(f"{attitude_filter}: runtime vs offline fused attitude max {np.max(angle):.2e} rad over {len(angle)} samples")

@@ -8,6 +8,10 @@ pairs the halves and reveals lost samples; IMU_ACCEL also carries the sensor clo
 wider than a racing quadrotor's range. Values beyond the range are sent at the limit (as a real
 sensor saturates); the runtime counts a value at the limit as saturated.
 
+The magnetometer travels as IMU_MAG (0.02 µT over ±2621 µT: Earth's field is 25–65 µT) at its own rate, before
+the IMU sample it was taken at. J1939 has no magnetometer PGN (J1939-71 defines angular rate and acceleration
+only): a J1939 source carries none, and the 9D attitude stage is refused with it.
+
 Also SAE J1939 ARI (PGN 61482) and ACCS (PGN 61485) from an off-the-shelf IMU, any source address.
 """
 
@@ -27,7 +31,7 @@ from imuedge.core.protocol.signal_packer import SignalPacker
 DBC_PATH = Path(__file__).with_name("imuedge.dbc")
 
 # Decoded frame kinds (small ints: compared on every frame)
-GYRO, ACCEL, DVL, J1939_RATE, J1939_ACCEL, OUTPUT = range(6)
+GYRO, ACCEL, DVL, J1939_RATE, J1939_ACCEL, OUTPUT, MAG = range(7)
 J1939_FIRST_INVALID_RAW = 0xFB00  # SAE J1939-71: 0xFB00… reserved, 0xFE00… error, 0xFF00… not available
 _MAX_REMEMBERED_IDS = 4096  # extended ids whose PGN has been looked up (bounded: a noisy bus must not grow it)
 
@@ -77,7 +81,7 @@ class CanCodec:
     def __init__(self, dbc_path: str | Path = DBC_PATH):
         self.db = load_database(str(dbc_path))
         m = self.db.get_message_by_name
-        self.gyro, self.accel, self.dvl = m("IMU_GYRO"), m("IMU_ACCEL"), m("DVL_VELOCITY")
+        self.gyro, self.accel, self.dvl, self.mag = m("IMU_GYRO"), m("IMU_ACCEL"), m("DVL_VELOCITY"), m("IMU_MAG")
         self.rate, self.attitude, self.position, self.health = (
             m("IMUEDGE_RATE"), m("IMUEDGE_ATTITUDE"), m("IMUEDGE_POSITION"), m("IMUEDGE_HEALTH"))
         self.ari, self.accs = m("J1939_ARI"), m("J1939_ACCS")
@@ -91,6 +95,7 @@ class CanCodec:
         self.gyro_step_rad_s, self.accel_step_m_s2 = signal_step(self.gyro, "gyr_x"), signal_step(self.accel, "acc_x")
         self.dvl_velocity_range_m_s, self.dvl_altitude_range_m = signal_range(self.dvl, "vel_x"), signal_range(self.dvl, "altitude")
         self.position_range_m = signal_range(self.position, "pos_e")
+        self.mag_range_uT = signal_range(self.mag, "mag_x")
         self.quat_range = signal_range(self.attitude, "q_w")
         self.j1939_rate_range_deg_s = signal_range(self.ari, "roll_rate")
         self.j1939_accel_range_m_s2 = signal_range(self.accs, "vertical_acc")
@@ -99,7 +104,8 @@ class CanCodec:
         self.pgn_ari, self.pgn_accs = j1939_pgn(self.ari.frame_id), j1939_pgn(self.accs.frame_id)
         mode = self.health.get_signal_by_name("mode")
         self.health_modes = {str(name): int(code) for code, name in mode.choices.items()}
-        self._kind_by_id = {self.gyro.frame_id: GYRO, self.accel.frame_id: ACCEL, self.dvl.frame_id: DVL}
+        self._kind_by_id = {self.gyro.frame_id: GYRO, self.accel.frame_id: ACCEL, self.dvl.frame_id: DVL,
+                            self.mag.frame_id: MAG}
         self._output_ids = {x.frame_id for x in (self.rate, self.attitude, self.position, self.health)}
         self._kind_by_extended_id: dict[int, int | None] = {}
         # the per-frame path packs and unpacks with integer shifts (signal_packer.py; equal to cantools' bytes)
@@ -107,7 +113,7 @@ class CanCodec:
         self._pack_attitude = SignalPacker(self.attitude, ("q_w", "q_x", "q_y", "q_z"))
         self._pack_position = SignalPacker(self.position, ("counter", "pos_e", "pos_n", "pos_u"))
         self._unpack = {GYRO: SignalPacker(self.gyro), ACCEL: SignalPacker(self.accel), DVL: SignalPacker(self.dvl),
-                        J1939_RATE: SignalPacker(self.ari), J1939_ACCEL: SignalPacker(self.accs)}
+                        MAG: SignalPacker(self.mag), J1939_RATE: SignalPacker(self.ari), J1939_ACCEL: SignalPacker(self.accs)}
 
     @staticmethod
     def _symmetric_limit(message, signal: str) -> float:
@@ -139,6 +145,12 @@ class CanCodec:
         data = self.dvl.encode({"counter": counter % self.counter_modulo, "valid": int(valid), "vel_x": v[0], "vel_y": v[1],
                                 "vel_z": v[2], "altitude": alt})
         return can.Message(arbitration_id=self.dvl.frame_id, data=data, is_extended_id=False)
+
+    def encode_mag(self, counter: int, mag_uT) -> can.Message:
+        """A magnetometer reading (µT, body), clipped to the frame's range, for the IMU sample ``counter``."""
+        m = np.clip(mag_uT, *self.mag_range_uT)
+        data = self.mag.encode({"counter": counter % self.counter_modulo, "mag_x": m[0], "mag_y": m[1], "mag_z": m[2]})
+        return can.Message(arbitration_id=self.mag.frame_id, data=data, is_extended_id=False)
 
     def encode_j1939(self, gyr_deg_s: dict[str, float], acc_m_s2: dict[str, float], source_address: int = 0x80
                      ) -> tuple[can.Message, can.Message]:

@@ -15,6 +15,8 @@ import numpy as np
 from imuedge.core.rotations import quat_multiply
 
 HIGHRES_IMU_ACC_GYRO_FIELDS = 0x3F  # fields_updated bits: x/y/z acc, x/y/z gyro
+HIGHRES_IMU_MAG_FIELDS = 0x1C0  # fields_updated bits: x/y/z mag (HIGHRES_IMU_UPDATED_XMAG … ZMAG)
+UT_PER_GAUSS = 100.0  # HIGHRES_IMU's magnetometer is in gauss
 SENSOR_IMU_ID = 0  # HIGHRES_IMU.id of the IMU the runtime reads by default (source.mavlink.imu_id)
 CORRECTED_IMU_ID = 1  # HIGHRES_IMU.id of the corrected rate the runtime sends
 _S = math.sqrt(0.5)
@@ -47,9 +49,15 @@ def new_mavlink(file, system_id: int, component_id: int):
 
 
 def send_imu(mav, time_usec: int, gyr_flu_rad_s, acc_flu_m_s2, fields_updated: int = HIGHRES_IMU_ACC_GYRO_FIELDS,
-             imu_id: int = SENSOR_IMU_ID) -> None:
+             imu_id: int = SENSOR_IMU_ID, mag_flu_uT=None) -> None:
+    """One HIGHRES_IMU; ``mag_flu_uT`` (µT, FLU) where the magnetometer has a new reading: sent in gauss, its
+    ``fields_updated`` bits set."""
     g, a = frd_to_flu(gyr_flu_rad_s), frd_to_flu(acc_flu_m_s2)
-    mav.highres_imu_send(int(time_usec), a[0], a[1], a[2], g[0], g[1], g[2], 0, 0, 0, 0, 0, 0, 0,
+    m = (0.0, 0.0, 0.0)
+    if mag_flu_uT is not None and np.all(np.isfinite(mag_flu_uT)):
+        m = frd_to_flu(mag_flu_uT) / UT_PER_GAUSS
+        fields_updated |= HIGHRES_IMU_MAG_FIELDS
+    mav.highres_imu_send(int(time_usec), a[0], a[1], a[2], g[0], g[1], g[2], m[0], m[1], m[2], 0, 0, 0, 0,
                          fields_updated, id=imu_id)
 
 

@@ -20,8 +20,9 @@ from imuedge.runtime.links.can_link import KNOWN_FAILURES, CanLink
 from imuedge.runtime.native import can_sample_path as native
 from imuedge.runtime.runtime_config import CanSourceConfig
 
-_NEED_BYTES, _SAMPLE, _DVL, _FAULT, _LINE, _MALFORMED, _IGNORED_OUTPUT = (
-    native.NEED_BYTES, native.SAMPLE, native.DVL, native.FAULT, native.LINE, native.MALFORMED, native.IGNORED_OUTPUT)
+_NEED_BYTES, _SAMPLE, _DVL, _FAULT, _LINE, _MALFORMED, _IGNORED_OUTPUT, _MAG = (
+    native.NEED_BYTES, native.SAMPLE, native.DVL, native.FAULT, native.LINE, native.MALFORMED, native.IGNORED_OUTPUT,
+    native.MAG)
 
 
 class NativeSlcanLink(CanLink):
@@ -32,7 +33,7 @@ class NativeSlcanLink(CanLink):
         self._event = self.path.event
         self._next_event = self.path.next_event
         codec = self.codec
-        self._decoded = {m.frame_id: (m.name, m.length) for m in (codec.gyro, codec.accel, codec.dvl)}
+        self._decoded = {m.frame_id: (m.name, m.length) for m in (codec.gyro, codec.accel, codec.dvl, codec.mag)}
 
     # --- receive ------------------------------------------------------------------------------------------
     def _open(self) -> None:
@@ -111,6 +112,8 @@ class NativeSlcanLink(CanLink):
                                             self.path.gyr_rad_s, self.path.acc_m_s2)
         if item == _DVL:
             return self.decoder.take_dvl(bool(event.valid), self.path.gyr_rad_s)
+        if item == _MAG:
+            return self.decoder.take_mag(event.counter, self.path.gyr_rad_s)
         if item == _IGNORED_OUTPUT:
             self.health.event("ignored_output_frames")
             return None

@@ -11,8 +11,9 @@ from imuedge.core.protocol.can_frames import CanCodec
 from imuedge.core.protocol.signal_packer import SignalPacker
 
 # sample_path.c's events and faults
-NEED_BYTES, SAMPLE, DVL, FAULT, LINE, MALFORMED, IGNORED_OUTPUT = range(7)
+NEED_BYTES, SAMPLE, DVL, FAULT, LINE, MALFORMED, IGNORED_OUTPUT, MAG = range(8)
 UNKNOWN_ID, BAD_DLC, MISSING_ACCEL, MISSING_GYRO = 1, 2, 3, 4
+MAG_PACKER_SLOT = 6  # P_MAG in sample_path.c: after the three decoded and the three encoded
 # sample_path.c's packer slots, in its order
 _DECODED = ("gyro", "accel", "dvl")
 
@@ -45,6 +46,7 @@ class CanSamplePath:
         frame_ids = [m.frame_id for m in messages] + [codec.rate.frame_id, codec.attitude.frame_id, codec.position.frame_id]
         for slot, (packer, frame_id) in enumerate(zip(packers, frame_ids)):
             self._set_packer(slot, frame_id, packer)
+        self._set_packer(MAG_PACKER_SLOT, codec.mag.frame_id, SignalPacker(codec.mag))
         output_ids = [codec.rate.frame_id, codec.attitude.frame_id, codec.position.frame_id, codec.health.frame_id]
         lib.ie_set_limits(self.handle, _int32s(output_ids), codec.counter_modulo, gyro_saturation_rad_s,
                           accel_saturation_m_s2, codec.gyro_limit_rad_s, *codec.quat_range, *codec.position_range_m)

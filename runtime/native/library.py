@@ -25,7 +25,7 @@ from imuedge.core.errors import ImuedgeError
 
 SOURCE = Path(__file__).with_name("sample_path.c")
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
-ABI_VERSION = 2  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+ABI_VERSION = 3  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")

@@ -18,7 +18,7 @@
 #include <unistd.h>
 
 #define IE_API __attribute__((visibility("default")))
-#define IE_ABI_VERSION 2
+#define IE_ABI_VERSION 3
 
 #define RX_BYTES 8192
 #define READ_BYTES 4096     /* one read takes all a 500-Hz loop finds waiting (fast_slcan.READ_BYTES) */
@@ -26,13 +26,14 @@
 #define MAX_FIELDS 8
 
 /* events: what ie_rx_next returns */
-enum { IE_NEED_BYTES = 0, IE_SAMPLE = 1, IE_DVL = 2, IE_FAULT = 3, IE_LINE = 4, IE_MALFORMED = 5, IE_IGNORED_OUTPUT = 6 };
+enum { IE_NEED_BYTES = 0, IE_SAMPLE = 1, IE_DVL = 2, IE_FAULT = 3, IE_LINE = 4, IE_MALFORMED = 5, IE_IGNORED_OUTPUT = 6,
+       IE_MAG = 7 };
 /* faults an IE_FAULT event carries (the Python side names them as runtime/health.py does) */
 enum { IE_UNKNOWN_ID = 1, IE_BAD_DLC = 2, IE_MISSING_ACCEL = 3, IE_MISSING_GYRO = 4 };
 /* frame kinds by standard id */
-enum { KIND_NONE = 0, KIND_GYRO, KIND_ACCEL, KIND_DVL, KIND_OUTPUT };
-/* signal packers: the decoded three and the encoded three */
-enum { P_GYRO = 0, P_ACCEL, P_DVL, P_RATE, P_ATTITUDE, P_POSITION, N_PACKERS };
+enum { KIND_NONE = 0, KIND_GYRO, KIND_ACCEL, KIND_DVL, KIND_OUTPUT, KIND_MAG };
+/* signal packers: the decoded ones and the encoded three */
+enum { P_GYRO = 0, P_ACCEL, P_DVL, P_RATE, P_ATTITUDE, P_POSITION, P_MAG, N_PACKERS };
 
 typedef struct {
     int32_t start, length, is_signed;
@@ -52,7 +53,7 @@ typedef struct {
     int32_t valid;          /* IE_DVL */
     int32_t line_length;    /* IE_LINE, IE_MALFORMED: the line is in ie_rx.line */
     double clock_s;         /* IE_SAMPLE: the sensor clock */
-    double gyr_rad_s[3], acc_m_s2[3];  /* IE_SAMPLE; IE_DVL: velocity in gyr_rad_s */
+    double gyr_rad_s[3], acc_m_s2[3];  /* IE_SAMPLE; IE_DVL: velocity in gyr_rad_s; IE_MAG: the reading (µT) */
 } ie_event;
 
 typedef struct {
@@ -219,6 +220,7 @@ static int kind_of(const ie_path *p, int32_t frame_id) {
     if (frame_id == p->packers[P_GYRO].frame_id) return KIND_GYRO;
     if (frame_id == p->packers[P_ACCEL].frame_id) return KIND_ACCEL;
     if (frame_id == p->packers[P_DVL].frame_id) return KIND_DVL;
+    if (frame_id == p->packers[P_MAG].frame_id) return KIND_MAG;
     return KIND_NONE;
 }
 
@@ -236,7 +238,8 @@ static int on_frame(ie_path *p, int32_t frame_id, const uint8_t *data, int n_byt
     int kind = kind_of(p, frame_id);
     if (kind == KIND_NONE) return fault(e, IE_UNKNOWN_ID);
     if (kind == KIND_OUTPUT) return IE_IGNORED_OUTPUT;
-    const ie_packer *k = &p->packers[kind == KIND_GYRO ? P_GYRO : kind == KIND_ACCEL ? P_ACCEL : P_DVL];
+    const ie_packer *k = &p->packers[kind == KIND_GYRO ? P_GYRO : kind == KIND_ACCEL ? P_ACCEL
+                                     : kind == KIND_MAG ? P_MAG : P_DVL];
     if (n_bytes != k->n_bytes) return fault(e, IE_BAD_DLC);
     double s[MAX_FIELDS];
     unpack(k, data, s);
@@ -246,6 +249,11 @@ static int on_frame(ie_path *p, int32_t frame_id, const uint8_t *data, int n_byt
         p->pending_counter = (int32_t)s[0];
         memcpy(p->pending_gyr, s + 1, sizeof p->pending_gyr);
         return missing ? fault(e, IE_MISSING_ACCEL) : IE_NEED_BYTES;
+    }
+    if (kind == KIND_MAG) {  /* counter, mag_x, mag_y, mag_z */
+        e->counter = (int32_t)s[0];
+        memcpy(e->gyr_rad_s, s + 1, 3 * sizeof(double));
+        return IE_MAG;
     }
     if (kind == KIND_DVL) {  /* counter, valid, vel_x, vel_y, vel_z, altitude */
         e->valid = s[1] != 0.0;

@@ -58,11 +58,11 @@ def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_
         )
     estimates["mahony"] = fused_from_reference(recording, recording.gyr_rad_s, MAHONY)
     estimates["vqf_6d"] = start_from_reference(vqf_6d(recording, k0), recording.n_samples, k0)
-    if recording.mag_uT is not None and np.all(np.isfinite(recording.mag_uT[k0:])):
+    if recording.mag_uT is not None and np.isfinite(recording.mag_uT[k0:]).all(axis=1).any():
         estimates["vqf_9d"] = start_from_reference(vqf_9d(recording, k0), recording.n_samples, k0)
     else:  # never a silent 6D in a 9D row
         estimates["vqf_9d"] = None
-        notes["vqf_9d"] = "n/a (no magnetometer)" if recording.mag_uT is None else "n/a (non-finite magnetometer samples)"
+        notes["vqf_9d"] = "n/a (no magnetometer)" if recording.mag_uT is None else "n/a (no magnetometer reading)"
     return estimates, notes
 
 
