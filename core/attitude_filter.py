@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Optional
 
 import numpy as np
 
@@ -45,10 +45,24 @@ class AttitudeConfig:
     # vqf9d: the site's declination (magnetic north east of true north, a world magnetic model's value): VQF's 9D
     # heading is magnetic; the stage's output is true
     magnetic_declination_deg: float = 0.0
+    # vqf9d: the magnetometer's rate (None: one reading per IMU sample); VQF's magnetometer time constants run on it
+    mag_rate_hz: Optional[float] = None
+    # vqf9d: the site's field (a world magnetic model's intensity and inclination, positive down; the unit of the
+    # readings): VQF's disturbance detection starts from it; None: VQF learns it, which takes turns of ≥ 20 °/s
+    mag_reference_uT: Optional[float] = None
+    mag_reference_inclination_deg: Optional[float] = None
 
     def __post_init__(self):
         if not self.mahony_kp_per_s >= 0 or not self.mahony_ki_per_s2 >= 0:
             raise ConfigError(f"mahony gains: kp {self.mahony_kp_per_s!r}, ki {self.mahony_ki_per_s2!r}; expected ≥ 0")
+        if (self.mag_reference_uT is None) != (self.mag_reference_inclination_deg is None):
+            raise ConfigError("mag_reference_uT and mag_reference_inclination_deg: both or neither (the site's field)")
+        if self.mag_reference_uT is not None and not (0.0 < self.mag_reference_uT < 1e4
+                                                      and -90.0 <= self.mag_reference_inclination_deg <= 90.0):
+            raise ConfigError(f"mag_reference: {self.mag_reference_uT!r} µT at {self.mag_reference_inclination_deg!r}°; "
+                              "expected a positive intensity and an inclination from −90 to 90")
+        if self.mag_rate_hz is not None and not 0.01 <= self.mag_rate_hz <= 10_000:
+            raise ConfigError(f"mag_rate_hz: {self.mag_rate_hz!r}, expected 0.01–10000 Hz or null (the IMU's rate)")
         if not -180.0 <= self.magnetic_declination_deg <= 180.0:
             raise ConfigError(f"magnetic_declination_deg: {self.magnetic_declination_deg!r}, expected −180 to 180 (east positive)")
 
@@ -74,19 +88,39 @@ class MahonyAttitude:
         q[:] = f.update(gx, gy, gz, ax, ay, az, dt_s)
 
 
+@dataclass(frozen=True)
+class VqfSettings:
+    """What a VQF backend is made with: sample times (s), the switches, the site's field (norm, dip rad) or None."""
+
+    sample_time_s: float
+    mag_sample_time_s: float
+    bias_estimation: bool
+    mag_dist_rejection: bool
+    mag_reference: tuple[float, float] | None
+
+    @classmethod
+    def of(cls, cfg: AttitudeConfig, sample_time_s: float) -> VqfSettings:
+        reference = (None if cfg.mag_reference_uT is None
+                     else (float(cfg.mag_reference_uT), math.radians(cfg.mag_reference_inclination_deg)))
+        mag_ts = sample_time_s if cfg.mag_rate_hz is None else 1.0 / cfg.mag_rate_hz
+        return cls(sample_time_s, mag_ts, cfg.vqf_bias_estimation, cfg.vqf_mag_dist_rejection, reference)
+
+
 class PackageVqf:
     """VQF through the ``vqf`` package: the workstation's and the reference of the vehicle's compiled copy. Its
     buffers (``gyr``, ``acc``, ``mag``, ``quat``) are filled and read in place: no allocation per sample."""
 
-    def __init__(self, sample_time_s: float, bias_estimation: bool, mag_dist_rejection: bool):
+    def __init__(self, settings: VqfSettings):
         try:
             from vqf import VQF
         except ImportError:
             raise ConfigError("estimator.attitude.filter: VQF needs the runtime's native library (imuedge "
                               "build-native; the vehicle bundle carries it) or the `vqf` package (pip install vqf), "
                               "or use 'mahony', which needs nothing") from None
-        self._vqf = VQF(sample_time_s, motionBiasEstEnabled=bias_estimation, restBiasEstEnabled=bias_estimation,
-                        magDistRejectionEnabled=mag_dist_rejection)
+        self._vqf = VQF(settings.sample_time_s, -1.0, settings.mag_sample_time_s,
+                        motionBiasEstEnabled=settings.bias_estimation, restBiasEstEnabled=settings.bias_estimation,
+                        magDistRejectionEnabled=settings.mag_dist_rejection)
+        self._mag_reference = settings.mag_reference
         self.gyr, self.acc, self.mag, self.quat = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(4)
 
     def reset(self, q0) -> None:
@@ -97,6 +131,8 @@ class PackageVqf:
             state = self._vqf.state
             state["gyrQuat"] = np.asarray(q0, float)
             self._vqf.state = state
+        if self._mag_reference is not None:
+            self._vqf.setMagRef(*self._mag_reference)
 
     def step(self, nine_d: bool) -> bool:
         """One sample from the buffers (the magnetometer where finite); ``quat`` ← the 6D or 9D attitude. True where
@@ -119,6 +155,7 @@ class VqfAttitude:
     def __init__(self, cfg: AttitudeConfig, backend):
         self._backend = backend
         self.nine_d = cfg.filter == "vqf9d"
+        self._detects_disturbance = self.nine_d and cfg.vqf_mag_dist_rejection  # VQF detects only where it rejects
         half = math.radians(cfg.magnetic_declination_deg) / 2.0 if self.nine_d else 0.0
         self._turn_c, self._turn_s = math.cos(half), math.sin(half)  # true ← magnetic: about z by −declination
         self.mag_disturbed = False
@@ -136,7 +173,7 @@ class VqfAttitude:
         g[0], g[1], g[2] = gx, gy, gz
         a[0], a[1], a[2] = ax, ay, az
         m[0], m[1], m[2] = mx, my, mz
-        self.mag_disturbed = b.step(self.nine_d)
+        self.mag_disturbed = b.step(self.nine_d) and self._detects_disturbance
         quat = b.quat
         q[0], q[1], q[2], q[3] = quat[0], quat[1], quat[2], quat[3]
         if self._turn_s != 0.0:
@@ -151,12 +188,11 @@ def _turn_about_z(q: list[float], c: float, s: float) -> list[float]:
 
 
 def make_attitude_filter(cfg: AttitudeConfig, sample_time_s: float, vqf_backend=None):
-    """``vqf_backend(sample_time_s, bias_estimation, mag_dist_rejection)``: VQF's backend (default the package)."""
+    """``vqf_backend(VqfSettings)``: VQF's backend (default the package)."""
     if cfg.filter == "mahony":
         return MahonyAttitude(cfg)
     if cfg.filter in VQF_FILTERS:
-        backend = (vqf_backend or PackageVqf)(sample_time_s, cfg.vqf_bias_estimation, cfg.vqf_mag_dist_rejection)
-        return VqfAttitude(cfg, backend)
+        return VqfAttitude(cfg, (vqf_backend or PackageVqf)(VqfSettings.of(cfg, sample_time_s)))
     return IntegrateAttitude()
 
 

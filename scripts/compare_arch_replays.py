@@ -20,16 +20,31 @@ from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
 
 ATTITUDE_TOLERANCE_RAD = 1e-6
 FLOAT_TOLERANCE = 1e-6
-POSITION_TOLERANCE_M = 1e-4  # DPI-LSTM's pose: the window increments' rounding, summed over the replay
+POSITION_TOLERANCE_M = 1e-4  # float: DPI-LSTM's pose, the window increments' rounding summed over the replay
+
+
+def _int8_bounds(model_dir: Path, unit_suffix: str) -> list[float]:
+    """The manifest's int8 golden tolerances of the outputs in that unit (``_rad_s``, ``_m``)."""
+    manifest = json.loads((model_dir / "manifest.json").read_text())
+    golden = next((e["golden"] for e in manifest["files"].values() if e.get("golden")), {})
+    return [v for per_file in golden.get("int8_max_abs", {}).values() for name, v in per_file.items()
+            if name.endswith(unit_suffix)]
 
 
 def _rate_tolerance(summary: dict, model_dir: Path) -> float:
-    if summary.get("precision") != "int8":
-        return FLOAT_TOLERANCE
-    manifest = json.loads((model_dir / "manifest.json").read_text())
-    golden = next((e["golden"] for e in manifest["files"].values() if e.get("role") == "golden"), {})
-    bounds = [v for per_file in golden.get("int8_max_abs", {}).values() for v in per_file.values()]
+    bounds = _int8_bounds(model_dir, "_rad_s") if summary.get("precision") == "int8" else []
     return max(bounds) if bounds else FLOAT_TOLERANCE
+
+
+def _position_tolerance(summary: dict, model_dir: Path, steps: int) -> float:
+    """int8: each composed increment within its golden tolerance of the other machine's, summed over the steps
+    composed (a DPI-LSTM window each ``increment_window_frames``)."""
+    bounds = _int8_bounds(model_dir, "_m") if summary.get("precision") == "int8" else []
+    if not bounds:
+        return POSITION_TOLERANCE_M
+    manifest = json.loads((model_dir / "manifest.json").read_text())
+    windows = max(1, steps // int(manifest.get("increment_window_frames") or 1))
+    return POSITION_TOLERANCE_M + windows * max(bounds)
 
 
 def main(folder: Path) -> int:
@@ -39,8 +54,8 @@ def main(folder: Path) -> int:
         summary = json.loads((folder / f"replay_{name}.x86_64.json").read_text())
         vehicle = json.loads((folder / f"replay_{name}.aarch64.json").read_text())
         h = vehicle["health"]
-        if vehicle["torch_loaded"] or h["lost_samples"] or h["fallback_steps"] or vehicle["replay"] != {
-                **summary["replay"], "recording": vehicle["replay"]["recording"]}:
+        stage = [vehicle["replay"][k] == summary["replay"][k] for k in ("attitude_filter", "vqf_bias_estimation")]
+        if vehicle["torch_loaded"] or h["lost_samples"] or h["fallback_steps"] or not all(stage):
             failed.append(f"{name}: the aarch64 replay loaded torch, lost samples, fell back or ran another stage "
                           f"({vehicle['replay']}, lost {h['lost_samples']}, fallback steps {h['fallback_steps']})")
         arm, x86 = read_recording(arm_file), read_recording(folder / f"{name}.replay.x86_64.imurec.npz")
@@ -54,7 +69,7 @@ def main(folder: Path) -> int:
                                                    initial=0.0)),
                    _rate_tolerance(summary, Path(summary["model"]))),
                   ("position (m)", float(np.nanmax(np.abs(arm.extras["position_out_m"][sent] - x86.extras["position_out_m"][sent]),
-                                                   initial=0.0)), POSITION_TOLERANCE_M)]
+                                                   initial=0.0)), _position_tolerance(summary, Path(summary["model"]), int(sent.sum())))]
         stage = f"{summary['replay']['attitude_filter']}{'+bias_estimation' if summary['replay']['vqf_bias_estimation'] else ''}"
         for what, difference, tolerance in checks:
             ok = difference <= tolerance

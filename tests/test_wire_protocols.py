@@ -111,3 +111,79 @@ def test_every_sensor_time_wraps_into_the_sample_time_field_the_rollover_band_in
         decoded_ms = codec.accel.decode(accel.data)["sample_time"]
         expected_ms = (round(t_s * 1000.0 / 0.25) * 0.25) % 1024.0
         assert decoded_ms == pytest.approx(expected_ms, abs=1e-9), (t_s, decoded_ms)
+
+
+def test_the_magnetometer_frame_resolves_earths_field_and_travels_with_its_sample(codec):
+    """IMU_MAG: 0.02 µT steps over ±2621 µT (Earth's field is 25–65 µT, a magnet beside the sensor a few mT);
+    the decoder attaches it to the sample of its counter (the next one completed), and to no other."""
+    from imuedge.core.protocol.can_frames import MAG
+    from imuedge.runtime.health import Health
+    from imuedge.runtime.imu_decoders import CanImuDecoder
+
+    step = codec.mag.get_signal_by_name("mag_x").scale
+    assert step <= 0.05 and codec.mag_range_uT[1] >= 1000 and codec.mag.length == 8
+    reading = np.array([21.37, -4.11, -44.05])
+    decoded = codec.decode(MAG, codec.encode_mag(19, reading))
+    assert decoded["counter"] == 19 % 16
+    np.testing.assert_allclose([decoded["mag_x"], decoded["mag_y"], decoded["mag_z"]], reading, atol=step / 2 + 1e-12)
+
+    health = Health()
+    decoder = CanImuDecoder(codec, 0.01, health)
+    completed = []
+    for k in range(4):
+        frames = list(codec.encode_imu(k, np.zeros(3), [0.0, 0.0, 9.81], 0.01 * k))
+        if k in (1, 3):
+            frames.insert(0, codec.encode_mag(k, reading + k))
+        if k == 2:
+            frames.insert(0, codec.encode_mag(7, reading))  # a reading of another sample: not this one's
+        for frame in frames:
+            sample = decoder.on_frame(frame, 0.01 * k)
+        completed.append(sample.mag_uT.copy())
+    assert np.isnan(completed[0]).all() and np.isnan(completed[2]).all()
+    np.testing.assert_allclose(completed[1], reading + 1, atol=step / 2 + 1e-9)
+    np.testing.assert_allclose(completed[3], reading + 3, atol=step / 2 + 1e-9)
+    assert health.counts["mag_frames"] == 3 and health.counts["unknown_id"] == 0
+
+
+def test_highres_imu_carries_the_magnetometer_in_gauss_frd_with_its_fields_updated_bits():
+    from imuedge.core.protocol.mavlink_frames import HIGHRES_IMU_MAG_FIELDS, new_mavlink, send_imu
+    from imuedge.runtime.health import Health
+    from imuedge.runtime.imu_decoders import MavlinkImuDecoder
+
+    class Wire:
+        def __init__(self):
+            self.data = b""
+
+        def write(self, data):
+            self.data += data
+
+    wire = Wire()
+    mav = new_mavlink(wire, 1, 1)
+    reading_flu = np.array([18.5, -3.25, -42.0])
+    send_imu(mav, 10_000, np.zeros(3), [0.0, 0.0, 9.81], mag_flu_uT=reading_flu)
+    send_imu(mav, 20_000, np.zeros(3), [0.0, 0.0, 9.81])  # no new magnetometer reading
+    parser = new_mavlink(None, 2, 1)
+    messages = parser.parse_buffer(wire.data)
+    assert messages[0].fields_updated & HIGHRES_IMU_MAG_FIELDS == HIGHRES_IMU_MAG_FIELDS
+    assert messages[0].xmag == pytest.approx(0.185) and messages[0].ymag == pytest.approx(0.0325)  # FRD, gauss
+    assert messages[1].fields_updated & HIGHRES_IMU_MAG_FIELDS == 0
+    health = Health()
+    decoder = MavlinkImuDecoder(0.01, health)
+    first = decoder.on_message(messages[0], 0.0).mag_uT.copy()
+    second = decoder.on_message(messages[1], 0.01).mag_uT.copy()
+    np.testing.assert_allclose(first, reading_flu, rtol=1e-6)
+    assert np.isnan(second).all() and health.counts["mag_frames"] == 1
+
+
+def test_a_nine_d_stage_is_refused_on_a_source_with_no_magnetometer(tmp_path):
+    """J1939 has no magnetometer PGN: vqf9d there would be a silent 6D, so the run refuses to start."""
+    from runtime_harness import SHIPPED_AUV_MODEL, runtime_config
+
+    from imuedge.core.attitude_filter import AttitudeConfig
+    from imuedge.core.errors import ConfigError
+    from imuedge.runtime.vehicle_loop import VehicleLoop
+
+    cfg = runtime_config(SHIPPED_AUV_MODEL, tmp_path, attitude=AttitudeConfig(filter="vqf9d"))
+    cfg.source.can.protocol = "j1939"
+    with pytest.raises(ConfigError, match="vqf9d.*j1939.*no magnetometer PGN"):
+        VehicleLoop(cfg)

@@ -25,7 +25,7 @@ from imuedge.core.errors import ImuedgeError
 
 SOURCE = Path(__file__).with_name("sample_path.c")
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
-ABI_VERSION = 3  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+ABI_VERSION = 4  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")
@@ -131,8 +131,8 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_encode_outputs": ([c_void_p, c_int, *[c_double] * 7, c_int, *[c_double] * 3], c_int),
         "ie_integrate_attitude": ([double_p, c_double, c_double, c_double, c_double], None),
         "ie_preintegrate": ([double_p, double_p, double_p, *[c_double] * 7], None),
-        "ie_vqf_new": ([c_double, c_int, c_int], c_void_p), "ie_vqf_free": ([c_void_p], None),
-        "ie_vqf_reset": ([c_void_p, double_p], None),
+        "ie_vqf_new": ([c_double, c_double, c_int, c_int], c_void_p), "ie_vqf_free": ([c_void_p], None),
+        "ie_vqf_reset": ([c_void_p, double_p], None), "ie_vqf_set_mag_ref": ([c_void_p, c_double, c_double], None),
         "ie_vqf_update": ([c_void_p, double_p, double_p, double_p, c_int, double_p], c_int),
     }
     for name, (argtypes, restype) in signatures.items():

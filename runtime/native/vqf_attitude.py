@@ -14,9 +14,11 @@ Vector = ctypes.c_double * 3
 class NativeVqf:
     """``core.attitude_filter.PackageVqf``'s interface on one C++ VQF object: ctypes buffers, one call a sample."""
 
-    def __init__(self, lib: ctypes.CDLL, sample_time_s: float, bias_estimation: bool, mag_dist_rejection: bool):
+    def __init__(self, lib: ctypes.CDLL, settings):
         self._lib = lib
-        self._handle = lib.ie_vqf_new(float(sample_time_s), int(bias_estimation), int(mag_dist_rejection))
+        self._mag_reference = settings.mag_reference
+        self._handle = lib.ie_vqf_new(float(settings.sample_time_s), float(settings.mag_sample_time_s),
+                                      int(settings.bias_estimation), int(settings.mag_dist_rejection))
         if not self._handle:
             raise ConfigError("estimator.attitude.filter: VQF could not be made in the native library (out of memory)")
         self.gyr, self.acc, self.mag, self.quat = Vector(), Vector(), Vector(), Quaternion(1.0, 0.0, 0.0, 0.0)
@@ -26,10 +28,12 @@ class NativeVqf:
     def reset(self, q0) -> None:
         if q0 is None:
             self._lib.ie_vqf_reset(self._handle, None)
-            return
-        for i in range(4):
-            self._q0[i] = float(q0[i])
-        self._lib.ie_vqf_reset(self._handle, self._q0)
+        else:
+            for i in range(4):
+                self._q0[i] = float(q0[i])
+            self._lib.ie_vqf_reset(self._handle, self._q0)
+        if self._mag_reference is not None:
+            self._lib.ie_vqf_set_mag_ref(self._handle, *self._mag_reference)
 
     def step(self, nine_d: bool) -> bool:
         return bool(self._update(self._handle, self.gyr, self.acc, self.mag, 1 if nine_d else 0, self.quat))
@@ -43,7 +47,7 @@ class NativeVqf:
 def native_vqf_backend(lib: ctypes.CDLL):
     """The ``vqf_backend`` of ``core.attitude_filter.make_attitude_filter`` on ``lib``."""
 
-    def make(sample_time_s: float, bias_estimation: bool, mag_dist_rejection: bool) -> NativeVqf:
-        return NativeVqf(lib, sample_time_s, bias_estimation, mag_dist_rejection)
+    def make(settings) -> NativeVqf:
+        return NativeVqf(lib, settings)
 
     return make

@@ -7,12 +7,19 @@
 
 #define IE_EXPORT extern "C" __attribute__((visibility("default")))
 
-IE_EXPORT void *ie_vqf_new(double sample_time_s, int bias_estimation, int mag_dist_rejection) {
+// mag_sample_time_s: the magnetometer's (its readings may come at a fraction of the gyro's samples)
+IE_EXPORT void *ie_vqf_new(double sample_time_s, double mag_sample_time_s, int bias_estimation, int mag_dist_rejection) {
     VQFParams params;
     params.motionBiasEstEnabled = bias_estimation != 0;
     params.restBiasEstEnabled = bias_estimation != 0;
     params.magDistRejectionEnabled = mag_dist_rejection != 0;
-    return new (std::nothrow) VQF(params, sample_time_s);
+    return new (std::nothrow) VQF(params, sample_time_s, -1.0, mag_sample_time_s);
+}
+
+// The site's field (norm in the magnetometer's unit, dip in rad, positive down): VQF's disturbance detection
+// starts from it instead of learning it, which needs the vehicle to turn at 20 °/s or more.
+IE_EXPORT void ie_vqf_set_mag_ref(void *handle, double norm, double dip_rad) {
+    static_cast<VQF *>(handle)->setMagRef(norm, dip_rad);
 }
 
 IE_EXPORT void ie_vqf_free(void *handle) { delete static_cast<VQF *>(handle); }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
 from imuedge.core.recording import Recording
 
 
@@ -31,13 +32,31 @@ def magnetic_declination_deg(recording: Recording) -> float:
     return float(recording.meta.get("magnetic_declination_deg", 0.0))
 
 
+def magnetometer_rate_hz(recording: Recording) -> float | None:
+    """The rate of the recording's magnetometer readings (rows with a reading), None where it has one per sample."""
+    if recording.mag_uT is None:
+        return None
+    rows = np.flatnonzero(np.isfinite(recording.mag_uT).all(axis=1))
+    if len(rows) < 2 or len(rows) == recording.n_samples:
+        return None
+    return float(1.0 / np.mean(np.diff(recording.t_s[rows])))
+
+
+def nine_d_config(recording: Recording, bias_estimation: bool) -> AttitudeConfig:
+    """The ``vqf9d`` stage as a vehicle at this recording's site would be configured: the declination and the
+    site's field where the recording says them (a simulated one does; a dataset says at most its declination),
+    the magnetometer's own rate."""
+    site = (recording.meta.get("magnetometer") or {}).get("site") or {}
+    return AttitudeConfig(filter="vqf9d", vqf_bias_estimation=bias_estimation,
+                          magnetic_declination_deg=magnetic_declination_deg(recording),
+                          mag_rate_hz=magnetometer_rate_hz(recording),
+                          mag_reference_uT=site.get("intensity_uT"), mag_reference_inclination_deg=site.get("inclination_deg"))
+
+
 def vqf_9d(recording: Recording, k0: int = 0) -> np.ndarray:
     """VQF's 9D orientation (N − k0, 4): the magnetometer observes heading, with VQF's own gyro-bias estimation and
-    magnetic disturbance rejection at their defaults — the runtime's ``vqf9d`` stage with bias estimation on,
-    turned by the recording's declination into its world's north. Started as ``vqf_6d`` from the reference at
-    ``k0``; VQF's heading correction then aligns heading with the magnetic field at once (its fast initial gain)."""
-    from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
-
-    cfg = AttitudeConfig(filter="vqf9d", vqf_bias_estimation=True, magnetic_declination_deg=magnetic_declination_deg(recording))
-    return fused_attitude(cfg, recording.gyr_rad_s[k0:], recording.acc_m_s2[k0:], np.diff(recording.t_s[k0:]),
-                          recording.quat_ref[k0], recording.mag_uT[k0:])
+    magnetic disturbance rejection at their defaults — the runtime's ``vqf9d`` stage with bias estimation on, as
+    ``nine_d_config`` sets it up for the recording. Started as ``vqf_6d`` from the reference at ``k0``; VQF's heading
+    correction then aligns heading with the magnetic field at once (its fast initial gain)."""
+    return fused_attitude(nine_d_config(recording, True), recording.gyr_rad_s[k0:], recording.acc_m_s2[k0:],
+                          np.diff(recording.t_s[k0:]), recording.quat_ref[k0], recording.mag_uT[k0:])
