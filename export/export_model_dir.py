@@ -101,14 +101,15 @@ def _model_of_form(model, checkpoint: CheckpointDescription, form: str):
     return GyroCalibration.from_denoiser(model)
 
 
-def _choose(checkpoint: CheckpointDescription, form: str | None, cv_path: str | Path | None, allow_worse: bool
-            ) -> tuple[str, bool, ShippedPipeline | None, DeployGate]:
+def _choose(checkpoint: CheckpointDescription, form: str | None, cv_path: str | Path | None, allow_worse: bool,
+            magnetometer: bool = True) -> tuple[str, bool, ShippedPipeline | None, DeployGate]:
     """(form, rest-calibrated input, the pipeline record, the gate): by cross-validation where one is given."""
     rest_calibration = checkpoint.inputs.rest_calibration
     if cv_path is not None:
         if checkpoint.kind not in GYRO_KINDS:
             raise ModelError("--cv chooses among gyro pipelines; a DPI-LSTM checkpoint is judged on its test split")
-        _, shipped, pipeline, gate = choose_pipeline(read_cv(cv_path), str(cv_path), checkpoint.kind.value, form, allow_worse)
+        _, shipped, pipeline, gate = choose_pipeline(read_cv(cv_path), str(cv_path), checkpoint.kind.value, form, allow_worse,
+                                                     magnetometer)
         rest = rest_calibration if shipped.rest_calibration is None else shipped.rest_calibration
         return shipped.form, rest, pipeline, gate
     form = form or "model"
@@ -124,15 +125,17 @@ def _choose(checkpoint: CheckpointDescription, form: str | None, cv_path: str | 
 
 
 def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[int, ...] = DEFAULT_CHUNKS,
-                     allow_worse: bool = False, form: str | None = None, cv_path: str | Path | None = None) -> Manifest:
+                     allow_worse: bool = False, form: str | None = None, cv_path: str | Path | None = None,
+                     magnetometer: bool = True) -> Manifest:
     """``form``: "model" (as trained), "calibration" (its Ĉω alone); with ``cv_path`` (a cv.json) the best
-    pipeline of that cross-validation is shipped (of ``form`` where given) and recorded in the manifest."""
+    pipeline of that cross-validation is shipped (of ``form`` where given; with a magnetometer's 9D pipelines among
+    the candidates unless ``magnetometer`` is False) and recorded in the manifest."""
     model, checkpoint_dict = load_model(model_path)
     checkpoint = describe_checkpoint(checkpoint_dict, str(model_path))
     if 1 not in chunks:
         raise ModelError("chunk sizes must include 1 (model.onnx, the step the runtime loads by default)")
     # before writing anything: a refused model leaves no directory
-    form, rest_calibration, pipeline, gate = _choose(checkpoint, form, cv_path, allow_worse)
+    form, rest_calibration, pipeline, gate = _choose(checkpoint, form, cv_path, allow_worse, magnetometer)
     model = _model_of_form(model, checkpoint, form)
     out = Path(out_dir)
     # built beside the target and swapped in whole: a failure leaves the previous model directory as it was

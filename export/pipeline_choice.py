@@ -20,7 +20,8 @@ from typing import Any
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import DeployGate, ShippedPipeline
 
-CLASSICAL_PIPELINES = ("raw", "rest_calibrated", "mahony", "vqf_6d", "raw+vqf", "rest_calibrated+vqf")
+CLASSICAL_PIPELINES = ("raw", "rest_calibrated", "mahony", "vqf_6d", "raw+vqf", "rest_calibrated+vqf", "vqf_9d",
+                       "rest_calibrated+vqf9d")
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,14 @@ class PipelineForm:
     form: str  # "model" | "calibration" | "identity"
     attitude_filter: str  # the runtime's estimator.attitude.filter ("vqf+bias_estimation": VQF with its own bias estimate)
     rest_calibration: bool | None  # None: the checkpoint's own input convention
+
+    @property
+    def needs_magnetometer(self) -> bool:
+        return self.attitude_filter.startswith("vqf9d")
+
+    @property
+    def sensors(self) -> str:
+        return "gyro, accelerometer, magnetometer" if self.needs_magnetometer else "gyro, accelerometer"
 
 
 # evaluation row (cv.json's names) → what the model directory holds
@@ -42,6 +51,11 @@ SHIPPABLE = {
     "vqf_6d": PipelineForm("identity", "vqf+bias_estimation", False),
     "raw+vqf": PipelineForm("identity", "vqf", False),
     "mahony": PipelineForm("identity", "mahony", False),
+    # VQF 9D: the magnetometer observes heading (a vehicle with one; the runtime refuses vqf9d on a source without)
+    "model+vqf9d": PipelineForm("model", "vqf9d", None),
+    "model_ccal_only+vqf9d": PipelineForm("calibration", "vqf9d", None),
+    "rest_calibrated+vqf9d": PipelineForm("identity", "vqf9d", True),
+    "vqf_9d": PipelineForm("identity", "vqf9d+bias_estimation", False),
 }
 
 
@@ -80,16 +94,19 @@ def _row_problem(scores: Any) -> str | None:
 
 
 def choose_pipeline(cv: dict[str, Any], cv_path: str, checkpoint_kind: str, form: str | None,
-                    allow_worse: bool) -> tuple[str, PipelineForm, ShippedPipeline, DeployGate]:
-    """(row, its form, the manifest's pipeline record, the gate) — the best shippable row, or the row of ``form``."""
+                    allow_worse: bool, magnetometer: bool = True) -> tuple[str, PipelineForm, ShippedPipeline, DeployGate]:
+    """(row, its form, the manifest's pipeline record, the gate) — the best shippable row, or the row of ``form``;
+    ``magnetometer`` False: the vehicle has none, so only the pipelines without one compete (the gate too)."""
     if cv.get("model_kind") not in (None, checkpoint_kind) and form != "identity":
         # the classical rows do not depend on the model: another model's cross-validation can choose among them
         raise ModelError(f"{cv_path}: a cross-validation of {cv['model_kind']} models, but the checkpoint is "
                          f"{checkpoint_kind} (only --form identity, a classical row, can be chosen from it)")
     metric, summary = cv["metric"], cv["summary"]
-    scored = {row: s for row, s in summary.items() if row in SHIPPABLE and s.get("runs")}
+    scored = {row: s for row, s in summary.items() if row in SHIPPABLE and s.get("runs")
+              and (magnetometer or not SHIPPABLE[row].needs_magnetometer)}
     if not scored:
-        raise ModelError(f"{cv_path}: no row of a shippable pipeline ({sorted(SHIPPABLE)}) in its summary")
+        raise ModelError(f"{cv_path}: no row of a shippable pipeline ({sorted(SHIPPABLE)}) in its summary"
+                         + ("" if magnetometer else " that runs without a magnetometer"))
     classical = {row: s["mean"] for row, s in scored.items() if row in CLASSICAL_PIPELINES}
     if form is None:
         row = min(scored, key=lambda r: scored[r]["mean"])
@@ -107,8 +124,9 @@ def choose_pipeline(cv: dict[str, Any], cv_path: str, checkpoint_kind: str, form
                          f"{baseline_value} on the same folds; refusing to export (--allow-worse to export it anyway, recorded)")
     chosen_by = {"metric": metric, "value": value, "std": scored[row].get("std"), "runs": scored[row]["runs"],
                  "cv": str(cv_path), "config": cv.get("config"), "folds": [f["name"] for f in cv.get("folds", [])],
-                 "seeds": cv.get("seeds"),
-                 "candidates": {r: {"mean": s["mean"], "std": s.get("std"), "shippable": r in SHIPPABLE}
+                 "seeds": cv.get("seeds"), "sensors": SHIPPABLE[row].sensors, "magnetometer_candidates": magnetometer,
+                 "candidates": {r: {"mean": s["mean"], "std": s.get("std"), "shippable": r in SHIPPABLE,
+                                    **({"sensors": SHIPPABLE[r].sensors} if r in SHIPPABLE else {})}
                                 for r, s in sorted(summary.items(), key=lambda kv: kv[1].get("mean", float("inf")))}}
     pipeline = ShippedPipeline(row, SHIPPABLE[row].attitude_filter, chosen_by)
     gate = DeployGate(f"cv_{metric}", value, best_classical or "none", baseline_value, passes, exported_anyway=not passes)

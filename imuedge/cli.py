@@ -322,6 +322,8 @@ def _declare_export(subcommands) -> None:
     p.add_argument("--form", choices=["model", "calibration", "identity"], default=None,
                    help="model: as trained; calibration: its learned calibration alone (network off); identity "
                         "(with --cv): the rest-calibrated or raw gyro. With --cv: the best row of this form")
+    p.add_argument("--no-magnetometer", action="store_true",
+                   help="with --cv: the vehicle has no magnetometer; choose among the pipelines without one (no vqf9d)")
     p.set_defaults(func=_cmd_export)
 
 
@@ -340,12 +342,16 @@ def _cmd_export(args: argparse.Namespace) -> int:
     else:
         if args.weights or args.args:
             raise ConfigError("--weights and --args go with --module (a --model directory carries its own)")
-        manifest = export_model_dir(args.model, args.out, tuple(args.chunks), args.allow_worse, args.form, args.cv)
+        if args.no_magnetometer and not args.cv:
+            raise ConfigError("--no-magnetometer chooses among a cross-validation's pipelines: it goes with --cv")
+        manifest = export_model_dir(args.model, args.out, tuple(args.chunks), args.allow_worse, args.form, args.cv,
+                                    magnetometer=not args.no_magnetometer)
     print(f"exported {manifest.model_kind.value} -> {args.out}: {', '.join(manifest.files)} + manifest.json")
     g, p = manifest.deploy_gate, manifest.pipeline
     if p is not None:
         figure = f", cross-validated {p.chosen_by['metric']} {p.chosen_by['value']:.3f}" if p.chosen_by else ""
-        print(f"pipeline: {p.name} (attitude filter: {p.attitude_filter}{figure})")
+        sensors = f", sensors: {p.chosen_by['sensors']}" if p.chosen_by and p.chosen_by.get("sensors") else ""
+        print(f"pipeline: {p.name} (attitude filter: {p.attitude_filter}{figure}{sensors})")
     if g.model_value is None:
         print("deploy gate: not judged (the checkpoint records no test metric; exported as given)")
     else:

@@ -72,3 +72,24 @@ def test_dpi_is_judged_on_position_rmse_against_bias_ins():
                "test_all_methods": {"bias_ins": {"position": {"rmse": 2.5}}, "dpi_lstm": {"position": {"rmse": 10.3}}}}
     with pytest.raises(ModelError, match="position_rmse_m 10.3 is worse than bias_ins 2.5"):
         deploy_gate(_description("dpi_lstm", metrics), allow_worse=False)
+
+
+def _cv_summary(**means) -> dict:
+    return {"metric": "total_deg", "model_kind": "ugdn", "folds": [{"name": "0_a"}, {"name": "1_b"}], "seeds": [0],
+            "summary": {row: {"mean": m, "std": 0.1, "runs": 2} for row, m in means.items()}}
+
+
+def test_the_magnetometers_pipelines_compete_and_the_manifest_names_the_sensors():
+    """VQF 9D rows are candidates like the 6D ones; the choice says the sensors it needs, and a vehicle without a
+    magnetometer (--no-magnetometer) gets the best pipeline without one, its gate against the 6D baselines alone."""
+    from imuedge.export.pipeline_choice import choose_pipeline
+
+    cv = _cv_summary(**{"vqf_9d": 2.6, "rest_calibrated+vqf9d": 2.9, "model+vqf9d": 3.0, "rest_calibrated+vqf": 3.9,
+                        "vqf_6d": 3.9, "model+vqf": 3.8, "raw": 30.0})
+    row, form, pipeline, gate = choose_pipeline(cv, "cv.json", "ugdn", None, allow_worse=False)
+    assert row == "vqf_9d" and pipeline.attitude_filter == "vqf9d+bias_estimation" and form.form == "identity"
+    assert pipeline.chosen_by["sensors"] == "gyro, accelerometer, magnetometer" and gate.passes
+    assert pipeline.chosen_by["candidates"]["model+vqf"]["sensors"] == "gyro, accelerometer"
+    row, form, pipeline, gate = choose_pipeline(cv, "cv.json", "ugdn", None, allow_worse=False, magnetometer=False)
+    assert row == "model+vqf" and pipeline.chosen_by["sensors"] == "gyro, accelerometer"
+    assert gate.baseline in ("rest_calibrated+vqf", "vqf_6d") and gate.baseline_value == 3.9 and gate.passes

@@ -16,7 +16,6 @@ from runtime_harness import SHIPPED_AUV_MODEL, LoopThread, auv_recording, runtim
 from imuedge.core.attitude_filter import AttitudeConfig  # noqa: E402
 from imuedge.core.rotations import error_quat_world, heading_inclination_rad  # noqa: E402
 
-
 SITE = {"mag_rate_hz": 50.0, "mag_reference_uT": 50.0, "mag_reference_inclination_deg": 68.0}  # the sim's site
 
 

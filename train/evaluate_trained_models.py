@@ -30,9 +30,11 @@ from imuedge.train.evaluation.classical_baselines import (
     attitude_estimates,
     fused_from_reference,
     integrate_from_reference,
+    magnetometer_note,
     mean_over_recordings,
 )
 from imuedge.train.evaluation.metrics import ape_translation_m, orientation_errors_deg, rpe
+from imuedge.train.evaluation.vqf_filter import nine_d_config
 from imuedge.train.gyro.classical_calibration import LinearCalibration, fit_linear_calibration
 from imuedge.train.gyro.inference import calibration_only_rates_rad_s, corrected_rates_rad_s
 from imuedge.train.training_data import model_input
@@ -102,7 +104,9 @@ def _has_dvl(recording: Recording) -> bool:
 # the portable one (mahony, which the aarch64 vehicle install runs)
 FUSED_ROWS = {"vqf": AttitudeConfig(filter="vqf", vqf_bias_estimation=False), "mahony": AttitudeConfig(filter="mahony")}
 CLASSICAL_ROWS = ("raw", "rest_calibrated", "mahony", "vqf_6d", "raw+vqf", "rest_calibrated+vqf", "classical_calibration",
-                  "classical_calibration+vqf")
+                  "classical_calibration+vqf", "vqf_9d", "rest_calibrated+vqf9d", "classical_calibration+vqf9d")
+# each gyro form (raw: vqf_9d, rest-calibrated, classical calibration, a model's rates, its calibration alone) through
+# VQF 9D where the recording has a magnetometer: bias estimation off where the form corrects the gyro, as for 6D
 
 
 def fit_classical_calibration(model: LoadedModel, data: str) -> LinearCalibration | None:
@@ -135,17 +139,40 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording,
         rates = calibration.apply(model_input(recording, models[0].rest_calibration, models[0].rest_window_s).imu)
         attitudes["classical_calibration"] = integrate_from_reference(recording, rates, k0)
         attitudes["classical_calibration+vqf"] = fused_from_reference(recording, rates, FUSED_ROWS["vqf"])
+    nine_d = _NineDRows(recording, attitudes, notes)
+    nine_d.add("rest_calibrated+vqf9d", None if attitudes["rest_calibrated"] is None
+               else recording.gyr_rad_s - rest.gyro_bias_rad_s, notes.get("rest_calibrated"))
+    if calibration is not None:
+        nine_d.add("classical_calibration+vqf9d", rates)
     for m in models:
         rates = corrected_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
         attitudes[m.name] = integrate_from_reference(recording, rates, k0)
         for filter_name, cfg in FUSED_ROWS.items():
             attitudes[f"{m.name}+{filter_name}"] = fused_from_reference(recording, rates, cfg)
+        nine_d.add(f"{m.name}+vqf9d", rates)
         if m.checkpoint["kind"] in GYRO_DENOISER_KINDS:  # a calibration-only model is its own Ĉω row already
             calibrated = calibration_only_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
             attitudes[f"{m.name}_ccal_only+vqf"] = fused_from_reference(recording, calibrated, FUSED_ROWS["vqf"])
+            nine_d.add(f"{m.name}_ccal_only+vqf9d", calibrated)
     if _has_dvl(recording):
         attitudes["sins_fog"] = integrate_from_reference(recording, recording.extras["ref_gyr_rad_s"], k0)
     return attitudes, notes
+
+
+class _NineDRows:
+    """The VQF 9D rows of one recording: its magnetometer through the stage as ``nine_d_config`` sets it up, or
+    every row "n/a (no magnetometer)" — never a 6D result under a 9D name."""
+
+    def __init__(self, recording: Recording, attitudes: dict, notes: dict):
+        self.recording, self.attitudes, self.notes = recording, attitudes, notes
+        self.missing = magnetometer_note(recording)
+        self.cfg = None if self.missing else nine_d_config(recording, bias_estimation=False)
+
+    def add(self, row: str, rates_rad_s: np.ndarray | None, why_not: str | None = None) -> None:
+        if self.missing or rates_rad_s is None:
+            self.attitudes[row], self.notes[row] = None, self.missing or why_not
+            return
+        self.attitudes[row] = fused_from_reference(self.recording, rates_rad_s, self.cfg)
 
 
 def dvl_rows(recording: Recording, attitudes: dict[str, np.ndarray | None]) -> tuple[dict, dict]:
@@ -214,13 +241,13 @@ def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording],
 
 
 def deploy_verdicts(means: dict[str, dict], model_names: list[str], metric: str = "total_deg") -> dict[str, dict]:
-    """Per model pipeline (alone, +vqf, +mahony): its mean ``metric`` against the best classical row on the same
+    """Per model pipeline (alone, +vqf, +mahony, +vqf9d): its mean ``metric`` against the best classical row on the same
     recordings, and whether it beats it (a negative margin beats it)."""
     classical = {m: means[m][metric] for m in CLASSICAL_ROWS if m in means and metric in means[m]}
     best_name = min(classical, key=classical.get)
     verdicts = {}
     for name in model_names:
-        for row in (name, f"{name}+vqf", f"{name}+mahony"):
+        for row in (name, f"{name}+vqf", f"{name}+mahony", f"{name}+vqf9d"):
             if row in means and metric in means[row]:
                 value = means[row][metric]
                 verdicts[row] = {metric: value, "best_classical": best_name, "best_classical_value": classical[best_name],

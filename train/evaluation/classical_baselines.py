@@ -35,10 +35,21 @@ def integrate_from_reference(recording: Recording, gyr_rad_s: np.ndarray, k0: in
 
 def fused_from_reference(recording: Recording, rates_rad_s: np.ndarray, cfg: AttitudeConfig) -> np.ndarray:
     """The attitude stage (the vehicle's code) from the reference orientation at k0, as the open-loop rows start,
-    over the recording's own time steps (VQF: their mean as its fixed sample time; NaN before k0)."""
+    over the recording's own time steps (VQF: their mean as its fixed sample time; NaN before k0); VQF 9D with the
+    recording's magnetometer."""
     k0 = recording.first_valid_index()
-    q = fused_attitude(cfg, rates_rad_s[k0:], recording.acc_m_s2[k0:], np.diff(recording.t_s[k0:]), recording.quat_ref[k0])
+    mag = recording.mag_uT[k0:] if cfg.filter == "vqf9d" else None
+    q = fused_attitude(cfg, rates_rad_s[k0:], recording.acc_m_s2[k0:], np.diff(recording.t_s[k0:]), recording.quat_ref[k0],
+                       mag)
     return start_from_reference(q, recording.n_samples, k0)
+
+
+def magnetometer_note(recording: Recording) -> str | None:
+    """Why a 9D row cannot run on this recording (None: it can)."""
+    if recording.mag_uT is None:
+        return "n/a (no magnetometer)"
+    k0 = recording.first_valid_index()
+    return None if np.isfinite(recording.mag_uT[k0:]).all(axis=1).any() else "n/a (no magnetometer reading)"
 
 
 def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_S
@@ -58,11 +69,10 @@ def attitude_estimates(recording: Recording, rest_window_s: float = REST_WINDOW_
         )
     estimates["mahony"] = fused_from_reference(recording, recording.gyr_rad_s, MAHONY)
     estimates["vqf_6d"] = start_from_reference(vqf_6d(recording, k0), recording.n_samples, k0)
-    if recording.mag_uT is not None and np.isfinite(recording.mag_uT[k0:]).all(axis=1).any():
+    if magnetometer_note(recording) is None:
         estimates["vqf_9d"] = start_from_reference(vqf_9d(recording, k0), recording.n_samples, k0)
     else:  # never a silent 6D in a 9D row
-        estimates["vqf_9d"] = None
-        notes["vqf_9d"] = "n/a (no magnetometer)" if recording.mag_uT is None else "n/a (no magnetometer reading)"
+        estimates["vqf_9d"], notes["vqf_9d"] = None, magnetometer_note(recording)
     return estimates, notes
 
 

@@ -1,4 +1,5 @@
-"""VQF 6D through the ``vqf`` package (Laidig & Seel, Information Fusion 91, 2023), default parameters."""
+"""VQF 6D and 9D baselines (Laidig & Seel, Information Fusion 91, 2023), default parameters, through the
+runtime's attitude stage (``core.attitude_filter``: the ``vqf`` package offline)."""
 
 from __future__ import annotations
 
@@ -9,21 +10,14 @@ from imuedge.core.recording import Recording
 
 
 def vqf_6d(recording: Recording, k0: int = 0) -> np.ndarray:
-    """VQF's 6D orientation (N − k0, 4), w,x,y,z body → world (z up), from the reference orientation at ``k0``.
+    """VQF's 6D orientation (N − k0, 4), w,x,y,z body → world (z up), from the reference orientation at ``k0``: the
+    runtime's ``vqf`` stage with VQF's own bias estimation on (its defaults), sample by sample as the vehicle runs it
+    (the attitude at k from the samples before k, as every other row here).
 
     The sample time is the mean step of the recording's own clock, not its nominal rate: TUM-VI's 200 Hz IMU
     runs at 199.37 Hz, and 1/200 s made every rotation 0.32 % too large (heading 4–12° off in 2 minutes)."""
-    from vqf import VQF  # train extra
-
-    vqf = VQF(float(np.mean(np.diff(recording.t_s[k0:]))))
-    state = vqf.state
-    state["gyrQuat"] = np.asarray(recording.quat_ref[k0], float)  # accQuat starts at identity: q6D = q_ref[k0]
-    vqf.state = state
-    out = vqf.updateBatch(
-        np.ascontiguousarray(recording.gyr_rad_s[k0:], dtype=np.float64),
-        np.ascontiguousarray(recording.acc_m_s2[k0:], dtype=np.float64),
-    )
-    return np.asarray(out["quat6D"], float)
+    return fused_attitude(AttitudeConfig(filter="vqf", vqf_bias_estimation=True), recording.gyr_rad_s[k0:],
+                          recording.acc_m_s2[k0:], np.diff(recording.t_s[k0:]), recording.quat_ref[k0])
 
 
 def magnetic_declination_deg(recording: Recording) -> float:
