@@ -205,11 +205,14 @@ def _execution(args: argparse.Namespace):
 def _declare_cv(subcommands) -> None:
     p = subcommands.add_parser("cv", help="cross-validate a gyro training config: leave one bias cluster / recording out")
     _add_cv_arguments(p)
+    p.add_argument("--classical-only", action="store_true",
+                   help="only the pipelines that need no training (rest calibration, VQF 6D/9D, …), on the same folds: "
+                        "minutes, not hours; export --cv ships from it as the identity form")
     p.set_defaults(func=_cmd_cv)
 
 
 def _cmd_cv(args: argparse.Namespace) -> int:
-    from imuedge.train.cross_validation import cross_validate, format_cv, make_folds
+    from imuedge.train.cross_validation import classical_cross_validation, cross_validate, format_cv, make_folds
     from imuedge.train.run import resolve_config
 
     execution = _execution(args)  # a backend that cannot run is refused before the recordings are read
@@ -219,8 +222,11 @@ def _cmd_cv(args: argparse.Namespace) -> int:
     folds = make_folds(args.folds, cfg.data.path, cfg.data.rest_window_s)
     if args.max_folds:
         folds = folds[: args.max_folds]
-    result = cross_validate(cfg, folds, args.seeds, args.out, progress=lambda t: print(t, file=sys.stderr, flush=True),
-                            execution=execution)
+    progress = lambda t: print(t, file=sys.stderr, flush=True)  # noqa: E731
+    if args.classical_only:
+        result = classical_cross_validation(cfg, folds, args.out, progress)
+    else:
+        result = cross_validate(cfg, folds, args.seeds, args.out, progress=progress, execution=execution)
     print(json.dumps(result, indent=1) if args.json else format_cv(result))
     return 0
 

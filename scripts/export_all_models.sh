@@ -28,9 +28,10 @@ for dir in "${dirs[@]}"; do
   case " $ALLOW_WORSE " in *" $name "*) allow="--allow-worse" ;; esac
   cv=""
   [ -f "docs/cv/$name.json" ] && cv="--cv docs/cv/$name.json"
-  # Gyros-Net's own network rows were not cross-validated; the model-free rows of UGDN's BROAD cross-validation
-  # (same folds, same recordings) choose its classical pipeline
-  [ "$name" = gyros_net_broad ] && cv="--cv docs/cv/ugdn_broad.json --form identity"
+  # BROAD: the pipelines that need no training, VQF 9D among them, cross-validated on UGDN's folds
+  # (docs/cv/broad_classical.json, `imuedge cv --classical-only`) beat every network row UGDN's own cross-validation
+  # scored (docs/cv/ugdn_broad.json); Gyros-Net's network rows were not cross-validated
+  case "$name" in *_broad) cv="--cv docs/cv/broad_classical.json --form identity" ;; esac
   .venv/bin/imuedge export --model "$dir" --out "$out" $allow $cv
   .venv/bin/imuedge quantize --model "$out" --calibration-data "$data" --test-data "$data"
   .venv/bin/imuedge parity --model "$out" --data "$data" --json > "$out/parity.json"

@@ -1,6 +1,7 @@
 """``imuedge replay``: a recording through the vehicle runtime with the model directory's own pipeline. The shipped
-BROAD pipeline (rest calibration → VQF 6D, VQF from the native library) replayed over a real BROAD trial gives
-what the offline pipeline (``imuedge eval``'s code, the ``vqf`` package) gives on the same wire-quantised inputs."""
+BROAD pipeline (the gyro → VQF 9D with its bias estimation, VQF from the native library, the magnetometer over
+IMU_MAG) replayed over a real BROAD trial gives what the offline pipeline (``imuedge eval``'s code, the ``vqf``
+package) gives on the same wire-quantised inputs."""
 
 from __future__ import annotations
 
@@ -37,22 +38,20 @@ def test_replay_runs_a_model_without_a_pipeline_with_the_configs_attitude_stage(
 
 def test_replay_of_the_shipped_broad_pipeline_equals_the_offline_pipeline(tmp_path, capsys, broad_dir):
     from imuedge.core.attitude_filter import AttitudeConfig, fused_attitude
-    from imuedge.core.rest_calibration import check_rest
     from imuedge.core.rotations import level_from_accelerometer, quat_angle_rad, quat_conjugate, quat_multiply
     from imuedge.train.datasets.broad import read_broad_trial
 
     trial = read_broad_trial(next(iter(sorted(broad_dir.glob("03_*.hdf5"))))).head(3000)
     summary = _replay(tmp_path, capsys, BROAD_MODEL, save(trial, tmp_path / "trial.imurec.npz"))
-    assert summary["replay"]["attitude_filter"] == "vqf" and not summary["replay"]["vqf_bias_estimation"]
-    assert summary["health"]["samples_ok"] == trial.n_samples and summary["health"]["fallback_steps"] == 0
+    assert summary["replay"]["attitude_filter"] == "vqf9d" and summary["replay"]["vqf_bias_estimation"]
+    h = summary["health"]
+    assert h["samples_ok"] == trial.n_samples and h["fallback_steps"] == 0 and h["mag_frames"] == trial.n_samples
     out = read_recording(tmp_path / "run.imurec.npz")
     wire = wired(trial, "can")
-    rest = check_rest(wire, 2.0)
-    rates = wire.gyr_rad_s - rest.gyro_bias_rad_s
     sent = out.extras["sent"].astype(bool)
-    rate_error = float(np.max(np.abs(out.extras["rate_out_rad_s"][sent] - rates[sent])))
-    offline = fused_attitude(AttitudeConfig(filter="vqf"), rates, wire.acc_m_s2, 1.0 / wire.rate_hz,
-                             level_from_accelerometer(rest.acc_mean_m_s2))
+    rate_error = float(np.max(np.abs(out.extras["rate_out_rad_s"][sent] - wire.gyr_rad_s[sent])))  # the raw gyro
+    offline = fused_attitude(AttitudeConfig(filter="vqf9d", vqf_bias_estimation=True), wire.gyr_rad_s, wire.acc_m_s2,
+                             1.0 / wire.rate_hz, level_from_accelerometer(wire.acc_m_s2[0]), wire.mag_uT)  # no rest window
     angle = quat_angle_rad(quat_multiply(quat_conjugate(offline[sent]), out.extras["quat_out"][sent]))
     print(f"BROAD {trial.name}: {int(sent.sum())} outputs, rate {rate_error:.1e} rad/s, attitude {np.max(angle):.1e} rad "
           "from the offline pipeline")

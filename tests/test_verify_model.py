@@ -118,27 +118,27 @@ def _with_pipeline_filter(tmp_path: Path, attitude_filter: str) -> Path:
 def test_verify_names_what_runs_the_shipped_pipelines_attitude_stage():
     report = verify_model(MODELS / "ugdn_broad" / "onnx", max_frames=300)
     p = report["pipeline"]
-    assert report["passed"] and p["attitude_filter"] == "vqf" and p["problem"] is None
+    assert report["passed"] and p["attitude_filter"] == "vqf9d+bias_estimation" and p["problem"] is None
     assert p["runs_with"].startswith("VQF's C++ in the native library") or p["runs_with"] == "the vqf package"
 
 
 def test_verify_refuses_a_pipeline_this_install_cannot_run(tmp_path, monkeypatch, capsys):
-    """A VQF pipeline on an install with neither the native library nor the vqf package (an aarch64 install
-    before VQF was compiled in), and a 9D pipeline with no source of magnetometer readings: refused in one line,
-    exit 1 — install.sh runs verify, so the install stops there, not the service at its first start."""
+    """A pipeline whose attitude stage this runtime does not have, and a VQF pipeline on an install with neither the
+    native library nor the vqf package (an aarch64 install without VQF compiled in): refused in one line, exit 1 —
+    install.sh runs verify, so the install stops there, not the service at its first start."""
     from imuedge.cli import main
     from imuedge.runtime import attitude_stage_support
     from imuedge.runtime.native import library
 
-    model = _with_pipeline_filter(tmp_path / "a", "vqf9d")
+    model = _with_pipeline_filter(tmp_path / "a", "ekf")
     report = verify_model(model, max_frames=300)
-    assert not report["passed"] and "vqf9d needs the source's magnetometer" in report["pipeline"]["problem"]
+    assert not report["passed"] and "attitude filter 'ekf' is none this runtime has" in report["pipeline"]["problem"]
     assert all(r["passed"] for r in report["files"])  # the step files are fine: the pipeline is what is refused
 
     monkeypatch.setattr(library, "load_library", lambda: (None, "no native library here"))
     monkeypatch.setattr(attitude_stage_support.importlib.util, "find_spec", lambda name: None)
     assert main(["verify", "--model", str(MODELS / "ugdn_broad" / "onnx"), "--max-frames", "300"]) == 1
     refused = [line for line in capsys.readouterr().out.splitlines() if line.startswith("REFUSED")]
-    assert refused == ["REFUSED: the shipped pipeline rest_calibrated+vqf cannot run here: attitude filter vqf needs VQF: "
+    assert refused == ["REFUSED: the shipped pipeline vqf_9d cannot run here: attitude filter vqf9d needs VQF: "
                        "neither the native library (no native library here) nor the vqf package is installed — do not "
                        "deploy this model on this machine"]

@@ -255,6 +255,35 @@ def cross_validate(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], ou
     return result
 
 
+def classical_cross_validation(cfg: GyroTrainConfig, folds: list[Fold], out_dir: str | Path,
+                               progress=print) -> dict[str, Any]:
+    """The pipelines that need no training — the raw and rest-calibrated gyro, open loop and through VQF 6D and
+    9D, the baselines — scored on each fold's held-out recordings by ``imuedge cv``'s own code, on the same folds.
+    Nothing is drawn, so one run per fold (no seeds); written as cv.json with ``classical_only``: what ``export
+    --cv`` can ship as the identity form, in minutes where the trainings take hours."""
+    from imuedge.train.evaluate_trained_models import attitude_scores, classical_attitudes
+    from imuedge.train.evaluation.classical_baselines import mean_over_recordings
+
+    wanted = {name for fold in folds for name in fold.test}
+    recordings = {r.name: r for r in iter_recordings(cfg.data.path) if r.name in wanted}
+    runs = []
+    for fold in folds:
+        started = time.perf_counter()
+        results = []
+        for name in fold.test:
+            attitudes, notes = classical_attitudes(recordings[name], cfg.data.rest_window_s)
+            results.append({"recording": name, "attitude": attitude_scores(recordings[name], attitudes, notes)})
+        means = mean_over_recordings(results, "attitude")
+        runs.append({"fold": fold.name, "seed": None, "test": list(fold.test), "validation": list(fold.validation),
+                     "task_s": time.perf_counter() - started,
+                     METRIC: {m: v[METRIC] for m, v in means.items() if METRIC in v}})
+        progress(f"{fold.name}: {len(fold.test)} recordings scored in {runs[-1]['task_s']:.0f} s")
+    result = {**cv_result(cfg, folds, [], runs), "classical_only": True}
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    write_text_atomic(Path(out_dir) / "cv.json", json.dumps(result, indent=1))
+    return result
+
+
 def _generic(method: str, kind: str) -> str:
     """The model's rows under one name whatever its kind ("model", "model+vqf", …), so folds aggregate."""
     return "model" + method[len(kind):] if method.startswith(kind) else method
@@ -287,7 +316,9 @@ def format_cv(result: dict[str, Any]) -> str:
     summary = result["summary"]
     folds = [f["name"] for f in result["folds"]]
     labels = _column_labels(folds)
-    lines = [f"cross-validation of {result['config']}: {len(folds)} folds × {len(result['seeds'])} seeds, "
+    runs = ("one run each: the pipelines that need no training" if result.get("classical_only")
+            else f"{len(result['seeds'])} seeds")
+    lines = [f"cross-validation of {result['config']}: {len(folds)} folds × {runs}, "
              f"{result['metric']} on each fold's held-out recordings (mean ± std over runs, then per fold)",
              f"{'method':26s} {'mean':>7s} {'std':>6s}  " + " ".join(f"{label:>14s}" for label in labels)]
     for method, s in summary.items():

@@ -120,14 +120,13 @@ def fit_classical_calibration(model: LoadedModel, data: str) -> LinearCalibratio
                                   loss["huber_delta_rad"], crop_frames=model.checkpoint["config"]["optim"]["sequence_frames"])
 
 
-def gyro_attitudes(models: list[LoadedModel], recording: Recording,
-                   calibration: LinearCalibration | None = None) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
-    """Open-loop rows (each model, the baselines) and fused rows: each model's rates, and its learned calibration Ĉω
-    alone (network correction off), through the attitude stage — the rows that say whether the network earns its place."""
-    # the rest_calibrated baseline averages the same start-up rest as the (first) model's input
-    attitudes, notes = attitude_estimates(recording, models[0].rest_window_s)
+def classical_attitudes(recording: Recording, rest_window_s: float, calibration_rates: np.ndarray | None = None
+                        ) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
+    """The rows that need no model: the baselines, the raw and rest-calibrated gyro through the attitude stage (VQF
+    bias estimation off, as the model rows), the classical calibration's rates where given, and their VQF 9D rows."""
+    attitudes, notes = attitude_estimates(recording, rest_window_s)
     k0 = recording.first_valid_index()
-    rest = check_rest(recording, models[0].rest_window_s)
+    rest = check_rest(recording, rest_window_s)
     # the raw gyro through the same filter as the model rows (VQF's bias estimation off): vqf_6d with it on
     attitudes["raw+vqf"] = fused_from_reference(recording, recording.gyr_rad_s, FUSED_ROWS["vqf"])
     if rest.at_rest:
@@ -135,15 +134,28 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording,
                                                                  FUSED_ROWS["vqf"])
     else:
         attitudes["rest_calibrated+vqf"], notes["rest_calibrated+vqf"] = None, notes["rest_calibrated"]
-    if calibration is not None:  # classical: scale, misalignment, g-sensitivity fitted on the training recordings
-        rates = calibration.apply(model_input(recording, models[0].rest_calibration, models[0].rest_window_s).imu)
-        attitudes["classical_calibration"] = integrate_from_reference(recording, rates, k0)
-        attitudes["classical_calibration+vqf"] = fused_from_reference(recording, rates, FUSED_ROWS["vqf"])
+    if calibration_rates is not None:  # classical: scale, misalignment, g-sensitivity fitted on the training recordings
+        attitudes["classical_calibration"] = integrate_from_reference(recording, calibration_rates, k0)
+        attitudes["classical_calibration+vqf"] = fused_from_reference(recording, calibration_rates, FUSED_ROWS["vqf"])
     nine_d = _NineDRows(recording, attitudes, notes)
     nine_d.add("rest_calibrated+vqf9d", None if attitudes["rest_calibrated"] is None
                else recording.gyr_rad_s - rest.gyro_bias_rad_s, notes.get("rest_calibrated"))
-    if calibration is not None:
-        nine_d.add("classical_calibration+vqf9d", rates)
+    if calibration_rates is not None:
+        nine_d.add("classical_calibration+vqf9d", calibration_rates)
+    return attitudes, notes
+
+
+def gyro_attitudes(models: list[LoadedModel], recording: Recording,
+                   calibration: LinearCalibration | None = None) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
+    """Open-loop rows (each model, the baselines) and fused rows: each model's rates, and its learned calibration Ĉω
+    alone (network correction off), through the attitude stage — the rows that say whether the network earns its place."""
+    # the rest_calibrated baseline averages the same start-up rest as the (first) model's input
+    window_s = models[0].rest_window_s
+    calibration_rates = (None if calibration is None
+                         else calibration.apply(model_input(recording, models[0].rest_calibration, window_s).imu))
+    attitudes, notes = classical_attitudes(recording, window_s, calibration_rates)
+    k0 = recording.first_valid_index()
+    nine_d = _NineDRows(recording, attitudes, notes)
     for m in models:
         rates = corrected_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
         attitudes[m.name] = integrate_from_reference(recording, rates, k0)
@@ -157,6 +169,13 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording,
     if _has_dvl(recording):
         attitudes["sins_fog"] = integrate_from_reference(recording, recording.extras["ref_gyr_rad_s"], k0)
     return attitudes, notes
+
+
+def attitude_scores(recording: Recording, attitudes: dict[str, np.ndarray | None], notes: dict[str, str]) -> dict[str, dict]:
+    """Each row's orientation errors over the recording's evaluated samples, or its note where it could not run."""
+    mask = recording.eval_mask & recording.ref_valid
+    return {m: orientation_errors_deg(q, recording.quat_ref, mask) if q is not None else {"note": notes[m]}
+            for m, q in attitudes.items()}
 
 
 class _NineDRows:
@@ -209,8 +228,7 @@ def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording],
         attitudes, notes = gyro_attitudes(models, r, calibration)
         tracks = None
         mask = r.eval_mask & r.ref_valid
-        results.append({"recording": r.name, "attitude": {
-            m: orientation_errors_deg(q, r.quat_ref, mask) if q is not None else {"note": notes[m]} for m, q in attitudes.items()}})
+        results.append({"recording": r.name, "attitude": attitude_scores(r, attitudes, notes)})
         per_recording_errors[r.name] = {m: np.rad2deg(quat_angle_rad(quat_multiply(quat_conjugate(r.quat_ref), q)))
                                         for m, q in attitudes.items() if q is not None}
         if _has_dvl(r):
