@@ -30,6 +30,8 @@ STAGES = {  # name → estimator.attitude settings
     "VQF 9D, rejection on, bias estimation off": {"filter": "vqf9d", "vqf_bias_estimation": False},
     "VQF 9D, rejection off, bias estimation on": {"filter": "vqf9d", "vqf_bias_estimation": True,
                                                   "vqf_mag_dist_rejection": False},
+    "VQF 9D, rejection off, bias estimation off": {"filter": "vqf9d", "vqf_bias_estimation": False,
+                                                   "vqf_mag_dist_rejection": False},
 }
 
 
@@ -82,8 +84,8 @@ def main() -> int:
                 print(f"  {name:44s} heading RMSE {rmse:6.2f}°   health: mag_disturbed {h['mag_disturbed']} periods, "
                       f"{h['mag_disturbed_samples']} samples; mag_stale {h['mag_stale']}; mag_frames {h['mag_frames']}; "
                       f"lost {h['lost_samples']}")
-    print("\n| attitude stage | heading RMSE, mean over dives | ratio to VQF 6D (bias estimation on) |\n|---|---:|---:|")
-    baseline = np.mean(rows["VQF 6D, bias estimation on"])
+    print("\n| attitude stage | heading RMSE, mean over dives | ratio to the better VQF 6D |\n|---|---:|---:|")
+    baseline = min(np.mean(v) for name, v in rows.items() if name.startswith("VQF 6D"))
     for name, values in rows.items():
         print(f"| {name} | {np.mean(values):.2f}° | {np.mean(values) / baseline:.2f} |")
     return 0
