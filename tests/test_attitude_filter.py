@@ -23,5 +23,5 @@ def test_vqf_without_the_package_is_a_config_error_naming_the_key(monkeypatch):
     import sys
 
     monkeypatch.setitem(sys.modules, "vqf", None)  # as on an aarch64 install: no wheel
-    with pytest.raises(ConfigError, match="estimator.attitude.filter: 'vqf' needs the `vqf` package"):
+    with pytest.raises(ConfigError, match="estimator.attitude.filter: VQF needs the runtime's native library .* or the `vqf` package"):
         fused_attitude(AttitudeConfig(filter="vqf"), np.zeros((3, 3)), np.tile([0, 0, 9.81], (3, 1)), 0.01, [1, 0, 0, 0])

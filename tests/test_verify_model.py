@@ -40,7 +40,7 @@ def test_every_shipped_model_verifies_on_this_machine(name):
 def test_the_golden_frames_hold_a_rest_fast_motion_and_a_held_gap():
     imu, _, record = read_golden(open_model_directory(MODELS / "ugdn_broad" / "onnx"))
     rest = imu[:record["rest_frames"] // 2, :3]  # the rest window (the flight ramps up from its end)
-    assert np.abs(rest).max() < 0.05  # rest-calibrated, still: noise only
+    assert np.std(rest, axis=0).max() < 0.01  # still: noise about the bias (the raw gyro's, this model's input)
     assert np.abs(imu[:, :3]).max() > 5.0  # a racing quadrotor's rates
     gap = imu[record["gap_start_frame"] - 1:record["gap_start_frame"] + record["gap_frames"]]
     assert record["gap_frames"] > 1 and np.all(gap == gap[0])  # the last frame held, as the runtime fills a gap
