@@ -7,7 +7,7 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
-_STRUCT = {"Q": "Q", "B": "B", "f": "f", "I": "I"}
+_STRUCT = {"Q": "Q", "B": "B", "f": "f", "I": "I", "N": "16s"}
 HEAD = b"\xa3\x95"
 
 
@@ -33,3 +33,5 @@ def write_dataflash(path: Path, messages: dict[str, tuple[str, str, list[tuple]]
 IMU = ("QBffffff", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ")
 ATT = ("Qffffff", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw")
 XKF1 = ("QBffffff", "TimeUS,C,Roll,Pitch,Yaw,PN,PE,PD")
+MAG = ("QBfff", "TimeUS,I,MagX,MagY,MagZ")
+PARM = ("QNf", "TimeUS,Name,Value")

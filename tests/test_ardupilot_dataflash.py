@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dataflash_files import ATT, IMU, XKF1, write_dataflash
+from dataflash_files import ATT, IMU, MAG, PARM, XKF1, write_dataflash
 
 from imuedge.core.errors import DataError
 from imuedge.core.rotations import quat_rotate
@@ -73,3 +73,19 @@ def test_malformed_logs_are_one_clear_error(case, message, tmp_path):
         path.write_bytes(path.read_bytes()[:200])
     with pytest.raises(DataError, match=message):
         read_ardupilot_dataflash(path)
+
+
+def test_the_compass_comes_in_microtesla_flu_at_its_own_rate_with_the_declination(tmp_path):
+    """MAG of compass 0 (milligauss, FRD) at 100 Hz under a 400 Hz IMU: µT FLU on every fourth sample, NaN between;
+    a second compass is not read; COMPASS_DEC (rad) becomes the recording's declination in degrees."""
+    messages = _messages()
+    t = BOOT_US + 2500 * np.arange(400)
+    mag = [(int(ti), 0, 220.0, 35.0, 410.0) for ti in t[::4]]  # x forward, y right, z down (FRD)
+    mag += [(int(ti) + 2, 1, 999.0, 999.0, 999.0) for ti in t[::4]]
+    messages.update(MAG=(*MAG, mag), PARM=(*PARM, [(BOOT_US - 1, b"COMPASS_DEC", 0.1)]))
+    rec = read_ardupilot_dataflash(write_dataflash(tmp_path / "mag.bin", messages))
+    readings = np.isfinite(rec.mag_uT).all(axis=1)
+    assert readings.sum() == 100 and np.array_equal(np.flatnonzero(readings), np.arange(0, 400, 4))
+    np.testing.assert_allclose(rec.mag_uT[0], [22.0, -3.5, -41.0], rtol=1e-6)  # FLU, µT
+    assert rec.meta["magnetic_declination_deg"] == pytest.approx(np.degrees(0.1), rel=1e-6)
+    assert rec.meta["magnetometer_readings_merged"] == 0

@@ -8,7 +8,14 @@ import pytest
 
 pytest.importorskip("pyulog")
 
-from ulog_files import SENSOR_COMBINED, VEHICLE_ATTITUDE, VEHICLE_LOCAL_POSITION, write_ulog  # noqa: E402
+from ulog_files import (  # noqa: E402
+    SENSOR_COMBINED,
+    SENSOR_MAG,
+    VEHICLE_ATTITUDE,
+    VEHICLE_LOCAL_POSITION,
+    VEHICLE_MAGNETOMETER,
+    write_ulog,
+)
 
 from imuedge.core.errors import DataError  # noqa: E402
 from imuedge.core.rotations import quat_rotate  # noqa: E402
@@ -82,3 +89,24 @@ def test_malformed_logs_are_one_clear_error(case, message, tmp_path):
         path.write_bytes(b"PK\x03\x04 not a log at all" * 10)
     with pytest.raises(DataError, match=message):
         read_px4_ulog(path)
+
+
+@pytest.mark.parametrize("topic", ["vehicle_magnetometer", "sensor_mag"])
+def test_the_magnetometer_comes_in_microtesla_flu_at_its_own_rate(tmp_path, topic):
+    """The calibrated vehicle_magnetometer (else the driver's sensor_mag, said in the meta), gauss FRD at 50 Hz under
+    a 250 Hz IMU: µT FLU on the IMU sample at or after each reading, NaN between."""
+    topics = _topics()
+    t_mag = BOOT_US + 20_000 * np.arange(100) + 1000  # 50 Hz, 1 ms after an IMU sample
+    n = len(t_mag)
+    field_frd_ga = np.tile([0.22, 0.035, 0.41], (n, 1))
+    if topic == "vehicle_magnetometer":
+        topics[topic] = (VEHICLE_MAGNETOMETER, {"timestamp": t_mag, "timestamp_sample": t_mag, "device_id": np.zeros(n),
+                                                "magnetometer_ga": field_frd_ga})
+    else:
+        topics[topic] = (SENSOR_MAG, {"timestamp": t_mag, "timestamp_sample": t_mag, "device_id": np.zeros(n),
+                                      "x": field_frd_ga[:, 0], "y": field_frd_ga[:, 1], "z": field_frd_ga[:, 2]})
+    rec = read_px4_ulog(write_ulog(tmp_path / "mag.ulg", topics))
+    readings = np.flatnonzero(np.isfinite(rec.mag_uT).all(axis=1))
+    assert np.array_equal(readings, 5 * np.arange(100) + 1)  # the IMU sample after each reading
+    np.testing.assert_allclose(rec.mag_uT[readings[0]], [22.0, -3.5, -41.0], rtol=1e-6)
+    assert rec.meta["magnetometer"].startswith(topic) and ("not calibrated" in rec.meta["magnetometer"]) == (topic == "sensor_mag")

@@ -58,3 +58,5 @@ SENSOR_COMBINED = ("uint64_t timestamp;float[3] gyro_rad;uint32_t gyro_integral_
                    "float[3] accelerometer_m_s2;uint32_t accelerometer_integral_dt;uint8_t accelerometer_clipping;")
 VEHICLE_ATTITUDE = "uint64_t timestamp;uint64_t timestamp_sample;float[4] q;"
 VEHICLE_LOCAL_POSITION = "uint64_t timestamp;float x;float y;float z;"
+VEHICLE_MAGNETOMETER = "uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float[3] magnetometer_ga;"
+SENSOR_MAG = "uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float x;float y;float z;"
