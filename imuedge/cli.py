@@ -581,6 +581,7 @@ def _declare_convert(subcommands) -> None:
     p.add_argument("--imu-topic", help="ROS bags: the sensor_msgs/Imu topic (default: the only one)")
     p.add_argument("--reference-topic", help="ROS bags: the reference pose topic ('' for none; default: the only one)")
     p.add_argument("--dvl-topic", help="ROS bags: a TwistStamped DVL velocity topic (default: the only one)")
+    p.add_argument("--mag-topic", help="ROS bags: a sensor_msgs/MagneticField topic (default: the only one)")
     _add_sensor_limits(p)
     p.set_defaults(func=_cmd_convert)
 
@@ -590,8 +591,8 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     from imuedge.train.datasets.rosbag import BagTopics
 
     topics = None
-    if args.imu_topic or args.reference_topic is not None or args.dvl_topic:
-        topics = BagTopics(imu=args.imu_topic, reference=args.reference_topic, dvl=args.dvl_topic)
+    if args.imu_topic or args.reference_topic is not None or args.dvl_topic or args.mag_topic:
+        topics = BagTopics(imu=args.imu_topic, reference=args.reference_topic, dvl=args.dvl_topic, mag=args.mag_topic)
     try:
         for name, path in convert(args.source, args.out, args.to, topics, _sensor_limits(args)):
             print(f"{name} -> {path}")

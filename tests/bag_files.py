@@ -47,6 +47,13 @@ def twist_message(store, stamp_ns: int, velocity, frame: str = "dvl_link"):
     return store.types["geometry_msgs/msg/TwistStamped"](header=_header(store, stamp_ns, frame), twist=twist)
 
 
+def mag_message(store, stamp_ns: int, field_tesla, frame: str = "mag_link"):
+    Vector3 = store.types["geometry_msgs/msg/Vector3"]
+    return store.types["sensor_msgs/msg/MagneticField"](
+        header=_header(store, stamp_ns, frame), magnetic_field=Vector3(x=field_tesla[0], y=field_tesla[1], z=field_tesla[2]),
+        magnetic_field_covariance=np.zeros(9))
+
+
 def write_bag(path: Path, ros: int, topics: dict[str, tuple[str, list]], storage: str = "sqlite3") -> Path:
     """``topics``: name → (msgtype, [(receive time ns, message), …]). ROS 1: a .bag file; ROS 2: a bag folder
     (sqlite3 or mcap storage). Messages are written in receive-time order, as a recorder does."""

@@ -113,3 +113,21 @@ def test_the_column_maps_limits_are_the_sensors_full_scale(tmp_path):
         read_mapped_csv(_write(tmp_path, _rows(), MAP + "limits: {gyro: 35}\n"))
     with pytest.raises(DataError, match="sensor limit accel_m_s2 must be a positive number"):
         read_mapped_csv(_write(tmp_path, _rows(), MAP + "limits: {accel_m_s2: -1}\n"))
+
+
+def test_a_magnetometer_column_entry_comes_in_microtesla_flu_at_its_own_rate(tmp_path):
+    """mag: gauss FRD on its own rows (IMU cells empty) every 4th sample: µT FLU on the IMU row after each, NaN between;
+    the map's declination becomes the recording's."""
+    column_map = "\n".join(line for line in MAP.splitlines() if not line.startswith(("quat_ref", "pos_ref")))
+    column_map += "\nmag: {columns: [mx, my, mz], unit: gauss}\ndeclination_deg: -3.5\n"
+    header = ["t_us", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz"]
+    rows = []
+    for k in range(400):
+        rows.append([5_000 * k, 10.0, -20.0, 30.0, 0.0, 0.0, -1.0] + [""] * 3)
+        if k % 4 == 0:
+            rows.append([5_000 * k + 1000] + [""] * 6 + [0.22, 0.035, 0.41])
+    rec = read_mapped_csv(_write(tmp_path, rows, column_map, header))
+    readings = np.flatnonzero(np.isfinite(rec.mag_uT).all(axis=1))
+    np.testing.assert_array_equal(readings, np.arange(100) * 4 + 1)
+    np.testing.assert_allclose(rec.mag_uT[readings[0]], [22.0, -3.5, -41.0], rtol=1e-9)
+    assert rec.meta["magnetic_declination_deg"] == -3.5

@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("rosbags")
 
-from bag_files import imu_message, pose_message, twist_message, typestore, write_bag  # noqa: E402
+from bag_files import imu_message, mag_message, pose_message, twist_message, typestore, write_bag  # noqa: E402
 
 from imuedge.core.errors import DataError  # noqa: E402
 from imuedge.core.rotations import quat_rotate  # noqa: E402
@@ -190,3 +190,19 @@ def test_bags_with_64_flipped_bytes_are_refused_or_read_within_the_sensor(ros, s
         assert np.all(np.isfinite(recording.gyr_rad_s)) and np.abs(recording.gyr_rad_s).max() <= WIDEST_IMU.gyro_rad_s
         assert np.all(np.isfinite(recording.acc_m_s2)) and np.abs(recording.acc_m_s2).max() <= WIDEST_IMU.accel_m_s2
     assert outcomes["refused"] > 0
+
+
+@pytest.mark.parametrize("ros,storage,name", [(1, None, "mag.bag"), (2, "mcap", "mag_mcap")])
+def test_a_magnetic_field_topic_comes_in_microtesla_at_its_own_rate(ros, storage, name, tmp_path):
+    """sensor_msgs/MagneticField (tesla) at 50 Hz under the 200 Hz IMU: µT on the IMU sample at or after each
+    stamp, NaN between; found as the only candidate, its topic in the meta."""
+    store = typestore()
+    topics, _, _ = _topics(store)
+    stamps = T0_NS + np.arange(100) * 20_000_000 + 1_000_000  # 50 Hz, 1 ms after an IMU sample
+    field = [(int(s), mag_message(store, int(s), [21e-6 + 1e-9 * i, -3e-6, -42e-6])) for i, s in enumerate(stamps)]
+    topics["/imu/mag"] = ("sensor_msgs/msg/MagneticField", field)
+    recording = read_ros_bag(write_bag(tmp_path / name, ros, topics, storage or "sqlite3"))
+    rows = np.flatnonzero(np.isfinite(recording.mag_uT).all(axis=1))
+    np.testing.assert_array_equal(rows, np.arange(100) * 4 + 1)
+    np.testing.assert_allclose(recording.mag_uT[rows[3]], [21.003, -3.0, -42.0], rtol=1e-9)
+    assert recording.meta["mag_topic"] == "/imu/mag" and recording.meta["magnetometer_readings_merged"] == 0

@@ -7,13 +7,16 @@ gyr: {columns: [gx, gy, gz], unit: deg/s}        # rad/s or deg/s
 acc: {columns: [ax, ay, az], unit: g}            # m/s^2 or g (9.80665 m/s²)
 quat_ref: {columns: [qw, qx, qy, qz]}            # optional reference attitude, body → world, listed w x y z
 pos_ref: {columns: [px, py, pz], unit: m}        # optional reference position (m or mm)
+mag: {columns: [mx, my, mz], unit: uT}           # optional magnetometer, body frame (uT, nT, gauss, mgauss, T)
+declination_deg: 4.5                              # optional: the site's declination (magnetic north east of true)
 frames: {body: FRD, world: NED}                  # optional: FLU/ENU (default) or FRD/NED (PX4, ArduPilot)
 rate_hz: 200                                      # optional: the IMU's nominal rate (default: from the times)
 limits: {gyro_rad_s: 34.9, accel_m_s2: 156.9}     # optional: the sensor's full scale (here 2,000 °/s, 16 g)
 ```
 
 The reference is slerped onto the IMU rows where it is given on its own rows (NaN elsewhere: a CSV that
-merges streams), and masked where the nearest reference row is farther than ``max_gap_s``.
+merges streams), and masked where the nearest reference row is farther than ``max_gap_s``. The magnetometer's
+rows (on IMU rows or its own) go to the IMU row at or after their time, NaN between: at its own rate.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from imuedge.core.frame_conventions import frd_to_flu, ned_to_enu, quat_frd_ned_
 from imuedge.core.recording import Recording
 from imuedge.core.sensor_limits import WIDEST_IMU, SensorLimits
 from imuedge.train.datasets.csv_table import check_finite_rows, check_increasing, read_csv_columns
+from imuedge.train.datasets.magnetometer_grid import readings_on_grid
 from imuedge.train.datasets.nominal_rate import nominal_rate_hz
 from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
 
@@ -36,7 +40,8 @@ TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 GYR_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
 ACC_UNITS = {"m/s^2": 1.0, "g": 9.80665}
 POS_UNITS = {"m": 1.0, "mm": 1e-3}
-_KEYS = {"time", "gyr", "acc", "quat_ref", "pos_ref", "frames", "rate_hz", "limits"}
+MAG_UNITS = {"uT": 1.0, "nT": 1e-3, "gauss": 100.0, "mgauss": 0.1, "T": 1e6}
+_KEYS = {"time", "gyr", "acc", "quat_ref", "pos_ref", "mag", "declination_deg", "frames", "rate_hz", "limits"}
 
 
 def column_map_for(csv_path: Path) -> Path:
@@ -94,13 +99,15 @@ def read_mapped_csv(csv_path: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
     acc_cols, acc_scale = _entry(map_path, spec, "acc", 3, ACC_UNITS)
     quat_cols, _ = _entry(map_path, spec, "quat_ref", 4, None, required=False)
     pos_cols, pos_scale = _entry(map_path, spec, "pos_ref", 3, POS_UNITS, required=False)
+    mag_cols, mag_scale = _entry(map_path, spec, "mag", 3, MAG_UNITS, required=False)
     frames = spec.get("frames") or {}
     if not isinstance(frames, dict):
         raise DataError(f"{map_path}: frames is {frames!r}; a mapping {{body: FLU|FRD, world: ENU|NED}}")
     body, world = frames.get("body", "FLU"), frames.get("world", "ENU")
     if (body, world) not in (("FLU", "ENU"), ("FRD", "NED")):
         raise DataError(f"{map_path}: frames {{body: {body}, world: {world}}}; FLU/ENU or FRD/NED")
-    table = read_csv_columns(path, [*time_col, *gyr_cols, *acc_cols, *(quat_cols or []), *(pos_cols or [])], empty_as_nan=True)
+    table = read_csv_columns(path, [*time_col, *gyr_cols, *acc_cols, *(quat_cols or []), *(pos_cols or []), *(mag_cols or [])],
+                             empty_as_nan=True)
     # merged streams: the IMU's rows are those with every IMU cell filled (an empty cell reads NaN); a filled cell
     # holding inf stays in, so the check below names it instead of the row vanishing without a word
     imu_rows = ~np.any(np.isnan(np.stack([table[c] for c in gyr_cols + acc_cols], 1)), axis=1)
@@ -127,12 +134,33 @@ def read_mapped_csv(csv_path: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
         check_increasing(path, f"{time_col[0]} (reference rows)", t_ref)
         q, p, valid = interpolate_reference(t_ref - t_imu[0], quat, pos, t_imu - t_imu[0], max_gap_s)
         fields = {"quat_ref": q, "pos_ref_m": p, "ref_valid": valid, "eval_mask": valid.copy()}
+    mag_uT, mag_meta = _magnetometer(path, map_path, spec, table, t, t_imu, mag_cols, mag_scale, body)
     rate = spec.get("rate_hz")
     if rate is not None and (not isinstance(rate, (int, float)) or not 1.0 <= rate <= 10_000.0):
         raise DataError(f"{map_path}: rate_hz must be a number of Hz in [1, 10000], got {rate!r}")
     recording = Recording(name=path.stem, source="csv", rate_hz=float(rate) if rate else nominal_rate_hz(t_imu - t_imu[0]),
-                          t_s=t_imu - t_imu[0], gyr_rad_s=gyr, acc_m_s2=acc,
+                          t_s=t_imu - t_imu[0], gyr_rad_s=gyr, acc_m_s2=acc, mag_uT=mag_uT,
                           world_frame="ENU" if world == "ENU" else "ENU (from NED)",
                           meta={"file": path.name, "column_map": map_path.name, "t0_s": float(t_imu[0]), "rest_at_start": False,
-                                "frames_in_file": f"{body}/{world}"}, **fields)
+                                "frames_in_file": f"{body}/{world}", **mag_meta}, **fields)
     return recording.validate(origin=str(path))
+
+
+def _magnetometer(path: Path, map_path: Path, spec: dict, table, t, t_imu, columns, scale, body: str):
+    """(µT FLU on the IMU rows, meta) of the map's ``mag`` entry; (None, {}) where it has none."""
+    if not columns:
+        if "declination_deg" in spec:
+            raise DataError(f"{map_path}: declination_deg without a mag entry")
+        return None, {}
+    values = np.stack([table[c] for c in columns], 1)
+    rows = np.all(np.isfinite(values), axis=1)
+    check_increasing(path, "time (magnetometer rows)", t[rows])
+    mag = values[rows] * scale
+    mag_uT, merged = readings_on_grid(t_imu, t[rows], frd_to_flu(mag) if body == "FRD" else mag)
+    meta = {"magnetometer": f"columns {', '.join(columns)}", "magnetometer_readings_merged": merged}
+    declination = spec.get("declination_deg")
+    if declination is not None:
+        if not isinstance(declination, (int, float)) or not -180.0 <= declination <= 180.0:
+            raise DataError(f"{map_path}: declination_deg must be degrees in [-180, 180], got {declination!r}")
+        meta["magnetic_declination_deg"] = float(declination)
+    return mag_uT, meta

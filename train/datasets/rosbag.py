@@ -9,11 +9,13 @@ through ``rosbags`` (pure Python: no ROS install).
   ``sensor_msgs/Imu`` orientation; slerped onto the IMU times and masked where the nearest reference
   message is farther than ``max_gap_s`` (as the TUM-VI and EuRoC readers do). A reference frame named
   ``*_ned`` (REP 105) is turned to ENU/FLU in ``core/frame_conventions``; others are taken as z-up.
+- **Magnetometer** (optional): ``sensor_msgs/MagneticField`` (tesla, the sensor's frame, REP 103 FLU) → µT,
+  each message on the IMU sample at or after its stamp (NaN between: at its own rate).
 - **DVL** (optional): body-frame velocity from ``geometry_msgs/TwistStamped`` or
   ``TwistWithCovarianceStamped``, put on the nearest IMU sample (``extras['dvl_vel_body_m_s']``,
   ``extras['dvl_valid']``, as the simulator's AUV recordings carry it).
 
-Topics: given (``BagTopics``, or ``imuedge_topics.yaml`` beside the bag: ``imu:``, ``reference:``, ``dvl:``,
+Topics: given (``BagTopics``, or ``imuedge_topics.yaml`` beside the bag: ``imu:``, ``reference:``, ``dvl:``, ``mag:``,
 and ``rate_hz:`` where the stamps do not tell the IMU's nominal rate), or chosen automatically when there is
 exactly one candidate; several candidates are an error listing them.
 """
@@ -30,6 +32,7 @@ import numpy as np
 from imuedge.core.errors import DataError
 from imuedge.core.frame_conventions import ned_to_enu, quat_frd_ned_to_flu_enu
 from imuedge.core.recording import Recording
+from imuedge.train.datasets.magnetometer_grid import readings_on_grid
 from imuedge.train.datasets.nominal_rate import nominal_rate_hz
 from imuedge.train.datasets.reference_interp import DEFAULT_MAX_GAP_S, interpolate_reference
 
@@ -37,6 +40,8 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
               "geometry_msgs/msg/TransformStamped", "nav_msgs/msg/Odometry")
 TWIST_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/TwistWithCovarianceStamped")
+MAG_TYPE = "sensor_msgs/msg/MagneticField"
+UT_PER_TESLA = 1e6
 TOPICS_FILE = "imuedge_topics.yaml"
 
 ROS2_SUFFIXES = (".mcap", ".db3")
@@ -48,6 +53,7 @@ class BagTopics:
     reference: str | None = None  # "" = no reference even if one is there
     dvl: str | None = None
     rate_hz: float | None = None  # the IMU's nominal rate, where nominal_rate_hz cannot tell it
+    mag: str | None = None
 
 
 def topics_beside(bag: Path) -> BagTopics:
@@ -57,9 +63,10 @@ def topics_beside(bag: Path) -> BagTopics:
     for candidate in (bag / TOPICS_FILE, bag.parent / TOPICS_FILE):
         if candidate.is_file():
             values = read_yaml_mapping(candidate)
-            unknown = set(values) - {"imu", "reference", "dvl", "rate_hz"} if isinstance(values, dict) else {"(not a mapping)"}
+            unknown = (set(values) - {"imu", "reference", "dvl", "mag", "rate_hz"} if isinstance(values, dict)
+                       else {"(not a mapping)"})
             if unknown:
-                raise DataError(f"{candidate}: unknown keys {sorted(unknown)} (keys: imu, reference, dvl, rate_hz)")
+                raise DataError(f"{candidate}: unknown keys {sorted(unknown)} (keys: imu, reference, dvl, mag, rate_hz)")
             rate = values.pop("rate_hz", None)
             if rate is not None and (not isinstance(rate, (int, float)) or not 1.0 <= rate <= 10_000.0):
                 raise DataError(f"{candidate}: rate_hz must be a number of Hz in [1, 10000], got {rate!r}")
@@ -183,14 +190,25 @@ def read_ros_bag(path: str | Path, topics: BagTopics | None = None, max_gap_s: f
             reference_types = (*POSE_TYPES, IMU_TYPE) if topics.reference else POSE_TYPES  # an INS's Imu only when named
             reference_topic = _choose(bag, "reference", topics.reference, kinds, reference_types, required=False)
             dvl_topic = _choose(bag, "dvl", topics.dvl, kinds, TWIST_TYPES, required=False)
+            mag_topic = _choose(bag, "mag", topics.mag, kinds, (MAG_TYPE,), required=False)
             imu = _read_topic(reader, bag, imu_topic, _imu_values)
             reference = _read_topic(reader, bag, reference_topic, _pose_values) if reference_topic else None
             dvl = _read_topic(reader, bag, dvl_topic, _twist_values) if dvl_topic else None
+            mag = _read_topic(reader, bag, mag_topic, _mag_values) if mag_topic else None
     except DataError:
         raise
     except _bag_errors() as exc:
         raise DataError(f"{bag}: not a readable ROS bag: {type(exc).__name__}: {exc}") from None
-    return _recording(bag, topics.rate_hz, imu_topic, imu, reference_topic, reference, dvl_topic, dvl, max_gap_s)
+    recording = _recording(bag, topics.rate_hz, imu_topic, imu, reference_topic, reference, dvl_topic, dvl, max_gap_s)
+    if mag is not None:
+        stamps, values, _ = mag
+        recording.mag_uT, merged = readings_on_grid(imu[0], stamps, values * UT_PER_TESLA)
+        recording.meta.update(mag_topic=mag_topic, magnetometer_readings_merged=merged)
+    return recording
+
+
+def _mag_values(message) -> list[float]:
+    return _xyz(message.magnetic_field)
 
 
 def _recording(bag, rate_hz, imu_topic, imu, reference_topic, reference, dvl_topic, dvl, max_gap_s) -> Recording:
