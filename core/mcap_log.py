@@ -11,6 +11,7 @@ Channels (only those the source has are written):
 | topic | schema | fields |
 |---|---|---|
 | ``/imu`` | ``imuedge.ImuSample`` | a dataset's IMU: angular_velocity (rad/s), linear_acceleration (m/s²), body frame |
+| ``/imu/mag`` | ``imuedge.MagneticField`` | its magnetometer, at its own rate: magnetic_field (µT), body frame |
 | ``/imuedge/sample`` | ``imuedge.RuntimeSample`` | the runtime, every sample: read, sent, attitude, position, status (*) |
 | ``/imuedge/pose`` | ``foxglove.PoseInFrame`` | the runtime's attitude and position every ``POSE_EVERY`` samples, for the 3D panel |
 | ``/imuedge/health`` | ``imuedge.Health`` | mode and the count of each fault by name, once a second |
@@ -40,6 +41,7 @@ _QUAT = {"type": "object", "properties": {a: {"type": "number"} for a in "xyzw"}
 SCHEMAS = {
     "imuedge.ImuSample": {"type": "object",
                           "properties": {"timestamp": _STAMP, "angular_velocity": _XYZ, "linear_acceleration": _XYZ}},
+    "imuedge.MagneticField": {"type": "object", "properties": {"timestamp": _STAMP, "magnetic_field": _XYZ}},
     "imuedge.Vector3Stamped": {"type": "object", "properties": {"timestamp": _STAMP, **_XYZ["properties"]}},
     "foxglove.PoseInFrame": {"type": "object", "properties": {
         "timestamp": _STAMP, "frame_id": {"type": "string"},
@@ -54,13 +56,14 @@ SCHEMAS = {
         "timestamp": _STAMP, "arbitration_id": {"type": "integer"}, "is_extended_id": {"type": "boolean"},
         "is_rx": {"type": "boolean"}, "data": {"type": "array", "items": {"type": "integer"}}}},
 }
-CHANNELS = {"/imu": "imuedge.ImuSample", "/imuedge/sample": "imuedge.RuntimeSample",
+CHANNELS = {"/imu": "imuedge.ImuSample", "/imu/mag": "imuedge.MagneticField", "/imuedge/sample": "imuedge.RuntimeSample",
             "/imuedge/pose": "foxglove.PoseInFrame",
             "/imuedge/health": "imuedge.Health", "/reference/pose": "foxglove.PoseInFrame", "/can/frames": "imuedge.CanFrame"}
 # Formats filled per message: %-formatting of floats is several times cheaper than json.dumps of a dict.
 _STAMP_FMT = '"timestamp":{"sec":%d,"nsec":%d}'
 _FORMATS = {
     "/imu": "{" + _STAMP_FMT + ',"angular_velocity":{"x":%.9g,"y":%.9g,"z":%.9g},"linear_acceleration":{"x":%.9g,"y":%.9g,"z":%.9g}}',
+    "/imu/mag": "{" + _STAMP_FMT + ',"magnetic_field":{"x":%.9g,"y":%.9g,"z":%.9g}}',
     "/imuedge/pose": "{" + _STAMP_FMT + ',"frame_id":"world","pose":{"position":{"x":%.9g,"y":%.9g,"z":%.9g},'
                      '"orientation":{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g}}}',
     "/imuedge/sample": "{" + _STAMP_FMT + ',"sample_index":%d,"gyr_in":{"x":%.9g,"y":%.9g,"z":%.9g},'
@@ -109,6 +112,11 @@ class McapLog:
 
     def imu(self, stamps_ns, gyr_rad_s, acc_m_s2) -> None:
         self._write("/imu", stamps_ns, np.hstack([gyr_rad_s, acc_m_s2]).tolist())
+
+    def magnetometer(self, stamps_ns, mag_uT) -> None:
+        """The rows with a reading (a magnetometer slower than the IMU has NaN rows between)."""
+        readings = np.isfinite(mag_uT).all(axis=1)
+        self._write("/imu/mag", stamps_ns[readings], np.asarray(mag_uT)[readings].tolist())
 
     def pose(self, stamps_ns, quat_wxyz, position_m, topic: str = "/imuedge/pose") -> None:
         """Poses (quaternion w, x, y, z; position NaN → 0: a viewer cannot draw NaN)."""
@@ -218,6 +226,8 @@ def write_recording_mcap(recording, path: str | Path, poses: dict[str, tuple] | 
         try:
             if "rate_out_rad_s" not in extras:  # a dataset's IMU (the runtime's is inside /imuedge/sample)
                 log.imu(stamps, recording.gyr_rad_s, recording.acc_m_s2)
+                if recording.mag_uT is not None:
+                    log.magnetometer(stamps, recording.mag_uT)
             if recording.quat_ref is not None:
                 valid = np.asarray(recording.ref_valid, bool)
                 log.pose(stamps[valid], recording.quat_ref[valid],

@@ -347,3 +347,18 @@ def test_an_mcap_cut_by_a_killed_writer_is_read_up_to_its_last_whole_chunk(tmp_p
     np.testing.assert_allclose(recording.gyr_rad_s[:, 0], np.arange(recording.n_samples) * 1e-4, atol=1e-12)
     assert main(["convert", str(cut), "--out", str(tmp_path / "back.imurec.npz")]) == 0
     assert read_recording(tmp_path / "back.imurec.npz").n_samples == recording.n_samples
+
+
+def test_a_recordings_magnetometer_travels_through_mcap_at_its_own_rate(tmp_path):
+    """/imu/mag holds the rows with a reading (50 Hz under the 100 Hz IMU), in µT, and reads back onto the same IMU
+    samples: convert → MCAP → a recording again."""
+    from imuedge.train.datasets.imuedge_mcap import read_imuedge_mcap
+
+    recording = auv_recording(20.0, seed=3)
+    source = write_recording(recording, tmp_path / "auv.imurec.npz")
+    assert main(["convert", str(source), "--out", str(tmp_path / "auv.mcap")]) == 0
+    back = read_imuedge_mcap(tmp_path / "auv.mcap")
+    sent, read = np.isfinite(recording.mag_uT).all(axis=1), np.isfinite(back.mag_uT).all(axis=1)
+    assert sent.sum() == recording.n_samples // 2 and np.array_equal(sent, read)
+    np.testing.assert_allclose(back.mag_uT[read], recording.mag_uT[sent], atol=1e-9)
+    assert "/imu/mag" in CHANNELS

@@ -18,6 +18,7 @@ import numpy as np
 
 from imuedge.core.errors import DataError
 from imuedge.core.recording import Recording
+from imuedge.train.datasets.magnetometer_grid import readings_on_grid
 from imuedge.train.datasets.nominal_rate import nominal_rate_hz
 
 log = logging.getLogger("imuedge.datasets")
@@ -44,7 +45,7 @@ def read_imuedge_mcap(path: str | Path) -> Recording:
     if "/imuedge/sample" in topics:
         return _runtime_recording(Path(path), topics["/imuedge/sample"])
     if "/imu" in topics:
-        return _dataset_recording(Path(path), topics["/imu"], topics.get("/reference/pose", []))
+        return _dataset_recording(Path(path), topics["/imu"], topics.get("/reference/pose", []), topics.get("/imu/mag"))
     raise DataError(f"{path}: an imuedge MCAP with neither /imuedge/sample nor /imu (topics: {sorted(topics) or 'none'})")
 
 
@@ -92,7 +93,7 @@ def _runtime_recording(path: Path, samples: list) -> Recording:
                      meta={"t0_ns": int(stamps[0]), "read_from": "imuedge MCAP (/imuedge/sample)"})
 
 
-def _dataset_recording(path: Path, imu: list, poses: list) -> Recording:
+def _dataset_recording(path: Path, imu: list, poses: list, mag: list | None = None) -> Recording:
     stamps = np.array([t for t, _ in imu], np.int64)
     if len(stamps) < 2 or np.any(np.diff(stamps) <= 0):
         raise DataError(f"{path}: /imu needs ≥ 2 messages with increasing stamps")
@@ -109,6 +110,9 @@ def _dataset_recording(path: Path, imu: list, poses: list) -> Recording:
         kept = [m["pose"] for (_, m), keep in zip(poses, on_sample) if keep]
         quat[at[on_sample]] = _wxyz(p["orientation"] for p in kept)
         pos[at[on_sample]] = np.array([[p["position"][a] for a in "xyz"] for p in kept], float)
-    return Recording(name=path.stem, source="imuedge-mcap", rate_hz=nominal_rate_hz(t_s), t_s=t_s,
+    mag_uT = None
+    if mag:  # on the IMU sample its stamp names (as written), NaN between
+        mag_uT, _ = readings_on_grid(stamps, np.array([t for t, _ in mag], np.int64), _xyz(mag, "magnetic_field"))
+    return Recording(name=path.stem, source="imuedge-mcap", rate_hz=nominal_rate_hz(t_s), t_s=t_s, mag_uT=mag_uT,
                      gyr_rad_s=_xyz(imu, "angular_velocity"), acc_m_s2=_xyz(imu, "linear_acceleration"), quat_ref=quat,
                      pos_ref_m=pos, ref_valid=valid, meta={"t0_ns": int(stamps[0]), "read_from": "imuedge MCAP (/imu)"})
