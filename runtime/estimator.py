@@ -196,7 +196,7 @@ class Estimator:
                 if self.rest.add_held():
                     self._finish_calibration()
             if not self.rest.done:
-                if self.nine_d:
+                if self.rest.collected < len(self._rest_mag_uT):
                     self._rest_mag_uT[self.rest.collected] = sample.mag_uT
                 if self.rest.add(gyr_rad_s, acc_m_s2):
                     self._finish_calibration()
@@ -207,9 +207,8 @@ class Estimator:
         try:
             if periods > 1:
                 self._bridge_gap(periods - 1)
-            if self.nine_d:
-                m = sample.mag_uT
-                self._mag_uT[0], self._mag_uT[1], self._mag_uT[2] = float(m[0]), float(m[1]), float(m[2])
+            m = sample.mag_uT  # recorded always; the attitude stage uses it where it is vqf9d
+            self._mag_uT[0], self._mag_uT[1], self._mag_uT[2] = float(m[0]), float(m[1]), float(m[2])
             self._process(gyr_rad_s, acc_m_s2)
         except Exception:
             # the loop contains it; the sample still takes its place in time, so later samples keep their index
@@ -232,8 +231,8 @@ class Estimator:
         self.navigator.set_specific_force_bias(self.rest.specific_force_bias_m_s2)
         if s.quat is None:
             s.quat = level_from_accelerometer(rest.acc_mean_m_s2)
-        # catch up: the model sees the rest window as offline, VQF 9D its magnetometer readings too
-        self._process_block(self.rest.rows, self._rest_mag_uT if self.nine_d else None)
+        # catch up: the model sees the rest window as offline, VQF 9D (and the recording) its magnetometer readings too
+        self._process_block(self.rest.rows, self._rest_mag_uT)
 
     def _bridge_gap(self, lost: int) -> None:
         if self.gaps.decide(lost) == FILL:
@@ -322,6 +321,10 @@ class Estimator:
         out.acc_in_m_s2[:] = s.last_acc_m_s2
         out.rate_rad_s[:] = s.rate_rad_s
         out.quat_wxyz[:] = s.quat
+        m = self._mag_uT
+        out.mag_in_uT[0], out.mag_in_uT[1], out.mag_in_uT[2] = m[0], m[1], m[2]
+        if not self.nine_d:  # used once: by the record here, by VQF 9D at the attitude step otherwise
+            m[0] = m[1] = m[2] = NAN
         position = self.navigator.position_m
         out.position_known = position is not None
         if out.position_known:

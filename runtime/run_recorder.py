@@ -42,10 +42,12 @@ from imuedge.runtime.sample_output import VALUES as SAMPLE_VALUES
 from imuedge.runtime.sample_output import SampleOutput
 
 _FIELDS = {"sample_index": 1, "gyr_in_rad_s": 3, "acc_in_m_s2": 3, "rate_out_rad_s": 3, "quat_out": 4, "position_out_m": 3,
-           "latency_s": 1, "sent": 1, "filled_or_catch_up": 1, "fallback": 1}
+           "latency_s": 1, "sent": 1, "filled_or_catch_up": 1, "fallback": 1, "mag_in_uT": 3}
+# columns a journal of an earlier imuedge may lack: read as absent (no magnetometer), never refused
+OPTIONAL_COLUMNS = ("mag_in_uT",)
 _UNITS = {"sample_index": "sample periods since the first sample (lost samples included)", "rate_out_rad_s": "rad/s",
           "quat_out": "wxyz body->world", "position_out_m": "m", "latency_s": "s", "sent": "bool", "filled_or_catch_up": "bool",
-          "fallback": "bool", "gyr_in_rad_s": "rad/s", "acc_in_m_s2": "m/s^2"}
+          "fallback": "bool", "gyr_in_rad_s": "rad/s", "acc_in_m_s2": "m/s^2", "mag_in_uT": "uT"}
 _COLUMN = {}
 _start = 0
 for _name, _width in _FIELDS.items():
@@ -57,6 +59,7 @@ assert list(_FIELDS)[1:6] == ["gyr_in_rad_s", "acc_in_m_s2", "rate_out_rad_s", "
 assert list(SAMPLE_VALUES.values()) == [_FIELDS[k] for k in list(_FIELDS)[1:6]]
 _VALUES = slice(_COLUMN["gyr_in_rad_s"].start, _COLUMN["position_out_m"].stop)
 _FLAGS = [_COLUMN[k].start for k in ("sample_index", "latency_s", "sent", "filled_or_catch_up", "fallback")]
+_MAG = _COLUMN["mag_in_uT"]
 CHUNK_BUFFERS = 4  # one being filled, the rest queued for (or being written by) the writer thread
 # when the disk falls behind by every buffer (an fsync stalled), more are allocated up to this many — about a
 # minute of rows (≤ 6 MB at 500 Hz) — before a chunk is left out and counted: a stall costs memory, not rows
@@ -107,6 +110,7 @@ class RunRecorder:
             row[_COLUMN["position_out_m"]] = np.nan
         row[_FLAGS] = (output.sample_index, np.nan if latency_s is None else latency_s, latency_s is not None,
                        output.catching_up, output.fallback)
+        row[_MAG] = output.mag_in_uT
         self._row += 1
         self.n += 1
 
@@ -229,6 +233,13 @@ def recover_from_journal(journal_path: str | Path, meta: dict | None = None) -> 
     return _recording(header, a, meta), readout, {k: v for k, v in left_out.items() if v}
 
 
+def _magnetometer_or_none(mag: np.ndarray | None) -> np.ndarray | None:
+    """The run's magnetometer column as the recording's mag_uT; None where the source sent no reading at all."""
+    if mag is None or not np.isfinite(mag).all(axis=1).any():
+        return None
+    return np.array(mag)
+
+
 # No outage a run survives is longer than this: a sample_index further ahead of the row before is damage
 MAX_GAP_S = 7 * 24 * 3600.0
 
@@ -258,6 +269,8 @@ def check_journal_header(path, header: dict) -> float:
         raise DataError(f"{path}: header meta is {header.get('meta')!r}, expected a mapping")
     columns = header["columns"]
     for name, width in _FIELDS.items():
+        if name in OPTIONAL_COLUMNS and name not in columns:
+            continue
         if columns.get(name) != width:
             raise DataError(f"{path}: header column {name!r} is {columns.get(name)!r} wide, expected {width}: "
                             "not a journal imuedge run writes")
@@ -265,7 +278,7 @@ def check_journal_header(path, header: dict) -> float:
 
 
 def _recording(header: dict, a: dict, meta: dict | None) -> Recording:
-    extras = {k: v for k, v in a.items() if k not in ("gyr_in_rad_s", "acc_in_m_s2")}
+    extras = {k: v for k, v in a.items() if k not in ("gyr_in_rad_s", "acc_in_m_s2", "mag_in_uT")}
     for k in ("sent", "filled_or_catch_up", "fallback"):
         extras[k] = extras[k].astype(bool)
     extras["latency_s"] = np.nan_to_num(extras["latency_s"], nan=-1.0)  # −1: not sent
@@ -275,5 +288,6 @@ def _recording(header: dict, a: dict, meta: dict | None) -> Recording:
     return Recording(name=str(header["name"]), source="imuedge-runtime", rate_hz=float(header["rate_hz"]),
                      t_s=np.asarray(a["sample_index"], float) * period_s,
                      gyr_rad_s=np.array(a["gyr_in_rad_s"]), acc_m_s2=np.array(a["acc_in_m_s2"]),
+                     mag_uT=_magnetometer_or_none(a.get("mag_in_uT")),
                      extras={k: np.array(v) for k, v in extras.items()},
                      meta={**header.get("meta", {}), **(meta or {}), "extra_units": {k: _UNITS[k] for k in extras}})

@@ -18,7 +18,7 @@ VALUES_WIDTH = sum(VALUES.values())
 
 class SampleOutput:
     __slots__ = ("sample_index", "values", "gyr_in_rad_s", "acc_in_m_s2", "rate_rad_s", "quat_wxyz", "position_m",
-                 "position_known", "fallback", "catching_up")
+                 "position_known", "fallback", "catching_up", "mag_in_uT")
 
     def __init__(self):
         self.sample_index = 0  # periods since the first sample (lost ones included): the sample's time is index × period
@@ -35,6 +35,7 @@ class SampleOutput:
         self.position_known = False
         self.fallback = False  # the rate is the calibrated raw gyro, not the model's
         self.catching_up = False  # a held-filled or rest-window sample: recorded, never sent
+        self.mag_in_uT = np.full(3, np.nan)  # the magnetometer reading that came with the sample (µT); NaN: none
 
     @property
     def position_or_none(self) -> np.ndarray | None:

@@ -214,7 +214,7 @@ def test_convert_writes_mcap_and_imurec_from_a_simulated_recording(tmp_path):
     assert main(["convert", str(source), "--out", str(tmp_path / "dive.mcap")]) == 0
     topics = read_mcap(tmp_path / "dive.mcap")
     recording = read_recording(source)
-    assert set(topics) == {"/imu", "/reference/pose"}
+    assert set(topics) == {"/imu", "/imu/mag", "/reference/pose"}  # the simulated AHRS has a magnetometer
     np.testing.assert_allclose(_xyz(topics["/imu"], "angular_velocity"), recording.gyr_rad_s, rtol=1e-8, atol=1e-12)
     valid = recording.ref_valid
     quat = np.array([[m["pose"]["orientation"][a] for a in "wxyz"] for _, m in topics["/reference/pose"]])

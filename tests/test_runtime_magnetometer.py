@@ -91,3 +91,18 @@ def test_the_declination_turns_magnetic_heading_into_true_heading(tmp_path):
         errors[declination] = _heading_rmse_deg(r, run)
     print(f"field 12° east of true north: heading RMSE {errors[0.0]:.2f}° without the declination, {errors[12.0]:.2f}° with it")
     assert errors[0.0] > 8.0 and errors[12.0] < 0.5 * errors[0.0]
+
+
+def test_the_runs_recording_keeps_the_magnetometer_it_was_given(tmp_path):
+    """The run's journal and recording hold each sample's magnetometer reading (NaN where none came), whatever the
+    attitude stage: what the run read can be replayed and checked offline."""
+    from imuedge.core.recording_file import read_recording
+    from imuedge.firmware_sim.stream import wire_mag_uT
+
+    r = _quiet_magnetometer(30.0, seed=15)
+    _, run = _stream(r, tmp_path, "mag-record", AttitudeConfig(filter="integrate"))
+    index = run.extras["sample_index"].astype(int)
+    wire = wire_mag_uT(r, "can")[index]
+    assert np.array_equal(np.isfinite(run.mag_uT), np.isfinite(wire))
+    np.testing.assert_allclose(run.mag_uT[np.isfinite(wire)], wire[np.isfinite(wire)], atol=1e-9)
+    assert read_recording(tmp_path / "runtime.imurec.npz").mag_uT is not None
