@@ -55,13 +55,16 @@ class _FuzzingPort:
     def __init__(self, send_real, send_random, per_sample: int):
         self.send_real, self.send_random, self.per_sample = send_real, send_random, per_sample
         self.real_frames = 0
+        self.samples = 0  # gyro frames sent: the node's samples (the magnetometer and DVL frames come between)
         self.random_inputs = 0
 
     def send(self, msg, block=True):
-        if msg.arbitration_id == 0x101 and self.real_frames >= 2 * FUZZ_FROM_SAMPLE and self.random_inputs < FUZZ_INPUTS:
-            for _ in range(self.per_sample):
-                self.send_random()
-                self.random_inputs += 1
+        if msg.arbitration_id == 0x101:
+            if self.samples >= FUZZ_FROM_SAMPLE and self.random_inputs < FUZZ_INPUTS:
+                for _ in range(self.per_sample):
+                    self.send_random()
+                    self.random_inputs += 1
+            self.samples += 1
         self.real_frames += 1
         return self.send_real(msg)
 
