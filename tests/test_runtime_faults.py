@@ -290,8 +290,8 @@ def _part(recording, start_s: float, end_s: float):
     import dataclasses
 
     keep = (recording.t_s >= start_s) & (recording.t_s < end_s)
-    fields = {f: getattr(recording, f)[keep] for f in ("t_s", "gyr_rad_s", "acc_m_s2", "quat_ref", "pos_ref_m", "vel_ref_m_s",
-                                                        "ref_valid", "eval_mask")}
+    fields = {f: getattr(recording, f)[keep] for f in ("t_s", "gyr_rad_s", "acc_m_s2", "mag_uT", "quat_ref", "pos_ref_m",
+                                                        "vel_ref_m_s", "ref_valid", "eval_mask") if getattr(recording, f) is not None}
     return dataclasses.replace(recording, **fields, extras={k: v[keep] for k, v in recording.extras.items()})
 
 
