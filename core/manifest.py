@@ -200,8 +200,10 @@ class SourceCheckpoint:
 
 @dataclass(frozen=True)
 class DeployGate:
-    """``imuedge export``'s verdict: the model's recorded test metric against the no-model baseline, same recordings
-    (lower is better); ``exported_anyway``: it failed (or could not be judged) and ``--allow-worse`` was given."""
+    """``imuedge export``'s verdict: the shipped pipeline's metric against the best classical pipeline that can ship,
+    same recordings (lower is better); ``exported_anyway``: it failed (or could not be judged) and ``--allow-worse``
+    was given. ``reason``: the gate's words (why this pipeline ships, or why a learned one did not); ``margin``: the
+    paired comparison behind them (improvement, its standard error, folds won)."""
 
     metric: str
     model_value: float | None
@@ -209,6 +211,8 @@ class DeployGate:
     baseline_value: float | None
     passes: bool
     exported_anyway: bool
+    reason: str | None = field(default=None, metadata=OMIT_IF_NONE)
+    margin: dict[str, Any] | None = field(default=None, metadata=OMIT_IF_NONE)
 
 
 @dataclass(frozen=True)

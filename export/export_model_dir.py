@@ -10,6 +10,7 @@ a gyro denoiser can also ship its learned calibration alone (``--form calibratio
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 from pathlib import Path
@@ -21,7 +22,6 @@ import torch
 from imuedge.core.atomic_files import replacing_directory
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import (
-    GYRO_DENOISER_KINDS,
     GYRO_KINDS,
     MANIFEST_FILE,
     DeployGate,
@@ -85,31 +85,56 @@ def _source(model_path: Path, out: Path, checkpoint: CheckpointDescription, mode
                             model_class=identity["model_class"], model_class_sha256=identity["model_class_sha256"])
 
 
-EXPORT_FORMS = ("model", "calibration")  # without a cross-validation; with one, its "identity" rows too
+EXPORT_FORMS = ("model", "calibration", "diagonal")  # without a cross-validation; with one, its "identity" rows too
 
 
 def _model_of_form(model, checkpoint: CheckpointDescription, form: str):
-    """The checkpoint as trained, its learned calibration alone (network off), or the identity Ĉω = I."""
+    """The checkpoint as trained, its learned calibration alone (network off), the diagonal of that calibration (a
+    per-axis scale), or the identity Ĉω = I."""
     from imuedge.train.models.gyro_calibration import GyroCalibration
 
     if form == "model" or (form == "calibration" and checkpoint.kind is ModelKind.GYRO_CALIBRATION):
         return model
     if form == "identity" and checkpoint.kind in GYRO_KINDS:
         return GyroCalibration().eval()
-    if checkpoint.kind not in GYRO_DENOISER_KINDS:
-        raise ModelError(f"--form {form}: only a gyro model's checkpoint has a calibration to ship, not {checkpoint.kind.value}")
-    return GyroCalibration.from_denoiser(model)
+    if not hasattr(model, "calibration_matrix"):
+        raise ModelError(f"--form {form}: only a model with a learned calibration Ĉω has one to ship, not "
+                         f"{checkpoint.kind.value}")
+    return GyroCalibration.from_denoiser(model, diagonal=form == "diagonal")
+
+
+def _cv_settings_check(cv: dict, cv_path: str | Path, checkpoint: CheckpointDescription, row: str,
+                       settings_differ: bool) -> list[str]:
+    """The training settings in which the cross-validation differs from the checkpoint (a learned row's figure is
+    the CV's trainings', not this checkpoint's): refused unless ``settings_differ``, then recorded."""
+    from imuedge.train.cross_validation import settings_differences
+
+    if cv.get("resolved_config") is None:
+        differences = ["the cross-validation records no settings (a cv.json written before it kept them)"]
+    else:
+        differences = settings_differences(cv["resolved_config"], checkpoint.config)
+    if differences and not settings_differ:
+        shown = "; ".join(differences[:5]) + (f"; and {len(differences) - 5} more" if len(differences) > 5 else "")
+        raise ModelError(f"{cv_path}: its trainings' settings differ from the checkpoint's ({shown}), so its figure for "
+                         f"{row} is not this checkpoint's; cross-validate the checkpoint's config, or pass "
+                         "--cv-settings-differ to export anyway (recorded in the manifest)")
+    return differences
 
 
 def _choose(checkpoint: CheckpointDescription, form: str | None, cv_path: str | Path | None, allow_worse: bool,
-            magnetometer: bool = True) -> tuple[str, bool, ShippedPipeline | None, DeployGate]:
+            magnetometer: bool = True, cv_settings_differ: bool = False) -> tuple[str, bool, ShippedPipeline | None, DeployGate]:
     """(form, rest-calibrated input, the pipeline record, the gate): by cross-validation where one is given."""
     rest_calibration = checkpoint.inputs.rest_calibration
     if cv_path is not None:
         if checkpoint.kind not in GYRO_KINDS:
             raise ModelError("--cv chooses among gyro pipelines; a DPI-LSTM checkpoint is judged on its test split")
-        _, shipped, pipeline, gate = choose_pipeline(read_cv(cv_path), str(cv_path), checkpoint.kind.value, form, allow_worse,
-                                                     magnetometer)
+        cv = read_cv(cv_path)
+        row, shipped, pipeline, gate = choose_pipeline(cv, str(cv_path), checkpoint.kind.value, form, allow_worse,
+                                                       magnetometer)
+        if shipped.learned:  # the classical rows do not depend on the trainings' settings
+            differences = _cv_settings_check(cv, cv_path, checkpoint, row, cv_settings_differ)
+            if differences:
+                pipeline = dataclasses.replace(pipeline, chosen_by={**pipeline.chosen_by, "settings_differ": differences})
         rest = rest_calibration if shipped.rest_calibration is None else shipped.rest_calibration
         return shipped.form, rest, pipeline, gate
     form = form or "model"
@@ -118,15 +143,15 @@ def _choose(checkpoint: CheckpointDescription, form: str | None, cv_path: str | 
     if form == "model":
         return form, rest_calibration, None, deploy_gate(checkpoint, allow_worse)
     if not allow_worse:  # the checkpoint's test metric is the network's: nothing here judges the calibration alone
-        raise ModelError("--form calibration: the checkpoint records no metric of its calibration alone; give the "
+        raise ModelError(f"--form {form}: the checkpoint records no metric of its calibration alone; give the "
                          "cross-validation that scored it (--cv CV.json), or export with --allow-worse (recorded)")
-    pipeline = ShippedPipeline("model_ccal_only+vqf", "vqf", None)
+    pipeline = ShippedPipeline("model_ccal_only+vqf" if form == "calibration" else "model_cdiag_only+vqf", "vqf", None)
     return form, rest_calibration, pipeline, DeployGate("none", None, "none", None, passes=False, exported_anyway=True)
 
 
 def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[int, ...] = DEFAULT_CHUNKS,
                      allow_worse: bool = False, form: str | None = None, cv_path: str | Path | None = None,
-                     magnetometer: bool = True) -> Manifest:
+                     magnetometer: bool = True, cv_settings_differ: bool = False) -> Manifest:
     """``form``: "model" (as trained), "calibration" (its Ĉω alone); with ``cv_path`` (a cv.json) the best
     pipeline of that cross-validation is shipped (of ``form`` where given; with a magnetometer's 9D pipelines among
     the candidates unless ``magnetometer`` is False) and recorded in the manifest."""
@@ -135,7 +160,8 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
     if 1 not in chunks:
         raise ModelError("chunk sizes must include 1 (model.onnx, the step the runtime loads by default)")
     # before writing anything: a refused model leaves no directory
-    form, rest_calibration, pipeline, gate = _choose(checkpoint, form, cv_path, allow_worse, magnetometer)
+    form, rest_calibration, pipeline, gate = _choose(checkpoint, form, cv_path, allow_worse, magnetometer,
+                                                     cv_settings_differ)
     model = _model_of_form(model, checkpoint, form)
     out = Path(out_dir)
     # built beside the target and swapped in whole: a failure leaves the previous model directory as it was

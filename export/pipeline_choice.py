@@ -1,63 +1,35 @@
-"""Which gyro pipeline ``imuedge export --cv`` ships: the best one by cross-validation, from every one there is.
+"""Which gyro pipeline ``imuedge export --cv`` ships: by cross-validation, through the one margin gate
+(``train/evaluation/pipeline_gate.py``, the gate ``eval`` and ``cv`` print too).
 
 A cross-validation (``imuedge cv``, its ``cv.json``) scores, on recordings each fold never trained on, the
-network → filter, its calibration Ĉω alone → filter, rest calibration → filter, the raw gyro → VQF, and the open-loop
-rows. Each row that a model directory can carry maps to a form of the export: the checkpoint as trained
-(``model``), its calibration alone (``calibration``: the network switched off), or the identity (``identity``: the
-rate the runtime's own rest calibration leaves, Ĉω = I) — with the attitude stage the runtime should feed it to
-and whether its input is rest-calibrated. Rows no model directory can carry (the classical calibration fitted by
-``eval``) are listed beside the choice, never chosen.
+network → filter, its calibration Ĉω alone → filter, the diagonal of Ĉω alone → filter, rest calibration → filter,
+the raw gyro → VQF, and the open-loop rows. Each row that a model directory can carry maps to a form of the export:
+the checkpoint as trained (``model``), its calibration alone (``calibration``: the network switched off), its
+per-axis scale alone (``diagonal``), or the identity (``identity``: the rate the runtime's own rest calibration
+leaves, Ĉω = I) — with the attitude stage the runtime should feed it to and whether its input is rest-calibrated.
+A learned row ships only where it beats the best classical row by a margin; rows no model directory can carry (the
+classical calibration fitted by ``eval``) are listed beside the choice, never chosen.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from imuedge.core.errors import ModelError
 from imuedge.core.manifest import DeployGate, ShippedPipeline
+from imuedge.train.evaluation.pipeline_gate import (
+    CLASSICAL_PIPELINES,
+    SHIPPABLE,
+    PipelineForm,
+    candidate_rows,
+    learned_verdicts,
+    units_from_runs,
+)
 
-CLASSICAL_PIPELINES = ("raw", "rest_calibrated", "mahony", "vqf_6d", "raw+vqf", "rest_calibrated+vqf", "vqf_9d",
-                       "rest_calibrated+vqf9d")
-
-
-@dataclass(frozen=True)
-class PipelineForm:
-    form: str  # "model" | "calibration" | "identity"
-    attitude_filter: str  # the runtime's estimator.attitude.filter ("vqf+bias_estimation": VQF with its own bias estimate)
-    rest_calibration: bool | None  # None: the checkpoint's own input convention
-
-    @property
-    def needs_magnetometer(self) -> bool:
-        return self.attitude_filter.startswith("vqf9d")
-
-    @property
-    def sensors(self) -> str:
-        return "gyro, accelerometer, magnetometer" if self.needs_magnetometer else "gyro, accelerometer"
-
-
-# evaluation row (cv.json's names) → what the model directory holds
-SHIPPABLE = {
-    "model": PipelineForm("model", "integrate", None),
-    "model+vqf": PipelineForm("model", "vqf", None),
-    "model+mahony": PipelineForm("model", "mahony", None),
-    "model_ccal_only+vqf": PipelineForm("calibration", "vqf", None),
-    "rest_calibrated": PipelineForm("identity", "integrate", True),
-    "rest_calibrated+vqf": PipelineForm("identity", "vqf", True),
-    "raw": PipelineForm("identity", "integrate", False),
-    "vqf_6d": PipelineForm("identity", "vqf+bias_estimation", False),
-    "raw+vqf": PipelineForm("identity", "vqf", False),
-    "mahony": PipelineForm("identity", "mahony", False),
-    # VQF 9D: the magnetometer observes heading (a vehicle with one; the runtime refuses vqf9d on a source without)
-    "model+vqf9d": PipelineForm("model", "vqf9d", None),
-    "model_ccal_only+vqf9d": PipelineForm("calibration", "vqf9d", None),
-    "rest_calibrated+vqf9d": PipelineForm("identity", "vqf9d", True),
-    "vqf_9d": PipelineForm("identity", "vqf9d+bias_estimation", False),
-}
-
+__all__ = ["CLASSICAL_PIPELINES", "SHIPPABLE", "PipelineForm", "choose_pipeline", "read_cv"]
 
 def read_cv(path: str | Path) -> dict[str, Any]:
     """A cv.json, checked before anything is ranked or shipped from it: every row of its summary a mapping whose
@@ -95,39 +67,53 @@ def _row_problem(scores: Any) -> str | None:
 
 def choose_pipeline(cv: dict[str, Any], cv_path: str, checkpoint_kind: str, form: str | None,
                     allow_worse: bool, magnetometer: bool = True) -> tuple[str, PipelineForm, ShippedPipeline, DeployGate]:
-    """(row, its form, the manifest's pipeline record, the gate) — the best shippable row, or the row of ``form``;
-    ``magnetometer`` False: the vehicle has none, so only the pipelines without one compete (the gate too)."""
+    """(row, its form, the manifest's pipeline record, the gate). Without ``form``: the best learned row that passes
+    the margin gate (``pipeline_gate``) against the best classical row, else that classical row — the simpler
+    pipeline ships, and the gate's words say why. With ``form``: the best row of that form, refused where it is
+    learned and fails the gate (unless ``allow_worse``, recorded). ``magnetometer`` False: the vehicle has none, so
+    only the pipelines without one compete (the baseline too)."""
     if cv.get("model_kind") not in (None, checkpoint_kind) and form != "identity":
         # the classical rows do not depend on the model: another model's cross-validation can choose among them
         raise ModelError(f"{cv_path}: a cross-validation of {cv['model_kind']} models, but the checkpoint is "
                          f"{checkpoint_kind} (only --form identity, a classical row, can be chosen from it)")
     metric, summary = cv["metric"], cv["summary"]
-    scored = {row: s for row, s in summary.items() if row in SHIPPABLE and s.get("runs")
-              and (magnetometer or not SHIPPABLE[row].needs_magnetometer)}
+    means = {row: s["mean"] for row, s in summary.items() if s.get("runs")}
+    scored = candidate_rows(means, magnetometer)
     if not scored:
         raise ModelError(f"{cv_path}: no row of a shippable pipeline ({sorted(SHIPPABLE)}) in its summary"
                          + ("" if magnetometer else " that runs without a magnetometer"))
-    classical = {row: s["mean"] for row, s in scored.items() if row in CLASSICAL_PIPELINES}
+    runs = cv.get("runs", [])
+    baseline, verdicts = learned_verdicts({r: means[r] for r in scored},
+                                          lambda row, base: units_from_runs(runs, row, base, metric), magnetometer, metric)
+    by_row = {v.row: v for v in verdicts}
     if form is None:
-        row = min(scored, key=lambda r: scored[r]["mean"])
+        passing = [v.row for v in verdicts if v.passes]
+        row = passing[0] if passing else (baseline or min(scored, key=means.get))
     else:
         rows = [r for r in scored if SHIPPABLE[r].form == form]
         if not rows:
             raise ModelError(f"{cv_path}: no row of form {form!r} was cross-validated")
-        row = min(rows, key=lambda r: scored[r]["mean"])
-    best_classical = min(classical, key=classical.get) if classical else None
-    value = scored[row]["mean"]
-    baseline_value = classical[best_classical] if best_classical else None
-    passes = baseline_value is not None and value <= baseline_value
-    if not passes and not allow_worse:
-        raise ModelError(f"deploy gate: cross-validated {metric} of {row} {value:.4g} is worse than {best_classical} "
-                         f"{baseline_value} on the same folds; refusing to export (--allow-worse to export it anyway, recorded)")
-    chosen_by = {"metric": metric, "value": value, "std": scored[row].get("std"), "runs": scored[row]["runs"],
-                 "cv": str(cv_path), "config": cv.get("config"), "folds": [f["name"] for f in cv.get("folds", [])],
+        row = min(rows, key=means.get)
+    verdict = by_row.get(row)
+    if verdict is not None:
+        passes, reason = verdict.passes, verdict.reason
+        if not passes and not allow_worse:
+            raise ModelError(f"deploy gate: {reason}; refusing to export {row} (without --form the gate ships "
+                             f"{baseline}; --allow-worse exports {row} anyway, recorded)")
+    else:  # a classical row: the baseline itself
+        passes = True
+        reason = (f"{row} ships: no learned pipeline met the margin — {verdicts[0].reason}" if verdicts
+                  else f"{row} ships: the best classical pipeline (no learned pipeline was cross-validated)")
+    chosen_by = {"metric": metric, "value": means[row], "std": summary[row].get("std"), "runs": summary[row]["runs"],
+                 "cv": str(cv_path), "config": cv.get("config"), "config_sha256": cv.get("config_sha256"),
+                 "folds": [f["name"] for f in cv.get("folds", [])],
                  "seeds": cv.get("seeds"), "sensors": SHIPPABLE[row].sensors, "magnetometer_candidates": magnetometer,
+                 "gate": [v.as_dict() for v in verdicts],
                  "candidates": {r: {"mean": s["mean"], "std": s.get("std"), "shippable": r in SHIPPABLE,
                                     **({"sensors": SHIPPABLE[r].sensors} if r in SHIPPABLE else {})}
                                 for r, s in sorted(summary.items(), key=lambda kv: kv[1].get("mean", float("inf")))}}
     pipeline = ShippedPipeline(row, SHIPPABLE[row].attitude_filter, chosen_by)
-    gate = DeployGate(f"cv_{metric}", value, best_classical or "none", baseline_value, passes, exported_anyway=not passes)
+    margin = (verdict or (verdicts[0] if verdicts else None))
+    gate = DeployGate(f"cv_{metric}", means[row], baseline or "none", means.get(baseline), passes,
+                      exported_anyway=not passes, reason=reason, margin=margin.as_dict() if margin else None)
     return row, SHIPPABLE[row], pipeline, gate

@@ -323,11 +323,16 @@ def _declare_export(subcommands) -> None:
     p.add_argument("--allow-worse", action="store_true",
                    help="export even if the model's test metric is worse than the no-model baseline (recorded in the manifest)")
     p.add_argument("--cv", default=None, metavar="CV.json",
-                   help="a cross-validation of this model's config (`imuedge cv`): ship the pipeline that scored best "
-                        "there (network, calibration alone, or rest calibration, with its attitude filter)")
-    p.add_argument("--form", choices=["model", "calibration", "identity"], default=None,
-                   help="model: as trained; calibration: its learned calibration alone (network off); identity "
-                        "(with --cv): the rest-calibrated or raw gyro. With --cv: the best row of this form")
+                   help="a cross-validation of this model's config (`imuedge cv`): ship what its margin gate chooses — "
+                        "a learned pipeline that beats the best classical one by more than the noise, else that "
+                        "classical one (the manifest says why)")
+    p.add_argument("--cv-settings-differ", action="store_true",
+                   help="with --cv: export although the cross-validation trained with other settings than the "
+                        "checkpoint (recorded in the manifest)")
+    p.add_argument("--form", choices=["model", "calibration", "diagonal", "identity"], default=None,
+                   help="model: as trained; calibration: its learned calibration alone (network off); diagonal: that "
+                        "calibration's per-axis scale alone; identity (with --cv): the rest-calibrated or raw gyro. "
+                        "With --cv: the best row of this form")
     p.add_argument("--no-magnetometer", action="store_true",
                    help="with --cv: the vehicle has no magnetometer; choose among the pipelines without one (no vqf9d)")
     p.set_defaults(func=_cmd_export)
@@ -350,8 +355,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
             raise ConfigError("--weights and --args go with --module (a --model directory carries its own)")
         if args.no_magnetometer and not args.cv:
             raise ConfigError("--no-magnetometer chooses among a cross-validation's pipelines: it goes with --cv")
+        if args.cv_settings_differ and not args.cv:
+            raise ConfigError("--cv-settings-differ goes with --cv")
         manifest = export_model_dir(args.model, args.out, tuple(args.chunks), args.allow_worse, args.form, args.cv,
-                                    magnetometer=not args.no_magnetometer)
+                                    magnetometer=not args.no_magnetometer, cv_settings_differ=args.cv_settings_differ)
     print(f"exported {manifest.model_kind.value} -> {args.out}: {', '.join(manifest.files)} + manifest.json")
     g, p = manifest.deploy_gate, manifest.pipeline
     if p is not None:
@@ -362,7 +369,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print("deploy gate: not judged (the checkpoint records no test metric; exported as given)")
     else:
         verdict = "passes" if g.passes else "FAILS (exported with --allow-worse)"
-        print(f"deploy gate {verdict}: {g.metric} {g.model_value} vs {g.baseline} {g.baseline_value}")
+        print(f"deploy gate {verdict}: {g.reason or f'{g.metric} {g.model_value} vs {g.baseline} {g.baseline_value}'}")
     for warning in (manifest.learned or {}).get("warnings", []):
         print(f"warning: {warning}")
     return 0

@@ -39,10 +39,15 @@ def _checkpoint_with_delta(tmp_path, kind="ugdn"):
 
 
 def _cv_file(tmp_path, means: dict[str, float], kind="ugdn") -> str:
-    summary = {row: {"mean": v, "std": 0.1, "runs": 3, "per_fold_mean": {}} for row, v in means.items()}
+    """A cv.json of 3 folds × 1 seed whose rows sit at ``means`` give or take a spread shared by every row of a run
+    (so a row 0.1° ahead of another is ahead on every fold), trained with the checkpoints' settings."""
+    runs = [{"fold": f"{i}_a", "seed": 0, "total_deg": {row: v + 0.2 * (i - 1) for row, v in means.items()}}
+            for i in range(3)]
+    summary = {row: {"mean": v, "std": 0.2, "runs": 3, "per_fold_mean": {}} for row, v in means.items()}
     path = tmp_path / "cv.json"
-    path.write_text(json.dumps({"config": "c", "model_kind": kind, "metric": "total_deg", "seeds": [0, 1, 2],
-                                "folds": [{"name": "0_a"}], "summary": summary}))
+    path.write_text(json.dumps({"config": "c", "model_kind": kind, "metric": "total_deg", "seeds": [0],
+                                "folds": [{"name": f"{i}_a"} for i in range(3)], "runs": runs, "summary": summary,
+                                "resolved_config": {"data": {}}}))
     return str(path)
 
 
@@ -132,7 +137,7 @@ def test_a_form_worse_than_the_best_classical_row_is_refused_and_a_foreign_cv_to
 
     checkpoint, _ = _checkpoint_with_delta(tmp_path)
     cv = _cv_file(tmp_path, {"model+vqf": 3.0, "model_ccal_only+vqf": 2.9, "rest_calibrated+vqf": 2.5})
-    with pytest.raises(ModelError, match="model\\+vqf 3 is worse than rest_calibrated\\+vqf 2.5"):
+    with pytest.raises(ModelError, match="model\\+vqf 3.000 against rest_calibrated\\+vqf 2.500.*margin NOT met"):
         export_model_dir(checkpoint, tmp_path / "out", cv_path=cv, form="model")
     assert not (tmp_path / "out").exists()
     manifest = export_model_dir(checkpoint, tmp_path / "out", cv_path=cv, form="model", allow_worse=True)

@@ -12,7 +12,7 @@ pytest.importorskip("torch")
 from imuedge.train.cross_validation import bias_clusters, leave_one_group_out, summarize  # noqa: E402
 
 
-def test_bias_clusters_group_power_ups_and_each_fold_validates_on_another_group():
+def test_bias_clusters_group_power_ups_and_each_fold_tests_one_group():
     from synthetic import rotating_recording
 
     recordings = []
@@ -22,8 +22,9 @@ def test_bias_clusters_group_power_ups_and_each_fold_validates_on_another_group(
         recordings.append(r)
     groups = bias_clusters(recordings, rest_window_s=2.0)
     assert groups == [["t0", "t1"], ["t2"], ["t3"]]
-    for fold in leave_one_group_out(groups):
-        assert not set(fold.test) & set(fold.validation)
+    folds = leave_one_group_out(groups)
+    assert [f.test for f in folds] == [("t0", "t1"), ("t2",), ("t3",)]
+    assert all(f.validation == () for f in folds)  # validation: the held-out end of each training recording
 
 
 def test_summary_is_the_mean_and_spread_over_runs_and_per_fold():
@@ -53,8 +54,15 @@ def test_a_tiny_cross_validation_trains_each_fold_and_prints_its_table(miscalibr
     assert [len(r["test"]) for r in result["runs"]] == [1, 1]
     for run in result["runs"]:  # the fold's test recording was never trained or validated on (the checkpoint's split)
         split = json.loads((_task_dir(tmp_path / "cv" / run["fold"], 0) / "metrics.json").read_text())["split"]
-        assert split["test"] == run["test"] and split["validation"] == run["validation"]
-        assert not set(run["test"]) & (set(split["train"]) | set(split["validation"]))
+        assert split["test"] == run["test"] and split["validation"] == []
+        assert not set(run["test"]) & set(split["train"])
+        # validation: the held-out end of every training recording, none of the test's
+        assert sorted(part.split(" from ")[0] for part in run["validation"]) == sorted(split["train"])
+        assert set(run["per_recording"]) == set(run["test"]) and "rest_calibrated+vqf" in run["per_recording"][run["test"][0]]
+    # the cross-validation belongs to its settings, and says what its gate ships
+    assert result["resolved_config"]["optim"]["steps"] == 2 and len(result["config_sha256"]) == 64
+    assert result["gate"]["baseline"] in result["summary"] and result["gate"]["ships"]
+    assert "margin gate against" in table and "ships:" in table
 
 
 @pytest.mark.slow

@@ -74,9 +74,20 @@ def test_dpi_is_judged_on_position_rmse_against_bias_ins():
         deploy_gate(_description("dpi_lstm", metrics), allow_worse=False)
 
 
-def _cv_summary(**means) -> dict:
-    return {"metric": "total_deg", "model_kind": "ugdn", "folds": [{"name": "0_a"}, {"name": "1_b"}], "seeds": [0],
-            "summary": {row: {"mean": m, "std": 0.1, "runs": 2} for row, m in means.items()}}
+def _cv_summary(folds: int = 3, seeds: int = 2, per_run: dict | None = None, **means) -> dict:
+    """A cv.json with ``folds`` × ``seeds`` runs, each row at its mean ± a fixed spread (the same for every row of a
+    run, so the pairs cancel it), or at the values of ``per_run`` [row] (one per run)."""
+    runs = []
+    for i in range(folds * seeds):
+        wobble = 0.3 * ((i % 3) - 1)
+        values = {row: m + wobble for row, m in means.items()}
+        values.update({row: v[i] for row, v in (per_run or {}).items()})
+        runs.append({"fold": f"{i // seeds}_f", "seed": i % seeds, "total_deg": values})
+    rows = set(means) | set(per_run or {})
+    summary = {row: {"mean": float(np.mean([r["total_deg"][row] for r in runs])), "std": 0.1, "runs": len(runs)}
+               for row in rows}
+    return {"metric": "total_deg", "model_kind": "ugdn", "folds": [{"name": f"{f}_f"} for f in range(folds)],
+            "seeds": list(range(seeds)), "runs": runs, "summary": summary}
 
 
 def test_the_magnetometers_pipelines_compete_and_the_manifest_names_the_sensors():
@@ -93,3 +104,73 @@ def test_the_magnetometers_pipelines_compete_and_the_manifest_names_the_sensors(
     row, form, pipeline, gate = choose_pipeline(cv, "cv.json", "ugdn", None, allow_worse=False, magnetometer=False)
     assert row == "model+vqf" and pipeline.chosen_by["sensors"] == "gyro, accelerometer"
     assert gate.baseline in ("rest_calibrated+vqf", "vqf_6d") and gate.baseline_value == 3.9 and gate.passes
+
+
+def test_a_lead_within_the_noise_ships_the_classical_pipeline_and_says_the_margin_was_not_met():
+    """The tiny-training case: model+mahony 7.646° against rest calibration → VQF 7.655° over 2 runs of 2 folds —
+    the classical pipeline ships, and the gate says why."""
+    from imuedge.export.pipeline_choice import choose_pipeline
+
+    cv = _cv_summary(folds=2, seeds=1, per_run={"model+mahony": [7.0, 8.292], "rest_calibrated+vqf": [6.9, 8.41],
+                                               "vqf_6d": [9.0, 9.0]})
+    row, form, pipeline, gate = choose_pipeline(cv, "cv.json", "ugdn", None, allow_worse=False, magnetometer=False)
+    assert row == "rest_calibrated+vqf" and form.form == "identity" and gate.passes
+    assert "margin NOT met" in gate.reason and gate.margin["row"] == "model+mahony"
+    assert gate.margin["folds_won"] == 1 and not gate.margin["passes"]
+    with pytest.raises(ModelError, match="margin NOT met.*refusing to export model\\+mahony"):
+        choose_pipeline(cv, "cv.json", "ugdn", "model", allow_worse=False, magnetometer=False)
+    row, _, _, gate = choose_pipeline(cv, "cv.json", "ugdn", "model", allow_worse=True, magnetometer=False)
+    assert row == "model+mahony" and not gate.passes and gate.exported_anyway
+
+
+def test_a_learned_pipeline_ships_only_when_it_wins_most_folds_by_more_than_two_standard_errors():
+    from imuedge.export.pipeline_choice import choose_pipeline
+
+    steady = _cv_summary(folds=4, seeds=3, **{"model_cdiag_only+vqf": 2.7, "rest_calibrated+vqf": 3.0, "vqf_6d": 3.5})
+    row, form, pipeline, gate = choose_pipeline(steady, "cv.json", "ugdn", None, allow_worse=False)
+    assert row == "model_cdiag_only+vqf" and form.form == "diagonal" and gate.passes and "margin met" in gate.reason
+    assert np.isclose(gate.margin["improvement_mean"], 0.3) and gate.margin["folds_won"] == 4
+    # the same mean lead carried by one fold of four: not a majority
+    carried = [0.0] * 3 + [1.2] * 3 + [0.0] * 6
+    lopsided = _cv_summary(folds=4, seeds=3, per_run={
+        "model+vqf": [3.0 - c for c in carried], "rest_calibrated+vqf": [3.0] * 12, "vqf_6d": [3.5] * 12})
+    row, _, _, gate = choose_pipeline(lopsided, "cv.json", "ugdn", None, allow_worse=False)
+    assert row == "rest_calibrated+vqf" and "better on 1 of 4 folds" in gate.reason
+
+
+def test_eval_cv_and_export_speak_one_gate():
+    """The same pairs give the same verdict and the same words, whichever command asks."""
+    from imuedge.train.evaluate_trained_models import deploy_verdicts
+    from imuedge.train.evaluation.pipeline_gate import gate_verdict, units_from_recordings
+
+    results = [{"recording": f"r{i}", "attitude": {"ugdn+vqf": {"total_deg": 2.0 + 0.1 * i},
+                                                   "rest_calibrated+vqf": {"total_deg": 2.5 + 0.1 * i},
+                                                   "classical_calibration+vqf": {"total_deg": 1.0}}}
+               for i in range(4)]
+    means = {"ugdn+vqf": {"total_deg": 2.15}, "rest_calibrated+vqf": {"total_deg": 2.65},
+             "classical_calibration+vqf": {"total_deg": 1.0}}
+    verdicts = deploy_verdicts(results, means, ["ugdn"])
+    # against the best classical row that can ship (the classical calibration fitted on the training data cannot)
+    assert verdicts["ugdn+vqf"]["baseline"] == "rest_calibrated+vqf"
+    per = {r["recording"]: {m: v["total_deg"] for m, v in r["attitude"].items()} for r in results}
+    direct = gate_verdict("ugdn+vqf", "rest_calibrated+vqf", units_from_recordings(per, "ugdn+vqf", "rest_calibrated+vqf"),
+                          unit_name="recording")
+    assert verdicts["ugdn+vqf"]["reason"] == direct.reason and "margin met" in direct.reason
+
+
+def test_export_refuses_a_cross_validation_trained_with_other_settings():
+    from types import SimpleNamespace
+
+    from imuedge.export.export_model_dir import _cv_settings_check
+    from imuedge.train.cross_validation import settings_differences
+
+    checkpoint = SimpleNamespace(config={"seed": 3, "out": "m", "optim": {"steps": 30, "lr": 0.01},
+                                         "data": {"train": ["a"], "path": "/x"}})
+    cv = {"resolved_config": {"seed": 0, "out": "cv", "optim": {"steps": 10, "lr": 0.01},
+                              "data": {"train": ["a", "b"], "path": "../x"}}}
+    assert settings_differences(cv["resolved_config"], checkpoint.config) == ["optim.steps: 10 against 30"]
+    with pytest.raises(ModelError, match="optim.steps: 10 against 30.*--cv-settings-differ"):
+        _cv_settings_check(cv, "cv.json", checkpoint, "model+vqf", settings_differ=False)
+    assert _cv_settings_check(cv, "cv.json", checkpoint, "model+vqf", settings_differ=True) == ["optim.steps: 10 against 30"]
+    same = {"resolved_config": {**checkpoint.config, "seed": 7, "data": {"train": ["z"], "path": "/y"}}}
+    assert _cv_settings_check(same, "cv.json", checkpoint, "model+vqf", settings_differ=False) == []

@@ -27,6 +27,9 @@ class DataConfig:
     train: list[str] = field(default_factory=list)  # name prefixes; empty → split.json "train"
     test: list[str] = field(default_factory=list)  # name prefixes; empty → split.json "test"
     validation: list[str] = field(default_factory=list)  # taken out of train; picks the best step (early stopping)
+    # > 0: early stopping validates on the last fraction of *every* training recording instead (trained on the rest):
+    # each power-up and each motion of the training set is seen by validation (what `imuedge cv` uses)
+    validation_segment_fraction: float = 0.0
     rate_hz: float | None = None  # resample first (anti-aliased)
     rest_calibration: bool = True  # subtract the start-up rest bias from the gyro input
     rest_window_s: float = 2.0  # how much of the start-up rest to average (a docked AUV has 20 s)
@@ -36,6 +39,11 @@ class DataConfig:
 
     def __post_init__(self):
         _check(self, 0, "rate_hz", "rest_window_s", "gyro_limit_rad_s", "accel_limit_m_s2")
+        if not 0.0 <= self.validation_segment_fraction < 0.9:
+            raise ConfigError(f"validation_segment_fraction: {self.validation_segment_fraction!r}, expected 0 (off) "
+                              "to below 0.9")
+        if self.validation_segment_fraction and self.validation:
+            raise ConfigError("data: validation recordings and validation_segment_fraction both given; choose one")
 
     def sensor_limits(self) -> SensorLimits:
         return SensorLimits(self.gyro_limit_rad_s, self.accel_limit_m_s2)

@@ -2,10 +2,14 @@
 
 Folds leave one group out — a BROAD bias cluster (trials grouped by their start-up rest bias, which is what
 tells one power-up from another), or one recording (a TUM-VI room). Each fold trains from scratch on every
-other group except its validation group, which is a *different* group again (the smallest one left), so early
-stopping never sees the fold's test. Per fold and seed: the model alone, the model's rates through the
-attitude filter, its learned calibration Ĉω alone through the filter, and the classical rows on the same
-recordings, all from ``imuedge eval``'s code; then the mean and spread over folds and seeds.
+other group; early stopping validates on the held-out last part of *every* training recording
+(``data.validation_segment_fraction``, 25 % unless the config sets it) through the config's validation metric, so
+validation sees every training power-up and every motion, never the fold's test. Per fold and seed: the model
+alone, the model's rates through the attitude filter, its learned calibration Ĉω alone and Ĉω's diagonal alone
+through the filter, and the classical rows on the same recordings, all from ``imuedge eval``'s code, kept per
+recording; then the mean and spread over folds and seeds, the spread of each entry of Ĉω, and the margin gate's
+verdict (``train/evaluation/pipeline_gate.py``) — the one ``export --cv`` ships by. cv.json records the resolved
+config and the hash of its training settings, so ``export`` can refuse a checkpoint trained otherwise.
 
 Each (fold, seed) is a task: run in this process, in worker processes or on a Ray cluster
 (``task_backends``; one training thread each, so results do not depend on what runs them), its
@@ -35,18 +39,49 @@ from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import check_rest
 from imuedge.train.config_schema import GyroTrainConfig
 from imuedge.train.datasets.load import iter_recordings
+from imuedge.train.evaluation.pipeline_gate import generic_row, learned_verdicts, units_from_runs
 from imuedge.train.task_backends import check_backend, execute_tasks
 
 RESULT_FILE = "result.json"  # per task, written last: its presence means the task is done
 CLUSTER_DISTANCE_RAD_S = np.deg2rad(0.08)  # BROAD's power-ups differ by ≥ 0.15 °/s, trials of one by ≤ 0.05 °/s
 METRIC = "total_deg"
+VALIDATION_SEGMENT_FRACTION = 0.25  # of each training recording, where the config sets none
+# what does not change what a training learns (where it writes, its threads, its name) or is the fold's to set (its
+# split, its seed, where the data lies)
+_NOT_TRAINING_SETTINGS = {("out",), ("threads",), ("name",), ("seed",), ("data", "path"), ("data", "train"),
+                          ("data", "test"), ("data", "validation"), ("data", "validation_segment_fraction")}
+
+
+def training_settings(config: dict[str, Any]) -> dict[str, Any]:
+    """A resolved config (``config_to_dict``) without what a fold sets or what does not change the training."""
+    def strip(d: dict, path: tuple) -> dict:
+        return {k: (strip(v, path + (k,)) if isinstance(v, dict) else v) for k, v in d.items()
+                if path + (k,) not in _NOT_TRAINING_SETTINGS}
+    return strip(config, ())
+
+
+def training_settings_sha256(config: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(training_settings(config), sort_keys=True, default=str).encode()).hexdigest()
+
+
+def settings_differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
+    """The dotted keys whose training settings differ between two resolved configs, with both values."""
+    a, b = (training_settings(a), training_settings(b)) if not prefix else (a, b)
+    out = []
+    for key in sorted(set(a) | set(b)):
+        va, vb = a.get(key), b.get(key)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += settings_differences(va, vb, f"{prefix}{key}.")
+        elif json.dumps(va, default=str) != json.dumps(vb, default=str):
+            out.append(f"{prefix}{key}: {va!r} against {vb!r}")
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
 class Fold:
     name: str
     test: tuple[str, ...]  # recording names
-    validation: tuple[str, ...]
+    validation: tuple[str, ...] = ()  # whole validation recordings; none: the held-out end of each training one
 
 
 def bias_clusters(recordings: list[Recording], rest_window_s: float,
@@ -62,15 +97,10 @@ def bias_clusters(recordings: list[Recording], rest_window_s: float,
 
 
 def leave_one_group_out(groups: list[list[str]]) -> list[Fold]:
-    """One fold per group; its validation group is the smallest other group (ties: the first)."""
-    if len(groups) < 3:
-        raise ConfigError(f"cross-validation needs at least 3 groups (train, validation, test), got {len(groups)}")
-    folds = []
-    for i, test in enumerate(groups):
-        others = [g for j, g in enumerate(groups) if j != i]
-        validation = min(others, key=len)
-        folds.append(Fold(f"{i}_{_fold_name(test)}", tuple(test), tuple(validation)))  # index first: names stay unique
-    return folds
+    """One fold per group, trained on every other group (validated on the held-out end of each of their recordings)."""
+    if len(groups) < 2:
+        raise ConfigError(f"cross-validation needs at least 2 groups (train, test), got {len(groups)}")
+    return [Fold(f"{i}_{_fold_name(test)}", tuple(test)) for i, test in enumerate(groups)]  # index first: names unique
 
 
 def _fold_name(test: list[str]) -> str:
@@ -91,8 +121,9 @@ def make_folds(kind: str, data: str, rest_window_s: float) -> list[Fold]:
 def _fold_config(cfg: GyroTrainConfig, fold: Fold, all_names: list[str], seed: int, out: Path) -> GyroTrainConfig:
     held = set(fold.test) | set(fold.validation)
     train = [n for n in all_names if n not in held]
+    fraction = 0.0 if fold.validation else (cfg.data.validation_segment_fraction or VALIDATION_SEGMENT_FRACTION)
     data = dataclasses.replace(cfg.data, train=train + list(fold.validation), validation=list(fold.validation),
-                               test=list(fold.test))
+                               test=list(fold.test), validation_segment_fraction=fraction)
     return dataclasses.replace(cfg, data=data, seed=seed, out=str(out), name=f"{cfg.name}_{fold.name}_s{seed}")
 
 
@@ -120,15 +151,30 @@ def run_task(task: CvTask) -> dict[str, Any]:
     from imuedge.train.gyro.training import train_gyro
 
     started = time.perf_counter()
-    train_gyro(task.cfg, progress=False)
+    payload = train_gyro(task.cfg, progress=False)
     train_s = time.perf_counter() - started
-    means = evaluate_models([task.model_dir], task.cfg.data.path, "test")["data"]["mean"]["attitude"]
-    rows = {_generic(method, task.cfg.model.model_kind): v[METRIC] for method, v in means.items() if METRIC in v}
+    evaluation = evaluate_models([task.model_dir], task.cfg.data.path, "test")["data"]
+    kind = task.cfg.model.model_kind
+    rows = {generic_row(method, kind): v[METRIC] for method, v in evaluation["mean"]["attitude"].items() if METRIC in v}
+    per_recording = {r["recording"]: {generic_row(m, kind): v[METRIC] for m, v in r["attitude"].items() if METRIC in v}
+                     for r in evaluation["recordings"]}
     result = {"fold": task.fold.name, "seed": task.seed, "settings_sha256": settings_sha256(task.cfg), "test": list(task.fold.test),
-              "validation": list(task.fold.validation), "train_s": train_s,
-              "task_s": time.perf_counter() - started, METRIC: rows}
+              "validation": payload["validation"]["parts"], "best_step": payload["validation"]["best_step"],
+              "nothing_learned": payload["validation"]["nothing_learned"], "train_s": train_s,
+              "calibration_matrix": _calibration_matrix(task.model_dir),
+              "task_s": time.perf_counter() - started, METRIC: rows, "per_recording": per_recording}
     write_text_atomic(task.result_file, json.dumps(result, indent=1))
     return result
+
+
+def _calibration_matrix(model_dir: str) -> list[list[float]] | None:
+    """The trained model's Ĉω (3×3), None where it has none."""
+    from imuedge.train.checkpoint import load_model
+
+    model, _ = load_model(model_dir)
+    if not hasattr(model, "calibration_matrix"):
+        return None
+    return model.calibration_matrix().detach().double().numpy().tolist()
 
 
 def failed_row(task: CvTask, error: str) -> dict[str, Any]:
@@ -238,10 +284,37 @@ def _outcome(result: dict[str, Any]) -> str:
 
 
 def cv_result(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], runs: list[dict[str, Any]]) -> dict[str, Any]:
+    from imuedge.core.config import config_to_dict
+
+    finished = [r for r in runs if "failed" not in r]
+    summary = summarize(finished)
+    resolved = config_to_dict(cfg)
     return {"config": cfg.name, "model_kind": cfg.model.model_kind, "metric": METRIC,
+            "resolved_config": resolved, "config_sha256": training_settings_sha256(resolved),
             "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds, "runs": runs,
             "failed": [{"fold": r["fold"], "seed": r["seed"], "error": r["failed"]} for r in runs if "failed" in r],
-            "summary": summarize([r for r in runs if "failed" not in r])}
+            "summary": summary, "gate": gate_of(summary, finished),
+            "calibration_entries": calibration_spread(finished),
+            "nothing_learned": sum(1 for r in finished if r.get("nothing_learned"))}
+
+
+def gate_of(summary: dict[str, dict], runs: list[dict[str, Any]], magnetometer: bool = True) -> dict[str, Any]:
+    """The margin gate over the runs: the baseline, a verdict per learned row, and the row it ships."""
+    means = {row: s["mean"] for row, s in summary.items()}
+    baseline, verdicts = learned_verdicts(means, lambda row, base: units_from_runs(runs, row, base, METRIC),
+                                          magnetometer, METRIC)
+    passing = [v.row for v in verdicts if v.passes]
+    return {"baseline": baseline, "ships": passing[0] if passing else baseline,
+            "verdicts": [v.as_dict() for v in verdicts]}
+
+
+def calibration_spread(runs: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """Mean and std over folds × seeds of each entry of the trained Ĉω (None where the model has none)."""
+    matrices = [np.array(r["calibration_matrix"]) for r in runs if r.get("calibration_matrix") is not None]
+    if not matrices:
+        return None
+    stack = np.stack(matrices)
+    return {"runs": len(matrices), "mean": stack.mean(axis=0).tolist(), "std": stack.std(axis=0).tolist()}
 
 
 def cross_validate(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], out_dir: str | Path,
@@ -276,17 +349,14 @@ def classical_cross_validation(cfg: GyroTrainConfig, folds: list[Fold], out_dir:
         means = mean_over_recordings(results, "attitude")
         runs.append({"fold": fold.name, "seed": None, "test": list(fold.test), "validation": list(fold.validation),
                      "task_s": time.perf_counter() - started,
-                     METRIC: {m: v[METRIC] for m, v in means.items() if METRIC in v}})
+                     METRIC: {m: v[METRIC] for m, v in means.items() if METRIC in v},
+                     "per_recording": {r["recording"]: {m: v[METRIC] for m, v in r["attitude"].items() if METRIC in v}
+                                       for r in results}})
         progress(f"{fold.name}: {len(fold.test)} recordings scored in {runs[-1]['task_s']:.0f} s")
     result = {**cv_result(cfg, folds, [], runs), "classical_only": True}
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     write_text_atomic(Path(out_dir) / "cv.json", json.dumps(result, indent=1))
     return result
-
-
-def _generic(method: str, kind: str) -> str:
-    """The model's rows under one name whatever its kind ("model", "model+vqf", …), so folds aggregate."""
-    return "model" + method[len(kind):] if method.startswith(kind) else method
 
 
 def summarize(runs: list[dict]) -> dict[str, dict[str, float]]:
@@ -326,4 +396,20 @@ def format_cv(result: dict[str, Any]) -> str:
         lines.append(f"{method:26s} {s['mean']:7.3f} {s['std']:6.3f}  {cells}")
     for failed in result.get("failed", []):
         lines.append(f"FAILED {failed['fold']} seed {failed['seed']}: {failed['error']}")
+    gate = result.get("gate") or {}
+    if gate.get("verdicts"):
+        lines.append(f"margin gate against {gate['baseline']} (paired per run; a learned pipeline ships only where it is "
+                     "better on most folds by more than 2 standard errors):")
+        lines += [f"  {'PASSES' if v['passes'] else 'fails '}  {v['reason']}" for v in gate["verdicts"]]
+    if gate.get("ships"):
+        lines.append(f"ships: {gate['ships']}")
+    spread = result.get("calibration_entries")
+    if spread:
+        mean, std = np.array(spread["mean"]), np.array(spread["std"])
+        lines.append(f"learned Ĉω over {spread['runs']} runs, each entry mean ± std (scale − 1 on the diagonal, in %):")
+        for i in range(3):
+            cells = [f"{100 * (mean[i, j] - (i == j)):+7.3f} ± {100 * std[i, j]:.3f}" for j in range(3)]
+            lines.append("  " + "   ".join(cells))
+    if result.get("nothing_learned"):
+        lines.append(f"warning: in {result['nothing_learned']} runs early stopping kept the untrained model (step 0)")
     return "\n".join(lines)

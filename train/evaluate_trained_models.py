@@ -34,6 +34,14 @@ from imuedge.train.evaluation.classical_baselines import (
     mean_over_recordings,
 )
 from imuedge.train.evaluation.metrics import ape_translation_m, orientation_errors_deg, rpe
+from imuedge.train.evaluation.pipeline_gate import (
+    CLASSICAL_PIPELINES,
+    SHIPPABLE,
+    best_classical,
+    gate_verdict,
+    generic_row,
+    units_from_recordings,
+)
 from imuedge.train.evaluation.vqf_filter import nine_d_config
 from imuedge.train.gyro.classical_calibration import LinearCalibration, fit_linear_calibration
 from imuedge.train.gyro.inference import calibration_only_rates_rad_s, corrected_rates_rad_s
@@ -166,6 +174,10 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording,
             calibrated = calibration_only_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
             attitudes[f"{m.name}_ccal_only+vqf"] = fused_from_reference(recording, calibrated, FUSED_ROWS["vqf"])
             nine_d.add(f"{m.name}_ccal_only+vqf9d", calibrated)
+        if hasattr(m.model, "calibration_matrix") and not getattr(m.model, "diagonal", False):
+            scaled = calibration_only_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s, diagonal=True)
+            attitudes[f"{m.name}_cdiag_only+vqf"] = fused_from_reference(recording, scaled, FUSED_ROWS["vqf"])
+            nine_d.add(f"{m.name}_cdiag_only+vqf9d", scaled)
     if _has_dvl(recording):
         attitudes["sins_fog"] = integrate_from_reference(recording, recording.extras["ref_gyr_rad_s"], k0)
     return attitudes, notes
@@ -251,35 +263,68 @@ def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording],
         plot_error_cdfs(Path(plots_dir) / "orientation_error_cdf.png", per_recording_errors,
                         {r.name: r.eval_mask & r.ref_valid for r in recordings})
     out = {"recordings": results, "mean": {"attitude": mean_over_recordings(results, "attitude")}}
-    out["deploy_verdicts"] = deploy_verdicts(out["mean"]["attitude"], [m.name for m in models])
+    out["deploy_verdicts"] = deploy_verdicts(results, out["mean"]["attitude"], [m.name for m in models])
+    out["network_corrections"] = network_corrections(models, recordings)
     if dvl_results:
         out["dvl_recordings"] = dvl_results
         out["mean"]["dvl"] = mean_over_recordings(dvl_results, "dvl")
     return out
 
 
-def deploy_verdicts(means: dict[str, dict], model_names: list[str], metric: str = "total_deg") -> dict[str, dict]:
-    """Per model pipeline (alone, +vqf, +mahony, +vqf9d): its mean ``metric`` against the best classical row on the same
-    recordings, and whether it beats it (a negative margin beats it)."""
-    classical = {m: means[m][metric] for m in CLASSICAL_ROWS if m in means and metric in means[m]}
-    best_name = min(classical, key=classical.get)
+def deploy_verdicts(results: list[dict[str, Any]], means: dict[str, dict], model_names: list[str],
+                    metric: str = "total_deg") -> dict[str, dict]:
+    """Per learned pipeline of each model (alone, +vqf, +mahony, its Ĉω alone, Ĉω's diagonal alone, their VQF 9D
+    rows): the margin gate against the best classical pipeline that can ship, paired per recording — the gate
+    ``cv`` and ``export`` use, with the same words."""
+    per_recording = {r["recording"]: {m: v[metric] for m, v in r["attitude"].items() if metric in v} for r in results}
+    classical = {m: means[m][metric] for m in CLASSICAL_PIPELINES if m in means and metric in means[m]}
+    baseline = best_classical(classical)
     verdicts = {}
+    if baseline is None:
+        return verdicts
     for name in model_names:
-        for row in (name, f"{name}+vqf", f"{name}+mahony", f"{name}+vqf9d"):
-            if row in means and metric in means[row]:
-                value = means[row][metric]
-                verdicts[row] = {metric: value, "best_classical": best_name, "best_classical_value": classical[best_name],
-                                 "margin_relative": (value - classical[best_name]) / classical[best_name],
-                                 "beats_best_classical": bool(value < classical[best_name])}
+        for row in means:
+            generic = generic_row(row, name)
+            if row.startswith(name) and generic in SHIPPABLE and metric in means[row]:
+                verdicts[row] = gate_verdict(row, baseline, units_from_recordings(per_recording, row, baseline), metric,
+                                             unit_name="recording").as_dict()
     return verdicts
 
 
-def format_deploy_verdicts(verdicts: dict[str, dict], metric: str = "total_deg") -> str:
-    lines = [f"deploy verdict ({metric}, mean over these recordings, against the best classical row):"]
-    for row, v in verdicts.items():
-        word = "BEATS" if v["beats_best_classical"] else "does NOT beat"
-        lines.append(f"  {row:24s} {v[metric]:.3f} {word} {v['best_classical']} ({v['best_classical_value']:.3f}) "
-                     f"by {-v['margin_relative']:+.1%}")
+def format_deploy_verdicts(verdicts: dict[str, dict]) -> str:
+    if not verdicts:
+        return "deploy verdict: no classical pipeline that can ship was scored here, nothing to judge against"
+    baseline = next(iter(verdicts.values()))["baseline"]
+    lines = [f"deploy verdict: each learned pipeline against {baseline}, the best classical pipeline that can ship, "
+             "paired per recording (the gate of `imuedge cv` and `export --cv`):"]
+    lines += [f"  {'PASSES' if v['passes'] else 'fails '}  {v['reason']}" for v in verdicts.values()]
+    return "\n".join(lines)
+
+
+def network_corrections(models: list[LoadedModel], recordings: list[Recording]) -> dict[str, dict[str, float]]:
+    """Per denoiser: the RMS of its network correction (its rate minus its Ĉω alone) over the recordings, °/s — near
+    zero says the network learned nothing the calibration does not."""
+    out = {}
+    for m in models:
+        if m.checkpoint["kind"] not in GYRO_DENOISER_KINDS:
+            continue
+        squares, count = 0.0, 0
+        for r in recordings:
+            rates = corrected_rates_rad_s(m.model, r, m.rest_calibration, m.rest_window_s)
+            calibrated = calibration_only_rates_rad_s(m.model, r, m.rest_calibration, m.rest_window_s)
+            squares += float(np.sum((rates - calibrated) ** 2))
+            count += len(rates)
+        out[m.name] = {"network_correction_rms_deg_s": float(np.rad2deg(np.sqrt(squares / max(count, 1) / 3)))}
+    return out
+
+
+def format_network_corrections(corrections: dict[str, dict[str, float]], means: dict[str, dict],
+                               metric: str = "total_deg") -> str:
+    lines = []
+    for name, c in corrections.items():
+        on, off = means.get(f"{name}+vqf", {}).get(metric), means.get(f"{name}_ccal_only+vqf", {}).get(metric)
+        figures = f"; {metric} through VQF with the network on {on:.3f}, off {off:.3f}" if on is not None and off is not None else ""
+        lines.append(f"{name}: network correction RMS {c['network_correction_rms_deg_s']:.4f} °/s{figures}")
     return "\n".join(lines)
 
 
@@ -295,6 +340,8 @@ def evaluate_models(model_paths: list[str], data: str, split: str = "test", plot
         calibration = fit_classical_calibration(models[0], data) if classical_calibration else None
         result = evaluate_gyro_models(models, recordings, plots_dir, calibration, mcap_dir)
         text = format_gyro_report(result) + "\n\n" + format_deploy_verdicts(result["deploy_verdicts"])
+        if result["network_corrections"]:
+            text += "\n" + format_network_corrections(result["network_corrections"], result["mean"]["attitude"])
     else:
         from imuedge.train.dpi.pose_evaluation import evaluate_dpi_on_recordings
 

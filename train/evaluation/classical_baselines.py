@@ -33,11 +33,12 @@ def integrate_from_reference(recording: Recording, gyr_rad_s: np.ndarray, k0: in
     return start_from_reference(q, recording.n_samples, k0)
 
 
-def fused_from_reference(recording: Recording, rates_rad_s: np.ndarray, cfg: AttitudeConfig) -> np.ndarray:
-    """The attitude stage (the vehicle's code) from the reference orientation at k0, as the open-loop rows start,
-    over the recording's own time steps (VQF: their mean as its fixed sample time; NaN before k0); VQF 9D with the
-    recording's magnetometer."""
-    k0 = recording.first_valid_index()
+def fused_from_reference(recording: Recording, rates_rad_s: np.ndarray, cfg: AttitudeConfig,
+                         k0: int | None = None) -> np.ndarray:
+    """The attitude stage (the vehicle's code) from the reference orientation at k0 (default: the first valid
+    reference), as the open-loop rows start, over the recording's own time steps (VQF: their mean as its fixed sample
+    time; NaN before k0); VQF 9D with the recording's magnetometer."""
+    k0 = recording.first_valid_index() if k0 is None else k0
     mag = recording.mag_uT[k0:] if cfg.filter == "vqf9d" else None
     q = fused_attitude(cfg, rates_rad_s[k0:], recording.acc_m_s2[k0:], np.diff(recording.t_s[k0:]), recording.quat_ref[k0],
                        mag)

@@ -21,7 +21,9 @@ def corrected_rates_rad_s(model: torch.nn.Module, recording: Recording, rest_cal
 
 @torch.no_grad()
 def calibration_only_rates_rad_s(model: torch.nn.Module, recording: Recording, rest_calibration: bool,
-                                 rest_window_s: float = REST_WINDOW_S) -> np.ndarray:
-    """(N, 3) rates with only the model's learned calibration Ĉω applied (its network correction switched off)."""
+                                 rest_window_s: float = REST_WINDOW_S, diagonal: bool = False) -> np.ndarray:
+    """(N, 3) rates with only the model's learned calibration Ĉω applied (its network correction switched off);
+    ``diagonal``: only Ĉω's diagonal (a per-axis scale)."""
     imu = model_input(recording, rest_calibration, rest_window_s).imu
-    return imu[:, :3] @ model.calibration_matrix().double().numpy().T
+    c = model.calibration_matrix().double().numpy()
+    return imu[:, :3] @ (np.diag(np.diag(c)) if diagonal else c).T

@@ -11,6 +11,7 @@ import copy
 import math
 import sys
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,7 @@ from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.config import config_to_dict
 from imuedge.core.errors import ConfigError, ModelError
 from imuedge.core.manifest import GYRO_KINDS, ModelKind
+from imuedge.core.recording import Recording
 from imuedge.train.checkpoint import save_model_dir
 from imuedge.train.config_schema import GyroTrainConfig
 from imuedge.train.evaluation.baseline_scores import gyro_baseline_scores
@@ -38,10 +40,12 @@ def _model_args(cfg: GyroTrainConfig) -> dict[str, Any]:
         return dict(cfg.model.args)
     if cfg.model.kind not in GYRO_KINDS:  # a config built in code skips the loader's Literal check
         raise ConfigError(f"model.kind: {cfg.model.kind!r} is not a gyro model {sorted(k.value for k in GYRO_KINDS)}")
-    if cfg.model.kind == ModelKind.GYRO_CALIBRATION:  # nine numbers, no network: nothing to configure
-        if cfg.model.args:
-            raise ConfigError(f"model.args: {sorted(cfg.model.args)}: gyro_calibration has no architecture to set")
-        return {}
+    if cfg.model.kind == ModelKind.GYRO_CALIBRATION:  # nine numbers (or three: diagonal), no network
+        unknown = sorted(set(cfg.model.args) - {"diagonal"})
+        if unknown or not isinstance(cfg.model.args.get("diagonal", False), bool):
+            raise ConfigError(f"model.args: {cfg.model.args!r}: gyro_calibration takes only diagonal: true/false "
+                              "(a per-axis scale alone)")
+        return dict(cfg.model.args)
     return {"dropout": cfg.model.dropout, "correction_scale_rad_s": cfg.model.correction_scale_rad_s, **cfg.model.args}
 
 
@@ -61,9 +65,47 @@ def build_gyro_model(cfg: GyroTrainConfig) -> tuple[torch.nn.Module, dict[str, A
     return model, model_args
 
 
-def _training_sequences(recordings, rest_calibration: bool, rest_window_s: float) -> list[GyroTrainingSequence]:
-    return [GyroTrainingSequence(r.name, model_input(r, rest_calibration, rest_window_s).imu, step_times_s(r.t_s),
-                                 r.quat_ref, r.ref_valid) for r in recordings]
+@dataclass(frozen=True)
+class ValidationPart:
+    """What early stopping scores: a recording from ``start`` on, its attitude started from the reference there and
+    its rates from the model run over the whole recording (as the vehicle runs it, state from the start)."""
+
+    recording: Recording
+    start: int
+
+    @property
+    def name(self) -> str:
+        if self.start == self.recording.first_valid_index():
+            return self.recording.name
+        return f"{self.recording.name} from {self.recording.t_s[self.start] - self.recording.t_s[0]:.0f} s"
+
+
+def training_stop_index(recording: Recording, segment_fraction: float) -> int:
+    """Where a recording's training part ends: its last ``segment_fraction`` is held out for validation (0: none)."""
+    return recording.n_samples - int(round(segment_fraction * recording.n_samples)) if segment_fraction else recording.n_samples
+
+
+def validation_parts(train: list[Recording], validation: list[Recording], segment_fraction: float) -> list[ValidationPart]:
+    """Whole validation recordings, or the held-out end of every training recording (where its reference is valid):
+    validation then sees every power-up and every motion the training set has, not one group's."""
+    parts = [ValidationPart(r, r.first_valid_index()) for r in validation]
+    if segment_fraction:
+        for r in train:
+            valid = np.flatnonzero(r.ref_valid[training_stop_index(r, segment_fraction):])
+            if len(valid):
+                parts.append(ValidationPart(r, training_stop_index(r, segment_fraction) + int(valid[0])))
+    return parts
+
+
+def _training_sequences(recordings, rest_calibration: bool, rest_window_s: float,
+                        segment_fraction: float = 0.0) -> list[GyroTrainingSequence]:
+    """Each recording's training part (the rest calibration from its start-up rest, as on the vehicle)."""
+    sequences = []
+    for r in recordings:
+        stop = training_stop_index(r, segment_fraction)
+        sequences.append(GyroTrainingSequence(r.name, model_input(r, rest_calibration, rest_window_s).imu[:stop],
+                                              step_times_s(r.t_s)[:stop], r.quat_ref[:stop], r.ref_valid[:stop]))
+    return sequences
 
 
 VALIDATION_FILTER = AttitudeConfig(filter="vqf", vqf_bias_estimation=False)
@@ -72,36 +114,46 @@ VALIDATION_FILTER = AttitudeConfig(filter="vqf", vqf_bias_estimation=False)
 def score_on_recordings(model, recordings, rest_calibration: bool, rest_window_s: float, fused: bool = False) -> dict[str, Any]:
     """Per recording and mean orientation errors of the corrected rates, integrated open loop (default) or fed to the
     attitude filter the vehicle runs (``fused``)."""
+    return score_on_parts(model, [ValidationPart(r, r.first_valid_index()) for r in recordings], rest_calibration,
+                          rest_window_s, fused)
+
+
+def score_on_parts(model, parts: list[ValidationPart], rest_calibration: bool, rest_window_s: float,
+                   fused: bool = False) -> dict[str, Any]:
     rows = {}
-    for r in recordings:
+    for part in parts:
+        r, start = part.recording, part.start
         rates = corrected_rates_rad_s(model, r, rest_calibration, rest_window_s)
-        q = fused_from_reference(r, rates, VALIDATION_FILTER) if fused else integrate_from_reference(r, rates, r.first_valid_index())
-        rows[r.name] = orientation_errors_deg(q, r.quat_ref, r.eval_mask & r.ref_valid)
+        q = (fused_from_reference(r, rates, VALIDATION_FILTER, start) if fused
+             else integrate_from_reference(r, rates, start))
+        scored = r.eval_mask & r.ref_valid
+        scored[:start] = False
+        rows[part.name] = orientation_errors_deg(q, r.quat_ref, scored)
     keys = [k for k in next(iter(rows.values())) if k != "n_samples"] if rows else []
     return {"recordings": rows, "mean": {k: float(np.mean([row[k] for row in rows.values()])) for k in keys}}
 
 
 class _Best:
-    """Early stopping on validation recordings: the weights with the lowest mean AOE seen so far.
+    """Early stopping on validation parts: the weights with the lowest mean error seen so far.
 
-    Without validation recordings it keeps the last weights. Step 0 (the untrained model, i.e.
-    plain integration of the input) competes too, so training never ships something worse there.
+    Without validation parts it keeps the last weights. Step 0 (the untrained model, i.e. plain integration of the
+    input) competes too, so training never ships something worse there.
     """
 
-    def __init__(self, recordings, rest_calibration: bool, rest_window_s: float, metric: str = "aoe_deg"):
-        self.recordings, self.rest_calibration, self.rest_window_s = recordings, rest_calibration, rest_window_s
+    def __init__(self, parts: list[ValidationPart], rest_calibration: bool, rest_window_s: float, metric: str = "aoe_deg"):
+        self.parts, self.rest_calibration, self.rest_window_s = parts, rest_calibration, rest_window_s
         self.metric = metric
         self.history: list[tuple[int, float]] = []
         self.step, self.value, self.state = None, float("inf"), None
 
     def consider(self, model, step: int) -> None:
-        if not self.recordings:
+        if not self.parts:
             self.step = step
             return
         if self.history and self.history[-1][0] == step:
             return
         fused = self.metric == "fused_total_deg"
-        scores = score_on_recordings(model.eval(), self.recordings, self.rest_calibration, self.rest_window_s, fused)
+        scores = score_on_parts(model.eval(), self.parts, self.rest_calibration, self.rest_window_s, fused)
         value = scores["mean"]["total_deg" if fused else "aoe_deg"]
         self.history.append((step, value))
         if value < self.value:
@@ -110,6 +162,11 @@ class _Best:
     def restore(self, model) -> None:
         if self.state is not None:
             model.load_state_dict(self.state)
+
+
+def _describe_parts(parts: list[ValidationPart]) -> str:
+    names = [p.name for p in parts]
+    return ", ".join(names) if len(names) <= 4 else f"{len(names)} parts: {', '.join(names[:3])}, …"
 
 
 def correction_mean_penalty_rad2(model, imu: torch.Tensor, rates: torch.Tensor, dt_s: torch.Tensor) -> torch.Tensor:
@@ -125,7 +182,9 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     started = time.perf_counter()
     recordings, split = load_split(cfg.data)
     rate_hz = float(np.median([r.rate_hz for r in recordings["train"]]))
-    sequences = _training_sequences(recordings["train"], cfg.data.rest_calibration, cfg.data.rest_window_s)
+    segment_fraction = cfg.data.validation_segment_fraction
+    sequences = _training_sequences(recordings["train"], cfg.data.rest_calibration, cfg.data.rest_window_s,
+                                    segment_fraction)
 
     model, model_args = build_gyro_model(cfg)
     model.set_normalization(*map(torch.from_numpy, input_statistics([s.imu for s in sequences])))
@@ -136,7 +195,8 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(
         optimizer, T_0=cfg.optim.restart_period_steps, T_mult=2, eta_min=cfg.optim.min_lr)
-    best = _Best(recordings["validation"], cfg.data.rest_calibration, cfg.data.rest_window_s, cfg.optim.validation_metric)
+    parts = validation_parts(recordings["train"], recordings["validation"], segment_fraction)
+    best = _Best(parts, cfg.data.rest_calibration, cfg.data.rest_window_s, cfg.optim.validation_metric)
     best.consider(model, 0)
     average = WeightAverage(model, cfg.optim.ema_decay) if cfg.optim.ema_decay else None
 
@@ -163,9 +223,10 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
     best.consider(model, cfg.optim.steps)
     best.restore(model)
     nothing_learned = None
-    if best.step == 0 and best.recordings:
+    if best.step == 0 and best.parts:
         nothing_learned = (f"early stopping kept step 0 of {cfg.optim.steps}: the untrained model scored best on the "
-                           f"validation recordings ({', '.join(r.name for r in best.recordings)}); nothing was learned")
+                           f"validation ({_describe_parts(best.parts)}); nothing was learned — what ships from this "
+                           "checkpoint is its input convention alone")
         print(f"train {cfg.name}: warning: {nothing_learned}", file=sys.stderr)
     train_time_s = time.perf_counter() - started
     model.eval()
@@ -180,7 +241,7 @@ def train_gyro(cfg: GyroTrainConfig, progress: bool = True) -> dict[str, Any]:
         "metrics": {"test": metrics["mean"], "test_recordings": metrics["recordings"], "test_baselines": baselines},
         "loss_history": losses,
         "validation": {"history": best.history, "best_step": best.step, "metric": best.metric,
-                       "nothing_learned": nothing_learned},
+                       "parts": [p.name for p in best.parts], "nothing_learned": nothing_learned},
         "train_time_s": train_time_s,
         "parameters": sum(p.numel() for p in model.parameters()),
     }
