@@ -206,7 +206,9 @@ def fused_attitude(cfg: AttitudeConfig, gyr_rad_s: np.ndarray, acc_m_s2: np.ndar
     if cfg.filter == "vqf9d" and mag_uT is None:
         raise ConfigError("attitude filter vqf9d: the recording has no magnetometer")
     steps = np.broadcast_to(np.asarray(dt_s, float), (n - 1,))
-    stage = make_attitude_filter(cfg, float(np.mean(steps)) if n > 1 else float(np.mean(dt_s)), vqf_backend)
+    # a fixed period is taken as given: the mean of its copies rounds (0.01 → 0.009999999999999998)
+    sample_time_s = float(dt_s) if np.ndim(dt_s) == 0 else float(np.mean(steps)) if n > 1 else float(np.mean(dt_s))
+    stage = make_attitude_filter(cfg, sample_time_s, vqf_backend)
     q = [float(v) for v in q0]
     stage.reset(q)
     out = np.empty((n, 4))

@@ -255,3 +255,48 @@ def test_export_cv_refuses_a_damaged_cross_validation_in_one_line(tmp_path, caps
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and says in err and "Traceback" not in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_per_axis_scale_trained_alone_learns_the_scale_and_validates_on_every_training_recording(
+        miscalibrated_gyro_dir, tmp_path, capsys):
+    """model.args.diagonal: three numbers; early stopping on the held-out end of each training recording, and the
+    trainer says so — and says when it kept the untrained model."""
+    from imuedge.train.checkpoint import load_model
+    from imuedge.train.config_schema import DataConfig, GyroModelConfig, GyroTrainConfig, OptimConfig
+    from imuedge.train.gyro.training import train_gyro
+
+    def train(steps: int, lr: float, out: str):
+        cfg = GyroTrainConfig(task="gyro", name=out, data=DataConfig(path=str(miscalibrated_gyro_dir),
+                                                                     validation_segment_fraction=0.25),
+                              model=GyroModelConfig(kind="gyro_calibration", args={"diagonal": True}),
+                              out=str(tmp_path / out), threads=1,
+                              optim=OptimConfig(steps=steps, lr=lr, weight_decay=0.0, restart_period_steps=steps,
+                                                min_lr=1e-6, batch_sequences=2, sequence_frames=2048,
+                                                validate_every_steps=25, validation_metric="fused_total_deg"))
+        return train_gyro(cfg, progress=False)
+
+    payload = train(150, 3e-3, "scale")
+    model, _ = load_model(tmp_path / "scale")
+    c = model.calibration_matrix().detach().numpy()
+    np.testing.assert_allclose(np.diag(c), 1 / 1.05, atol=0.01)
+    assert np.count_nonzero(c - np.diag(np.diag(c))) == 0  # the off-diagonal stays exactly zero
+    assert payload["validation"]["parts"] == ["mis_0 from 45 s", "mis_1 from 45 s"]
+    assert payload["validation"]["best_step"] > 0 and payload["validation"]["nothing_learned"] is None
+    payload = train(2, 0.5, "nothing")  # two steps far too large: step 0 wins, and the trainer says it
+    assert payload["validation"]["best_step"] == 0 and "nothing was learned" in payload["validation"]["nothing_learned"]
+    assert "nothing was learned" in capsys.readouterr().err
+
+
+def test_the_diagonal_form_ships_the_per_axis_scale_of_a_denoisers_calibration(tmp_path):
+    import onnxruntime
+
+    from imuedge.export.export_model_dir import export_model_dir
+
+    checkpoint, c = _checkpoint_with_delta(tmp_path)
+    cv = _cv_file(tmp_path, {"model+vqf": 3.0, "model_cdiag_only+vqf": 2.0, "rest_calibrated+vqf": 2.5, "vqf_6d": 2.8})
+    manifest = export_model_dir(checkpoint, tmp_path / "out", cv_path=cv)
+    assert manifest.pipeline.name == "model_cdiag_only+vqf" and manifest.model_kind.value == "gyro_calibration"
+    assert manifest.deploy_gate.passes and "margin met" in manifest.deploy_gate.reason
+    imu = np.random.default_rng(2).normal(size=(1, 10, 6)).astype(np.float32)
+    out = onnxruntime.InferenceSession(str(tmp_path / "out" / "model.T10.onnx")).run(None, {"imu": imu})[0]
+    np.testing.assert_allclose(out[0], imu[0, :, :3] * np.diag(c), atol=1e-6)
