@@ -174,3 +174,20 @@ def test_export_refuses_a_cross_validation_trained_with_other_settings():
     assert _cv_settings_check(cv, "cv.json", checkpoint, "model+vqf", settings_differ=True) == ["optim.steps: 10 against 30"]
     same = {"resolved_config": {**checkpoint.config, "seed": 7, "data": {"train": ["z"], "path": "/y"}}}
     assert _cv_settings_check(same, "cv.json", checkpoint, "model+vqf", settings_differ=False) == []
+
+
+def test_without_a_cv_a_checkpoint_with_per_recording_figures_is_judged_by_the_margin_gate():
+    from imuedge.export.deploy_gate import deploy_gate
+
+    def metrics(model: list[float], baseline: list[float]) -> dict:
+        names = [f"r{i}" for i in range(len(model))]
+        return {"test": {"aoe_deg": float(np.mean(model))},
+                "test_recordings": {n: {"aoe_deg": v} for n, v in zip(names, model)},
+                "test_baselines": {"rest_calibrated_or_raw": {"aoe_deg": float(np.mean(baseline))},
+                                   "per_recording_values": dict(zip(names, baseline))}}
+
+    # better on the mean, carried by one recording of three: the margin is not met
+    with pytest.raises(ModelError, match="better on 1 of 3 recordings: margin NOT met"):
+        deploy_gate(_description("ugdn", metrics([1.0, 3.1, 3.1], [3.0, 3.0, 3.0])), allow_worse=False)
+    gate = deploy_gate(_description("ugdn", metrics([2.0, 2.1, 1.9, 2.0], [3.0, 3.0, 3.1, 2.9])), allow_worse=False)
+    assert gate.passes and "margin met" in gate.reason and gate.margin["folds_won"] == 4

@@ -22,7 +22,8 @@ DPI_GATE_METRIC = "rmse"  # position RMSE per axis (the DPI-LSTM tables' figure)
 
 
 def gyro_baseline_scores(recordings: list[Recording], rest_window_s: float) -> dict[str, Any]:
-    """{"rest_calibrated_or_raw": mean metrics, "per_recording": {name: method}} over ``recordings``."""
+    """{"rest_calibrated_or_raw": mean metrics, "per_recording": {name: method}, "per_recording_values": {name: the
+    gate metric}} over ``recordings`` (the last: so export's gate can pair the model and the baseline per recording)."""
     rows, methods = [], {}
     for r in recordings:
         rest = check_rest(r, rest_window_s)
@@ -31,4 +32,5 @@ def gyro_baseline_scores(recordings: list[Recording], rest_window_s: float) -> d
         q = integrate_from_reference(r, gyr, r.first_valid_index())
         rows.append(orientation_errors_deg(q, r.quat_ref, r.eval_mask & r.ref_valid))
     keys = [k for k in rows[0] if k != "n_samples"]
-    return {"rest_calibrated_or_raw": {k: float(np.mean([row[k] for row in rows])) for k in keys}, "per_recording": methods}
+    return {"rest_calibrated_or_raw": {k: float(np.mean([row[k] for row in rows])) for k in keys}, "per_recording": methods,
+            "per_recording_values": {r.name: float(row[GYRO_GATE_METRIC]) for r, row in zip(recordings, rows)}}
