@@ -11,7 +11,7 @@ out: models/gyro_scale_broad
 data:
   path: ../shared/data/broad
   train: ["02_", "05_", "07_", "09_", "10_", "11_", "14_", "16_", "18_", "30_", "31_", "32_", "33_", "34_", "35_", "36_"]
-  validation: ["05_", "33_"]
+  validation_segment_fraction: 0.25  # early stopping on the last quarter of every training trial (docs/gyro_pipelines.md)
   test: ["03_", "12_", "15_", "24_", "25_", "27_"]
   rest_calibration: true
 model:

@@ -13,9 +13,10 @@ data_for() {
     *_sim_uav) echo data/sim_uav ;;
   esac
 }
-# A model with a cross-validation in docs/cv/NAME.json ships the pipeline that scored best there (`export --cv`:
-# the network, its calibration alone, or rest calibration, named in the manifest); every other model must pass the
-# deploy gate on its own test split.
+# A model with a cross-validation in docs/cv/NAME.json ships what its margin gate chooses there (`export --cv`: the
+# network, its calibration or its per-axis scale alone where one beats the best classical pipeline by a margin, else
+# that classical pipeline, named in the manifest with the gate's words); every other model must pass the deploy gate
+# on its own test split.
 ALLOW_WORSE=""
 if [ $# -gt 0 ]; then dirs=(); for n in "$@"; do dirs+=("models/$n/"); done; else dirs=(models/*/); fi
 for dir in "${dirs[@]}"; do
@@ -31,7 +32,12 @@ for dir in "${dirs[@]}"; do
   # BROAD: the pipelines that need no training, VQF 9D among them, cross-validated on UGDN's folds
   # (docs/cv/broad_classical.json, `imuedge cv --classical-only`) beat every network row UGDN's own cross-validation
   # scored (docs/cv/ugdn_broad.json); Gyros-Net's network rows were not cross-validated
-  case "$name" in *_broad) cv="--cv docs/cv/broad_classical.json --form identity" ;; esac
+  # The per-axis scale (docs/cv/gyro_scale_broad.json) is BROAD's 6D directory, for a vehicle without a usable
+  # magnetometer: the margin gate ships the scale where it beats rest calibration → VQF 6D, else that
+  case "$name" in
+    gyro_scale_broad) cv="--cv docs/cv/gyro_scale_broad.json --no-magnetometer" ;;
+    *_broad) cv="--cv docs/cv/broad_classical.json --form identity" ;;
+  esac
   .venv/bin/imuedge export --model "$dir" --out "$out" $allow $cv
   .venv/bin/imuedge quantize --model "$out" --calibration-data "$data" --test-data "$data"
   .venv/bin/imuedge parity --model "$out" --data "$data" --json > "$out/parity.json"

@@ -62,7 +62,8 @@ def test_a_tiny_cross_validation_trains_each_fold_and_prints_its_table(miscalibr
     # the cross-validation belongs to its settings, and says what its gate ships
     assert result["resolved_config"]["optim"]["steps"] == 2 and len(result["config_sha256"]) == 64
     assert result["gate"]["baseline"] in result["summary"] and result["gate"]["ships"]
-    assert "margin gate against" in table and "ships:" in table
+    assert "margin gate with a magnetometer" in table or "margin gate without a magnetometer" in table
+    assert "ships without a magnetometer:" in table and result["gate_without_magnetometer"]["ships"]
 
 
 @pytest.mark.slow

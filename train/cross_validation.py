@@ -294,6 +294,7 @@ def cv_result(cfg: GyroTrainConfig, folds: list[Fold], seeds: list[int], runs: l
             "folds": [dataclasses.asdict(f) for f in folds], "seeds": seeds, "runs": runs,
             "failed": [{"fold": r["fold"], "seed": r["seed"], "error": r["failed"]} for r in runs if "failed" in r],
             "summary": summary, "gate": gate_of(summary, finished),
+            "gate_without_magnetometer": gate_of(summary, finished, magnetometer=False),
             "calibration_entries": calibration_spread(finished),
             "nothing_learned": sum(1 for r in finished if r.get("nothing_learned"))}
 
@@ -396,13 +397,14 @@ def format_cv(result: dict[str, Any]) -> str:
         lines.append(f"{method:26s} {s['mean']:7.3f} {s['std']:6.3f}  {cells}")
     for failed in result.get("failed", []):
         lines.append(f"FAILED {failed['fold']} seed {failed['seed']}: {failed['error']}")
-    gate = result.get("gate") or {}
-    if gate.get("verdicts"):
-        lines.append(f"margin gate against {gate['baseline']} (paired per run; a learned pipeline ships only where it is "
-                     "better on most folds by more than 2 standard errors):")
-        lines += [f"  {'PASSES' if v['passes'] else 'fails '}  {v['reason']}" for v in gate["verdicts"]]
-    if gate.get("ships"):
-        lines.append(f"ships: {gate['ships']}")
+    for key, sensors in (("gate", "with a magnetometer"), ("gate_without_magnetometer", "without a magnetometer")):
+        gate = result.get(key) or {}
+        if gate.get("verdicts"):
+            lines.append(f"margin gate {sensors}, against {gate['baseline']} (paired per run; a learned pipeline ships "
+                         "only where it is better on most folds by more than 2 standard errors):")
+            lines += [f"  {'PASSES' if v['passes'] else 'fails '}  {v['reason']}" for v in gate["verdicts"]]
+        if gate.get("ships"):
+            lines.append(f"ships {sensors}: {gate['ships']}")
     spread = result.get("calibration_entries")
     if spread:
         mean, std = np.array(spread["mean"]), np.array(spread["std"])
