@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -f data/sim_auv/split.json ] || .venv/bin/imuedge sim generate --preset auv --seed 0 --out data/sim_auv
 [ -f data/sim_uav/split.json ] || .venv/bin/imuedge sim generate --preset uav --seed 1 --out data/sim_uav
-for name in ugdn_broad gyros_net_broad ugdn_tumvi ugdn_sim_auv; do
+for name in ugdn_broad gyros_net_broad gyro_scale_broad ugdn_tumvi ugdn_sim_auv; do
   .venv/bin/imuedge train --config "configs/$name.yaml" --no-progress
 done
 RESIDUAL=true scripts/train_dpi_models.sh configs/dpi_lstm_sim_uav.yaml out/dpi_sim_uav_residual "window stateful"
