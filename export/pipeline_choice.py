@@ -102,8 +102,13 @@ def choose_pipeline(cv: dict[str, Any], cv_path: str, checkpoint_kind: str, form
                              f"{baseline}; --allow-worse exports {row} anyway, recorded)")
     else:  # a classical row: the baseline itself
         passes = True
-        reason = (f"{row} ships: no learned pipeline met the margin — {verdicts[0].reason}" if verdicts
-                  else f"{row} ships: the best classical pipeline (no learned pipeline was cross-validated)")
+        if verdicts:
+            reason = f"{row} ships: no learned pipeline met the margin — {verdicts[0].reason}"
+        elif cv.get("classical_only"):
+            reason = (f"{row} ships: the best of the pipelines that need no training, cross-validated on their own "
+                      "(`imuedge cv --classical-only`: no learned pipeline was in that cross-validation)")
+        else:
+            reason = f"{row} ships: the best classical pipeline (no learned pipeline was cross-validated)"
     chosen_by = {"metric": metric, "value": means[row], "std": summary[row].get("std"), "runs": summary[row]["runs"],
                  "cv": str(cv_path), "config": cv.get("config"), "config_sha256": cv.get("config_sha256"),
                  "folds": [f["name"] for f in cv.get("folds", [])],

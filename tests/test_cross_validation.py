@@ -62,8 +62,9 @@ def test_a_tiny_cross_validation_trains_each_fold_and_prints_its_table(miscalibr
     # the cross-validation belongs to its settings, and says what its gate ships
     assert result["resolved_config"]["optim"]["steps"] == 2 and len(result["config_sha256"]) == 64
     assert result["gate"]["baseline"] in result["summary"] and result["gate"]["ships"]
-    assert "margin gate with a magnetometer" in table or "margin gate without a magnetometer" in table
-    assert "ships without a magnetometer:" in table and result["gate_without_magnetometer"]["ships"]
+    # no magnetometer in these recordings: one verdict, said once
+    assert "margin gate (no magnetometer rows)" in table and "ships (no magnetometer rows):" in table
+    assert result["gate"] == result["gate_without_magnetometer"] and result["gate"]["ships"]
 
 
 @pytest.mark.slow

@@ -397,7 +397,10 @@ def format_cv(result: dict[str, Any]) -> str:
         lines.append(f"{method:26s} {s['mean']:7.3f} {s['std']:6.3f}  {cells}")
     for failed in result.get("failed", []):
         lines.append(f"FAILED {failed['fold']} seed {failed['seed']}: {failed['error']}")
-    for key, sensors in (("gate", "with a magnetometer"), ("gate_without_magnetometer", "without a magnetometer")):
+    gates = [("gate", "with a magnetometer"), ("gate_without_magnetometer", "without a magnetometer")]
+    if result.get("gate") == result.get("gate_without_magnetometer"):  # no 9D row scored: one verdict
+        gates = [("gate", "(no magnetometer rows)")]
+    for key, sensors in gates:
         gate = result.get(key) or {}
         if gate.get("verdicts"):
             lines.append(f"margin gate {sensors}, against {gate['baseline']} (paired per run; a learned pipeline ships "
