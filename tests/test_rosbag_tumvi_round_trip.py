@@ -81,8 +81,8 @@ def _assert_same_numbers(a, b, path="") -> None:
         assert len(a) == len(b), path
         for i, (x, y) in enumerate(zip(a, b)):
             _assert_same_numbers(x, y, f"{path}[{i}]")
-    elif isinstance(a, float) and path.endswith(".margin_relative"):
-        # (x − y) / y of two rows compared above at 1e-4: their 1e-4 becomes ~1e-4 absolute here, not relative
+    elif isinstance(a, float) and path.endswith((".improvement_mean", ".improvement_standard_error")):
+        # the gate's differences of two rows compared above at 1e-4: their 1e-4 becomes ~1e-4 absolute here
         assert a == pytest.approx(b, abs=2e-4), path
     elif isinstance(a, float):
         assert a == pytest.approx(b, rel=1e-4, abs=1e-9), path
