@@ -14,7 +14,7 @@ pytest.importorskip("onnx")
 
 from runtime_harness import LoopThread, auv_recording, offline_rates, runtime_config, wired  # noqa: E402
 
-from imuedge.core.errors import ModelError  # noqa: E402
+from imuedge.core.errors import ConfigError, ModelError  # noqa: E402
 
 SHIPPED_AUV_CHECKPOINT = "models/ugdn_sim_auv"
 
@@ -300,3 +300,14 @@ def test_the_diagonal_form_ships_the_per_axis_scale_of_a_denoisers_calibration(t
     imu = np.random.default_rng(2).normal(size=(1, 10, 6)).astype(np.float32)
     out = onnxruntime.InferenceSession(str(tmp_path / "out" / "model.T10.onnx")).run(None, {"imu": imu})[0]
     np.testing.assert_allclose(out[0], imu[0, :, :3] * np.diag(c), atol=1e-6)
+
+
+def test_validation_segments_are_refused_where_nothing_uses_them():
+    from imuedge.train.config_schema import DataConfig, DpiTrainConfig
+
+    with pytest.raises(ConfigError, match="choose one"):
+        DataConfig(path=".", validation=["a"], validation_segment_fraction=0.25)
+    with pytest.raises(ConfigError, match="expected 0"):
+        DataConfig(path=".", validation_segment_fraction=0.95)
+    with pytest.raises(ConfigError, match="DPI-LSTM training has no early stopping"):
+        DpiTrainConfig(task="dpi", name="x", data=DataConfig(path=".", validation_segment_fraction=0.25))

@@ -223,6 +223,9 @@ class DpiTrainConfig:
 
     def __post_init__(self):
         _check(self, 0, "threads")
+        if self.data.validation_segment_fraction:
+            raise ConfigError("data.validation_segment_fraction: DPI-LSTM training has no early stopping to validate "
+                              "for (it is the gyro models'); remove it")
 
 
 TASKS = {"gyro": GyroTrainConfig, "dpi": DpiTrainConfig}
