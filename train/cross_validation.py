@@ -39,7 +39,7 @@ from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import check_rest
 from imuedge.train.config_schema import GyroTrainConfig
 from imuedge.train.datasets.load import iter_recordings
-from imuedge.train.evaluation.pipeline_gate import generic_row, learned_verdicts, units_from_runs
+from imuedge.train.evaluation.pipeline_gate import format_verdicts, generic_row, learned_verdicts, units_from_runs
 from imuedge.train.task_backends import check_backend, execute_tasks
 
 RESULT_FILE = "result.json"  # per task, written last: its presence means the task is done
@@ -403,9 +403,9 @@ def format_cv(result: dict[str, Any]) -> str:
     for key, sensors in gates:
         gate = result.get(key) or {}
         if gate.get("verdicts"):
-            lines.append(f"margin gate {sensors}, against {gate['baseline']} (paired per run; a learned pipeline ships "
-                         "only where it is better on most folds by more than 2 standard errors):")
-            lines += [f"  {'PASSES' if v['passes'] else 'fails '}  {v['reason']}" for v in gate["verdicts"]]
+            lines.append(format_verdicts(gate["verdicts"], f"margin gate {sensors}, against {gate['baseline']} (paired "
+                                         "per run; a learned pipeline ships only where it is better on most folds by "
+                                         "more than 2 standard errors):"))
         if gate.get("ships"):
             lines.append(f"ships {sensors}: {gate['ships']}")
     spread = result.get("calibration_entries")

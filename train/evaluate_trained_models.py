@@ -38,6 +38,7 @@ from imuedge.train.evaluation.pipeline_gate import (
     CLASSICAL_PIPELINES,
     SHIPPABLE,
     best_classical,
+    format_verdicts,
     gate_verdict,
     generic_row,
     units_from_recordings,
@@ -153,10 +154,12 @@ def classical_attitudes(recording: Recording, rest_window_s: float, calibration_
     return attitudes, notes
 
 
-def gyro_attitudes(models: list[LoadedModel], recording: Recording,
-                   calibration: LinearCalibration | None = None) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
+def gyro_attitudes(models: list[LoadedModel], recording: Recording, calibration: LinearCalibration | None = None,
+                   correction_squares: dict[str, list[float]] | None = None
+                   ) -> tuple[dict[str, np.ndarray | None], dict[str, str]]:
     """Open-loop rows (each model, the baselines) and fused rows: each model's rates, and its learned calibration Ĉω
-    alone (network correction off), through the attitude stage — the rows that say whether the network earns its place."""
+    alone (network correction off), through the attitude stage — the rows that say whether the network earns its place.
+    ``correction_squares``: per denoiser, [sum of its squared network correction (rad²/s²), count], added to."""
     # the rest_calibrated baseline averages the same start-up rest as the (first) model's input
     window_s = models[0].rest_window_s
     calibration_rates = (None if calibration is None
@@ -172,6 +175,10 @@ def gyro_attitudes(models: list[LoadedModel], recording: Recording,
         nine_d.add(f"{m.name}+vqf9d", rates)
         if m.checkpoint["kind"] in GYRO_DENOISER_KINDS:  # a calibration-only model is its own Ĉω row already
             calibrated = calibration_only_rates_rad_s(m.model, recording, m.rest_calibration, m.rest_window_s)
+            if correction_squares is not None:
+                total = correction_squares.setdefault(m.name, [0.0, 0])
+                total[0] += float(np.sum((rates - calibrated) ** 2))
+                total[1] += rates.size
             attitudes[f"{m.name}_ccal_only+vqf"] = fused_from_reference(recording, calibrated, FUSED_ROWS["vqf"])
             nine_d.add(f"{m.name}_ccal_only+vqf9d", calibrated)
         if hasattr(m.model, "calibration_matrix") and not getattr(m.model, "diagonal", False):
@@ -235,9 +242,9 @@ def _write_eval_mcap(mcap_dir: str, recording: Recording, attitudes: dict[str, n
 
 def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording], plots_dir: str | None,
                          calibration: LinearCalibration | None = None, mcap_dir: str | None = None) -> dict[str, Any]:
-    results, per_recording_errors, dvl_results = [], {}, []
+    results, per_recording_errors, dvl_results, correction_squares = [], {}, [], {}
     for r in recordings:
-        attitudes, notes = gyro_attitudes(models, r, calibration)
+        attitudes, notes = gyro_attitudes(models, r, calibration, correction_squares)
         tracks = None
         mask = r.eval_mask & r.ref_valid
         results.append({"recording": r.name, "attitude": attitude_scores(r, attitudes, notes)})
@@ -264,7 +271,10 @@ def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording],
                         {r.name: r.eval_mask & r.ref_valid for r in recordings})
     out = {"recordings": results, "mean": {"attitude": mean_over_recordings(results, "attitude")}}
     out["deploy_verdicts"] = deploy_verdicts(results, out["mean"]["attitude"], [m.name for m in models])
-    out["network_corrections"] = network_corrections(models, recordings)
+    # the RMS of each denoiser's network correction (its rate minus its Ĉω alone), °/s: near zero says the network
+    # learned nothing the calibration does not
+    out["network_corrections"] = {name: {"network_correction_rms_deg_s": float(np.rad2deg(np.sqrt(total / max(count, 1))))}
+                                  for name, (total, count) in correction_squares.items()}
     if dvl_results:
         out["dvl_recordings"] = dvl_results
         out["mean"]["dvl"] = mean_over_recordings(dvl_results, "dvl")
@@ -295,27 +305,9 @@ def format_deploy_verdicts(verdicts: dict[str, dict]) -> str:
     if not verdicts:
         return "deploy verdict: no classical pipeline that can ship was scored here, nothing to judge against"
     baseline = next(iter(verdicts.values()))["baseline"]
-    lines = [f"deploy verdict: each learned pipeline against {baseline}, the best classical pipeline that can ship, "
-             "paired per recording (the gate of `imuedge cv` and `export --cv`):"]
-    lines += [f"  {'PASSES' if v['passes'] else 'fails '}  {v['reason']}" for v in verdicts.values()]
-    return "\n".join(lines)
-
-
-def network_corrections(models: list[LoadedModel], recordings: list[Recording]) -> dict[str, dict[str, float]]:
-    """Per denoiser: the RMS of its network correction (its rate minus its Ĉω alone) over the recordings, °/s — near
-    zero says the network learned nothing the calibration does not."""
-    out = {}
-    for m in models:
-        if m.checkpoint["kind"] not in GYRO_DENOISER_KINDS:
-            continue
-        squares, count = 0.0, 0
-        for r in recordings:
-            rates = corrected_rates_rad_s(m.model, r, m.rest_calibration, m.rest_window_s)
-            calibrated = calibration_only_rates_rad_s(m.model, r, m.rest_calibration, m.rest_window_s)
-            squares += float(np.sum((rates - calibrated) ** 2))
-            count += len(rates)
-        out[m.name] = {"network_correction_rms_deg_s": float(np.rad2deg(np.sqrt(squares / max(count, 1) / 3)))}
-    return out
+    return format_verdicts(verdicts.values(), f"deploy verdict: each learned pipeline against {baseline}, the best "
+                           "classical pipeline that can ship, paired per recording (the gate of `imuedge cv` and "
+                           "`export --cv`):")
 
 
 def format_network_corrections(corrections: dict[str, dict[str, float]], means: dict[str, dict],

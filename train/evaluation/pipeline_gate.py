@@ -195,7 +195,8 @@ def learned_verdicts(means: dict[str, float], units_of, magnetometer: bool = Tru
     return baseline, [gate_verdict(r, baseline, units_of(r, baseline), metric, unit_name) for r in learned]
 
 
-def format_verdicts(verdicts: list[GateVerdict], title: str) -> str:
+def format_verdicts(verdicts: Iterable[dict[str, Any]], title: str) -> str:
+    """``title``, then one line per verdict (``GateVerdict.as_dict()``, as cv.json and eval keep them)."""
     lines = [title]
-    lines += [f"  {'PASSES' if v.passes else 'fails '}  {v.reason}" for v in verdicts]
+    lines += [f"  {'PASSES' if v['passes'] else 'fails '}  {v['reason']}" for v in verdicts]
     return "\n".join(lines)
