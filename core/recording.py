@@ -68,7 +68,11 @@ class Recording:
 
     def head(self, frames: int) -> Recording:
         """The first ``frames`` samples (every per-sample array cut alike)."""
-        cut = slice(0, frames)
+        return self.segment(0, frames)
+
+    def segment(self, start: int, stop: int) -> Recording:
+        """Samples ``start`` to ``stop`` (exclusive), every per-sample array cut alike; times kept as they were."""
+        cut = slice(start, stop)
         arrays = {f: getattr(self, f)[cut] for f in ("t_s", "gyr_rad_s", "acc_m_s2", "mag_uT", "quat_ref", "pos_ref_m",
                                                      "vel_ref_m_s", "ref_valid", "eval_mask") if getattr(self, f) is not None}
         return replace(self, **arrays, extras={k: v[cut] for k, v in self.extras.items()})

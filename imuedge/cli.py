@@ -764,6 +764,31 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 
+def _declare_report(subcommands) -> None:
+    p = subcommands.add_parser("report", help="one HTML page of a vehicle run (its .imurec.npz or .mcap): rates, attitude "
+                               "against a reference, health, latency, the model and config that ran")
+    p.add_argument("run", help="the run's .imurec.npz or .mcap (imuedge run's log.recording / log.mcap, replay, recover)")
+    p.add_argument("--reference", default=None,
+                   help="a recording with the reference (any format imuedge reads: the replayed log, a logger's CSV, "
+                   "a bag): the attitude sent is scored against it with imuedge eval's metrics")
+    p.add_argument("--reference-offset-samples", type=int, default=0,
+                   help="run sample_index s is reference sample s + this (default 0: the replayed log itself)")
+    p.add_argument("--out", default=None, help="folder for report.html, its PNGs and report.json (default: RUN's name + "
+                   "'.report' beside it)")
+    p.add_argument("--json", action="store_true", help="print report.json's numbers instead of the summary lines")
+    p.set_defaults(func=_cmd_report)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from imuedge.run_report import format_summary, write_report
+
+    run = Path(args.run)
+    out = Path(args.out) if args.out else run.with_name(run.name.split(".")[0] + ".report")
+    summary = write_report(run, out, args.reference, args.reference_offset_samples)
+    print(json.dumps(summary, indent=1, allow_nan=True) if args.json else format_summary(summary, out))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imuedge", description=DESCRIPTION, epilog=COMMON_FLOWS,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -781,6 +806,7 @@ def build_parser() -> argparse.ArgumentParser:
     _declare_bundle(sub)
     _declare_build_native(sub)
     _declare_replay(sub)
+    _declare_report(sub)
     _declare_golden(sub)
     _declare_quantize(sub)
     _declare_parity(sub)

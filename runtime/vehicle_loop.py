@@ -25,6 +25,7 @@ from time import perf_counter_ns
 from typing import Any
 
 from imuedge.core.attitude_filter import VQF_FILTERS
+from imuedge.core.config import to_plain_data
 from imuedge.core.errors import ConfigError
 from imuedge.core.model_directory import open_model_directory
 from imuedge.core.proc_status import proc_status_mb
@@ -76,7 +77,9 @@ class VehicleLoop:
         self.health = Health()
         self.earlier_run = set_aside_earlier_run(cfg.log)  # before any log is opened: never over an earlier run's
         # created now, so an unwritable path fails at start-up; dropped by this loop if it fails
-        self.recorder = (RunRecorder(cfg.log.recording, self.period_s, meta={"model": str(cfg.model)}, mcap_path=cfg.log.mcap)
+        # the resolved config in the journal's header, so the recording (a recovered one too) says what ran
+        run_meta = {"model": str(cfg.model), "config": to_plain_data(cfg)}
+        self.recorder = (RunRecorder(cfg.log.recording, self.period_s, meta=run_meta, mcap_path=cfg.log.mcap)
                          if cfg.log.recording else None)
         self._mcap_error_counted = False
         self._failed_recorder: RunRecorder | None = None  # a recording dropped mid-run: its journal is what is left
