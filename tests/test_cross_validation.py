@@ -186,3 +186,18 @@ def test_a_worker_process_killed_mid_task_is_run_again_and_gives_the_serial_metr
                                 execution=Execution(workers=2))
     assert len(killed) == 1 and result["failed"] == []
     assert result["summary"] == serial["summary"]
+
+
+def test_the_table_names_each_folds_recordings_whole():
+    from imuedge.train.cross_validation import format_cv
+
+    folds = [{"name": "0_1_undisturbed_slow", "test": ["1_undisturbed_slow_rotation_A"]},
+             {"name": "1_4_undisturbed_fast", "test": ["4_undisturbed_fast_rotation_A", "4_undisturbed_fast_rotation_B"]}]
+    long_row = "model_cdiag_only+vqf9d+bias_estimation"
+    summary = {long_row: {"mean": 2.0, "std": 0.5, "runs": 2, "per_fold_mean": {"0_1_undisturbed_slow": 1.5,
+                                                                               "1_4_undisturbed_fast": 2.5}}}
+    text = format_cv({"summary": summary, "folds": folds, "seeds": [0], "config": "x", "metric": "total_deg"})
+    lines = text.splitlines()
+    assert lines[1].split()[-2:] == ["fold", "1"] and lines[2].startswith(long_row + " ")
+    assert len(lines[1]) == len(lines[2])  # the long pipeline name does not push its row out of the columns
+    assert "fold 1 (1_4_undisturbed_fast): held out 4_undisturbed_fast_rotation_A, 4_undisturbed_fast_rotation_B" in text

@@ -51,3 +51,23 @@ def test_eval_refuses_a_model_trained_at_another_rate(tiny_auv_dir, tiny_uav_dir
     (tiny_uav_dir / "split.json").read_text()
     assert main(["eval", "--model", str(tmp_path / "model"), "--data", str(tiny_uav_dir), "--split", "all"]) == 2
     assert "trained at 100 Hz" in capsys.readouterr().err
+
+
+def test_eval_says_what_to_do_without_the_test_recordings_and_which_rows_it_left_out(tiny_auv_dir, tmp_path, capsys):
+    import shutil
+
+    config = tmp_path / "tiny.yaml"
+    _write_gyro_config(config, tiny_auv_dir, tmp_path / "model")
+    main(["train", "--config", str(config), "--no-progress"])
+    split = json.loads((tmp_path / "model" / "metrics.json").read_text())["split"]
+    only_training, only_test = tmp_path / "only_training", tmp_path / "only_test"
+    for folder, names in ((only_training, split["train"]), (only_test, split["test"])):
+        folder.mkdir()
+        for name in names:
+            shutil.copy(tiny_auv_dir / f"{name}.imurec.npz", folder)
+    capsys.readouterr()
+    assert main(["eval", "--model", str(tmp_path / "model"), "--data", str(only_training)]) == 2
+    assert "add --split all" in capsys.readouterr().err
+    assert main(["eval", "--model", str(tmp_path / "model"), "--data", str(only_test)]) == 0
+    out = capsys.readouterr()
+    assert "the classical_calibration rows are left out" in out.out and "eval: scoring recordings" in out.err

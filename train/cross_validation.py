@@ -26,7 +26,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -375,26 +374,25 @@ def summarize(runs: list[dict]) -> dict[str, dict[str, float]]:
     return out
 
 
-def _column_labels(folds: list[str]) -> list[str]:
-    """Fold names without what they all share ("0_dataset-room1_512_16" … → "0_1_512_16"), at most 14 characters."""
-    index = [f.split("_", 1)[0] for f in folds]
-    rest = [f.split("_", 1)[1] if "_" in f else f for f in folds]
-    common = os.path.commonprefix(rest) if len(rest) > 1 else ""
-    return [f"{i}_{r[len(common):] or r}"[:14] for i, r in zip(index, rest)]
+def _fold_legend(folds: list[dict[str, Any]]) -> list[str]:
+    """Each column's fold with every recording it holds out, whole: a column head has room for neither."""
+    return [f"  fold {i} ({f['name']}): held out {', '.join(f['test'])}" for i, f in enumerate(folds)]
 
 
 def format_cv(result: dict[str, Any]) -> str:
     summary = result["summary"]
     folds = [f["name"] for f in result["folds"]]
-    labels = _column_labels(folds)
+    labels = [f"fold {i}" for i in range(len(folds))]
+    method_width = max([len(m) for m in summary] + [26])
     runs = ("one run each: the pipelines that need no training" if result.get("classical_only")
             else f"{len(result['seeds'])} seeds")
     lines = [f"cross-validation of {result['config']}: {len(folds)} folds × {runs}, "
              f"{result['metric']} on each fold's held-out recordings (mean ± std over runs, then per fold)",
-             f"{'method':26s} {'mean':>7s} {'std':>6s}  " + " ".join(f"{label:>14s}" for label in labels)]
+             f"{'method':{method_width}s} {'mean':>7s} {'std':>6s}  " + " ".join(f"{label:>8s}" for label in labels)]
     for method, s in summary.items():
-        cells = " ".join(f"{s['per_fold_mean'].get(f, float('nan')):14.3f}" for f in folds)
-        lines.append(f"{method:26s} {s['mean']:7.3f} {s['std']:6.3f}  {cells}")
+        cells = " ".join(f"{s['per_fold_mean'].get(f, float('nan')):8.3f}" for f in folds)
+        lines.append(f"{method:{method_width}s} {s['mean']:7.3f} {s['std']:6.3f}  {cells}")
+    lines += _fold_legend(result["folds"])
     for failed in result.get("failed", []):
         lines.append(f"FAILED {failed['fold']} seed {failed['seed']}: {failed['error']}")
     gates = [("gate", "with a magnetometer"), ("gate_without_magnetometer", "without a magnetometer")]

@@ -9,6 +9,7 @@ split stored in the first model's checkpoint (``--split``), at the rate the mode
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from imuedge.core.attitude_filter import AttitudeConfig
 from imuedge.core.dvl_dead_reckoning import dvl_dead_reckoning_m
 from imuedge.core.errors import ConfigError, ModelError
 from imuedge.core.manifest import GYRO_DENOISER_KINDS, GYRO_KINDS
+from imuedge.core.progress import Progress
 from imuedge.core.recording import Recording
 from imuedge.core.rest_calibration import REST_WINDOW_S, check_rest
 from imuedge.core.rotations import quat_angle_rad, quat_conjugate, quat_multiply
@@ -97,7 +99,9 @@ def select_recordings(models: list[LoadedModel], data: str, split: str) -> list[
             continue
         chosen.append(resample_recording(r, rate_hz) if rate_hz else r)
     if not chosen:
-        raise ConfigError(f"{data}: none of the models' {split} recordings ({sorted(names or [])}) is there")
+        hint = (" — to score every recording in the folder instead, add --split all" if split != "all" else "")
+        raise ConfigError(f"{data}: none of the models' {split} recordings ({', '.join(sorted(names or [])) or 'none'}) "
+                          f"is there{hint}")
     trained_hz = models[0].checkpoint["inputs"]["rate_hz"]
     for r in chosen:
         if abs(r.rate_hz - trained_hz) > 0.01 * trained_hz:
@@ -118,15 +122,21 @@ CLASSICAL_ROWS = ("raw", "rest_calibrated", "mahony", "vqf_6d", "raw+vqf", "rest
 # VQF 9D where the recording has a magnetometer: bias estimation off where the form corrects the gyro, as for 6D
 
 
-def fit_classical_calibration(model: LoadedModel, data: str) -> LinearCalibration | None:
-    """The linear calibration fitted on ``model``'s own training recordings (None where ``data`` lacks them)."""
+def fit_classical_calibration(model: LoadedModel, data: str) -> tuple[LinearCalibration | None, str | None]:
+    """(the linear calibration fitted on ``model``'s own training recordings, None and why where ``data`` lacks
+    them)."""
     names = set(model.checkpoint["split"].get("train", []))
     train = [r for r in iter_recordings(data) if r.name in names]
     if not names or len(train) != len(names):
-        return None
+        missing = sorted(names - {r.name for r in train})
+        return None, (f"the classical_calibration rows are left out: they are fitted on the model's {len(names)} "
+                      f"training recordings, and {data} lacks {len(missing)} of them ({', '.join(missing[:4])}"
+                      f"{' …' if len(missing) > 4 else ''})")
     loss = model.checkpoint["config"]["loss"]
+    print(f"eval: fitting the classical calibration (scale, misalignment, g-sensitivity) on the {len(train)} training "
+          "recordings", file=sys.stderr, flush=True)
     return fit_linear_calibration(train, model.rest_calibration, model.rest_window_s, loss["scales_frames"],
-                                  loss["huber_delta_rad"], crop_frames=model.checkpoint["config"]["optim"]["sequence_frames"])
+                                  loss["huber_delta_rad"], crop_frames=model.checkpoint["config"]["optim"]["sequence_frames"]), None
 
 
 def classical_attitudes(recording: Recording, rest_window_s: float, calibration_rates: np.ndarray | None = None
@@ -243,8 +253,10 @@ def _write_eval_mcap(mcap_dir: str, recording: Recording, attitudes: dict[str, n
 def evaluate_gyro_models(models: list[LoadedModel], recordings: list[Recording], plots_dir: str | None,
                          calibration: LinearCalibration | None = None, mcap_dir: str | None = None) -> dict[str, Any]:
     results, per_recording_errors, dvl_results, correction_squares = [], {}, [], {}
+    progress = Progress("eval: scoring recordings", total=len(recordings))
     for r in recordings:
         attitudes, notes = gyro_attitudes(models, r, calibration, correction_squares)
+        progress.advance(r.name)
         tracks = None
         mask = r.eval_mask & r.ref_valid
         results.append({"recording": r.name, "attitude": attitude_scores(r, attitudes, notes)})
@@ -329,9 +341,12 @@ def evaluate_models(model_paths: list[str], data: str, split: str = "test", plot
     if plots_dir:
         Path(plots_dir).mkdir(parents=True, exist_ok=True)
     if models[0].is_gyro:
-        calibration = fit_classical_calibration(models[0], data) if classical_calibration else None
+        calibration, left_out = fit_classical_calibration(models[0], data) if classical_calibration else (None, None)
         result = evaluate_gyro_models(models, recordings, plots_dir, calibration, mcap_dir)
         text = format_gyro_report(result) + "\n\n" + format_deploy_verdicts(result["deploy_verdicts"])
+        if left_out:
+            result["left_out"] = left_out
+            text += f"\n{left_out}"
         if result["network_corrections"]:
             text += "\n" + format_network_corrections(result["network_corrections"], result["mean"]["attitude"])
     else:

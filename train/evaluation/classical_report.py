@@ -13,14 +13,15 @@ _POSITION_COLUMNS = [("ape_rmse_m", "APE m"), ("rmse", "RMSE m"), ("mae", "MAE m
 
 def _table(title: str, rows: list[tuple[str, str, dict]], columns: list[tuple[str, str]]) -> list[str]:
     name_width = max([len(r[0]) for r in rows] + [9])
-    head = f"{'recording':<{name_width}}  {'method':<16}" + "".join(f"{label:>10}" for _, label in columns)
+    method_width = max([len(r[1]) for r in rows] + [16])  # long pipeline names keep the columns in line
+    head = f"{'recording':<{name_width}}  {'method':<{method_width}}" + "".join(f"{label:>10}" for _, label in columns)
     lines = [title, head, "-" * len(head)]
     for name, method, values in rows:
         if "note" in values:
             cells = f"  n/a: {values['note']}"
         else:
             cells = "".join(f"{values[key]:>10.3g}" if abs(values[key]) >= 1e4 else f"{values[key]:>10.3f}" for key, _ in columns)
-        lines.append(f"{name:<{name_width}}  {method:<16}{cells}")
+        lines.append(f"{name:<{name_width}}  {method:<{method_width}}{cells}")
     return lines
 
 

@@ -22,7 +22,8 @@ def _per_recording(results: list[dict], group: str) -> list[tuple[str, str, dict
 
 def format_gyro_report(result: dict[str, Any]) -> str:
     n = len(result["recordings"])
-    out = _table("UGDN Table 4 — attitude error of open-loop integration (RMS over the evaluation mask, deg)",
+    out = _table("UGDN Table 4 — attitude error of each pipeline: open-loop integration, and the rows named +FILTER through that "
+                 "attitude filter (RMS over the evaluation mask, deg)",
                  _mean_rows(result["mean"]["attitude"], n) + _per_recording(result["recordings"], "attitude"), _TABLE4)
     if "dvl" in result["mean"]:
         out += [""] + _table(
