@@ -18,7 +18,9 @@ times both on the vehicle), with float the default.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import logging
 import platform
 import shutil
 import time
@@ -100,6 +102,26 @@ def candidate_op_sets(float_path: Path) -> list[tuple[tuple[str, ...], tuple[str
     return sets
 
 
+class _AlreadyQuantizedNote(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Please check if the model is already quantized")
+
+
+@contextlib.contextmanager
+def _without_already_quantized_note(after_static_pass: bool):
+    """onnxruntime's quantizer warns on the root logger whenever the graph holds QDQ nodes. The dynamic pass runs on
+    the static pass's QDQ graph by design, so that note is ours, not the user's: kept off the log (only then)."""
+    if not after_static_pass:
+        yield
+        return
+    note = _AlreadyQuantizedNote()
+    logging.getLogger().addFilter(note)
+    try:
+        yield
+    finally:
+        logging.getLogger().removeFilter(note)
+
+
 def quantize_step(source: Path, target: Path, feeds: list[dict], static_ops: tuple[str, ...],
                   dynamic_ops: tuple[str, ...]) -> Path:
     """``source`` (pre-processed) → ``target`` with ``static_ops`` as static QDQ (calibrated on ``feeds``) and
@@ -122,7 +144,9 @@ def quantize_step(source: Path, target: Path, feeds: list[dict], static_ops: tup
                             op_types_to_quantize=list(static_ops))
             current = static_path
         if dynamic_ops:
-            quantize_dynamic(str(current), str(target), op_types_to_quantize=list(dynamic_ops), weight_type=QuantType.QInt8)
+            with _without_already_quantized_note(bool(static_ops)):
+                quantize_dynamic(str(current), str(target), op_types_to_quantize=list(dynamic_ops),
+                                 weight_type=QuantType.QInt8)
         elif static_ops:
             current.replace(target)
         else:  # nothing to quantize: the pre-processed float graph itself

@@ -13,6 +13,7 @@ quantized, so no state round-trips through int8 on every frame.
 from __future__ import annotations
 
 import dataclasses
+import sys
 import tempfile
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from imuedge.core.golden_file import read_golden
 from imuedge.core.manifest import FileEntry, FileRole
 from imuedge.core.model_directory import ModelDirectory, open_model_directory
 from imuedge.core.onnx_session import open_session
+from imuedge.core.progress import Progress
 from imuedge.core.recording import Recording
 from imuedge.core.stateful_step import stream_through
 from imuedge.export.golden_vectors import golden_errors, int8_bounds, outside_bound, renew_int8_tolerances
@@ -141,10 +143,15 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
     with tempfile.TemporaryDirectory() as scratch, replacing_directory(directory.path, keep_existing_files=True) as staging:
         work = Path(scratch)
         sources = {chunk: preprocessed(directory.step_file(chunk), work) for chunk in manifest.chunk_sizes}
-        candidates = [Candidate(static, dynamic, quantize_step(sources[1], work / f"candidate{i}.onnx",
-                                                               feeds_for(1, static), static, dynamic))
-                      for i, (static, dynamic) in enumerate(candidate_op_sets(directory.step_file(1)))]
+        op_sets = candidate_op_sets(directory.step_file(1))
+        candidates = []
+        with Progress("quantize: int8 candidates built", total=len(op_sets)) as progress:
+            for i, (static, dynamic) in enumerate(op_sets):
+                candidates.append(Candidate(static, dynamic, quantize_step(sources[1], work / f"candidate{i}.onnx",
+                                                                           feeds_for(1, static), static, dynamic)))
+                progress.advance("+".join((*static, *dynamic)) or "nothing quantized")
         metric_name, metric_of = _metric_of(directory, tests)
+        print(f"quantize: timing and scoring {len(candidates)} candidates against float", file=sys.stderr, flush=True)
         float_us, float_metric = score_candidates(directory, directory.step_file(1), candidates, metric_of)
         golden = read_golden(directory)
         bounds = int8_bounds(golden[1], int8_tolerance if int8_tolerance is not None else

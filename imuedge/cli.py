@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from imuedge.core.errors import ConfigError, DataError, ImuedgeError
+from imuedge.core.progress import set_enabled as set_progress
 
 DESCRIPTION = """imuedge: gyro-denoising and pose networks for MEMS IMUs, from PyTorch to the vehicle computer.
 Train on your recordings, choose what ships by cross-validation, export streaming ONNX (float and
@@ -100,6 +101,7 @@ def _declare_baselines(subcommands) -> None:
     p.add_argument("--rate-hz", type=POSITIVE, default=None, help="resample (anti-aliased) to this rate first")
     _add_sensor_limits(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_baselines)
 
 
@@ -208,6 +210,7 @@ def _declare_cv(subcommands) -> None:
     p.add_argument("--classical-only", action="store_true",
                    help="only the pipelines that need no training (rest calibration, VQF 6D/9D, …), on the same folds: "
                         "minutes, not hours; export --cv ships from it as the identity form")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_cv)
 
 
@@ -288,6 +291,7 @@ def _declare_eval(subcommands) -> None:
     p.add_argument("--plots", default=None, help="write PNG plots into this folder")
     p.add_argument("--mcap", default=None, help="write each recording with every method's attitude as MCAP into this folder")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_eval)
 
 
@@ -335,6 +339,7 @@ def _declare_export(subcommands) -> None:
                         "With --cv: the best row of this form")
     p.add_argument("--no-magnetometer", action="store_true",
                    help="with --cv: the vehicle has no magnetometer; choose among the pipelines without one (no vqf9d)")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_export)
 
 
@@ -456,6 +461,7 @@ def _declare_quantize(subcommands) -> None:
     p.add_argument("--int8-tolerance-rad-s", type=float, default=None, metavar="BOUND",
                    help="the max |int8 − PyTorch float| every int8 step may have on the golden frames, which verify "
                         "holds it to (in the outputs' units; default 0.01 rad/s for rates, 5%% of the RMS otherwise)")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_quantize)
 
 
@@ -706,6 +712,7 @@ def _declare_demo(subcommands) -> None:
                                            "stream over CAN, run, report")
     p.add_argument("--out", default="out/demo", help="report folder (report.md, plots, logs)")
     p.add_argument("--minutes", type=POSITIVE, default=3.0, help="length of each simulated dive (one is streamed in real time)")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_demo)
 
 
@@ -776,6 +783,7 @@ def _declare_report(subcommands) -> None:
     p.add_argument("--out", default=None, help="folder for report.html, its PNGs and report.json (default: RUN's name + "
                    "'.report' beside it)")
     p.add_argument("--json", action="store_true", help="print report.json's numbers instead of the summary lines")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_report)
 
 
@@ -823,6 +831,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    set_progress(not getattr(args, "no_progress", False))
     try:
         return args.func(args)
     except ImuedgeError as exc:

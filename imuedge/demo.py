@@ -69,6 +69,7 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     from imuedge.firmware_sim.generate import simulate_held_out
     from imuedge.firmware_sim.stream import wire_values
     from imuedge.live_session import stream_into_runtime
+    from imuedge.run_report import write_report
     from imuedge.train.training_data import model_input
 
     say = _Progress()
@@ -88,7 +89,8 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     parity = parity_report(model_dir, data, split="all")
     say(f"streaming dive B over CAN (slcan on a pty) at 100 Hz in real time — {minutes * 60:.0f} s — into `imuedge run`")
     run = stream_into_runtime(model_dir, ["--replay", str(data / f"{dives[1].name}.imurec.npz")], out, "demo",
-                              log={"recording": str(out / "runtime.imurec.npz"), "can_log": str(out / "runtime.blf")})
+                              log={"recording": str(out / "runtime.imurec.npz"), "mcap": str(out / "runtime.mcap"),
+                                   "can_log": str(out / "runtime.blf")}, expected_s=minutes * 60.0)
     (out / "runtime.log").write_text(run["runtime_log"])
     say("scoring the runtime's outputs")
     runtime_rec = read_recording(out / "runtime.imurec.npz")  # the runtime's own recording of what it sent
@@ -103,9 +105,12 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     missing = int(np.isnan(runtime_rates[:, 0]).sum())
     runtime_rates = np.where(np.isnan(runtime_rates), imu[:, :3], runtime_rates)
     scores = _score(dive, runtime_rates, int8.astype(float), conventions.rest_window_s, plots)
+    say("writing the run's page: imuedge report runtime.imurec.npz against dive B's reference")
+    run_page = write_report(out / "runtime.imurec.npz", out / "run_report", data / f"{dives[1].name}.imurec.npz")
     model_name = str(SHIPPED_MODEL.relative_to(_REPO)) if SHIPPED_MODEL.is_relative_to(_REPO) else str(SHIPPED_MODEL)
     report = {"model": model_name, "dives": [d.name for d in dives], "parity": parity, "scores": scores,
-              "runtime": run["runtime"], "node": run["node"], "samples_missing_from_runtime": missing}
+              "runtime": run["runtime"], "node": run["node"], "samples_missing_from_runtime": missing,
+              "run_report": {"page": "run_report/report.html", "attitude_deg": run_page.get("attitude_deg")}}
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float))
     (out / "report.md").write_text(format_demo_report(report, format_parity_report(parity)))
     say(f"done: {out / 'report.md'}")
@@ -149,6 +154,10 @@ the same wire-quantised frames; `sins_fog` is the fibre-optic reference IMU the 
   torch loaded in the runtime: {rt.get('torch_loaded')}
 - node: {report['node']['samples']:,} samples, {report['node']['frames_sent']:,} frames in {report['node']['wall_s']:.1f} s
 
+The run's page: `run_report/report.html` (`imuedge report runtime.imurec.npz --reference data/DIVE_B`): the
+attitude the runtime sent against dive B's reference, total {report['run_report']['attitude_deg']['total_deg']:.3f}°
+(heading aligned at the first output), health and latency over the run.
+
 Plots: `plots/orientation_error.png`, `plots/dvl_dead_reckoning.png`. Logs: `runtime.blf` (replay with
-`python -m can.player`), `runtime.imurec.npz`, `runtime.log`.
+`python -m can.player`), `runtime.imurec.npz`, `runtime.mcap` (Foxglove), `runtime.log`.
 """

@@ -16,6 +16,7 @@ from typing import Any
 
 from imuedge.core.errors import TransportError
 from imuedge.core.proc_status import proc_status_mb
+from imuedge.core.progress import Progress
 
 SLCAN_OPTIONS = {"sleep_after_open": 0, "tty_baudrate": 3000000}
 
@@ -26,16 +27,18 @@ def _pinned(core: int | None):
     return lambda: os.sched_setaffinity(0, {core})
 
 
-def _wait_sampling_rss(proc: subprocess.Popen, every_s: float, until: subprocess.Popen | None = None
-                       ) -> list[tuple[float, float]]:
+def _wait_sampling_rss(proc: subprocess.Popen, every_s: float, until: subprocess.Popen | None = None,
+                       progress: Progress | None = None) -> list[tuple[float, float]]:
     """Wait for ``until`` (default ``proc``) to end, sampling ``proc``'s resident set every ``every_s``:
-    [(seconds since start, MB)]."""
+    [(seconds since start, MB)]; ``progress`` told the seconds gone."""
     started, samples = time.monotonic(), []
     until = until or proc
     while until.poll() is None and proc.poll() is None:
         rss = proc_status_mb("VmRSS", proc.pid)
         if rss is not None:
             samples.append((time.monotonic() - started, rss))
+        if progress is not None:
+            progress.at(round(min(time.monotonic() - started, progress.total)))
         time.sleep(every_s)
     return samples
 
@@ -44,14 +47,15 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
                         node_core: int | None = None, runtime_core: int | None = None, node_faults: str | None = None,
                         rss_every_s: float | None = None, sigkill_after_node: bool = False,
                         realtime: dict | None = None, loop_argv: list[str] | None = None,
-                        sample_path: str | None = None) -> dict[str, Any]:
+                        sample_path: str | None = None, expected_s: float | None = None) -> dict[str, Any]:
     """``node_source``: ``["--replay", FILE]`` or ``["--preset", "auv", "--minutes", "10"]``. Returns the runtime's
     summary, the node's stats, the runtime's log lines and its CPU from start-up on; with ``rss_every_s`` also
     the runtime's resident set sampled that often (``rss_mb``: [(s, MB)]). ``sigkill_after_node``: once the node
     has sent its last sample the runtime is killed with SIGKILL instead of left to exit (no summary then:
     ``runtime`` is None; what it left on disk is the test). ``loop_argv``: another loop than ``imuedge run`` reads
     the node (its arguments after the interpreter, ``{link}`` replaced by the pty's path; it prints a JSON summary).
-    ``sample_path``: the runtime config's (default its own, auto)."""
+    ``sample_path``: the runtime config's (default its own, auto). ``expected_s``: how long the stream should take,
+    for a progress line on stderr every few seconds."""
     link = work / f"slcan_{name}"
     config = work / f"runtime_{name}.yaml"
     config.write_text(json.dumps({
@@ -72,7 +76,11 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
                                stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(runtime_core))
     # the runtime's log is sparse (each fault kind at its 1st, 10th, 100th …), so the pipes cannot fill meanwhile
     until = node if sigkill_after_node else runtime
-    rss_mb = _wait_sampling_rss(runtime, rss_every_s or 1.0, until) if rss_every_s or sigkill_after_node else []
+    progress = Progress(f"streaming {name} into imuedge run", expected_s, " s") if expected_s else None
+    rss_mb = (_wait_sampling_rss(runtime, rss_every_s or 1.0, until, progress)
+              if rss_every_s or sigkill_after_node or progress else [])
+    if progress is not None and not rss_every_s:
+        rss_mb = []  # sampled only to wait: not asked for
     killed = sigkill_after_node and runtime.poll() is None
     if killed:
         runtime.send_signal(signal.SIGKILL)

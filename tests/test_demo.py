@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from browser import CHROMIUM, rendered_dom
 
 pytest.importorskip("torch")
 
@@ -23,3 +24,11 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
     for plot in ("orientation_error.png", "dvl_dead_reckoning.png"):
         assert (tmp_path / "demo" / "plots" / plot).stat().st_size > 1000
     assert (tmp_path / "demo" / "runtime.blf").stat().st_size > 0
+    err = capsys.readouterr().err
+    assert err.count("streaming demo into imuedge run:") >= 5  # a line every 5 s of the 30-s stream (and its end)
+    assert "Please check if the model is already quantized" not in err  # onnxruntime's note a user cannot act on
+    page = tmp_path / "demo" / "run_report" / "report.html"
+    assert report["run_report"]["attitude_deg"]["total_deg"] < 5.0 and "run_report/report.html" in text
+    if CHROMIUM is not None:
+        dom = rendered_dom(page, tmp_path / "profile")
+        assert "6 of 6 pictures shown" in dom and 'data-metric="total_deg"' in dom

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
-import subprocess
 
 import numpy as np
 import pytest
@@ -14,16 +12,12 @@ import pytest
 pytest.importorskip("onnxruntime")
 pytest.importorskip("matplotlib")
 
+from browser import CHROMIUM, NO_CHROMIUM, rendered_dom  # noqa: E402
 from runtime_harness import REPO, SHIPPED_AUV_MODEL, auv_recording, save  # noqa: E402
 
 from imuedge.cli import main  # noqa: E402
 from imuedge.core.recording_file import read_recording  # noqa: E402
 from imuedge.run_report import PANELS  # noqa: E402
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-# the flags a closed network needs (no background connections, no first-run, a fresh profile)
-CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync")
 
 
 def _replay(tmp_path, capsys, model, recording, *extra) -> tuple:
@@ -36,21 +30,14 @@ def _replay(tmp_path, capsys, model, recording, *extra) -> tuple:
     return source, run
 
 
-def _rendered_dom(page, profile) -> str:
-    result = subprocess.run([CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--virtual-time-budget=10000",
-                             "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr[-2000:]
-    return result.stdout
-
-
-@pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed (Debian: apt-get install chromium)")
+@pytest.mark.skipif(CHROMIUM is None, reason=NO_CHROMIUM)
 def test_the_report_of_a_replayed_run_shows_every_panel_in_headless_chromium(tmp_path, capsys):
     source, run = _replay(tmp_path, capsys, SHIPPED_AUV_MODEL, auv_recording(30.0, seed=8))
     out = tmp_path / "report"
     assert main(["report", str(run), "--reference", str(source), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     summary = json.loads((out / "report.json").read_text())
-    dom = _rendered_dom(out / "report.html", tmp_path / "profile")
+    dom = rendered_dom(out / "report.html", tmp_path / "profile")
     assert re.search(r'id="render-check">6 of 6 pictures shown<', dom), dom[:500]
     for panel in PANELS:
         assert f'id="{panel}"' in dom, panel
