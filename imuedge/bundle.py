@@ -81,14 +81,54 @@ def _native_library(folder: Path, platform: str) -> str:
     return f"compiled: native/{path.name}"
 
 
-def _bundle_config(config_path: Path) -> dict[str, Any]:
-    """The config as the vehicle will load it: checked by the runtime's own loader, the model made the bundle's."""
+PREFIX = "@PREFIX@"  # the install folder, written in by install.sh (default /opt/imuedge)
+LOG_KEYS = ("can_log", "recording", "mcap", "status")
+
+
+def _link_path(config: dict[str, Any]) -> tuple[str, str | None]:
+    """(the config key of the source's device, its value) for a serial device: slcan's port or MAVLink's."""
+    source = config.get("source") or {}
+    if source.get("transport") == "mavlink":
+        return "source.mavlink.device", (source.get("mavlink") or {}).get("device")
+    can = source.get("can") or {}
+    if can.get("interface") in ("slcan", "serial"):
+        return "source.can.channel", can.get("channel")
+    return "source.can.channel", None  # socketcan (an interface name), python-can's named interfaces
+
+
+def _vehicle_paths(data: dict[str, Any], keep_link: bool) -> list[str]:
+    """The workstation's paths made the vehicle's, in place; returns what changed, in words. Logs go under the
+    install's data folder (created by install.sh for the service's user); a source device that is not a device
+    (a simulator's pty under /tmp) is refused unless ``keep_link``."""
+    changes = [f"model: {data.get('model')} → {PREFIX}/model (this bundle's model)"]
+    data["model"] = f"{PREFIX}/model"
+    log = data.get("log") or {}
+    for key in LOG_KEYS:
+        if log.get(key):
+            vehicle = f"{PREFIX}/data/{Path(str(log[key])).name}"
+            if vehicle != log[key]:
+                changes.append(f"log.{key}: {log[key]} → {vehicle}")
+            log[key] = vehicle
+    key, device = _link_path(data)
+    if device and not str(device).startswith("/dev/"):
+        if not keep_link:
+            raise BundleError(f"{key} is {device}, which is not a device of the vehicle (/dev/…): give the vehicle's "
+                              f"with --set {key}=/dev/ttyACM0 (your adapter's port), or --keep-link to keep {device} "
+                              "(a simulator's pseudo-terminal, for a rehearsal)")
+        changes.append(f"{key}: {device} kept (--keep-link)")
+    return changes
+
+
+def _bundle_config(config_path: Path, overrides: list[str] | None = None, keep_link: bool = False
+                   ) -> tuple[dict[str, Any], list[str]]:
+    """(the config as the vehicle will load it, what was rewritten): ``overrides`` applied, checked by the runtime's
+    own loader, the model and the logs made the vehicle's."""
+    from imuedge.core.config import apply_overrides
     from imuedge.runtime.runtime_config import load_runtime_config
 
-    load_runtime_config(config_path)  # a config the runtime would refuse is refused here, not on the vehicle
-    data = read_yaml_mapping(config_path)
-    data["model"] = "model"  # relative to the unit's WorkingDirectory, the install prefix
-    return data
+    load_runtime_config(config_path, overrides)  # a config the runtime would refuse is refused here, not on the vehicle
+    data = apply_overrides(read_yaml_mapping(config_path), overrides or [])
+    return data, _vehicle_paths(data, keep_link)
 
 
 def _systemd_escape_path(path: str) -> str:
@@ -114,7 +154,8 @@ def systemd_unit(config: dict[str, Any]) -> str:
     device = _device_unit(config)
     needs = f"BindsTo={device}\nAfter={device}\n" if device else ""
     return ("[Unit]\nDescription=imuedge vehicle runtime (corrected rates and poses from the IMU)\n" + needs
-            + "StartLimitIntervalSec=0\n\n[Service]\nType=simple\nWorkingDirectory=@PREFIX@\n"
+            + "StartLimitIntervalSec=0\n\n[Service]\nType=simple\nUser=@SERVICE_USER@\n"
+            "# a serial adapter's port belongs to dialout\nSupplementaryGroups=dialout\nWorkingDirectory=@PREFIX@\n"
             "ExecStart=@PREFIX@/venv/bin/imuedge run --config @PREFIX@/runtime.yaml\n"
             "Restart=on-failure\nRestartSec=1\n# realtime: options in runtime.yaml need CAP_SYS_NICE / CAP_IPC_LOCK (README)\n"
             "AmbientCapabilities=CAP_SYS_NICE CAP_IPC_LOCK\n\n[Install]\nWantedBy=multi-user.target\n")
@@ -138,8 +179,13 @@ mkdir -p "$PREFIX"
 "$PREFIX/venv/bin/python" -m pip install --quiet --no-index --find-links "$HERE/wheels" imuedge
 rm -rf "$PREFIX/model"
 cp -R "$HERE/model" "$PREFIX/model"
-cp "$HERE/runtime.yaml" "$PREFIX/runtime.yaml"
-sed "s#@PREFIX@#$PREFIX#g" "$HERE/imuedge.service" > "$PREFIX/imuedge.service"
+# the service's user (IMUEDGE_USER, else the user who ran sudo, else this one) owns the logs' folder
+SERVICE_USER=${IMUEDGE_USER:-${SUDO_USER:-$(id -un)}}
+mkdir -p "$PREFIX/data"
+[ "$(id -u)" != 0 ] || chown "$SERVICE_USER" "$PREFIX/data"
+sed "s#@PREFIX@#$PREFIX#g" "$HERE/runtime.yaml" > "$PREFIX/runtime.yaml"
+sed "s#@PREFIX@#$PREFIX#g; s#@SERVICE_USER@#$SERVICE_USER#g" "$HERE/imuedge.service" > "$PREFIX/imuedge.service"
+echo "logs go to $PREFIX/data (owned by $SERVICE_USER); the config: $PREFIX/runtime.yaml"
 # the compiled per-sample path, where the bundle has it: <venv>/lib/imuedge/ is where the runtime looks
 if [ -f "$HERE/native/@NATIVE_LIB@" ]; then
   mkdir -p "$PREFIX/venv/lib/imuedge"
@@ -162,11 +208,12 @@ def _sha256(path: Path) -> str:
 
 
 def build_bundle(model_dir: str | Path, config_path: str | Path, platform: str, out: str | Path,
-                 python_version: str = "3.11") -> dict[str, Any]:
+                 python_version: str = "3.11", overrides: list[str] | None = None, keep_link: bool = False
+                 ) -> dict[str, Any]:
     if platform not in PLATFORM_TAGS:
         raise BundleError(f"--platform {platform!r}: one of {sorted(PLATFORM_TAGS)} (onnxruntime has no 32-bit ARM wheel)")
     directory = open_model_directory(model_dir)  # every sha256 checked before anything is packed
-    config = _bundle_config(Path(config_path))
+    config, rewritten = _bundle_config(Path(config_path), overrides, keep_link)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / BUNDLE_ROOT
         wheels = root / "wheels"
@@ -174,8 +221,9 @@ def build_bundle(model_dir: str | Path, config_path: str | Path, platform: str, 
         _project_wheel(wheels)
         _dependency_wheels(wheels, platform, python_version)
         shutil.copytree(directory.path, root / "model")
-        (root / "runtime.yaml").write_text(f"# from {Path(config_path).name}; model: this bundle's model\n"
-                                           + yaml.safe_dump(config, sort_keys=False))
+        vehicle_yaml = yaml.safe_dump(config, sort_keys=False)
+        (root / "runtime.yaml").write_text(f"# from {Path(config_path).name}, its paths made the vehicle's; {PREFIX} is "
+                                           "the install folder (install.sh writes it in)\n" + vehicle_yaml)
         (root / "imuedge.service").write_text(systemd_unit(config))
         install = root / "install.sh"
         native = _native_library(root / "native", platform)
@@ -194,4 +242,5 @@ def build_bundle(model_dir: str | Path, config_path: str | Path, platform: str, 
             archive.add(root, arcname=BUNDLE_ROOT)
         partial.replace(out)
     return {"out": str(out), "bytes": out.stat().st_size, "platform": platform, "python": python_version,
-            "wheels": sorted(n for n in contents if n.startswith("wheels/")), "sample_path": native}
+            "wheels": sorted(n for n in contents if n.startswith("wheels/")), "sample_path": native,
+            "rewritten": rewritten, "vehicle_config": vehicle_yaml}

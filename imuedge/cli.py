@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from imuedge.core.errors import ConfigError, DataError, ImuedgeError
+from imuedge.core.errors import ConfigError, DataError, ImuedgeError, ModelError
 from imuedge.core.progress import set_enabled as set_progress
 
 DESCRIPTION = """imuedge: gyro-denoising and pose networks for MEMS IMUs, from PyTorch to the vehicle computer.
@@ -394,7 +394,11 @@ def _declare_verify(subcommands) -> None:
 def _cmd_verify(args: argparse.Namespace) -> int:
     from imuedge.runtime.verify_model import format_verify, verify_model
 
-    report = verify_model(args.model, args.save_outputs, args.max_frames)
+    try:
+        report = verify_model(args.model, args.save_outputs, args.max_frames)
+    except ModelError as exc:  # a file changed, missing or unreadable: the directory failed its check (exit 1)
+        print(f"imuedge verify: FAILED: {exc}", file=sys.stderr)
+        return 1
     print(json.dumps(report, indent=1) if args.json else format_verify(report))
     return 0 if report["passed"] else 1
 
@@ -406,13 +410,21 @@ def _declare_bundle(subcommands) -> None:
     p.add_argument("--platform", choices=["aarch64", "x86_64"], default="aarch64")
     p.add_argument("--python", default="3.11", help="the vehicle's Python (major.minor), default 3.11 (Debian 12)")
     p.add_argument("--out", required=True, help="the archive (.tar.gz)")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a config value for the vehicle (repeatable), e.g. source.can.channel=/dev/ttyACM0")
+    p.add_argument("--keep-link", action="store_true",
+                   help="keep a source device that is not under /dev (a simulator's pty, for a rehearsal)")
     p.set_defaults(func=_cmd_bundle)
 
 
 def _cmd_bundle(args: argparse.Namespace) -> int:
     from imuedge.bundle import build_bundle
 
-    result = build_bundle(args.model, args.config, args.platform, args.out, args.python)
+    result = build_bundle(args.model, args.config, args.platform, args.out, args.python, args.set, args.keep_link)
+    print("the vehicle's config (runtime.yaml; @PREFIX@ is the install folder):")
+    for change in result["rewritten"]:
+        print(f"  {change}")
+    print("".join(f"    {line}\n" for line in result["vehicle_config"].splitlines()), end="")
     print(f"wrote {result['out']}: {result['bytes'] / 1e6:.1f} MB, {len(result['wheels'])} wheels for {result['platform']} / "
           f"Python {result['python']}; per-sample path: {result['sample_path']}; on the vehicle: tar xzf {result['out']} && "
           "sudo imuedge-bundle/install.sh")
@@ -505,6 +517,11 @@ def _declare_run(subcommands) -> None:
     p = subcommands.add_parser("run", help="the vehicle runtime: read IMU frames from CAN or serial, emit corrected rates and poses")
     p.add_argument("--config", required=True, help="configs/runtime_*.yaml")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value (repeatable)")
+    p.add_argument("--duration", type=POSITIVE, default=None, metavar="S", help="stop after S seconds (stop.duration_s)")
+    p.add_argument("--until-source-ends", type=POSITIVE, nargs="?", const=2.0, default=None, metavar="S",
+                   help="stop once the source has sent nothing for S seconds (default 2; stop.idle_exit_s): the end "
+                   "of a replayed log or a rehearsal")
+    p.add_argument("--json", action="store_true", help="print the whole run summary as JSON")
     p.set_defaults(func=_cmd_run)
 
 
@@ -512,12 +529,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import json
     import logging
 
+    from imuedge.runtime.run_summary import format_run_summary
     from imuedge.runtime.runtime_config import load_runtime_config
     from imuedge.runtime.vehicle_loop import run_failures, run_vehicle_loop
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    summary = run_vehicle_loop(load_runtime_config(args.config, args.set))
-    print(json.dumps(summary, indent=1))
+    overrides = list(args.set or [])
+    if args.duration is not None:
+        overrides.append(f"stop.duration_s={args.duration}")
+    if args.until_source_ends is not None:
+        overrides.append(f"stop.idle_exit_s={args.until_source_ends}")
+    cfg = load_runtime_config(args.config, overrides)
+    summary = run_vehicle_loop(cfg)
+    print(json.dumps(summary, indent=1) if args.json else format_run_summary(summary, cfg.log.recording))
     failures = run_failures(summary)
     for failure in failures:
         print(f"imuedge run: {failure}", file=sys.stderr)
@@ -535,6 +559,7 @@ def _declare_replay(subcommands) -> None:
     p.add_argument("--max-samples", type=POSITIVE_INT, default=None, help="only the recording's first samples")
     p.add_argument("--config-attitude", action="store_true",
                    help="the config's estimator.attitude, not the attitude stage the model directory ships")
+    p.add_argument("--json", action="store_true", help="print the whole run summary as JSON")
     p.set_defaults(func=_cmd_replay)
 
 
@@ -544,6 +569,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
     from imuedge.core.config import apply_overrides, from_dict
     from imuedge.replay import replay
+    from imuedge.runtime.run_summary import format_run_summary
     from imuedge.runtime.runtime_config import RuntimeConfig, load_runtime_config
     from imuedge.runtime.vehicle_loop import run_failures
 
@@ -559,7 +585,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
            else from_dict(RuntimeConfig, apply_overrides({}, overrides), where="--model/--set"))
     summary = replay(cfg, args.recording, args.max_samples,
                      use_shipped_pipeline=not args.config_attitude)
-    print(json.dumps(summary, indent=1))
+    print(json.dumps(summary, indent=1) if args.json else format_run_summary(summary, cfg.log.recording))
     failures = run_failures(summary)
     for failure in failures:
         print(f"imuedge replay: {failure}", file=sys.stderr)
@@ -699,6 +725,8 @@ def _cmd_sim_stream(args: argparse.Namespace) -> int:
                                 args.protocol, args.wait_s, say=lambda line: print(line, file=sys.stderr, flush=True))
     try:
         stats = stream_recording(recording, sink, args.speed, faults)
+        print(f"imuedge sim stream: the end of {recording.name}: {stats.samples:,} samples, {stats.frames_sent:,} frames "
+              f"in {stats.wall_s:.1f} s; closing the link in {args.linger_s:g} s", file=sys.stderr, flush=True)
     finally:
         time.sleep(args.linger_s)  # let the runtime drain what is in flight before the link goes away
         close_node_port(port)

@@ -71,7 +71,8 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     while not link.exists() and time.monotonic() < deadline and node.poll() is None:
         time.sleep(0.05)
     before, started = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
-    argv = [a.replace("{link}", str(link)) for a in loop_argv] if loop_argv else ["-m", "imuedge.cli", "run", "--config", str(config)]
+    argv = ([a.replace("{link}", str(link)) for a in loop_argv] if loop_argv
+            else ["-m", "imuedge.cli", "run", "--config", str(config), "--json"])
     runtime = subprocess.Popen([sys.executable, *argv], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(runtime_core))
     # the runtime's log is sparse (each fault kind at its 1st, 10th, 100th …), so the pipes cannot fill meanwhile

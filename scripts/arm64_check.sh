@@ -74,7 +74,7 @@ done
 # --- bundle → offline install → verify every shipped model -------------------------------------------------
 rm -rf "$OUT" && mkdir -p "$OUT"
 step "building the aarch64 bundle (ugdn_sim_auv + configs/runtime_auv_slcan.yaml)"
-"$PYTHON" -m imuedge.cli bundle --model models/ugdn_sim_auv/onnx --config configs/runtime_auv_slcan.yaml \
+"$PYTHON" -m imuedge.cli bundle --model models/ugdn_sim_auv/onnx --config configs/runtime_auv_slcan.yaml --keep-link \
   --platform aarch64 --python "$ROOT_PY" --out "$OUT/imuedge-aarch64.tar.gz" | tee "$OUT/bundle.txt"
 grep -q "per-sample path: compiled" "$OUT/bundle.txt" || fail "the bundle has no compiled per-sample path for aarch64 (above)"
 rm -rf "$ROOT/work" "$ROOT/opt/imuedge" && mkdir -p "$ROOT/work"
@@ -110,10 +110,10 @@ for model in models/*/onnx; do
   samples=$("$PYTHON" -c "import json, math, sys; m = json.load(open(sys.argv[1])); rest = m['input_conventions']['rest_window_s'] * m['sample_rate_hz']; print(math.ceil(rest) + ($EMULATED_WINDOW_REPLAY_OUTPUTS if m['form'] == 'window' else $EMULATED_REPLAY_OUTPUTS))" "$model/manifest.json")
   step "replay $name with its pipeline: aarch64 (emulated) and x86_64, $samples samples"
   in_root /opt/imuedge/venv/bin/imuedge replay --model "/work/models/$name/onnx" --recording "/work/replay_inputs/$name.imurec.npz" \
-    --max-samples "$samples" --out "/work/outputs/$name.replay.aarch64.imurec.npz" > "$OUT/replay_$name.aarch64.json" \
+    --max-samples "$samples" --out "/work/outputs/$name.replay.aarch64.imurec.npz" --json > "$OUT/replay_$name.aarch64.json" \
     2>"$OUT/replay_$name.aarch64.log" || { tail -5 "$OUT/replay_$name.aarch64.log" >&2; fail "imuedge replay failed for $name on aarch64"; }
   "$PYTHON" -m imuedge.cli replay --model "$model" --recording "$ROOT/work/replay_inputs/$name.imurec.npz" --max-samples "$samples" \
-    --out "$OUT/$name.replay.x86_64.imurec.npz" > "$OUT/replay_$name.x86_64.json" 2>"$OUT/replay_$name.x86_64.log" \
+    --out "$OUT/$name.replay.x86_64.imurec.npz" --json > "$OUT/replay_$name.x86_64.json" 2>"$OUT/replay_$name.x86_64.log" \
     || { tail -5 "$OUT/replay_$name.x86_64.log" >&2; fail "imuedge replay failed for $name on x86_64"; }
   cp "$ROOT/work/outputs/$name.replay.aarch64.imurec.npz" "$OUT/"
 done
@@ -129,7 +129,7 @@ in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-slcan &&
   for i in $(seq 200); do [ -e /tmp/imuedge-slcan ] && break; sleep 0.1; done &&
   /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set estimator.precision=int8 --set stop.idle_exit_s=3 \
      --set sample_path=native --set log.can_log=null --set log.recording=/work/run.imurec.npz --set log.mcap=/work/run.mcap \
-     > /work/run.json 2>/work/run.log' \
+     --json > /work/run.json 2>/work/run.log' \
   || { tail -20 "$ROOT/work/run.log" >&2; fail "imuedge run failed in the arm64 root"; }
 cp "$ROOT/work/run.json" "$OUT/run.aarch64.json"
 "$PYTHON" - "$OUT/run.aarch64.json" <<'EOF' || fail "the arm64 run lost samples or did not run the model"

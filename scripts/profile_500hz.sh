@@ -19,7 +19,7 @@ taskset -c 0 .venv/bin/imuedge sim stream --preset uav --minutes "$minutes" --in
 node=$!
 while [ ! -e "$work/slcan" ]; do sleep 0.1; done
 taskset -c 1 .venv/bin/py-spy record --nonblocking --rate 500 --format raw -o "$work/stacks.txt" -- \
-    .venv/bin/python -m imuedge.cli run --config "$work/runtime.yaml" > "$work/summary.json"
+    .venv/bin/python -m imuedge.cli run --config "$work/runtime.yaml" --json > "$work/summary.json"
 wait "$node"
 .venv/bin/python - "$work/stacks.txt" <<'PY'
 import collections, sys

@@ -44,12 +44,27 @@ def test_systemd_escaping_matches_systemd_escape():
 
 
 def test_the_bundled_config_is_checked_and_points_at_the_bundles_model(tmp_path):
-    config = _bundle_config(CONFIG)
-    assert config["model"] == "model" and config["source"] == yaml.safe_load(CONFIG.read_text())["source"]
+    config, _ = _bundle_config(CONFIG, keep_link=True)
+    assert config["model"] == "@PREFIX@/model" and config["source"] == yaml.safe_load(CONFIG.read_text())["source"]
     bad = tmp_path / "bad.yaml"
     bad.write_text(CONFIG.read_text().replace("stale_after_s: 0.1", "stale_after_s: -1"))
     with pytest.raises(ConfigError, match="stale_after_s"):
-        _bundle_config(bad)
+        _bundle_config(bad, keep_link=True)
+
+
+def test_the_vehicle_config_has_the_vehicles_paths_and_refuses_a_workstation_link():
+    from imuedge.bundle import BundleError
+
+    with pytest.raises(BundleError, match="source.can.channel is /tmp/imuedge-slcan.*--set source.can.channel=/dev/"):
+        _bundle_config(CONFIG)
+    config, changes = _bundle_config(CONFIG, ["source.can.channel=/dev/ttyACM0", "log.status=/tmp/x/status.json"])
+    assert config["source"]["can"]["channel"] == "/dev/ttyACM0"
+    assert config["log"]["recording"] == "@PREFIX@/data/runtime_auv.imurec.npz"
+    assert config["log"]["mcap"] == "@PREFIX@/data/runtime_auv.mcap"
+    assert config["log"]["status"] == "@PREFIX@/data/status.json"  # a workstation's temporary folder never rides along
+    assert "log.status: /tmp/x/status.json → @PREFIX@/data/status.json" in changes
+    kept, changes = _bundle_config(CONFIG, keep_link=True)
+    assert kept["source"]["can"]["channel"] == "/tmp/imuedge-slcan" and any("--keep-link" in c for c in changes)
 
 
 def test_a_tampered_model_is_refused_before_packing(tmp_path):
@@ -59,7 +74,7 @@ def test_a_tampered_model_is_refused_before_packing(tmp_path):
     data[100] ^= 0xFF
     (model / "model.onnx").write_bytes(bytes(data))
     with pytest.raises(ModelError, match="model.onnx"):
-        build_bundle(model, CONFIG, "x86_64", tmp_path / "b.tar.gz")
+        build_bundle(model, CONFIG, "x86_64", tmp_path / "b.tar.gz", keep_link=True)
     assert not (tmp_path / "b.tar.gz").exists()
 
 
@@ -74,7 +89,8 @@ def test_an_x86_64_bundle_installs_offline_and_verifies(tmp_path):
     if not _index_reachable():
         pytest.skip("no package index reachable: building a bundle fetches the vehicle's wheels once")
     python = f"{sys.version_info[0]}.{sys.version_info[1]}"
-    result = build_bundle(MODEL, CONFIG, "x86_64", tmp_path / "bundle.tar.gz", python)
+    result = build_bundle(MODEL, CONFIG, "x86_64", tmp_path / "bundle.tar.gz", python,
+                          ["source.can.channel=/dev/ttyACM0"])
     assert result["bytes"] < 70e6
     names = " ".join(result["wheels"])
     assert "imuedge-" in names and "onnxruntime-" in names and "torch" not in names
@@ -90,3 +106,6 @@ def test_an_x86_64_bundle_installs_offline_and_verifies(tmp_path):
     assert "imuedge" in packages and "torch" not in packages
     unit = (prefix / "imuedge.service").read_text()
     assert f"ExecStart={prefix}/venv/bin/imuedge run --config {prefix}/runtime.yaml" in unit
+    installed = yaml.safe_load((prefix / "runtime.yaml").read_text())
+    assert installed["model"] == f"{prefix}/model" and installed["log"]["recording"].startswith(f"{prefix}/data/")
+    assert (prefix / "data").is_dir() and "@SERVICE_USER@" not in unit

@@ -69,3 +69,22 @@ def test_a_bench_runtime_run_shorter_than_the_presets_rest_is_refused_before_any
     assert main(["bench", "--runtime-minutes", "0.25"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "rests 20 s at start" in err, err
+
+
+def test_run_stops_when_told_and_prints_a_short_summary_or_the_json(tmp_path):
+    """``--until-source-ends`` and ``--duration`` are the config's stop keys; the end of a run is a few lines unless
+    ``--json``."""
+    import json
+    import subprocess
+    import sys
+
+    base = [sys.executable, "-m", "imuedge.cli", "run", "--config", "configs/runtime_auv_slcan.yaml",
+            "--set", "source.can.interface=virtual", "--set", f"source.can.channel=idle-{tmp_path.name}",
+            "--set", f"log.recording={tmp_path / 'r.imurec.npz'}", "--set", f"log.mcap={tmp_path / 'r.mcap'}"]
+    short = subprocess.run([*base, "--until-source-ends", "0.5"], capture_output=True, text=True, timeout=120)
+    assert short.returncode in (0, 1), short.stderr[-1500:]
+    assert "samples processed 0" in short.stdout and "--json prints the whole summary" in short.stdout
+    assert len(short.stdout.splitlines()) <= 8
+    whole = subprocess.run([*base, "--duration", "0.5", "--json"], capture_output=True, text=True, timeout=120)
+    summary = json.loads(whole.stdout)
+    assert summary["health"]["samples_ok"] == 0 and 0.4 < summary["loop_wall_s"] < 5.0

@@ -44,8 +44,8 @@ def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp
     link = tmp_path / "slcan"
     node = start_node(["--replay", str(replay), "--interface", "slcan-pty", "--link", str(link), "--speed", "1",
                        "--linger-s", "5"], link)
-    runtime = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "run", "--config", str(_runtime_config(tmp_path, link))],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    runtime = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "run", "--config", str(_runtime_config(tmp_path, link)),
+                                "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     journal = tmp_path / "run.imurec.journal"
     try:
         deadline = time.monotonic() + 150  # a fresh venv's first start compiles every module: allow for it
@@ -71,7 +71,7 @@ def test_a_killed_run_leaves_a_journal_that_recovers_all_but_the_last_second(tmp
     _finished_mcap_sample_indices(tmp_path / "run.mcap")  # the orphaned MCAP writer is done with its file
     # the unit's Restart=on-failure starts the run again; nothing arrives (the node is gone) and it exits idle
     restarted = subprocess.run([sys.executable, "-m", "imuedge.cli", "run", "--config", str(_runtime_config(tmp_path, link)),
-                                "--set", "stop.idle_exit_s=1"], capture_output=True, text=True, timeout=120)
+                                "--set", "stop.idle_exit_s=1", "--json"], capture_output=True, text=True, timeout=120)
     killed = [p for p in tmp_path.glob("run.*.imurec.journal")]
     assert len(killed) == 1, sorted(p.name for p in tmp_path.iterdir())
     journal = killed[0]

@@ -22,7 +22,8 @@ BROAD_MODEL = REPO / "models" / "ugdn_broad" / "onnx"
 
 def _replay(tmp_path, capsys, model, recording_path, *extra) -> dict:
     out = tmp_path / "run.imurec.npz"
-    code = main(["replay", "--model", str(model), "--recording", str(recording_path), "--out", str(out), *extra])
+    code = main(["replay", "--model", str(model), "--recording", str(recording_path), "--out", str(out), "--json",
+                 *extra])
     summary = json.loads(capsys.readouterr().out)
     assert code == 0, summary
     return summary

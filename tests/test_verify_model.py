@@ -57,7 +57,8 @@ def test_a_changed_byte_in_any_file_is_refused_naming_it(victim, tmp_path):
         verify_model(directory)
     result = subprocess.run([sys.executable, "-m", "imuedge.cli", "verify", "--model", str(directory)],
                             capture_output=True, text=True)
-    assert result.returncode == 2 and victim in result.stderr and "Traceback" not in result.stderr
+    assert result.returncode == 1 and "FAILED" in result.stderr and victim in result.stderr
+    assert "Traceback" not in result.stderr
 
 
 def test_outputs_beyond_the_tolerance_fail_naming_file_and_output(tmp_path):
