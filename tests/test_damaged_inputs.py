@@ -18,9 +18,11 @@ def _imuedge(*args: str) -> subprocess.CompletedProcess:
 
 
 def _assert_one_error_line(result: subprocess.CompletedProcess, command: str, names: str) -> None:
-    assert result.returncode == 2, (result.returncode, result.stderr[-2000:])
+    """One line naming the defect: ``verify`` FAILED (exit 1, its check failed), anything else an error (exit 2)."""
+    code, words = (1, "imuedge verify: FAILED:") if command == "verify" else (2, f"imuedge {command}: error:")
+    assert result.returncode == code, (result.returncode, result.stderr[-2000:])
     assert "Traceback" not in result.stderr, result.stderr[-2000:]
-    assert f"imuedge {command}: error:" in result.stderr and names in result.stderr, result.stderr[-2000:]
+    assert words in result.stderr and names in result.stderr, result.stderr[-2000:]
 
 
 def _damaged(tmp_path, damage) -> Path:

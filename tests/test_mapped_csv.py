@@ -131,3 +131,39 @@ def test_a_magnetometer_column_entry_comes_in_microtesla_flu_at_its_own_rate(tmp
     np.testing.assert_array_equal(readings, np.arange(100) * 4 + 1)
     np.testing.assert_allclose(rec.mag_uT[readings[0]], [22.0, -3.5, -41.0], rtol=1e-9)
     assert rec.meta["magnetic_declination_deg"] == -3.5
+
+
+def test_a_broad_trial_as_a_loggers_csv_reads_as_the_hdf5_does(tmp_path, broad_dir):
+    """BROAD's movement column as the map's eval_mask, its still start as rest_at_start, µs timestamps: the same
+    rate (285.714… Hz, measured, not rounded), mask and samples as the HDF5 reader, so every table agrees."""
+    from imuedge.train.datasets.broad import read_broad_trial
+    from imuedge.train.evaluation.classical_baselines import evaluate_baselines
+
+    trial = read_broad_trial(next(iter(sorted(broad_dir.glob("07_*.hdf5"))))).head(12000)
+    path = tmp_path / "trial.csv"
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["t_us", "gx", "gy", "gz", "ax", "ay", "az", "qw", "qx", "qy", "qz", "movement"])
+        for k in range(trial.n_samples):
+            writer.writerow([round(trial.t_s[k] * 1e6), *trial.gyr_rad_s[k].tolist(), *trial.acc_m_s2[k].tolist(),
+                             *(trial.quat_ref[k].tolist() if trial.ref_valid[k] else [""] * 4), int(trial.eval_mask[k])])
+    (tmp_path / "trial.columns.yaml").write_text(
+        "time: {column: t_us, unit: us}\ngyr: {columns: [gx, gy, gz], unit: rad/s}\n"
+        "acc: {columns: [ax, ay, az], unit: m/s^2}\nquat_ref: {columns: [qw, qx, qy, qz]}\n"
+        "eval_mask: {column: movement}\nrest_at_start: true\n")
+    csv_trial = read_mapped_csv(path)
+    assert csv_trial.rate_hz == pytest.approx(trial.rate_hz, rel=1e-9) and csv_trial.meta["rest_at_start"]
+    assert np.array_equal(csv_trial.eval_mask, trial.eval_mask) and csv_trial.eval_mask.any()
+    from_hdf5, from_csv = evaluate_baselines(trial), evaluate_baselines(csv_trial)
+    for method in ("raw", "vqf_6d"):
+        assert from_csv["attitude"][method]["total_deg"] == pytest.approx(from_hdf5["attitude"][method]["total_deg"],
+                                                                          abs=1e-6), method
+
+
+def test_an_evaluation_mask_that_is_not_one_or_zero_is_refused_naming_its_row(tmp_path):
+    rows = [[5_000 * k, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1 if k != 7 else 2] for k in range(20)]
+    path = _write(tmp_path, rows, "time: {column: t_us, unit: us}\ngyr: {columns: [gx, gy, gz]}\n"
+                  "acc: {columns: [ax, ay, az], unit: g}\neval_mask: {column: m}\n",
+                  ["t_us", "gx", "gy", "gz", "ax", "ay", "az", "m"])
+    with pytest.raises(DataError, match="'m' \\(eval_mask\\) holds 2.0 on IMU row 7"):
+        read_mapped_csv(path)

@@ -10,7 +10,9 @@ pos_ref: {columns: [px, py, pz], unit: m}        # optional reference position (
 mag: {columns: [mx, my, mz], unit: uT}           # optional magnetometer, body frame (uT, nT, gauss, mgauss, T)
 declination_deg: 4.5                              # optional: the site's declination (magnetic north east of true)
 frames: {body: FRD, world: NED}                  # optional: FLU/ENU (default) or FRD/NED (PX4, ArduPilot)
-rate_hz: 200                                      # optional: the IMU's nominal rate (default: from the times)
+eval_mask: {column: movement}                     # optional: rows errors are computed over (1 or 0)
+rest_at_start: true                               # optional: the log starts at rest (rest calibration may use it)
+rate_hz: 200                                      # optional: the IMU's nominal rate (default: measured from the times)
 limits: {gyro_rad_s: 34.9, accel_m_s2: 156.9}     # optional: the sensor's full scale (here 2,000 °/s, 16 g)
 ```
 
@@ -41,7 +43,8 @@ GYR_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
 ACC_UNITS = {"m/s^2": 1.0, "g": 9.80665}
 POS_UNITS = {"m": 1.0, "mm": 1e-3}
 MAG_UNITS = {"uT": 1.0, "nT": 1e-3, "gauss": 100.0, "mgauss": 0.1, "T": 1e6}
-_KEYS = {"time", "gyr", "acc", "quat_ref", "pos_ref", "mag", "declination_deg", "frames", "rate_hz", "limits"}
+_KEYS = {"time", "gyr", "acc", "quat_ref", "pos_ref", "mag", "declination_deg", "frames", "rate_hz", "limits",
+         "eval_mask", "rest_at_start"}
 
 
 def column_map_for(csv_path: Path) -> Path:
@@ -100,14 +103,18 @@ def read_mapped_csv(csv_path: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
     quat_cols, _ = _entry(map_path, spec, "quat_ref", 4, None, required=False)
     pos_cols, pos_scale = _entry(map_path, spec, "pos_ref", 3, POS_UNITS, required=False)
     mag_cols, mag_scale = _entry(map_path, spec, "mag", 3, MAG_UNITS, required=False)
+    mask_cols, _ = _entry(map_path, spec, "eval_mask", 1, None, required=False)
+    rest_at_start = spec.get("rest_at_start", False)
+    if not isinstance(rest_at_start, bool):
+        raise DataError(f"{map_path}: rest_at_start is {rest_at_start!r}; true or false")
     frames = spec.get("frames") or {}
     if not isinstance(frames, dict):
         raise DataError(f"{map_path}: frames is {frames!r}; a mapping {{body: FLU|FRD, world: ENU|NED}}")
     body, world = frames.get("body", "FLU"), frames.get("world", "ENU")
     if (body, world) not in (("FLU", "ENU"), ("FRD", "NED")):
         raise DataError(f"{map_path}: frames {{body: {body}, world: {world}}}; FLU/ENU or FRD/NED")
-    table = read_csv_columns(path, [*time_col, *gyr_cols, *acc_cols, *(quat_cols or []), *(pos_cols or []), *(mag_cols or [])],
-                             empty_as_nan=True)
+    table = read_csv_columns(path, [*time_col, *gyr_cols, *acc_cols, *(quat_cols or []), *(pos_cols or []), *(mag_cols or []),
+                                    *(mask_cols or [])], empty_as_nan=True)
     # merged streams: the IMU's rows are those with every IMU cell filled (an empty cell reads NaN); a filled cell
     # holding inf stays in, so the check below names it instead of the row vanishing without a word
     imu_rows = ~np.any(np.isnan(np.stack([table[c] for c in gyr_cols + acc_cols], 1)), axis=1)
@@ -134,6 +141,9 @@ def read_mapped_csv(csv_path: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
         check_increasing(path, f"{time_col[0]} (reference rows)", t_ref)
         q, p, valid = interpolate_reference(t_ref - t_imu[0], quat, pos, t_imu - t_imu[0], max_gap_s)
         fields = {"quat_ref": q, "pos_ref_m": p, "ref_valid": valid, "eval_mask": valid.copy()}
+    if mask_cols:
+        fields["eval_mask"] = _evaluation_mask(path, mask_cols[0], table[mask_cols[0]][imu_rows]) & fields.get(
+            "ref_valid", np.ones(len(t_imu), bool))
     mag_uT, mag_meta = _magnetometer(path, map_path, spec, table, t, t_imu, mag_cols, mag_scale, body)
     rate = spec.get("rate_hz")
     if rate is not None and (not isinstance(rate, (int, float)) or not 1.0 <= rate <= 10_000.0):
@@ -141,9 +151,18 @@ def read_mapped_csv(csv_path: str | Path, max_gap_s: float = DEFAULT_MAX_GAP_S) 
     recording = Recording(name=path.stem, source="csv", rate_hz=float(rate) if rate else nominal_rate_hz(t_imu - t_imu[0]),
                           t_s=t_imu - t_imu[0], gyr_rad_s=gyr, acc_m_s2=acc, mag_uT=mag_uT,
                           world_frame="ENU" if world == "ENU" else "ENU (from NED)",
-                          meta={"file": path.name, "column_map": map_path.name, "t0_s": float(t_imu[0]), "rest_at_start": False,
+                          meta={"file": path.name, "column_map": map_path.name, "t0_s": float(t_imu[0]), "rest_at_start": rest_at_start,
                                 "frames_in_file": f"{body}/{world}", **mag_meta}, **fields)
     return recording.validate(origin=str(path))
+
+
+def _evaluation_mask(path: Path, column: str, values: np.ndarray) -> np.ndarray:
+    """The mask column as booleans (1 or 0); anything else is refused, naming its row."""
+    bad = ~np.isin(values, (0.0, 1.0))
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
+        raise DataError(f"{path}: column {column!r} (eval_mask) holds {float(values[row])!r} on IMU row {row}; 1 or 0")
+    return values.astype(bool)
 
 
 def _magnetometer(path: Path, map_path: Path, spec: dict, table, t, t_imu, columns, scale, body: str):
