@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import platform
+import sys
 from pathlib import Path
 
 import onnx
@@ -42,6 +43,7 @@ from imuedge.export.compact_step import ONNX_OPSET
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
 from imuedge.export.golden_vectors import write_golden_vectors
+from imuedge.export.model_card import write_model_card
 from imuedge.export.module_check import check_frames, check_graphs_against_module, what_it_learned
 from imuedge.export.pipeline_choice import choose_pipeline, read_cv
 from imuedge.export.streaming_onnx import Graph, gyro_graph, write_onnx
@@ -200,4 +202,8 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
         manifest.write(staging)
     # after the swap: the golden vectors are computed from the directory as the runtime will open it
     write_golden_vectors(out, model_path)
+    if str(checkpoint.git_commit or "").endswith("+dirty"):  # said where it is read, and on the card
+        print(f"imuedge export: {model_path} was trained from a checkout with uncommitted changes ({checkpoint.git_commit}): "
+              "its code is not a commit; retrain from a clean checkout before shipping it", file=sys.stderr)
+    write_model_card(out)
     return read_manifest(out / MANIFEST_FILE)

@@ -40,6 +40,7 @@ from imuedge.export.int8_selection import (
     quantize_step,
     score_candidates,
 )
+from imuedge.export.model_card import write_model_card
 from imuedge.train.datasets.load import iter_recordings
 from imuedge.train.training_data import ModelInput, model_input
 
@@ -190,4 +191,5 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
                                  "test_data": str(test_data)})
         dataclasses.replace(manifest.with_files(added), precision_choice=choice).write(staging)
     renew_int8_tolerances(directory.path, int8_tolerance)  # each int8 file held to the quality bound on the golden frames
+    write_model_card(directory.path)  # its precision line is the new choice
     return added

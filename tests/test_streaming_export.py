@@ -92,6 +92,8 @@ def test_export_command_writes_checked_onnx_and_a_manifest_with_hashes(miscalibr
         assert entry["sha256"] == sha256_file(tmp_path / "dir" / name)
         if entry["role"] != "golden_vectors":
             onnx.checker.check_model(str(tmp_path / "dir" / name), full_check=True)
+    card = (tmp_path / "dir" / "README.md").read_text()  # the model card, from the manifest just written
+    assert "**Ships** UGDN gyro denoiser" in card and "gyro, accelerometer at 100 Hz" in card
 
 
 def _exported_dir(tmp_path):
