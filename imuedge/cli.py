@@ -613,7 +613,8 @@ def _cmd_soak(args: argparse.Namespace) -> int:
 
 
 def _declare_convert(subcommands) -> None:
-    p = subcommands.add_parser("convert", help="a recording (BROAD, TUM-VI, EuRoC, ROS 1/2 bag, runtime log) -> .imurec.npz or MCAP")
+    p = subcommands.add_parser("convert", help="a recording (BROAD, TUM-VI, EuRoC, ROS 1/2 bag, PX4 ULog, ArduPilot "
+                               "DataFlash, a CSV with a column map, a runtime log or CAN log) -> .imurec.npz or MCAP")
     p.add_argument("source", help="a recording file or folder, as --data takes")
     p.add_argument("--out", required=True, help="FILE.imurec.npz or FILE.mcap; a folder for a source of several recordings")
     p.add_argument("--to", choices=["imurec", "mcap"], help="default: from --out's suffix (a folder: imurec)")
@@ -633,8 +634,8 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     if args.imu_topic or args.reference_topic is not None or args.dvl_topic or args.mag_topic:
         topics = BagTopics(imu=args.imu_topic, reference=args.reference_topic, dvl=args.dvl_topic, mag=args.mag_topic)
     try:
-        for name, path in convert(args.source, args.out, args.to, topics, _sensor_limits(args)):
-            print(f"{name} -> {path}")
+        for name, path, what in convert(args.source, args.out, args.to, topics, _sensor_limits(args)):
+            print(f"{name} -> {path}\n  {what}")
     except OSError as exc:
         raise DataError(f"--out {args.out}: cannot write it ({exc.strerror or exc})") from None
     return 0

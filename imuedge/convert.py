@@ -32,14 +32,36 @@ def _write(recording, out: Path, fmt: str) -> Path:
     return write_recording_mcap(recording, out) if fmt == "mcap" else write_recording(recording, out)
 
 
+TOPIC_KEYS = (("imu_topic", "IMU"), ("reference_topic", "reference"), ("mag_topic", "magnetometer"),
+              ("dvl_topic", "DVL"))
+
+
+def describe(recording) -> str:
+    """What a user checks before trusting a conversion: the topics chosen, rate, length, how much has a reference."""
+    import numpy as np
+
+    parts = [f"{recording.n_samples:,} samples at {recording.rate_hz:.6g} Hz over {recording.duration_s:.1f} s"]
+    topics = [f"{label} {recording.meta[key]}" for key, label in TOPIC_KEYS if recording.meta.get(key)]
+    if topics:
+        parts.insert(0, "topics: " + ", ".join(topics))
+    if recording.quat_ref is None or not recording.ref_valid.any():
+        parts.append("no reference")
+    else:
+        parts.append(f"reference on {100.0 * recording.ref_valid.mean():.1f} % of samples, evaluated on "
+                     f"{100.0 * (recording.eval_mask & recording.ref_valid).mean():.1f} %")
+    if recording.mag_uT is not None:
+        parts.append(f"magnetometer readings on {int(np.isfinite(recording.mag_uT).all(axis=1).sum()):,} samples")
+    return "; ".join(parts)
+
+
 def convert(source: str | Path, out: str | Path, to: str | None = None, bag_topics=None,
-            limits: SensorLimits | None = None) -> list[tuple[str, Path]]:
+            limits: SensorLimits | None = None) -> list[tuple[str, Path, str]]:
     """Converts every recording under ``source`` (each refused where beyond the sensor ``limits``); returns
-    (recording name, written path) pairs."""
+    (recording name, written path, what was read in words) for each."""
     if Path(source).suffix.lower() in CAN_LOG_SUFFIXES:
         if output_format(Path(out), to) != "mcap":
             raise DataError(f"{source}: a CAN log converts to MCAP only (--out FILE.mcap)")
-        return [(Path(source).stem, write_can_log_mcap(source, out))]
+        return [(Path(source).stem, write_can_log_mcap(source, out), "a CAN log: raw and decoded frames")]
     from imuedge.train.datasets.load import find_recordings, read_within_limits
     from imuedge.train.datasets.rosbag import read_ros_bag
 
@@ -58,5 +80,5 @@ def convert(source: str | Path, out: str | Path, to: str | None = None, bag_topi
             target = out / f"{recording.name}{FORMATS[fmt]}"
         else:
             fmt, target = output_format(out, to), out
-        written.append((recording.name, _write(recording, target, fmt)))
+        written.append((recording.name, _write(recording, target, fmt), describe(recording)))
     return written

@@ -3,6 +3,8 @@ frames, units and stamps against the values written; topic choice; malformed bag
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -206,3 +208,14 @@ def test_a_magnetic_field_topic_comes_in_microtesla_at_its_own_rate(ros, storage
     np.testing.assert_array_equal(rows, np.arange(100) * 4 + 1)
     np.testing.assert_allclose(recording.mag_uT[rows[3]], [21.003, -3.0, -42.0], rtol=1e-9)
     assert recording.meta["mag_topic"] == "/imu/mag" and recording.meta["magnetometer_readings_merged"] == 0
+
+
+def test_convert_says_the_topics_it_chose_the_rate_the_length_and_the_reference(tmp_path, capsys):
+    from imuedge.cli import main
+
+    topics, _, _ = _topics(typestore())
+    bag = write_bag(tmp_path / "trial.bag", 1, topics)
+    assert main(["convert", str(bag), "--out", str(tmp_path / "trial.imurec.npz")]) == 0
+    said = capsys.readouterr().out
+    assert "topics: IMU /imu/data, reference /mocap/pose, DVL /dvl/twist" in said
+    assert re.search(r"400 samples at \d+(\.\d+)? Hz over \d+\.\d s; reference on \d+\.\d % of samples", said), said
