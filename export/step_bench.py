@@ -128,7 +128,14 @@ def bench_model(model_root: Path, calls: int) -> dict[str, Any]:
 
     directory = open_model_directory(model_root / "onnx")
     model, checkpoint = source_model(directory, model_root)
-    result: dict[str, Any] = {"model_kind": checkpoint["kind"], "form": directory.manifest.form.value,
+    import json
+
+    from imuedge.export.model_card import what_it_ships
+
+    manifest = json.loads((directory.path / "manifest.json").read_text())
+    # the step's own kind (an identity directory is a gyro_calibration step, whatever its checkpoint's family)
+    result: dict[str, Any] = {"model_kind": directory.manifest.model_kind.value, "checkpoint_kind": checkpoint["kind"],
+                              "ships": what_it_ships(manifest), "form": directory.manifest.form.value,
                               "sample_rate_hz": directory.sample_rate_hz, "variants": {}}
     variants = result["variants"]
     variants["pytorch_eager_T1"] = _stats_us(time_calls(_torch_stepper(model.eval(), checkpoint), max(200, calls // 5)), 1)

@@ -165,7 +165,8 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
 def format_bench(result: dict[str, Any]) -> str:
     lines = [f"machine: {result['machine']}", "", "per-frame step latency, µs (p50 / p99 / max)"]
     for name, m in result["models"].items():
-        lines.append(f"{name} ({m['model_kind']}, {m['form']}, {m['parameters']:,} parameters, {m['macs_per_frame']:,} MACs/frame)")
+        lines.append(f"{name}: ships {m.get('ships', m['model_kind'])} ({m['model_kind']} step, {m['form']}, "
+                     f"{m['parameters']:,} parameters, {m['macs_per_frame']:,} MACs/frame)")
         for label, v in m["variants"].items():
             size = f"  {v['file_bytes'] / 1024:.0f} kB" if "file_bytes" in v else ""
             lines.append(f"  {label:20s} {v['p50_us']:8.1f} {v['p99_us']:8.1f} {v['max_us']:8.1f}{size}")

@@ -258,3 +258,17 @@ def test_bench_times_a_users_model_directory(tmp_path):
     variants = result["models"]["gru"]["variants"]
     assert variants["onnx_float_T1"]["p50_us"] > 0 and variants["pytorch_eager_T1"]["p50_us"] > 0
     assert result["session_options_p50_us"] == {}
+
+
+def test_bench_names_what_a_directory_ships_not_its_checkpoints_family(tmp_path):
+    """A directory that ships a classical pipeline through an identity step is that, not "ugdn"."""
+    from imuedge.export.step_bench import bench_models
+    from imuedge.live_bench import format_bench
+
+    shutil.copytree(REPO / "models" / "ugdn_tumvi", tmp_path / "models" / "ugdn_tumvi")
+    result = bench_models(tmp_path / "models", calls=200, progress=lambda _: None)
+    row = result["models"]["ugdn_tumvi"]
+    assert row["model_kind"] == "gyro_calibration" and row["checkpoint_kind"] == "ugdn"
+    assert row["ships"].startswith("`raw`: an identity step")
+    text = format_bench({"machine": "here", **result, "runtime": {}})
+    assert "ugdn_tumvi: ships `raw`: an identity step" in text and "(gyro_calibration step," in text
