@@ -57,21 +57,20 @@ def _mcap_beside(path: Path) -> Path | None:
     return candidate if candidate.is_file() else None
 
 
-def _health_over_time(mcap: Path) -> list[tuple[float, str, dict[str, int]]]:
+def _health_over_time(mcap: Path, t_s: np.ndarray) -> list[tuple[float, str, dict[str, int]]]:
+    """Each health message on the run's own time axis: at the row it had processed up to. Its stamp is the wall
+    clock, which a replay faster or slower than real time (``sim stream --speed 2``) does not share with the
+    samples' stamps (the sample index × period)."""
     from imuedge.core.mcap_log import read_json_messages_whole_or_cut
 
     messages, _ = read_json_messages_whole_or_cut(mcap)
-    samples, health = messages.get("/imuedge/sample", []), messages.get(HEALTH_TOPIC, [])
-    if not samples:
-        return []
-    t0 = samples[0][0] - int(round(samples[0][1]["sample_index"] * _period_ns(samples)))
-    return [((stamp - t0) * 1e-9, str(m["mode"]), {k: int(v) for k, v in m["counts"].items()}) for stamp, m in health]
-
-
-def _period_ns(samples: list[tuple[int, dict]]) -> float:
-    first, last = samples[0], samples[-1]
-    steps = last[1]["sample_index"] - first[1]["sample_index"]
-    return (last[0] - first[0]) / steps if steps > 0 else 0.0
+    out = []
+    for _, m in messages.get(HEALTH_TOPIC, []):
+        counts = {k: int(v) for k, v in m["counts"].items()}
+        rows = counts.get("samples_ok", 0) + counts.get("samples_filled", 0)
+        at = t_s[min(max(rows, 1), len(t_s)) - 1] if len(t_s) else 0.0
+        out.append((float(at), str(m["mode"]), counts))
+    return out
 
 
 def read_run(path: str | Path) -> RunLog:
@@ -83,7 +82,7 @@ def read_run(path: str | Path) -> RunLog:
     mcap = _mcap_beside(path)
     if mcap is None:
         return RunLog(path, recording, None, f"no {path.name.split('.')[0]}.mcap beside it: final counts only")
-    health = _health_over_time(mcap)
+    health = _health_over_time(mcap, recording.t_s)
     npz = path.with_name(path.name.split(".")[0] + ".imurec.npz")
     if path.suffix == ".mcap" and npz.is_file():  # the recording's header holds the config and the final counts
         recording.meta = {**_read_one(npz).meta, **recording.meta}

@@ -93,3 +93,15 @@ def test_the_reports_errors_equal_evals_row_of_the_shipped_pipeline_on_a_broad_t
     assert reported["n_samples"] == evaluated["n_samples"] > 3000
     for name in ("total_deg", "heading_deg", "inclination_deg"):
         assert reported[name] == pytest.approx(evaluated[name], abs=1e-6)
+
+
+def test_health_is_on_the_samples_clock_when_the_replay_runs_faster_than_real_time(tmp_path, capsys):
+    """A replay goes as fast as it can (30 s of samples in a few seconds of wall clock): the health panel's times
+    are the rows each message had reached, so they span the run's 30 s, not the wall clock's few."""
+    from imuedge.run_report import read_run
+
+    _, run = _replay(tmp_path, capsys, SHIPPED_AUV_MODEL, auv_recording(30.0, seed=4))
+    log = read_run(run)
+    times = [t for t, _, _ in log.health_over_time]
+    assert len(times) >= 2 and times == sorted(times)
+    assert times[-1] >= 0.9 * log.recording.t_s[-1] and log.health_from == "run.mcap"
