@@ -3,7 +3,7 @@
 #   imuedge sim generate --preset uav --seed 1 --out data/sim_uav
 # Ablations by flags: --set model.dual_branch=false (LSTM / PI-LSTM), --set loss.physics=false
 # (LSTM / D-LSTM), --set model.form=stateful (the streaming form, truncated BPTT), --set model.residual=false
-# (the paper's form: increments regressed from scratch; 4x worse than Bias INS here, README).
+# (the paper's form: increments regressed from scratch; 4x worse than Bias INS here, docs/results.md).
 task: dpi
 name: dpi_lstm_sim_uav
 seed: 0

@@ -16,7 +16,7 @@ estimator:
   attitude:
     filter: integrate           # integrate | mahony | vqf (vqf: workstation or a source build; no aarch64 wheel).
                                 # On the simulated dives the open-loop attitude gives the better DVL track
-                                # (APE 9.9 m against 14.3 m through VQF, README); a filter bounds inclination.
+                                # (UGDN open loop: DVL APE 9.88 m, docs/results.md); a filter bounds inclination.
 outputs: {send: true, health_rate_hz: 10}
 log:
   # every frame in and out through python-can's writer (replay: `python -m can.player out/runtime_auv.blf`); it

@@ -17,7 +17,7 @@ model:
   dropout: 0.1
   correction_scale_rad_s: 0.05
 loss:
-  scales_frames: [256, 512, 1024]  # 0.9–3.6 s: at 16 frames the optical reference noise (≈0.3°) swamps the gyro error
+  scales_frames: [256, 512, 1024]  # 0.9–3.6 s: over a few frames the optical reference's own noise swamps the gyro error
   huber_delta_rad: 0.005
   loss_scale: 1.0e6
 optim:

@@ -9,7 +9,7 @@ data:
   path: data/sim_auv
   validation: ["auv_022", "auv_023"]  # taken out of split.json's train: early stopping on their AOE
   rest_calibration: true
-  rest_window_s: 15.0  # of the 20 s at the dock: the 2-s mean leaves ≈0.0035 °/s of ARW in the bias (≈2° of heading in 10 min)
+  rest_window_s: 15.0  # of the 20 s at the dock; 2 s instead gave a DVL APE of 14.44 m against 9.88 m (docs/results.md)
 model:
   kind: ugdn
   dropout: 0.1

@@ -15,7 +15,7 @@ model:
   dropout: 0.1
   correction_scale_rad_s: 0.05
 loss:
-  scales_frames: [128, 256, 512]  # 0.64–2.6 s: at 16 frames the mocap noise (≈0.15°) swamps the gyro error
+  scales_frames: [128, 256, 512]  # 0.64–2.6 s: over a few frames the mocap's own noise swamps the gyro error
   huber_delta_rad: 0.005
   loss_scale: 1.0e6
 optim:
