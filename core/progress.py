@@ -32,12 +32,13 @@ class Progress:
         self.done = 0.0
         self.started = time.monotonic()
         self._last = self.started
+        self._said_done = False
 
     def __enter__(self) -> Progress:
         return self
 
     def __exit__(self, *exc) -> None:
-        if exc[0] is None:
+        if exc[0] is None and not self._said_done:
             self._line("done", force=True)
 
     def advance(self, item: str = "", by: float = 1.0) -> None:
@@ -50,9 +51,10 @@ class Progress:
 
     def _line(self, item: str, force: bool = False) -> None:
         now = time.monotonic()
-        if not _enabled or (not force and now - self._last < self.every_s and self.done < self.total):
-            return
+        if not _enabled or self._said_done or (not force and now - self._last < self.every_s and self.done < self.total):
+            return  # the end is said once
         self._last = now
+        self._said_done = self.done >= self.total
         elapsed = now - self.started
         amount = f"{self.done:g}/{self.total:g}{self.unit}"
         if force or self.done >= self.total:

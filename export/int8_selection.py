@@ -34,6 +34,7 @@ import onnx
 from imuedge.core.manifest import Precision, PrecisionChoice
 from imuedge.core.model_directory import ModelDirectory
 from imuedge.core.onnx_session import open_session
+from imuedge.core.progress import Progress
 from imuedge.core.stateful_step import StatefulStep
 
 STATIC_KINDS = ("Conv",)
@@ -165,7 +166,9 @@ def interleaved_step_us(directory: ModelDirectory, paths: dict[str, Path]) -> di
         step.frames[:] = np.random.default_rng(0).normal(0.0, 0.3, step.frames.shape)
         steps[label] = step.run
     rounds: dict[str, list[float]] = {label: [] for label in steps}
+    progress = Progress(f"quantize: timing {len(steps)} step files in turn", total=_TIMING_ROUNDS, unit=" rounds")
     for _ in range(_TIMING_ROUNDS):
+        progress.advance()
         for label, run in steps.items():
             for _ in range(100):
                 run()
@@ -220,9 +223,13 @@ def score_candidates(directory: ModelDirectory, float_path: Path, candidates: li
                      metric_of: Callable[[Path], float]) -> tuple[float, float]:
     """Fills each candidate's step time, metric and size; returns float's (step µs, metric)."""
     times = interleaved_step_us(directory, {"float": float_path, **{c.label: c.path for c in candidates}})
-    for c in candidates:
-        c.step_us, c.metric, c.size_bytes = times[c.label], metric_of(c.path), c.path.stat().st_size
-    return times["float"], metric_of(float_path)
+    with Progress("quantize: scoring candidates on the test recordings", total=len(candidates) + 1) as progress:
+        for c in candidates:
+            c.step_us, c.metric, c.size_bytes = times[c.label], metric_of(c.path), c.path.stat().st_size
+            progress.advance(c.label)
+        float_metric = metric_of(float_path)
+        progress.advance("float")
+    return times["float"], float_metric
 
 
 def describe(choice: PrecisionChoice) -> list[str]:

@@ -164,6 +164,7 @@ def quantize_model_dir(model_dir: str | Path, calibration_data: str | Path, test
             report(line)
         added = {}
         for chunk in manifest.chunk_sizes:
+            print(f"quantize: writing and checking the int8 step of T = {chunk}", file=sys.stderr, flush=True)
             float_path = directory.step_file(chunk)
             # nothing quantized: the float file itself (the pre-processed graph carries its shapes, twice the size)
             int8_path = quantize_step(sources[chunk] if chosen.static_ops or chosen.dynamic_ops else float_path,

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -86,7 +87,9 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     say("quantizing to int8 (static QDQ Conv, dynamic LSTM), calibrated by streaming dive A")
     quantize_model_dir(model_dir, data / f"{dives[0].name}.imurec.npz", data / f"{dives[1].name}.imurec.npz")
     say("parity: PyTorch offline vs ONNX float/int8, frame by frame and chunked, both dives")
-    parity = parity_report(model_dir, data, split="all")
+    parity = parity_report(model_dir, data, split="all",
+                           progress=lambda name, frames: print(f"parity: {name}, {frames:,} frames through every step file",
+                                                               file=sys.stderr, flush=True))
     say(f"streaming dive B over CAN (slcan on a pty) at 100 Hz in real time — {minutes * 60:.0f} s — into `imuedge run`")
     run = stream_into_runtime(model_dir, ["--replay", str(data / f"{dives[1].name}.imurec.npz")], out, "demo",
                               log={"recording": str(out / "runtime.imurec.npz"), "mcap": str(out / "runtime.mcap"),

@@ -6,6 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e ".[train]"
+# a plain (not editable) install: setuptools' editable install of this layout prints a notice nobody can act on
+.venv/bin/python -m pip install --quiet ".[train]"
 .venv/bin/imuedge build-native || echo "main.sh: no C compiler: the runtime runs its pure-Python path" >&2
 .venv/bin/imuedge demo --out "${1:-out/demo}"
