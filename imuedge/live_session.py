@@ -17,6 +17,7 @@ from typing import Any
 from imuedge.core.errors import TransportError
 from imuedge.core.proc_status import proc_status_mb
 from imuedge.core.progress import Progress
+from imuedge.core.python_command import python_module
 
 SLCAN_OPTIONS = {"sleep_after_open": 0, "tty_baudrate": 3000000}
 
@@ -63,7 +64,7 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
         "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS}},
         "log": log or {}, "stop": {"idle_exit_s": 3.0}, **({"realtime": realtime} if realtime else {}),
         **({"sample_path": sample_path} if sample_path else {})}, indent=1))
-    node = subprocess.Popen([sys.executable, "-m", "imuedge.cli", "sim", "stream", *node_source, "--interface", "slcan-pty",
+    node = subprocess.Popen([*python_module("imuedge.cli"), "sim", "stream", *node_source, "--interface", "slcan-pty",
                              "--link", str(link), "--speed", "1", "--linger-s", "1",
                              *(["--faults", node_faults] if node_faults else [])],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(node_core))
@@ -71,9 +72,9 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     while not link.exists() and time.monotonic() < deadline and node.poll() is None:
         time.sleep(0.05)
     before, started = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
-    argv = ([a.replace("{link}", str(link)) for a in loop_argv] if loop_argv
-            else ["-m", "imuedge.cli", "run", "--config", str(config), "--json"])
-    runtime = subprocess.Popen([sys.executable, *argv], stdout=subprocess.PIPE,
+    argv = ([sys.executable, *(a.replace("{link}", str(link)) for a in loop_argv)] if loop_argv
+            else [*python_module("imuedge.cli"), "run", "--config", str(config), "--json"])
+    runtime = subprocess.Popen(argv, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(runtime_core))
     # the runtime's log is sparse (each fault kind at its 1st, 10th, 100th …), so the pipes cannot fill meanwhile
     until = node if sigkill_after_node else runtime

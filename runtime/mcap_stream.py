@@ -21,7 +21,6 @@ import os
 import queue
 import resource
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from imuedge.core.errors import ConfigError
+from imuedge.core.python_command import python_module
 from imuedge.runtime.mcap_writer_process import END, HEADER, HEALTH, ROWS, frame
 
 # chunks waiting for the child before further ones are left out: 32 s of samples (≤ 3 MB at 500 Hz), more than the
@@ -45,7 +45,7 @@ class McapStream:
         except OSError as exc:
             raise ConfigError(f"log.mcap: cannot write {path} ({exc.strerror or exc})") from None
         try:
-            self._child = subprocess.Popen([sys.executable, "-m", "imuedge.runtime.mcap_writer_process", str(out_fd)],
+            self._child = subprocess.Popen([*python_module("imuedge.runtime.mcap_writer_process"), str(out_fd)],
                                            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                            pass_fds=(out_fd,))
         except OSError as exc:
