@@ -76,7 +76,7 @@ def test_the_reports_errors_equal_evals_row_of_the_shipped_pipeline_on_a_broad_t
     from imuedge.train.evaluate_trained_models import attitude_scores, classical_attitudes
     from imuedge.train.evaluation.run_scores import run_with_reference
 
-    trial = read_broad_trial(next(iter(sorted(broad_dir.glob("07_*.hdf5")))))
+    trial = read_broad_trial(next(iter(sorted(broad_dir.glob("03_*.hdf5")))))  # a test trial of ugdn_broad
     start = int(np.flatnonzero(trial.eval_mask & trial.ref_valid)[0])
     window = trial.segment(start, start + 4000)
     first = ",".join(f"{v:.17g}" for v in window.quat_ref[0])

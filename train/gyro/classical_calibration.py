@@ -10,11 +10,13 @@ is not. Starts at the identity (the rest-calibrated gyro), so it departs from it
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from imuedge.core.progress import enabled as progress_enabled
 from imuedge.core.recording import Recording
 from imuedge.train.config_schema import AugmentConfig
 from imuedge.train.gyro.batches import GyroCropSampler, GyroTrainingSequence, step_times_s
@@ -65,6 +67,9 @@ def fit_linear_calibration(recordings: list[Recording], rest_calibration: bool, 
         imu, dt, dq_ref, valid = sampler.batch(batch)
         return 1e6 * rotation_increment_loss(model(imu), dt, dq_ref, valid, scales_frames, huber_delta_rad), {}
 
-    run_training_loop(model, optimizer, loss_step, steps, "linear calibration", scheduler=scheduler, progress=False)
+    # minutes on a few long recordings: a bar where stderr is a terminal (off with --no-progress); in a log or a
+    # cross-validation worker the bar's redraws would only be noise
+    run_training_loop(model, optimizer, loss_step, steps, "linear calibration", scheduler=scheduler,
+                      progress=progress_enabled() and sys.stderr.isatty())
     with torch.no_grad():
         return LinearCalibration(np.eye(3) + model.delta.numpy(), model.g.numpy().copy())
