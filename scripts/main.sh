@@ -6,7 +6,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 python3 -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip
-# a plain (not editable) install: setuptools' editable install of this layout prints a notice nobody can act on
-.venv/bin/python -m pip install --quiet ".[train]"
+echo "main.sh: installing imuedge and its workstation dependencies into .venv (a minute or two)" >&2
+# a plain (not editable) install: setuptools' editable install of this layout prints a notice nobody can act on;
+# pip's own lines (Collecting …, Installing …) are the progress of this step
+.venv/bin/python -m pip install --progress-bar off ".[train]"
 .venv/bin/imuedge build-native || echo "main.sh: no C compiler: the runtime runs its pure-Python path" >&2
 .venv/bin/imuedge demo --out "${1:-out/demo}"
