@@ -39,6 +39,7 @@ from imuedge.core.manifest import (
     TensorSpec,
     read_manifest,
 )
+from imuedge.core.progress import enabled as progress_enabled
 from imuedge.export.compact_step import ONNX_OPSET
 from imuedge.export.deploy_gate import deploy_gate
 from imuedge.export.dpi_onnx import dpi_graph
@@ -151,6 +152,11 @@ def _choose(checkpoint: CheckpointDescription, form: str | None, cv_path: str | 
     return form, rest_calibration, pipeline, DeployGate("none", None, "none", None, passes=False, exported_anyway=True)
 
 
+def _say(text: str) -> None:
+    if progress_enabled():
+        print(f"export: {text}", file=sys.stderr, flush=True)
+
+
 def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[int, ...] = DEFAULT_CHUNKS,
                      allow_worse: bool = False, form: str | None = None, cv_path: str | Path | None = None,
                      magnetometer: bool = True, cv_settings_differ: bool = False) -> Manifest:
@@ -167,8 +173,10 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
     model = _model_of_form(model, checkpoint, form)
     out = Path(out_dir)
     # built beside the target and swapped in whole: a failure leaves the previous model directory as it was
+    _say(f"converting {model_path} ({checkpoint.kind.value}, {form}) to streaming step graphs")
     step, sequence = _graph(model, checkpoint, "step"), _graph(model, checkpoint, "sequence")
     # checked against the module before anything is written: a refused conversion leaves no directory
+    _say(f"checking every graph against the module (steps of T = {', '.join(map(str, sorted(chunks)))} and the sequence)")
     check_graphs_against_module(step, sequence, chunks, checkpoint.inputs.rate_hz)
     learned = what_it_learned(model, check_frames(checkpoint.inputs.rate_hz)) if ModelKind(model.kind).corrects_gyro else None
     with replacing_directory(out) as staging:
@@ -201,6 +209,7 @@ def export_model_dir(model_path: str | Path, out_dir: str | Path, chunks: tuple[
         )
         manifest.write(staging)
     # after the swap: the golden vectors are computed from the directory as the runtime will open it
+    _say("writing the golden vectors (the module's outputs on simulated frames, for imuedge verify)")
     write_golden_vectors(out, model_path)
     if str(checkpoint.git_commit or "").endswith("+dirty"):  # said where it is read, and on the card
         print(f"imuedge export: {model_path} was trained from a checkout with uncommitted changes ({checkpoint.git_commit}): "

@@ -230,14 +230,14 @@ def plot_position(out: Path, r: Recording, scored) -> str:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
     pos = np.asarray(r.extras.get("position_out_m", np.full((r.n_samples, 3), np.nan)), float)
-    shown = np.isfinite(pos).all(axis=1)
-    if scored is not None and scored.pos_ref_m is not None and scored.scored.any():
-        first = int(np.flatnonzero(scored.scored)[0])
-        if np.isfinite(scored.pos_ref_m[first]).all() and shown[first]:
-            pos = pos - pos[first] + scored.pos_ref_m[first]
+    label = "run"
+    if scored is not None and scored.pos_ref_m is not None:
         ax.plot(scored.pos_ref_m[:, 0], scored.pos_ref_m[:, 1], "k", lw=1.2, label="reference")
+        if scored.pos_aligned_m is not None:
+            pos, label = scored.pos_aligned_m, "run (turned and moved as the attitude is aligned)"
+    shown = np.isfinite(pos).all(axis=1)
     if shown.any():
-        ax.plot(pos[shown, 0], pos[shown, 1], lw=0.9, label="run")
+        ax.plot(pos[shown, 0], pos[shown, 1], lw=0.9, label=label)
     else:
         ax.text(0.5, 0.5, "the run sent no position", ha="center", va="center", transform=ax.transAxes)
     ax.set(xlabel="x (m)", ylabel="y (m)", title="position (world frame)", aspect="equal")
@@ -304,8 +304,9 @@ def _model_facts(model: str | None) -> dict[str, Any]:
     facts = {"directory": model, "name": data.get("name"), "model_kind": data.get("model_kind"),
              "sample_rate_hz": data.get("sample_rate_hz"), "pipeline": (data.get("pipeline") or {}).get("name")}
     card = path / "README.md"
-    if card.is_file():
-        facts["card"] = card.read_text().strip().splitlines()[0].lstrip("# ")
+    ships = next((line for line in card.read_text().splitlines() if line.startswith("**Ships**")), None) if card.is_file() else None
+    if ships:
+        facts["ships (its card)"] = ships.replace("**Ships** ", "").replace("`", "")
     return {k: v for k, v in facts.items() if v is not None}
 
 

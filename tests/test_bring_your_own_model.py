@@ -96,7 +96,8 @@ def test_export_of_a_refused_module_is_one_error_line_exit_2_nothing_written(nam
     torch.save(load_class(f"{REFUSALS}:{name}")().state_dict(), weights)
     out = tmp_path / "onnx"
     assert main(["export", "--module", f"{REFUSALS}:{name}", "--weights", str(weights), "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    # one error line; before it only export's progress lines (what it was doing when it refused)
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("export: ")]
     assert len(err) == 1 and err[0].startswith("imuedge export: error:") and "Traceback" not in err[0], err
     assert not out.exists()
 

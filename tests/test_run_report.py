@@ -47,8 +47,9 @@ def test_the_report_of_a_replayed_run_shows_every_panel_in_headless_chromium(tmp
         assert shown[f"{name}_deg"] == summary["attitude_deg"][f"{name}_deg"]
         assert f"{name} {summary['attitude_deg'][f'{name}_deg']:.3f}°" in printed
     assert 0 < summary["attitude_deg"]["total_deg"] < 5.0 and summary["attitude_deg"]["n_samples"] > 500
-    assert summary["position_m"]["rmse"] >= 0 and summary["deadline_misses"] == 0
+    assert 0 <= summary["position_m"]["rmse"] < 1.0 and summary["deadline_misses"] == 0  # the track turned with the heading
     assert "models/ugdn_sim_auv/onnx" in dom and "estimator:" in dom  # the model directory and the config that ran
+    assert "ships (its card)" in dom and "UGDN gyro denoiser" in dom
     # the MCAP alone gives the same numbers (its sample rows are the recording's)
     assert main(["report", str(tmp_path / "run.mcap"), "--reference", str(source), "--out", str(tmp_path / "m"), "--json"]) == 0
     from_mcap = json.loads(capsys.readouterr().out)

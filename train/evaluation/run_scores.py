@@ -22,9 +22,11 @@ from imuedge.core.recording import Recording
 from imuedge.core.rotations import (
     error_quat_world,
     heading_inclination_rad,
+    quat_about_z,
     quat_conjugate,
     quat_heading_rad,
     quat_multiply,
+    quat_rotate,
 )
 from imuedge.train.evaluation.alignment import align_heading_at
 from imuedge.train.evaluation.metrics import ape_translation_m, orientation_errors_deg
@@ -44,7 +46,8 @@ class ScoredRun:
     heading_offset_deg: float  # the rotation that alignment applied
     errors_deg: dict[str, np.ndarray]  # per row: total, heading, inclination (NaN off the scored rows)
     attitude: dict[str, float]  # eval's orientation_errors_deg over the scored rows
-    position: dict[str, float] | None  # APE, the run's track moved onto the reference at the first scored row
+    position: dict[str, float] | None  # APE of pos_aligned_m
+    pos_aligned_m: np.ndarray | None  # the run's track turned by the heading alignment, moved onto the reference
 
 
 def reference_on_run_rows(run: Recording, reference: Recording, offset_samples: int = 0
@@ -101,19 +104,24 @@ def score_run(run: Recording, reference: Recording, offset_samples: int = 0) -> 
     total, heading, inclination = heading_inclination_rad(error_quat_world(aligned, reference_or_identity))
     per_row = {name: np.where(scored, np.rad2deg(v), np.nan)
                for name, v in (("total", total), ("heading", heading), ("inclination", inclination))}
+    pos_aligned = _aligned_track(run, pos_ref, first, np.deg2rad(offset))
+    position = (None if pos_aligned is None else
+                ape_translation_m(pos_aligned, pos_ref, scored & np.isfinite(pos_aligned).all(axis=1)))
     return ScoredRun(t_s=run.t_s, quat_ref=quat_ref, pos_ref_m=pos_ref, scored=scored, quat_aligned=aligned,
                      heading_offset_deg=offset, errors_deg=per_row,
-                     attitude=orientation_errors_deg(aligned, quat_ref, scored),
-                     position=_position_errors(run, pos_ref, scored, first))
+                     attitude=orientation_errors_deg(aligned, quat_ref, scored), position=position,
+                     pos_aligned_m=pos_aligned)
 
 
-def _position_errors(run: Recording, pos_ref: np.ndarray | None, scored: np.ndarray, first: int) -> dict | None:
+def _aligned_track(run: Recording, pos_ref: np.ndarray | None, first: int, heading_offset_rad: float
+                   ) -> np.ndarray | None:
+    """The run's positions in the reference's frame: turned about the vertical by the attitude's heading alignment
+    (the runtime's world has its own heading) and moved onto the reference at the first scored row."""
     pos_out = run.extras.get("position_out_m")
     if pos_ref is None or pos_out is None:
         return None
     pos_out = np.asarray(pos_out, float)
-    usable = scored & np.isfinite(pos_out).all(axis=1) & np.isfinite(pos_ref).all(axis=1)
-    if not usable.any() or not np.isfinite(pos_ref[first]).all():
+    if not (np.isfinite(pos_ref[first]).all() and np.isfinite(pos_out[first]).all()):
         return None
-    moved = pos_out - pos_out[first] + pos_ref[first]
-    return ape_translation_m(moved, pos_ref, usable)
+    turned = quat_rotate(quat_about_z(heading_offset_rad), pos_out - pos_out[first])
+    return turned + pos_ref[first]
