@@ -51,7 +51,12 @@ def test_every_source_folder_is_a_package_that_a_plain_install_ships():
         for init in (repo / folder).rglob("__init__.py"):
             relative = init.parent.relative_to(repo / folder).parts
             on_disk.add(".".join((package, *relative)))
-    assert on_disk == set(setup["packages"])
+    # a folder of data only (VQF's C++ source) is a package too, for its files to ship; it holds no Python
+    data_only = {p for p in setup["packages"] if p in setup["package-data"] and p not in on_disk}
+    for package in data_only:
+        folder = repo / folders[package.rsplit(".", 2)[0]] / "/".join(package.split(".")[2:])
+        assert folder.is_dir() and not list(folder.glob("*.py")), package
+    assert on_disk | data_only == set(setup["packages"])
     assert set(folders) == {"imuedge", "imuedge.core", "imuedge.train", "imuedge.export", "imuedge.runtime", "imuedge.firmware_sim"}
     assert "*.dbc" in setup["package-data"]["imuedge.core.protocol"] and (repo / "core/protocol/imuedge.dbc").is_file()
     import imuedge
