@@ -737,18 +737,20 @@ def _cmd_sim_stream(args: argparse.Namespace) -> int:
 
 
 def _declare_demo(subcommands) -> None:
-    p = subcommands.add_parser("demo", help="the whole pipeline in ~4 minutes: simulate, export, quantize, parity, "
+    p = subcommands.add_parser("demo", help="the whole pipeline in ~5 minutes: simulate, export, quantize, parity, "
                                            "stream over CAN, run, report")
     p.add_argument("--out", default="out/demo", help="report folder (report.md, plots, logs)")
     p.add_argument("--minutes", type=POSITIVE, default=3.0, help="length of each simulated dive (one is streamed in real time)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--json", action="store_true", help="print report.json at the end instead of the summary lines")
     p.set_defaults(func=_cmd_demo)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from imuedge.demo import run_demo
+    from imuedge.demo import format_demo_summary, run_demo
 
-    run_demo(args.out, args.minutes)
+    report = run_demo(args.out, args.minutes)
+    print(json.dumps(report, indent=1, default=float) if args.json else format_demo_summary(report, args.out))
     return 0
 
 

@@ -117,8 +117,26 @@ def run_demo(out_dir: str | Path = "out/demo", minutes: float = 3.0) -> dict[str
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float))
     (out / "report.md").write_text(format_demo_report(report, format_parity_report(parity)))
     say(f"done: {out / 'report.md'}")
-    print((out / "report.md").read_text())
     return report
+
+
+def format_demo_summary(report: dict[str, Any], out: str | Path) -> str:
+    """The few lines the demo ends with (``--json``: report.json instead; the whole story is report.md)."""
+    aoe, dvl = report["scores"]["aoe_deg"], report["scores"]["dvl"]
+    health, latency = report["runtime"]["health"], report["runtime"].get("latency_us", {})
+    worst = max(v["errors"]["gyr_corrected_rad_s"]["max_abs"] for v in report["parity"]["variants"].values())
+    sent = (report.get("run_report") or {}).get("attitude_deg") or {}
+    return "\n".join([
+        f"imuedge demo: {Path(out) / 'report.md'}; the run's page: {Path(out) / 'run_report' / 'report.html'}",
+        f"  dive B, AOE: raw {aoe['raw']:.2f}°, rest-calibrated {aoe['rest_calibrated']:.2f}°, UGDN as the runtime sent "
+        f"it {aoe['ugdn_float_runtime']:.2f}° (int8 {aoe['ugdn_int8']:.2f}°); DVL dead reckoning "
+        f"{dvl['ugdn_float_runtime']['ape_rmse_m']:.2f} m (FOG SINS {dvl['sins_fog']['ape_rmse_m']:.2f} m)",
+        f"  parity against PyTorch: ≤ {worst:.1e} rad/s; the runtime's own attitude {sent.get('total_deg', float('nan')):.3f}° "
+        "total against the reference",
+        f"  runtime: {health['samples_ok']:,} samples, {health['lost_samples']} lost, latency p50 "
+        f"{latency.get('p50', float('nan')):.0f} µs / p99 {latency.get('p99', float('nan')):.0f} µs, "
+        f"{health['deadline_miss']} deadline misses, torch loaded: {report['runtime'].get('torch_loaded')}",
+    ])
 
 
 def format_demo_report(report: dict[str, Any], parity_text: str) -> str:

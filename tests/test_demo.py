@@ -24,7 +24,10 @@ def test_demo_runs_every_stage_and_writes_the_report(tmp_path, capsys):
     for plot in ("orientation_error.png", "dvl_dead_reckoning.png"):
         assert (tmp_path / "demo" / "plots" / plot).stat().st_size > 1000
     assert (tmp_path / "demo" / "runtime.blf").stat().st_size > 0
-    err = capsys.readouterr().err
+    captured = capsys.readouterr()
+    err = captured.err
+    summary = captured.out[captured.out.index("imuedge demo: "):].splitlines()
+    assert len(summary) == 4 and "UGDN as the runtime sent it" in summary[1]  # the end is a few lines, not report.md
     assert err.count("streaming demo into imuedge run:") >= 5  # a line every 5 s of the 30-s stream (and its end)
     assert "Please check if the model is already quantized" not in err  # onnxruntime's note a user cannot act on
     page = tmp_path / "demo" / "run_report" / "report.html"
