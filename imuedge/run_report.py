@@ -197,7 +197,7 @@ def plot_angular_rate(out: Path, r: Recording) -> str:
     return _save(fig, out / "angular_rate.png")
 
 
-def plot_attitude(out: Path, r: Recording, scored) -> str:
+def plot_attitude(out: Path, r: Recording, scored, not_scored: str | None = None) -> str:
     from imuedge.core.rotations import quat_to_euler_rpy
 
     plt = _pyplot()
@@ -219,7 +219,8 @@ def plot_attitude(out: Path, r: Recording, scored) -> str:
         axes[3].legend(fontsize=8, loc="upper left")
         axes[3].set_ylabel("error (°)")
     else:
-        axes[3].text(0.5, 0.5, "no reference: give --reference LOG", ha="center", va="center", transform=axes[3].transAxes)
+        why = "nothing scored (see the table)" if not_scored else "no reference: give --reference LOG"
+        axes[3].text(0.5, 0.5, why, ha="center", va="center", transform=axes[3].transAxes)
     axes[0].set_title("attitude" + ("" if scored is None else f" (heading aligned at the first scored row by "
                                                                f"{scored.heading_offset_deg:.2f}°)"))
     axes[-1].set_xlabel("s since the first sample")
@@ -316,6 +317,8 @@ def _table(rows: list[tuple[str, Any]]) -> str:
 
 
 def _number_rows(summary: dict[str, Any]) -> str:
+    if "attitude_not_scored" in summary:
+        return f"<p>Nothing scored: {html.escape(summary['attitude_not_scored'])}.</p>"
     if "attitude_deg" not in summary:
         return "<p>No reference was given: <code>imuedge report RUN --reference LOG</code> scores the attitude.</p>"
     a = summary["attitude_deg"]
@@ -373,21 +376,28 @@ def page(summary: dict[str, Any], pictures: dict[str, str], model: dict[str, Any
 def write_report(run_path: str | Path, out_dir: str | Path, reference: str | Path | None = None,
                  offset_samples: int = 0) -> dict[str, Any]:
     """Writes ``report.html``, its PNGs and ``report.json`` into ``out_dir``; returns the summary."""
-    from imuedge.train.evaluation.run_scores import score_run
+    from imuedge.train.evaluation.run_scores import NothingToScore, score_run
 
     run = read_run(run_path)
     r = run.recording
-    scored = None if reference is None else score_run(r, _read_one(Path(reference)), offset_samples)
+    scored, not_scored = None, None
+    if reference is not None:
+        try:
+            scored = score_run(r, _read_one(Path(reference)), offset_samples)
+        except NothingToScore as exc:  # the page is still the run's; it says why nothing was scored
+            not_scored = str(exc)
     config = r.meta.get("config")
     deadline_s = deadline_of(config, r.rate_hz)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pictures = {"rates": plot_rates(out, r), "angular_rate": plot_angular_rate(out, r),
-                "attitude": plot_attitude(out, r, scored), "position": plot_position(out, r, scored),
+                "attitude": plot_attitude(out, r, scored, not_scored), "position": plot_position(out, r, scored),
                 "health": plot_health(out, run), "latency": plot_latency(out, r, deadline_s)}
     summary = summarise(run, scored, deadline_s)
     if reference is not None:
         summary["reference"] = str(reference)
+    if not_scored:
+        summary["attitude_not_scored"] = not_scored
     model = _model_facts(summary["model"])
     (out / "report.html").write_text(page(summary, pictures, model, config))
     (out / "report.json").write_text(json.dumps({**summary, "model_directory": model}, indent=1, allow_nan=True))
@@ -408,6 +418,8 @@ def format_summary(summary: dict[str, Any], out_dir: str | Path) -> str:
         a = s["attitude_deg"]
         lines.append(f"  attitude against {Path(s['reference']).name}: total {a['total_deg']:.3f}°, heading "
                      f"{a['heading_deg']:.3f}°, inclination {a['inclination_deg']:.3f}° over {a['n_samples']} rows")
+    if s.get("attitude_not_scored"):
+        lines.append(f"  attitude not scored: {s['attitude_not_scored']}")
     if s.get("faults"):
         lines.append("  faults: " + ", ".join(f"{k} {v}" for k, v in sorted(s["faults"].items())))
     return "\n".join(lines)

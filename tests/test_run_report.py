@@ -106,3 +106,15 @@ def test_health_is_on_the_samples_clock_when_the_replay_runs_faster_than_real_ti
     times = [t for t, _, _ in log.health_over_time]
     assert len(times) >= 2 and times == sorted(times)
     assert times[-1] >= 0.9 * log.recording.t_s[-1] and log.health_from == "run.mcap"
+
+
+def test_a_run_whose_outputs_miss_the_references_evaluated_samples_still_gets_its_page(tmp_path, capsys):
+    """16 s of a dive whose reference is evaluated from 20 s on: the page is written and says why nothing was scored
+    (a wrong rate or a reference without an attitude is an error instead)."""
+    recording = auv_recording(30.0, seed=8)
+    source, run = _replay(tmp_path, capsys, SHIPPED_AUV_MODEL, recording, "--max-samples", "1600")
+    out = tmp_path / "report"
+    assert main(["report", str(run), "--reference", str(source), "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "attitude not scored: no row of runtime is on a valid, evaluated reference sample" in said
+    assert "Nothing scored:" in (out / "report.html").read_text() and (out / "attitude.png").is_file()

@@ -31,6 +31,12 @@ from imuedge.core.rotations import (
 from imuedge.train.evaluation.alignment import align_heading_at
 from imuedge.train.evaluation.metrics import ape_translation_m, orientation_errors_deg
 
+
+class NothingToScore(DataError):
+    """The reference and the run share no scored row (the run is too short, or its outputs fall outside the
+    reference's evaluation mask): the page is still written, saying so."""
+
+
 RATE_TOLERANCE = 0.01  # index alignment needs both at one rate: 1 % (a sensor's clock, not another setting)
 
 
@@ -66,9 +72,11 @@ def reference_on_run_rows(run: Recording, reference: Recording, offset_samples: 
     pos = None if reference.pos_ref_m is None else np.where(inside[:, None], reference.pos_ref_m[at], np.nan)
     usable = inside & reference.ref_valid[at] & reference.eval_mask[at]
     if not usable.any():
-        raise DataError(f"{run.name}: no row has a valid reference in {reference.name} (sample indices "
-                        f"{int(index[0])}…{int(index[-1])} against its {reference.n_samples} samples; "
-                        "--reference-offset-samples shifts them)")
+        evaluated = np.flatnonzero(reference.ref_valid & reference.eval_mask)
+        raise NothingToScore(f"no row of {run.name} is on a valid, evaluated reference sample of {reference.name}: the "
+                             f"run's sample indices {int(index[0])}…{int(index[-1])}, the reference evaluated on "
+                             f"samples {int(evaluated[0])}…{int(evaluated[-1])} of {reference.n_samples}"
+                             if evaluated.size else f"{reference.name} has no evaluated sample (its eval_mask)")
     return quat, pos, usable
 
 
@@ -96,7 +104,8 @@ def score_run(run: Recording, reference: Recording, offset_samples: int = 0) -> 
     sent = np.asarray(run.extras.get("sent", np.ones(run.n_samples)), bool)
     scored = usable & sent & np.isfinite(quat_out).all(axis=1)
     if not scored.any():
-        raise DataError(f"{run.name}: no row was both sent and has a valid reference in {reference.name}")
+        raise NothingToScore(f"no row of {run.name} with a valid, evaluated reference in {reference.name} was sent "
+                             f"({int(sent.sum())} outputs sent of {run.n_samples} rows)")
     first = int(np.flatnonzero(scored)[0])
     aligned = align_heading_at(quat_out, quat_ref, first)
     offset = float(np.rad2deg(quat_heading_rad(quat_multiply(quat_ref[first], quat_conjugate(quat_out[first])))))
