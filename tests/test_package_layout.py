@@ -1,5 +1,6 @@
 import subprocess
 import sys
+from pathlib import Path
 
 
 def _run(code: str) -> subprocess.CompletedProcess:
@@ -84,3 +85,24 @@ def test_every_module_of_every_stage_imports():
                   "print(len(names))")
     assert result.returncode == 0, result.stderr
     assert int(result.stdout.strip()) > 100
+
+
+def test_the_wheel_builds_without_a_warning(tmp_path):
+    """No build warning a user cannot act on: the licence is an SPDX expression, VQF's source a package of its own."""
+    import shutil
+
+    repo = Path(__file__).resolve().parents[1]
+    source = tmp_path / "source"  # a copy: building in place would leave build/ in the checkout
+    top_level = {".venv", ".git", "build", "out", "models", "docs", "data"}  # not part of the wheel
+
+    def ignored(folder, names):
+        return [n for n in names if (Path(folder) == repo and n in top_level) or n.endswith((".so", ".egg-info"))]
+
+    shutil.copytree(repo, source, ignore=ignored)
+    result = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path),
+                             str(source)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    output = result.stdout + result.stderr
+    noted = [line for line in output.splitlines() if "Warning" in line or "deprecated" in line.lower()]
+    assert not noted, noted
+    assert list(tmp_path.glob("imuedge-*.whl"))
