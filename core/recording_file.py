@@ -57,31 +57,59 @@ def write_recording(recording: Recording, path: str | Path) -> Path:
             "description": "extra array",
             "shape": list(np.shape(value)),
         }
-    header = {
+    return _write_file(path, _header(recording.name, recording.source, recording.rate_hz, recording.world_frame,
+                                     recording.meta, fields), arrays.items())
+
+
+def _header(name: str, source: str, rate_hz: float, world_frame: str, meta: dict, fields: dict) -> dict[str, Any]:
+    return {
         "format": FORMAT_NAME,
         "schema_version": SCHEMA_VERSION,
-        "name": recording.name,
-        "source": recording.source,
-        "rate_hz": float(recording.rate_hz),
-        "world_frame": recording.world_frame,
+        "name": name,
+        "source": source,
+        "rate_hz": float(rate_hz),
+        "world_frame": world_frame,
         "quaternion_convention": "w, x, y, z; body to world",
-        "meta": recording.meta,
+        "meta": meta,
         "fields": fields,
     }
-    arrays[_HEADER_KEY] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+
+
+def _write_file(path: Path, header: dict[str, Any], arrays) -> Path:
+    """``arrays``: (name, array or a function that makes it) in file order; the header goes last."""
+    items = [*arrays, (_HEADER_KEY, np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8))]
     try:
         with replacing_file(path, "wb") as file:
-            _write_npz_deterministic(file, arrays)
+            _write_npz_deterministic(file, items)
     except OSError as exc:
         raise DataError(f"{path}: cannot write the recording ({exc.strerror or exc}); nothing was left under that name "
                         "(an earlier file there is unchanged)") from None
     return path
 
 
-def _write_npz_deterministic(file, arrays: dict[str, np.ndarray]) -> None:
-    """Like ``np.savez_compressed`` but with fixed zip timestamps, so equal data gives equal bytes."""
+def write_recording_arrays(path: str | Path, name: str, source: str, rate_hz: float, meta: dict,
+                           arrays: list[tuple[str, tuple[int, ...], str, str, Any]], world_frame: str = "ENU") -> Path:
+    """A recording written one array at a time — (name, shape, unit, description, a function that makes it), the
+    standard fields by name, extras with their ``extra__`` name — each made just before it is written and dropped
+    after, so memory is one array, not the recording: how a long run's journal becomes its file. The caller
+    guarantees what ``Recording.validate`` would check (the runtime's journal reader does); the bytes are those
+    ``write_recording`` writes for the same arrays."""
+    path = Path(path)
+    if not path.name.endswith(SUFFIX):
+        path = path.with_name(path.name + SUFFIX)
+    fields = {key: {"unit": unit, "description": description, "shape": list(shape)}
+              for key, shape, unit, description, _ in arrays}
+    return _write_file(path, _header(name, source, rate_hz, world_frame, meta, fields),
+                       ((key, make) for key, _, _, _, make in arrays))
+
+
+def _write_npz_deterministic(file, arrays) -> None:
+    """Like ``np.savez_compressed`` but with fixed zip timestamps, so equal data gives equal bytes. ``arrays``:
+    (name, array or a function that makes it) pairs, written in that order."""
     with zipfile.ZipFile(file, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-        for name, value in arrays.items():
+        for name, value in arrays:
+            if callable(value):
+                value = value()
             info = zipfile.ZipInfo(name + ".npy", date_time=_FIXED_ZIP_TIME)
             info.compress_type = zipfile.ZIP_DEFLATED
             with archive.open(info, "w", force_zip64=True) as fh:

@@ -70,9 +70,52 @@ def read_journal(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray
     return header, columns
 
 
-def read_journal_checked(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray], JournalReadout]:
-    """``read_journal`` and the readout: how many rows and chunks were whole, and why reading stopped if it did."""
-    path = Path(path)
+class JournalChunks:
+    """Where every whole chunk's rows lie in a journal, found by reading it a chunk at a time: the rows, or one
+    column at a time (``column``) — what turns a long run's journal into its recording with flat memory. Plain
+    reads, not a memory map: a map would count the whole file in the process's resident memory."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.header, self._offset = _header_of(self.path)
+        columns = self.header["columns"]
+        self.width = sum(columns.values())
+        self._slices, start = {}, 0
+        for name, w in columns.items():
+            self._slices[name] = (slice(start, start + w), w)
+            start += w
+        with open(self.path, "rb") as f:
+            find = _regions_v1 if self.header["version"] == 1 else _regions_in_chunks
+            # [(byte offset of the rows in the file, row count)]
+            self.regions, self.readout = find(f, self._offset, self.path.stat().st_size, self.width)
+        self.n_rows = sum(count for _, count in self.regions)
+
+    def _each_region(self):
+        """(first row, that region's rows), read a chunk (≤ 1 s of rows) at a time."""
+        row = 0
+        with open(self.path, "rb") as f:
+            for at, count in self.regions:
+                f.seek(at)
+                rows = np.frombuffer(f.read(count * self.width * ROW_DTYPE.itemsize), dtype=ROW_DTYPE)
+                yield row, rows.reshape(count, self.width)
+                row += count
+
+    def column(self, name: str) -> np.ndarray:
+        """One column over every whole chunk, (rows,) or (rows, width), in a new array of its own."""
+        cut, w = self._slices[name]
+        out = np.empty((self.n_rows, w), ROW_DTYPE)
+        for row, rows in self._each_region():
+            out[row:row + len(rows)] = rows[:, cut]
+        return out[:, 0] if w == 1 else out
+
+    def rows(self) -> np.ndarray:
+        out = np.empty((self.n_rows, self.width), ROW_DTYPE)
+        for row, rows in self._each_region():
+            out[row:row + len(rows)] = rows
+        return out
+
+
+def _header_of(path: Path) -> tuple[dict[str, Any], int]:
     try:
         with open(path, "rb") as f:
             line = f.readline(1 << 20)
@@ -85,46 +128,46 @@ def read_journal_checked(path: str | Path) -> tuple[dict[str, Any], dict[str, np
     columns = header.get("columns")
     if not isinstance(columns, dict) or not all(isinstance(w, int) and w > 0 for w in columns.values()):
         raise DataError(f"{path}: header 'columns' must map names to positive widths")
-    width = sum(columns.values())
-    data = np.memmap(path, dtype=np.uint8, mode="r", offset=offset) if path.stat().st_size > offset \
-        else np.zeros(0, np.uint8)
-    rows, readout = (_rows_v1(data, width) if header["version"] == 1 else _rows_in_chunks(data, width))
-    out, start = {}, 0
-    for name, w in columns.items():
-        out[name] = rows[:, start] if w == 1 else rows[:, start:start + w]
-        start += w
-    return header, out, readout
+    return header, offset
 
 
-def _rows_v1(data: np.ndarray, width: int) -> tuple[np.ndarray, JournalReadout]:
+def read_journal_checked(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray], JournalReadout]:
+    """``read_journal`` and the readout: how many rows and chunks were whole, and why reading stopped if it did."""
+    chunks = JournalChunks(path)
+    rows = chunks.rows()
+    out = {name: rows[:, cut] if w > 1 else rows[:, cut.start] for name, (cut, w) in chunks._slices.items()}
+    return chunks.header, out, chunks.readout
+
+
+def _regions_v1(f, offset: int, size: int, width: int) -> tuple[list[tuple[int, int]], JournalReadout]:
     row_bytes = width * ROW_DTYPE.itemsize
-    n = len(data) // row_bytes
-    rows = np.frombuffer(data[: n * row_bytes].tobytes(), dtype=ROW_DTYPE).reshape(-1, width)
-    left = len(data) - n * row_bytes
-    return rows, JournalReadout(n, 0, "a row cut short at the end" if left else None, left)
+    data_bytes = max(0, size - offset)
+    n = data_bytes // row_bytes
+    left = data_bytes - n * row_bytes
+    return ([(offset, n)] if n else []), JournalReadout(n, 0, "a row cut short at the end" if left else None, left)
 
 
-def _rows_in_chunks(data: np.ndarray, width: int) -> tuple[np.ndarray, JournalReadout]:
+def _regions_in_chunks(f, offset: int, size: int, width: int) -> tuple[list[tuple[int, int]], JournalReadout]:
     """Whole chunks from the start, up to the first one that is cut short, fails its checksum or is not a chunk."""
     row_bytes = width * ROW_DTYPE.itemsize
-    parts, at, chunks, stopped = [], 0, 0, None
-    while at < len(data):
-        if len(data) - at < _CHUNK_HEAD.size:
+    regions, at, chunks, rows, stopped = [], offset, 0, 0, None
+    f.seek(offset)
+    while at < size:
+        head = f.read(_CHUNK_HEAD.size)
+        if len(head) < _CHUNK_HEAD.size:
             stopped = "a chunk head cut short at the end"
             break
-        magic, count, crc = _CHUNK_HEAD.unpack(bytes(data[at:at + _CHUNK_HEAD.size]))
+        magic, count, crc = _CHUNK_HEAD.unpack(head)
         end = at + _CHUNK_HEAD.size + count * row_bytes
         if magic != CHUNK_MAGIC:
             stopped = f"bytes that are not a chunk after chunk {chunks}"
             break
-        if end > len(data):
+        if end > size:
             stopped = f"chunk {chunks + 1} cut short ({count} rows announced)"
             break
-        payload = bytes(data[at + _CHUNK_HEAD.size:end])
-        if zlib.crc32(payload) != crc:
+        if zlib.crc32(f.read(count * row_bytes)) != crc:
             stopped = f"chunk {chunks + 1} fails its checksum (damaged or edited)"
             break
-        parts.append(np.frombuffer(payload, dtype=ROW_DTYPE).reshape(count, width))
-        at, chunks = end, chunks + 1
-    rows = np.concatenate(parts) if parts else np.zeros((0, width), ROW_DTYPE)
-    return rows, JournalReadout(len(rows), chunks, stopped, len(data) - at)
+        regions.append((at + _CHUNK_HEAD.size, count))
+        at, chunks, rows = end, chunks + 1, rows + count
+    return regions, JournalReadout(rows, chunks, stopped, size - at)

@@ -650,21 +650,22 @@ def _declare_recover(subcommands) -> None:
 
 
 def _cmd_recover(args: argparse.Namespace) -> int:
-    from imuedge.core.recording_file import write_recording
-    from imuedge.runtime.run_recorder import recover_from_journal
+    from imuedge.runtime.run_recorder import recover_from_journal, write_recording_from_journal
 
-    recording, readout, left_out = recover_from_journal(args.journal, {"recovered_from": str(args.journal)})
+    meta = {"recovered_from": str(args.journal)}
     out = args.out or str(args.journal).removesuffix(".imurec.journal") + ".imurec.npz"
     try:
         if out.endswith(".mcap"):  # the MCAP a killed writer left is read up to its last chunk; this one is whole
             from imuedge.core.mcap_log import write_recording_mcap
 
-            path = write_recording_mcap(recording, out)
-        else:
-            path = write_recording(recording, out)
+            recording, readout, left_out = recover_from_journal(args.journal, meta)
+            path, rows, rate_hz = write_recording_mcap(recording, out), recording.n_samples, recording.rate_hz
+        else:  # one column at a time: a long run's journal recovers in the memory of a few columns
+            path, rows, readout, left_out = write_recording_from_journal(args.journal, out, meta)
+            rate_hz = _journal_rate_hz(args.journal)
     except OSError as exc:
         raise DataError(f"--out {out}: cannot write it ({exc.strerror or exc})") from None
-    print(f"recovered {recording.n_samples} samples ({recording.n_samples / recording.rate_hz:.1f} s) from {args.journal} -> {path}")
+    print(f"recovered {rows} samples ({rows / rate_hz:.1f} s) from {args.journal} -> {path}")
     if readout.stopped:
         print(f"imuedge recover: kept the {readout.rows} rows of the first {readout.chunks} whole chunks; stopped at "
               f"{readout.stopped}: {readout.bytes_left} bytes after them not kept", file=sys.stderr)
@@ -676,6 +677,12 @@ def _cmd_recover(args: argparse.Namespace) -> int:
               "after the row before it (backwards, repeated, or further ahead than any outage: damage, not samples)",
               file=sys.stderr)
     return 0
+
+
+def _journal_rate_hz(journal: str) -> float:
+    from imuedge.core.recording_journal import JournalChunks
+
+    return float(JournalChunks(journal).header["rate_hz"])
 
 
 def _stream_recording_for(args: argparse.Namespace):

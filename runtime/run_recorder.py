@@ -27,9 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from imuedge.core.errors import ConfigError, DataError
-from imuedge.core.recording import SENSOR_LIMITS, Recording
-from imuedge.core.recording_file import write_recording
+from imuedge.core.recording import FIELD_UNITS, SENSOR_LIMITS, Recording
+from imuedge.core.recording_file import write_recording_arrays
 from imuedge.core.recording_journal import (
+    JournalChunks,
     JournalReadout,
     chunk_bytes,
     journal_header,
@@ -192,8 +193,8 @@ class RunRecorder:
         try:
             self.close_journal()
             path = None
-            if self.n:
-                path = write_recording(recording_from_journal(self.journal_path, meta), self.path)
+            if self.n:  # one column at a time: the run's memory stays flat, however long it ran
+                path = write_recording_from_journal(self.journal_path, self.path, meta)[0]
             self.journal_path.unlink()
         except BaseException as exc:
             self.error = self.error or exc  # the journal stays: `imuedge recover` rebuilds from it
@@ -215,22 +216,71 @@ def recording_from_journal(journal_path: str | Path, meta: dict | None = None) -
 
 
 def recover_from_journal(journal_path: str | Path, meta: dict | None = None) -> tuple[Recording, JournalReadout, dict[str, int]]:
-    """(the recording, how much of the journal was whole, rows left out by reason). A row is left out when its
-    input is no IMU's (non-finite or beyond ``SENSOR_LIMITS``: the runtime never writes such rows, so they are damage
-    the checksum cannot see in a version-1 journal) or its ``sample_index`` is out of order (not a whole number, not
-    after the last row kept, or further ahead of it than ``MAX_GAP_S``). DataError on a header that is not a run's."""
+    """(the recording, how much of the journal was whole, rows left out by reason); ``kept_rows`` says which rows are
+    left out and why. DataError on a header that is not a run's."""
     header, a, readout = read_journal_checked(journal_path)
     period_s = check_journal_header(journal_path, header)
-    plausible = np.ones(len(a["sample_index"]), bool)
-    for name in ("gyr_in_rad_s", "acc_in_m_s2"):
-        values = a[name]
-        plausible &= np.all(np.isfinite(values), axis=1) & np.all(np.abs(values) <= SENSOR_LIMITS[name.replace("_in", "")], axis=1)
+    keep, left_out = kept_rows(a["sample_index"], a["gyr_in_rad_s"], a["acc_in_m_s2"], period_s)
+    if not keep.all():
+        a = {k: v[keep] for k, v in a.items()}
+    return _recording(header, a, meta), readout, left_out
+
+
+def kept_rows(sample_index: np.ndarray, gyr: np.ndarray, acc: np.ndarray, period_s: float) -> tuple[np.ndarray, dict[str, int]]:
+    """(which rows the recording keeps, rows left out by reason). A row is left out when its input is no IMU's
+    (non-finite or beyond ``SENSOR_LIMITS``: the runtime never writes such rows, so they are damage the checksum cannot
+    see in a version-1 journal) or its ``sample_index`` is out of order (not a whole number, not after the last row
+    kept, or further ahead of it than ``MAX_GAP_S``)."""
+    plausible = np.ones(len(sample_index), bool)
+    for name, values in (("gyr_rad_s", gyr), ("acc_m_s2", acc)):
+        plausible &= np.all(np.isfinite(values), axis=1) & np.all(np.abs(values) <= SENSOR_LIMITS[name], axis=1)
     left_out = {"implausible_input": int((~plausible).sum())}
-    in_order = rows_in_order(a["sample_index"], int(MAX_GAP_S / period_s)) & plausible
-    left_out["out_of_order"] = int((plausible & ~in_order).sum())
-    if not in_order.all():
-        a = {k: v[in_order] for k, v in a.items()}
-    return _recording(header, a, meta), readout, {k: v for k, v in left_out.items() if v}
+    keep = rows_in_order(sample_index, int(MAX_GAP_S / period_s)) & plausible
+    left_out["out_of_order"] = int((plausible & ~keep).sum())
+    return keep, {k: v for k, v in left_out.items() if v}
+
+
+def write_recording_from_journal(journal_path: str | Path, out_path: str | Path, meta: dict | None = None
+                                 ) -> tuple[Path, int, JournalReadout, dict[str, int]]:
+    """The journal as ``.imurec.npz``, gathered and written one column at a time (memory: a few columns, not the
+    run), the same bytes as ``write_recording(recover_from_journal(…))``. Returns (path, rows kept, readout, rows
+    left out by reason)."""
+    chunks = JournalChunks(journal_path)
+    period_s = check_journal_header(journal_path, chunks.header)
+    keep, left_out = kept_rows(chunks.column("sample_index"), chunks.column("gyr_in_rad_s"),
+                               chunks.column("acc_in_m_s2"), period_s)
+    n = int(keep.sum())
+
+    def column(name: str, transform=None):
+        def make() -> np.ndarray:
+            values = chunks.column(name)
+            values = values if keep.all() else values[keep]
+            return transform(values) if transform else values
+        return make
+
+    mag = None
+    if "mag_in_uT" in chunks.header["columns"]:
+        mag = _magnetometer_or_none(column("mag_in_uT")())
+    standard = [("t_s", (n,), column("sample_index", lambda v: v * period_s)),
+                ("gyr_rad_s", (n, 3), column("gyr_in_rad_s")), ("acc_m_s2", (n, 3), column("acc_in_m_s2"))]
+    if mag is not None:
+        standard.append(("mag_uT", (n, 3), lambda: mag))
+    standard += [("ref_valid", (n,), lambda: np.zeros(n, bool)), ("eval_mask", (n,), lambda: np.zeros(n, bool))]
+    arrays = [(key, shape, *FIELD_UNITS[key], make) for key, shape, make in standard]
+    extras = [k for k in chunks.header["columns"] if k not in ("gyr_in_rad_s", "acc_in_m_s2", "mag_in_uT")]
+    for name in extras:
+        arrays.append((f"extra__{name}", (n,) if _FIELDS[name] == 1 else (n, _FIELDS[name]), _UNITS[name], "extra array",
+                       column(name, _EXTRA_TRANSFORMS.get(name))))
+    header_meta = {**chunks.header.get("meta", {}), **(meta or {}), "extra_units": {k: _UNITS[k] for k in extras}}
+    path = write_recording_arrays(out_path, str(chunks.header["name"]), "imuedge-runtime", float(chunks.header["rate_hz"]),
+                                  header_meta, arrays)
+    return path, n, chunks.readout, left_out
+
+
+# as the recording holds them: flags as booleans, −1 latency where not sent, 0 m where the position is not known yet
+_EXTRA_TRANSFORMS = {"sent": lambda v: v.astype(bool), "filled_or_catch_up": lambda v: v.astype(bool),
+                     "fallback": lambda v: v.astype(bool), "latency_s": lambda v: np.nan_to_num(v, nan=-1.0),
+                     "position_out_m": lambda v: np.nan_to_num(v, nan=0.0)}
 
 
 def _magnetometer_or_none(mag: np.ndarray | None) -> np.ndarray | None:

@@ -285,3 +285,34 @@ def test_on_a_full_disk_the_status_file_is_rewritten_in_its_own_blocks(tmp_path,
     assert len(content) == status_file.STATUS_BYTES
     now = json.loads(content)
     assert now["state"] == "running" and now["health"] == {"samples_ok": 7}
+
+
+def test_the_journal_becomes_the_same_file_one_column_at_a_time(tmp_path):
+    """The run's end writes its recording column by column from the journal (memory: a few columns, not the run):
+    the same bytes as building the whole recording first — with rows out of order and implausible ones left out,
+    magnetometer readings on some rows, positions not yet known and outputs not sent."""
+    from imuedge.core.recording_file import read_recording, write_recording
+    from imuedge.runtime.run_recorder import RunRecorder, recover_from_journal, write_recording_from_journal
+    from imuedge.runtime.sample_output import SampleOutput
+
+    recorder = RunRecorder(tmp_path / "run.imurec.npz", 0.002, meta={"model": "m"})
+    output, rng = SampleOutput(), np.random.default_rng(3)
+    for k in range(2345):
+        output.sample_index = k if k != 1000 else 999  # one repeated index: out of order
+        output.gyr_in_rad_s[:] = rng.normal(0.0, 0.1, 3) if k != 1500 else (np.inf, 0.0, 0.0)  # one implausible
+        output.acc_in_m_s2[:] = (0.0, 0.0, 9.81)
+        output.quat_wxyz[:] = (1.0, 0.0, 0.0, 0.0)
+        output.position_known = k > 100
+        output.position_m[:] = (0.01 * k, 0.0, 0.0)
+        output.mag_in_uT[:] = (20.0, 0.0, -40.0) if k % 10 == 0 else np.nan
+        recorder.add(output, 1e-4 if k % 2 else None)
+    recorder.close_journal()
+    meta = {"health": {"mode": "running"}}
+    recording, _, left_out = recover_from_journal(recorder.journal_path, meta)
+    whole = write_recording(recording, tmp_path / "whole.imurec.npz")
+    streamed, n, _, streamed_left_out = write_recording_from_journal(recorder.journal_path, tmp_path / "streamed.imurec.npz",
+                                                                     meta)
+    assert left_out == streamed_left_out == {"implausible_input": 1, "out_of_order": 1} and n == 2343
+    assert streamed.read_bytes() == whole.read_bytes()
+    back = read_recording(streamed)
+    assert back.mag_uT is not None and back.extras["sent"].dtype == bool and back.extras["latency_s"].min() == -1.0
