@@ -28,7 +28,6 @@ from imuedge.core.recording import Recording
 
 PANELS = ("rates", "angular_rate", "attitude", "position", "health", "latency", "model")
 HEALTH_TOPIC = "/imuedge/health"
-DEFAULT_DEADLINE_PERIODS = 0.8  # the runtime's default deadline: 0.8 sample periods (estimator.deadline_s)
 
 
 @dataclass
@@ -142,6 +141,9 @@ _FAULT_NAMES = _fault_names()
 
 
 def deadline_of(config: dict | None, rate_hz: float) -> float | None:
+    """The deadline the run had: its config's estimator.deadline_s, else the runtime's default share of a period."""
+    from imuedge.runtime.estimator import DEFAULT_DEADLINE_PERIODS
+
     if not config:
         return None
     given = (config.get("estimator") or {}).get("deadline_s")
