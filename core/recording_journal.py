@@ -90,7 +90,12 @@ class JournalChunks:
             self.regions, self.readout = find(f, self._offset, self.path.stat().st_size, self.width)
         self.n_rows = sum(count for _, count in self.regions)
 
-    def _each_region(self):
+    def columns_of(self, rows: np.ndarray, name: str) -> np.ndarray:
+        """Column ``name`` of a block of rows from ``each_region``."""
+        cut, w = self._slices[name]
+        return rows[:, cut.start] if w == 1 else rows[:, cut]
+
+    def each_region(self):
         """(first row, that region's rows), read a chunk (≤ 1 s of rows) at a time."""
         row = 0
         with open(self.path, "rb") as f:
@@ -104,13 +109,13 @@ class JournalChunks:
         """One column over every whole chunk, (rows,) or (rows, width), in a new array of its own."""
         cut, w = self._slices[name]
         out = np.empty((self.n_rows, w), ROW_DTYPE)
-        for row, rows in self._each_region():
+        for row, rows in self.each_region():
             out[row:row + len(rows)] = rows[:, cut]
         return out[:, 0] if w == 1 else out
 
     def rows(self) -> np.ndarray:
         out = np.empty((self.n_rows, self.width), ROW_DTYPE)
-        for row, rows in self._each_region():
+        for row, rows in self.each_region():
             out[row:row + len(rows)] = rows
         return out
 

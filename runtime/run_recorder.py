@@ -220,23 +220,39 @@ def recover_from_journal(journal_path: str | Path, meta: dict | None = None) -> 
     left out and why. DataError on a header that is not a run's."""
     header, a, readout = read_journal_checked(journal_path)
     period_s = check_journal_header(journal_path, header)
-    keep, left_out = kept_rows(a["sample_index"], a["gyr_in_rad_s"], a["acc_in_m_s2"], period_s)
+    keep, left_out, _ = kept_rows(a["sample_index"], a["gyr_in_rad_s"], a["acc_in_m_s2"], period_s)
+    left_out = {k: v for k, v in left_out.items() if v}
     if not keep.all():
         a = {k: v[keep] for k, v in a.items()}
     return _recording(header, a, meta), readout, left_out
 
 
-def kept_rows(sample_index: np.ndarray, gyr: np.ndarray, acc: np.ndarray, period_s: float) -> tuple[np.ndarray, dict[str, int]]:
-    """(which rows the recording keeps, rows left out by reason). A row is left out when its input is no IMU's
-    (non-finite or beyond ``SENSOR_LIMITS``: the runtime never writes such rows, so they are damage the checksum cannot
-    see in a version-1 journal) or its ``sample_index`` is out of order (not a whole number, not after the last row
-    kept, or further ahead of it than ``MAX_GAP_S``)."""
+def kept_rows(sample_index: np.ndarray, gyr: np.ndarray, acc: np.ndarray, period_s: float,
+              last: float = -1.0) -> tuple[np.ndarray, dict[str, int], float]:
+    """(which rows the recording keeps, rows left out by reason, the last index kept). A row is left out when its
+    input is no IMU's (non-finite or beyond ``SENSOR_LIMITS``: the runtime never writes such rows, so they are damage
+    the checksum cannot see in a version-1 journal) or its ``sample_index`` is out of order (not a whole number, not
+    after the last row kept, or further ahead of it than ``MAX_GAP_S``). ``last``: the index kept before these rows
+    (a journal is read a chunk at a time)."""
     plausible = np.ones(len(sample_index), bool)
     for name, values in (("gyr_rad_s", gyr), ("acc_m_s2", acc)):
         plausible &= np.all(np.isfinite(values), axis=1) & np.all(np.abs(values) <= SENSOR_LIMITS[name], axis=1)
     left_out = {"implausible_input": int((~plausible).sum())}
-    keep = rows_in_order(sample_index, int(MAX_GAP_S / period_s)) & plausible
+    in_order, last = _in_order(sample_index, int(MAX_GAP_S / period_s), last)
+    keep = in_order & plausible
     left_out["out_of_order"] = int((plausible & ~keep).sum())
+    return keep, left_out, last
+
+
+def _kept_rows_by_chunk(chunks: JournalChunks, period_s: float) -> tuple[np.ndarray, dict[str, int]]:
+    """``kept_rows`` over a journal a chunk at a time: memory is the mask, not the columns."""
+    keep = np.zeros(chunks.n_rows, bool)
+    left_out, last = {"implausible_input": 0, "out_of_order": 0}, -1.0
+    for row, rows in chunks.each_region():
+        kept, left, last = kept_rows(chunks.columns_of(rows, "sample_index"), chunks.columns_of(rows, "gyr_in_rad_s"),
+                                     chunks.columns_of(rows, "acc_in_m_s2"), period_s, last)
+        keep[row:row + len(rows)] = kept
+        left_out = {k: left_out[k] + left[k] for k in left_out}
     return keep, {k: v for k, v in left_out.items() if v}
 
 
@@ -247,8 +263,7 @@ def write_recording_from_journal(journal_path: str | Path, out_path: str | Path,
     left out by reason)."""
     chunks = JournalChunks(journal_path)
     period_s = check_journal_header(journal_path, chunks.header)
-    keep, left_out = kept_rows(chunks.column("sample_index"), chunks.column("gyr_in_rad_s"),
-                               chunks.column("acc_in_m_s2"), period_s)
+    keep, left_out = _kept_rows_by_chunk(chunks, period_s)
     n = int(keep.sum())
 
     def column(name: str, transform=None):
@@ -294,15 +309,19 @@ def _magnetometer_or_none(mag: np.ndarray | None) -> np.ndarray | None:
 MAX_GAP_S = 7 * 24 * 3600.0
 
 
-def rows_in_order(sample_index: np.ndarray, max_gap_periods: int) -> np.ndarray:
+def rows_in_order(sample_index: np.ndarray, max_gap_periods: int, last: float = -1.0) -> np.ndarray:
     """Which rows continue the run: a whole, non-negative index after the last row kept and at most
     ``max_gap_periods`` ahead of it (the first row kept may start anywhere below ``max_gap_periods``)."""
+    return _in_order(sample_index, max_gap_periods, last)[0]
+
+
+def _in_order(sample_index: np.ndarray, max_gap_periods: int, last: float) -> tuple[np.ndarray, float]:
+    """``rows_in_order`` from ``last`` (the index of the row kept before these), and the last index kept."""
     keep = np.zeros(len(sample_index), bool)
-    last = -1.0
     for i, index in enumerate(sample_index.tolist()):
         if math.isfinite(index) and index == int(index) and last < index <= last + max_gap_periods + 1:
             keep[i], last = True, index
-    return keep
+    return keep, last
 
 
 def check_journal_header(path, header: dict) -> float:
