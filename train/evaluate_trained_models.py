@@ -130,7 +130,7 @@ def fit_classical_calibration(model: LoadedModel, data: str) -> tuple[LinearCali
     if not names or len(train) != len(names):
         missing = sorted(names - {r.name for r in train})
         return None, (f"the classical_calibration rows are left out: they are fitted on the model's {len(names)} "
-                      f"training recordings, and {data} lacks {len(missing)} of them ({', '.join(missing[:4])}"
+                      f"training recordings, and --data lacks {len(missing)} of them ({', '.join(missing[:4])}"
                       f"{' …' if len(missing) > 4 else ''})")
     loss = model.checkpoint["config"]["loss"]
     print(f"eval: fitting the classical calibration (scale, misalignment, g-sensitivity) on the {len(train)} training "
