@@ -140,7 +140,7 @@ def read_journal_checked(path: str | Path) -> tuple[dict[str, Any], dict[str, np
     """``read_journal`` and the readout: how many rows and chunks were whole, and why reading stopped if it did."""
     chunks = JournalChunks(path)
     rows = chunks.rows()
-    out = {name: rows[:, cut] if w > 1 else rows[:, cut.start] for name, (cut, w) in chunks._slices.items()}
+    out = {name: chunks.columns_of(rows, name) for name in chunks.header["columns"]}
     return chunks.header, out, chunks.readout
 
 

@@ -661,8 +661,10 @@ def _cmd_recover(args: argparse.Namespace) -> int:
             recording, readout, left_out = recover_from_journal(args.journal, meta)
             path, rows, rate_hz = write_recording_mcap(recording, out), recording.n_samples, recording.rate_hz
         else:  # one column at a time: a long run's journal recovers in the memory of a few columns
+            from imuedge.core.recording_file import read_header
+
             path, rows, readout, left_out = write_recording_from_journal(args.journal, out, meta)
-            rate_hz = _journal_rate_hz(args.journal)
+            rate_hz = read_header(path)["rate_hz"]  # the file's own header, not a second pass over the journal
     except OSError as exc:
         raise DataError(f"--out {out}: cannot write it ({exc.strerror or exc})") from None
     print(f"recovered {rows} samples ({rows / rate_hz:.1f} s) from {args.journal} -> {path}")
@@ -677,12 +679,6 @@ def _cmd_recover(args: argparse.Namespace) -> int:
               "after the row before it (backwards, repeated, or further ahead than any outage: damage, not samples)",
               file=sys.stderr)
     return 0
-
-
-def _journal_rate_hz(journal: str) -> float:
-    from imuedge.core.recording_journal import JournalChunks
-
-    return float(JournalChunks(journal).header["rate_hz"])
 
 
 def _stream_recording_for(args: argparse.Namespace):
