@@ -203,44 +203,54 @@ class MavlinkImuDecoder:
         self.sample, self.dvl = ImuSample(), DvlMeasurement()
         self.sequence = SampleSequence(period_s, None, None, health)
         self._gyro_range, self._accel_range = gyro_range_rad_s, accel_range_m_s2
-        self._values = np.zeros(6)
-        self._mag = np.zeros(3)
+        self.use_values(np.zeros(9))
+
+    def use_values(self, values: np.ndarray) -> None:
+        """Where the message being decoded has its gyro, accel and magnetometer (9 float64, FRD, as sent): the
+        compiled path hands a view of its event, so nothing is copied per sample."""
+        self.values, self._gyro_acc, self._mag = values, values[:6], values[6:]
 
     def on_message(self, msg, arrival_s: float) -> ImuSample | None:
-        self.health.event("frames_in")
+        """One message pymavlink parsed."""
         if msg.get_type() != "HIGHRES_IMU":
+            self.health.event("frames_in")
             if msg.get_type() == "BAD_DATA":
                 self.health.fault("bad_dlc", detail="unparseable MAVLink bytes")
             return NOTHING
-        if msg.id != self.imu_id:
-            self.health.event("ignored_output_frames" if msg.id == CORRECTED_IMU_ID else "other_imu_frames")
+        self.values[:] = (msg.xgyro, msg.ygyro, msg.zgyro, msg.xacc, msg.yacc, msg.zacc, msg.xmag, msg.ymag, msg.zmag)
+        return self.on_highres_imu(msg.time_usec, msg.fields_updated, msg.id, arrival_s)
+
+    def on_highres_imu(self, time_usec: int, fields_updated: int, imu_id: int, arrival_s: float) -> ImuSample | None:
+        """One HIGHRES_IMU whose gyro, accel and magnetometer fields (FRD, as sent) are in ``values`` — put there by
+        ``on_message`` from pymavlink's message, or by the compiled path (``values`` is then a view of its event)."""
+        self.health.event("frames_in")
+        if imu_id != self.imu_id:
+            self.health.event("ignored_output_frames" if imu_id == CORRECTED_IMU_ID else "other_imu_frames")
             return NOTHING
-        if msg.fields_updated & HIGHRES_IMU_ACC_GYRO_FIELDS != HIGHRES_IMU_ACC_GYRO_FIELDS:
-            self.health.fault("not_updated", detail=lambda: f"HIGHRES_IMU at {msg.time_usec} us: fields_updated "
-                              f"0x{msg.fields_updated:X} does not mark every gyro and accel axis")
+        if fields_updated & HIGHRES_IMU_ACC_GYRO_FIELDS != HIGHRES_IMU_ACC_GYRO_FIELDS:
+            self.health.fault("not_updated", detail=lambda: f"HIGHRES_IMU at {time_usec} us: fields_updated "
+                              f"0x{fields_updated:X} does not mark every gyro and accel axis")
             return NOTHING
-        v = self._values
-        v[:] = (msg.xgyro, msg.ygyro, msg.zgyro, msg.xacc, msg.yacc, msg.zacc)
+        v = self._gyro_acc
         if not np.all(np.isfinite(v)):
-            self.health.fault("non_finite", detail=f"HIGHRES_IMU at {msg.time_usec} us")
+            self.health.fault("non_finite", detail=f"HIGHRES_IMU at {time_usec} us")
             return NOTHING
-        result = _accept(self.sample, self.sequence, self.health, None, msg.time_usec * 1e-6, arrival_s)
+        result = _accept(self.sample, self.sequence, self.health, None, time_usec * 1e-6, arrival_s)
         if result is not None:
             if np.max(np.abs(v[:3])) >= self._gyro_range or np.max(np.abs(v[3:])) >= self._accel_range:
                 self.health.fault("saturated")  # beyond the configured range: the last sample is held instead
                 return result
             self.sample.gyr_rad_s[:] = frd_to_flu(v[:3])
             self.sample.acc_m_s2[:] = frd_to_flu(v[3:])
-            if msg.fields_updated & HIGHRES_IMU_MAG_FIELDS == HIGHRES_IMU_MAG_FIELDS:
-                self._take_mag(msg)
+            if fields_updated & HIGHRES_IMU_MAG_FIELDS == HIGHRES_IMU_MAG_FIELDS:
+                self._take_mag(time_usec)
         return result
 
-    def _take_mag(self, msg) -> None:
+    def _take_mag(self, time_usec: int) -> None:
         """HIGHRES_IMU's magnetometer (gauss, FRD) where fields_updated marks all three axes new."""
         m = self._mag
-        m[:] = (msg.xmag, msg.ymag, msg.zmag)
         if not np.all(np.isfinite(m)):
-            self.health.fault("non_finite", detail=f"HIGHRES_IMU magnetometer at {msg.time_usec} us")
+            self.health.fault("non_finite", detail=f"HIGHRES_IMU magnetometer at {time_usec} us")
             return
         self.health.event("mag_frames")
         self.sample.mag_uT[:] = frd_to_flu(m) * UT_PER_GAUSS

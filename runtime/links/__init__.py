@@ -9,8 +9,8 @@ from imuedge.runtime.links.base import Link
 
 
 def open_link(cfg, health, period_s: float, sample_path: tuple | None = None) -> Link:
-    """The link ``cfg.source.transport`` names (the config loader has checked the name); over slcan with the
-    compiled per-sample path where ``sample_path`` and the library allow (``link.sample_path`` says which ran).
+    """The link ``cfg.source.transport`` names (the config loader has checked the name); over slcan and MAVLink with
+    the compiled per-sample path where ``sample_path`` and the library allow (``link.sample_path`` says which ran).
     ``sample_path``: ``choose_sample_path(cfg)`` made already (the loop's estimator takes the same)."""
     from imuedge.runtime.native.selection import choose_sample_path
 
@@ -24,6 +24,10 @@ def open_link(cfg, health, period_s: float, sample_path: tuple | None = None) ->
             from imuedge.runtime.links.can_link import CanLink
 
             link = CanLink(cfg.source.can, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s, cfg.log.can_log)
+    elif library is not None:
+        from imuedge.runtime.links.native_mavlink_link import NativeMavlinkLink
+
+        link = NativeMavlinkLink(cfg.source.mavlink, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s, library)
     else:
         from imuedge.runtime.links.mavlink_link import MavlinkLink
 

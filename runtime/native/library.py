@@ -1,4 +1,4 @@
-"""The compiled per-sample path (``sample_path.c``) and VQF's C++ (``vqf/``, behind ``vqf_bridge.cpp``): where
+"""The compiled per-sample paths (``sample_path.c`` for slcan, ``mavlink_path.c`` for MAVLink 2) and VQF's C++ (``vqf/``, behind ``vqf_bridge.cpp``): where
 their shared library is, how it is built, and loading it.
 
 A plain C-ABI library loaded with ctypes, not a CPython extension: it has no Python headers to match, so one
@@ -23,9 +23,9 @@ from pathlib import Path
 
 from imuedge.core.errors import ImuedgeError
 
-SOURCE = Path(__file__).with_name("sample_path.c")
+C_SOURCES = (Path(__file__).with_name("sample_path.c"), Path(__file__).with_name("mavlink_path.c"))
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
-ABI_VERSION = 4  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+ABI_VERSION = 5  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")
@@ -85,7 +85,7 @@ def build_library(out: Path | None = None, machine: str | None = None) -> Path:
     partial = out.with_name(out.name + ".partial")
     with tempfile.TemporaryDirectory(prefix="imuedge-native-") as scratch:
         objects = []
-        for source in (SOURCE, *CXX_SOURCES):
+        for source in (*C_SOURCES, *CXX_SOURCES):
             obj = str(Path(scratch) / (source.stem + ".o"))
             flags = CFLAGS if source.suffix == ".c" else CXXFLAGS
             _compile([c if source.suffix == ".c" else cxx, *flags, "-c", "-o", obj, str(source)], source.name)
@@ -134,6 +134,11 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_vqf_new": ([c_double, c_double, c_int, c_int], c_void_p), "ie_vqf_free": ([c_void_p], None),
         "ie_vqf_reset": ([c_void_p, double_p], None), "ie_vqf_set_mag_ref": ([c_void_p, c_double, c_double], None),
         "ie_vqf_update": ([c_void_p, double_p, double_p, double_p, c_int, double_p], c_int),
+        "ie_mav_size": ([], c_size_t), "ie_mav_event_offset": ([], c_size_t), "ie_mav_unit_offset": ([], c_size_t),
+        "ie_mav_out_offset": ([], c_size_t), "ie_mav_init": ([c_void_p, c_int, c_int], None),
+        "ie_mav_rx_push": ([c_void_p, ctypes.c_char_p, c_size_t], c_int), "ie_mav_rx_read_fd": ([c_void_p, c_int], c_int),
+        "ie_mav_rx_clear": ([c_void_p], None), "ie_mav_rx_has_unit": ([c_void_p], c_int), "ie_mav_next": ([c_void_p], c_int),
+        "ie_mav_encode_outputs": ([c_void_p, c_int, ctypes.c_int64, c_void_p, c_void_p, c_void_p, c_int, c_void_p], c_int),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)

@@ -18,7 +18,7 @@
 #include <unistd.h>
 
 #define IE_API __attribute__((visibility("default")))
-#define IE_ABI_VERSION 4
+#define IE_ABI_VERSION 5
 
 #define RX_BYTES 8192
 #define READ_BYTES 4096     /* one read takes all a 500-Hz loop finds waiting (fast_slcan.READ_BYTES) */

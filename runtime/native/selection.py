@@ -1,7 +1,8 @@
 """Which per-sample path a run takes: ``sample_path: auto | native | python`` in the runtime config.
 
 ``auto`` takes the compiled path where it covers the source (CAN over slcan with the fast host class, the project's
-frames, no CAN log: python-can's log writer wants a message object per frame) and the library loads; anything
+frames, no CAN log: python-can's log writer wants a message object per frame; MAVLink on a serial device, not a
+URL port) and the library loads; anything
 else runs the pure-Python path, and the run's summary says why. ``native`` where it cannot run is a config error
 at start, naming the reason; ``python`` is the reference path.
 """
@@ -18,8 +19,9 @@ log = logging.getLogger("imuedge.runtime")
 
 def native_not_covering(cfg) -> str | None:
     """Why the compiled path does not cover this config's source, or None where it does."""
-    if cfg.source.transport != "can":
-        return f"transport {cfg.source.transport}: the compiled path reads CAN over slcan"
+    if cfg.source.transport == "mavlink":
+        device = cfg.source.mavlink.device
+        return f"source.mavlink.device {device}: a URL port has no descriptor for the compiled path" if "://" in device else None
     can = cfg.source.can
     if can.interface != "slcan" or not can.options.get("fast", True):
         return f"interface {can.interface}{' with fast: false' if can.interface == 'slcan' else ''}: the compiled path reads slcan"
