@@ -24,11 +24,12 @@ REALTIME_ON = {"cpu": STEP_CORE, "fifo_priority": 50, "busy_poll_us": 150.0}  # 
 
 
 def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, realtime: dict | None = None,
-                  log: dict | None = None, sample_path: str | None = None) -> dict[str, Any]:
-    """Node → slcan pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime process.
-    ``log``: the runtime's ``log:`` section (default none: the figures come from its summary)."""
+                  log: dict | None = None, sample_path: str | None = None, transport: str = "can") -> dict[str, Any]:
+    """Node → slcan (or MAVLink) pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime
+    process. ``log``: the runtime's ``log:`` section (default none: the figures come from its summary)."""
     run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, preset, log=log,
-                              node_core=NODE_CORE, runtime_core=STEP_CORE, realtime=realtime, sample_path=sample_path)
+                              node_core=NODE_CORE, runtime_core=STEP_CORE, realtime=realtime, sample_path=sample_path,
+                              transport=transport)
     summary = run["runtime"]
     health = summary["health"]
     if "latency_us" not in summary:
@@ -37,8 +38,9 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
 
         raise DataError(f"bench runtime {preset}: the runtime sent no output to time ({health['samples_ok']} samples "
                         f"in, mode {health['mode']}{'; ' + '; '.join(run_failures(summary)) if run_failures(summary) else ''})")
-    return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": health["samples_ok"],
-            "log": sorted(log or {}), "sample_path": summary.get("sample_path", {}).get("used"),
+    return {"preset": preset, "transport": "slcan" if transport == "can" else transport, "model": str(model_dir),
+            "minutes_of_frames": minutes, "samples": health["samples_ok"], "log": sorted(log or {}),
+            "sample_path": summary.get("sample_path", {}).get("used"),
             "realtime": summary.get("realtime", {}), "cpu_us_per_sample": summary.get("cpu_us_per_sample"),
             "latency_us": summary["latency_us"],
             "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
@@ -54,14 +56,16 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
 NAIVE_LOOP = Path(__file__).resolve().parents[1] / "scripts" / "naive_loop.py"
 
 
-def bench_naive_loop(model_dir: Path, preset: str, minutes: float, work: Path) -> dict[str, Any]:
-    """The same node read by ``scripts/naive_loop.py`` (stock python-can slcan, cantools, ``session.run``, one output
-    frame) on the runtime's core: the CPU a first hand-written loop costs, for the ratio beside ``imuedge run``."""
-    run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, f"{preset}_naive",
-                              node_core=NODE_CORE, runtime_core=STEP_CORE,
-                              loop_argv=[str(NAIVE_LOOP), "--channel", "{link}", "--model", str(model_dir)])
+def bench_naive_loop(model_dir: Path, preset: str, minutes: float, work: Path, transport: str = "can") -> dict[str, Any]:
+    """The same node read by ``scripts/naive_loop.py`` (stock python-can slcan and cantools, or pymavlink's mavutil;
+    ``session.run``, one output message) on the runtime's core: the CPU a first hand-written loop costs, for the
+    ratio beside ``imuedge run``."""
+    run = stream_into_runtime(model_dir, ["--preset", preset, "--minutes", str(minutes)], work, f"{preset}_{transport}_naive",
+                              node_core=NODE_CORE, runtime_core=STEP_CORE, transport=transport,
+                              loop_argv=[str(NAIVE_LOOP), "--transport", transport, "--channel", "{link}", "--model", str(model_dir)])
     summary = run["runtime"]
-    return {"preset": preset, "model": str(model_dir), "minutes_of_frames": minutes, "samples": summary["samples"],
+    return {"preset": preset, "transport": "slcan" if transport == "can" else transport, "model": str(model_dir),
+            "minutes_of_frames": minutes, "samples": summary["samples"],
             "loop": "scripts/naive_loop.py", "cpu_percent_of_one_core": summary["loop_cpu_percent_of_one_core"],
             "cpu_percent_including_startup": run["cpu_percent_including_startup"]}
 
@@ -79,15 +83,25 @@ def cpu_hog(core: int):
         hog.wait()
 
 
-VARIANTS = ("plain", "realtime", "recording", "recording_mcap", "cpu_hog", "cpu_hog_realtime", "python_path",
-            "recording_mcap_python_path", "naive_loop")
+BASE_VARIANTS = ("plain", "realtime", "recording", "recording_mcap", "cpu_hog", "cpu_hog_realtime", "python_path",
+                 "recording_mcap_python_path", "naive_loop")
+MAVLINK_PREFIX = "mavlink_"  # a variant over MAVLink 2 (HIGHRES_IMU in) instead of slcan: mavlink_plain, mavlink_naive_loop …
+VARIANTS = (*BASE_VARIANTS, *(MAVLINK_PREFIX + v for v in BASE_VARIANTS))
 
 
-def _variants(tmp: Path, preset: str, names: tuple[str, ...]):
+def variant_transport(name: str) -> tuple[str, str]:
+    """(the base variant, the transport) a variant name says."""
+    return (name[len(MAVLINK_PREFIX):], "mavlink") if name.startswith(MAVLINK_PREFIX) else (name, "can")
+
+
+def _variants(tmp: Path, preset: str, names: tuple[str, ...], transport: str = "can"):
     """(row label, real-time options, log section, CPU hog on the loop's core, sample path) of each named variant: the
     loop plain, with the real-time options, with the recording alone and with its MCAP (options off: what MCAP costs
     is the difference of two rows), with a CPU hog on the loop's core (options off and on), and on the pure-Python
-    per-sample path (plain and with recording + MCAP) beside the compiled one the others take where it is built."""
+    per-sample path (plain and with recording + MCAP) beside the compiled one the others take where it is built.
+    Over MAVLink (``transport``) the labels say so: ``uav_mavlink``, ``uav_mavlink_recording_mcap`` …"""
+    if transport == "mavlink":
+        preset = f"{preset}_mavlink"
     recording = str(tmp / f"{preset}.imurec.npz")
     logs = {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}
     table = {"plain": (preset, None, None, False, None), "realtime": (f"{preset}_realtime", REALTIME_ON, None, False, None),
@@ -146,20 +160,27 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
                 names = (variants or {}).get(preset, ("plain", "realtime"))
                 minutes = auv_runtime_minutes if preset == "auv" and auv_runtime_minutes else runtime_minutes
                 model_dir = models_dir / model / "onnx"
-                for label, realtime, log, hog, sample_path in _variants(Path(tmp), preset, names):
-                    progress(f"bench runtime: {label} ({minutes:g} min of frames in real time)")
-                    with cpu_hog(STEP_CORE) if hog else contextlib.nullcontext():
-                        result["runtime"][label] = bench_runtime(model_dir, preset, minutes, Path(tmp), realtime, log,
-                                                                 sample_path)
-                    result["runtime"][label]["cpu_hog_on_loop_core"] = hog
-                if "naive_loop" in names:
-                    progress(f"bench runtime: {preset}_naive_loop ({minutes:g} min of frames in real time)")
-                    naive = bench_naive_loop(model_dir, preset, minutes, Path(tmp))
-                    plain = result["runtime"].get(preset)
-                    naive["imuedge_over_naive_cpu"] = (plain["cpu_percent_of_one_core"] / naive["cpu_percent_of_one_core"]
-                                                       if plain else None)
-                    result["runtime"][f"{preset}_naive_loop"] = naive
+                for transport in ("can", "mavlink"):
+                    chosen = tuple(base for base, t in map(variant_transport, names) if t == transport)
+                    _bench_transport(result["runtime"], model_dir, preset, chosen, transport, minutes, Path(tmp), progress)
     return result
+
+
+def _bench_transport(rows: dict, model_dir: Path, preset: str, names: tuple[str, ...], transport: str, minutes: float,
+                     tmp: Path, progress) -> None:
+    """The runs of one transport's variants into ``rows`` (the naive loop last, with its ratio to the plain run)."""
+    for label, realtime, log, hog, sample_path in _variants(tmp, preset, names, transport):
+        progress(f"bench runtime: {label} ({minutes:g} min of frames in real time)")
+        with cpu_hog(STEP_CORE) if hog else contextlib.nullcontext():
+            rows[label] = bench_runtime(model_dir, preset, minutes, tmp, realtime, log, sample_path, transport)
+        rows[label]["cpu_hog_on_loop_core"] = hog
+    if "naive_loop" in names:
+        plain_label = preset if transport == "can" else f"{preset}_mavlink"
+        progress(f"bench runtime: {plain_label}_naive_loop ({minutes:g} min of frames in real time)")
+        naive = bench_naive_loop(model_dir, preset, minutes, tmp, transport)
+        plain = rows.get(plain_label)
+        naive["imuedge_over_naive_cpu"] = plain["cpu_percent_of_one_core"] / naive["cpu_percent_of_one_core"] if plain else None
+        rows[f"{plain_label}_naive_loop"] = naive
 
 
 def format_bench(result: dict[str, Any]) -> str:

@@ -1,6 +1,6 @@
 """A live session as on the vehicle, on one machine: the firmware node in its own process plays the USB-CAN
-adapter on a pseudo-terminal (slcan), ``imuedge run`` in another process reads it in real time. Shared by
-``imuedge demo`` and ``imuedge bench``."""
+adapter (slcan) or the flight controller (MAVLink 2) on a pseudo-terminal, ``imuedge run`` in another process reads
+it in real time. Shared by ``imuedge demo`` and ``imuedge bench``."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from imuedge.core.progress import Progress
 from imuedge.core.python_command import python_module
 
 SLCAN_OPTIONS = {"sleep_after_open": 0, "tty_baudrate": 3000000}
+MAVLINK_BAUD = 921600  # a flight controller's companion port at 500 Hz HIGHRES_IMU (a pty passes bytes at any rate)
 
 
 def _pinned(core: int | None):
@@ -48,7 +49,8 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
                         node_core: int | None = None, runtime_core: int | None = None, node_faults: str | None = None,
                         rss_every_s: float | None = None, sigkill_after_node: bool = False,
                         realtime: dict | None = None, loop_argv: list[str] | None = None,
-                        sample_path: str | None = None, expected_s: float | None = None) -> dict[str, Any]:
+                        sample_path: str | None = None, expected_s: float | None = None,
+                        transport: str = "can") -> dict[str, Any]:
     """``node_source``: ``["--replay", FILE]`` or ``["--preset", "auv", "--minutes", "10"]``. Returns the runtime's
     summary, the node's stats, the runtime's log lines and its CPU from start-up on; with ``rss_every_s`` also
     the runtime's resident set sampled that often (``rss_mb``: [(s, MB)]). ``sigkill_after_node``: once the node
@@ -56,16 +58,19 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     ``runtime`` is None; what it left on disk is the test). ``loop_argv``: another loop than ``imuedge run`` reads
     the node (its arguments after the interpreter, ``{link}`` replaced by the pty's path; it prints a JSON summary).
     ``sample_path``: the runtime config's (default its own, auto). ``expected_s``: how long the stream should take,
-    for a progress line on stderr every few seconds."""
-    link = work / f"slcan_{name}"
+    for a progress line on stderr every few seconds. ``transport``: ``can`` (slcan) or ``mavlink``."""
+    link = work / f"{'slcan' if transport == 'can' else 'mavlink'}_{name}"
     config = work / f"runtime_{name}.yaml"
+    source = ({"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS}}
+              if transport == "can" else {"transport": "mavlink", "mavlink": {"device": str(link), "baud": MAVLINK_BAUD}})
+    node_port = (["--interface", "slcan-pty"] if transport == "can"
+                 else ["--transport", "serial", "--baud", str(MAVLINK_BAUD)])
     config.write_text(json.dumps({
-        "model": str(model_dir),
-        "source": {"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS}},
+        "model": str(model_dir), "source": source,
         "log": log or {}, "stop": {"idle_exit_s": 3.0}, **({"realtime": realtime} if realtime else {}),
         **({"sample_path": sample_path} if sample_path else {})}, indent=1))
-    node = subprocess.Popen([*python_module("imuedge.cli"), "sim", "stream", *node_source, "--interface", "slcan-pty",
-                             "--link", str(link), "--speed", "1", "--linger-s", "1",
+    node = subprocess.Popen([*python_module("imuedge.cli"), "sim", "stream", *node_source, *node_port, "--link", str(link),
+                             "--speed", "1", "--linger-s", "1",
                              *(["--faults", node_faults] if node_faults else [])],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_pinned(node_core))
     deadline = time.monotonic() + 120

@@ -7,6 +7,8 @@ rejected frames never reach the model.
 
 from __future__ import annotations
 
+from math import isfinite
+
 import numpy as np
 
 from imuedge.core.errors import ProtocolError
@@ -231,17 +233,18 @@ class MavlinkImuDecoder:
             self.health.fault("not_updated", detail=lambda: f"HIGHRES_IMU at {time_usec} us: fields_updated "
                               f"0x{fields_updated:X} does not mark every gyro and accel axis")
             return NOTHING
-        v = self._gyro_acc
-        if not np.all(np.isfinite(v)):
+        # plain floats: six numbers checked and flipped cost less as Python floats than as numpy calls
+        g0, g1, g2, a0, a1, a2 = self._gyro_acc.tolist()
+        if not (isfinite(g0) and isfinite(g1) and isfinite(g2) and isfinite(a0) and isfinite(a1) and isfinite(a2)):
             self.health.fault("non_finite", detail=f"HIGHRES_IMU at {time_usec} us")
             return NOTHING
         result = _accept(self.sample, self.sequence, self.health, None, time_usec * 1e-6, arrival_s)
         if result is not None:
-            if np.max(np.abs(v[:3])) >= self._gyro_range or np.max(np.abs(v[3:])) >= self._accel_range:
+            if max(abs(g0), abs(g1), abs(g2)) >= self._gyro_range or max(abs(a0), abs(a1), abs(a2)) >= self._accel_range:
                 self.health.fault("saturated")  # beyond the configured range: the last sample is held instead
                 return result
-            self.sample.gyr_rad_s[:] = frd_to_flu(v[:3])
-            self.sample.acc_m_s2[:] = frd_to_flu(v[3:])
+            self.sample.gyr_rad_s[:] = (g0, -g1, -g2)  # FRD → FLU (frd_to_flu; the values are finite here)
+            self.sample.acc_m_s2[:] = (a0, -a1, -a2)
             if fields_updated & HIGHRES_IMU_MAG_FIELDS == HIGHRES_IMU_MAG_FIELDS:
                 self._take_mag(time_usec)
         return result

@@ -69,3 +69,22 @@ def miscalibrated_gyro_dir(tmp_path_factory) -> Path:
         names.append(r.name)
     (out / "split.json").write_text(json.dumps({"train": names[:2], "test": names[2:]}))
     return out
+
+
+@pytest.fixture(scope="session")
+def native_library(tmp_path_factory, request):
+    """The compiled sample paths as ``imuedge build-native`` builds them, in a folder of the test session's (found
+    through the variable a user can set too)."""
+    from imuedge.runtime.native.library import NativeBuildError, build_library, load_library
+
+    out = tmp_path_factory.mktemp("native") / "libimuedge_sample_path.so"
+    try:
+        build_library(out)
+    except NativeBuildError as exc:
+        pytest.skip(f"no C compiler to build the compiled path: {exc}")
+    patch = pytest.MonkeyPatch()
+    patch.setenv("IMUEDGE_SAMPLE_PATH_LIB", str(out))
+    request.addfinalizer(patch.undo)
+    library, where = load_library()
+    assert library is not None and where == str(out), where
+    return out

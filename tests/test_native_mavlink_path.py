@@ -15,7 +15,7 @@ pytest.importorskip("onnxruntime")
 pytest.importorskip("pymavlink")
 
 from runtime_harness import SHIPPED_AUV_MODEL  # noqa: E402
-from test_native_sample_path import TIMING_COUNTS, native_library  # noqa: E402, F401 — the fixture, shared
+from test_native_sample_path import TIMING_COUNTS  # noqa: E402
 
 from imuedge.core.recording_file import read_recording  # noqa: E402
 

@@ -15,27 +15,9 @@ pytest.importorskip("onnxruntime")
 from runtime_harness import SHIPPED_AUV_MODEL, auv_recording  # noqa: E402
 
 from imuedge.core.recording_file import read_recording  # noqa: E402
-from imuedge.runtime.native.library import NativeBuildError, build_library, load_library  # noqa: E402
 
 DPI_MODEL = SHIPPED_AUV_MODEL.parents[1] / "dpi_lstm_stateful_sim_uav" / "onnx"
 TIMING_COUNTS = ("deadline_miss", "fallback_steps", "stale")  # depend on the machine, not on the bytes
-
-
-@pytest.fixture(scope="module")
-def native_library(tmp_path_factory, request):
-    """The library as ``imuedge build-native`` builds it, in a folder of this test's (found through the variable
-    a user can set too)."""
-    out = tmp_path_factory.mktemp("native") / "libimuedge_sample_path.so"
-    try:
-        build_library(out)
-    except NativeBuildError as exc:
-        pytest.skip(f"no C compiler to build the compiled path: {exc}")
-    patch = pytest.MonkeyPatch()
-    patch.setenv("IMUEDGE_SAMPLE_PATH_LIB", str(out))
-    request.addfinalizer(patch.undo)
-    library, where = load_library()
-    assert library is not None and where == str(out), where
-    return out
 
 
 def _recording(model, seconds: float, seed: int):

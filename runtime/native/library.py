@@ -1,5 +1,5 @@
-"""The compiled per-sample paths (``sample_path.c`` for slcan, ``mavlink_path.c`` for MAVLink 2) and VQF's C++ (``vqf/``, behind ``vqf_bridge.cpp``): where
-their shared library is, how it is built, and loading it.
+"""The compiled per-sample paths (``sample_path.c`` for slcan, ``mavlink_path.c`` for MAVLink 2) and VQF's C++
+(``vqf/``, behind ``vqf_bridge.cpp``): where their shared library is, how it is built, and loading it.
 
 A plain C-ABI library loaded with ctypes, not a CPython extension: it has no Python headers to match, so one
 compiler pair for the vehicle (``aarch64-linux-gnu-gcc``/``-g++`` on a workstation, ``cc``/``c++`` on the vehicle
