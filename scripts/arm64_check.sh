@@ -157,5 +157,26 @@ print(f"arm64 MCAP: {counts}, rows left out {run['mcap_dropped_rows']}, "
 assert counts.get("/imuedge/sample", 0) + run["mcap_dropped_rows"] == run["samples_recorded"] > 0, counts
 assert run["health"]["log_error"] == 0, run["health"]
 EOF
+# --- the same recording over MAVLink 2 on a pty: the compiled MAVLink path in the arm64 root ---------------------
+step "imuedge run in the arm64 root over MAVLink 2 (HIGHRES_IMU on a pty, the compiled sample path, at 0.5x real time)"
+in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-mav &&
+  (/opt/imuedge/venv/bin/imuedge sim stream --replay /work/replay/auv_000.imurec.npz --transport serial \
+     --link /tmp/imuedge-mav --speed 0.5 --linger-s 2 > /work/node_mav.json 2>/work/node_mav.log &) &&
+  for i in $(seq 200); do [ -e /tmp/imuedge-mav ] && break; sleep 0.1; done &&
+  /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set source.transport=mavlink \
+     --set source.mavlink.device=/tmp/imuedge-mav --set stop.idle_exit_s=3 --set sample_path=native \
+     --set log.can_log=null --set log.recording=/work/run_mav.imurec.npz --set log.mcap=null \
+     --json > /work/run_mav.json 2>/work/run_mav.log' \
+  || { tail -20 "$ROOT/work/run_mav.log" >&2; fail "imuedge run over MAVLink failed in the arm64 root"; }
+cp "$ROOT/work/run_mav.json" "$OUT/run_mavlink.aarch64.json"
+"$PYTHON" - "$OUT/run_mavlink.aarch64.json" <<'EOF' || fail "the arm64 MAVLink run lost samples, or did not take the compiled path"
+import json, sys
+s = json.load(open(sys.argv[1]))
+h = s["health"]
+print(f"arm64 MAVLink run: {h['samples_ok']} samples, lost {h['lost_samples']}, outputs sent {h['outputs_sent']}, "
+      f"bad frames {h['bad_dlc']}, per-sample path {s['sample_path']['used']} ({s['sample_path']['why']})")
+assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] > 0 and h["bad_dlc"] == 0, h
+assert s["sample_path"]["used"] == "native", s["sample_path"]
+EOF
 step "done in $(( $(date +%s) - started )) s"
 echo "{\"seconds\": $(( $(date +%s) - started )), \"root_python\": \"$ROOT_PY\"}" > "$OUT/stage.json"
