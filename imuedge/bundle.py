@@ -3,9 +3,9 @@
 Inside ``imuedge-bundle/``: ``wheels/`` (this project's wheel, built from the checkout, and the wheels of the vehicle
 install — the plain dependencies of pyproject.toml, no torch — for the target platform and Python, fetched by
 ``pip download --platform … --only-binary=:all:``), ``model/`` (the model directory, verified before it is packed),
-``native/`` (the compiled per-sample path, ``runtime/native/sample_path.c`` built for the target CPU by its cross
-compiler; without one the bundle says so and the vehicle runs the pure-Python path), ``runtime.yaml`` (the given
-config, checked, with ``model: model``), ``imuedge.service`` (a systemd unit for
+``native/`` (the compiled per-sample paths, ``runtime/native/sample_path.c`` and ``mavlink_path.c`` with VQF, built
+for the target CPU by its cross compiler; without one the bundle says so and the vehicle runs the pure-Python path),
+``runtime.yaml`` (the given config, checked, with ``model: model``), ``imuedge.service`` (a systemd unit for
 ``imuedge run``: restart on failure, after the CAN interface or serial device of the config is up), ``install.sh``
 (venv + ``pip install --no-index``, copies, ``imuedge verify``, the unit where systemd and root are there) and
 ``bundle.json`` (what is inside, with sha256).
