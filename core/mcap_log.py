@@ -24,8 +24,9 @@ Channels (only those the source has are written):
 sample_index, sent, fallback, filled_or_catch_up, latency_ms.
 
 Written in chunks of ``chunk_size`` bytes (zstd): memory stays one chunk and a small index per chunk, whatever
-the length of the run. One message per runtime sample, not one per quantity: mcap's Python writer costs ≈ 15 µs a
-message here (the JSON text 2.5 µs), and four messages a sample cost the 500 Hz loop 9 points of a core.
+the length of the run. One message per runtime sample, not one per quantity, and the messages of a batch go into
+the chunk at once (``core/mcap_batch.py``, the same bytes as mcap's ``add_message``): its writer costs ≈ 13 µs a
+message one at a time, the batch ≈ 1 µs besides the JSON text's 2.5.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+from imuedge.core.mcap_batch import BatchWriter
 
 _STAMP = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
 _XYZ = {"type": "object", "properties": {a: {"type": "number"} for a in "xyz"}}
@@ -88,6 +91,7 @@ class McapLog:
         self._finished = False
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="imuedge")
+        self._batch = BatchWriter(self._writer)  # a batch of messages at once: the same bytes as add_message's
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self.messages = 0
@@ -104,11 +108,13 @@ class McapLog:
         return self._channels[topic]
 
     def _write(self, topic: str, stamps_ns: np.ndarray, rows) -> None:
-        """One message per row: ``rows`` yields the format's values after the stamp."""
-        channel, fmt, add = self._channel(topic), _FORMATS.get(topic, _FORMATS["/imuedge/pose"]), self._writer.add_message
-        for stamp, values in zip(stamps_ns.tolist(), rows):
-            add(channel, stamp, (fmt % (stamp // 1_000_000_000, stamp % 1_000_000_000, *values)).encode(), stamp)
-        self.messages += len(stamps_ns)
+        """One message per row: ``rows`` yields the format's values after the stamp (written as one batch)."""
+        channel, fmt = self._channel(topic), _FORMATS.get(topic, _FORMATS["/imuedge/pose"])
+        stamps = np.asarray(stamps_ns, np.int64).tolist()
+        bodies = [(fmt % (stamp // 1_000_000_000, stamp % 1_000_000_000, *values)).encode()
+                  for stamp, values in zip(stamps, rows)]
+        self._batch.add_messages(channel, stamps, bodies)
+        self.messages += len(stamps)
 
     def imu(self, stamps_ns, gyr_rad_s, acc_m_s2) -> None:
         self._write("/imu", stamps_ns, np.hstack([gyr_rad_s, acc_m_s2]).tolist())

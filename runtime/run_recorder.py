@@ -59,7 +59,9 @@ ROW_WIDTH = _start
 assert list(_FIELDS)[1:6] == ["gyr_in_rad_s", "acc_in_m_s2", "rate_out_rad_s", "quat_out", "position_out_m"]
 assert list(SAMPLE_VALUES.values()) == [_FIELDS[k] for k in list(_FIELDS)[1:6]]
 _VALUES = slice(_COLUMN["gyr_in_rad_s"].start, _COLUMN["position_out_m"].stop)
-_FLAGS = [_COLUMN[k].start for k in ("sample_index", "latency_s", "sent", "filled_or_catch_up", "fallback")]
+_SAMPLE_INDEX, _LATENCY, _SENT, _CATCH_UP, _FALLBACK = (_COLUMN[k].start for k in ("sample_index", "latency_s", "sent",
+                                                                                     "filled_or_catch_up", "fallback"))
+_POSITION = _COLUMN["position_out_m"]
 _MAG = _COLUMN["mag_in_uT"]
 CHUNK_BUFFERS = 4  # one being filled, the rest queued for (or being written by) the writer thread
 # when the disk falls behind by every buffer (an fsync stalled), more are allocated up to this many — about a
@@ -108,9 +110,13 @@ class RunRecorder:
         row = self._buffers[self._current][self._row]
         row[_VALUES] = output.values  # inputs, rate, attitude and position in one copy (SampleOutput's layout)
         if not output.position_known:
-            row[_COLUMN["position_out_m"]] = np.nan
-        row[_FLAGS] = (output.sample_index, np.nan if latency_s is None else latency_s, latency_s is not None,
-                       output.catching_up, output.fallback)
+            row[_POSITION] = np.nan
+        # scalars one by one: cheaper than one fancy-indexed assignment of a tuple
+        row[_SAMPLE_INDEX] = output.sample_index
+        row[_LATENCY] = np.nan if latency_s is None else latency_s
+        row[_SENT] = latency_s is not None
+        row[_CATCH_UP] = output.catching_up
+        row[_FALLBACK] = output.fallback
         row[_MAG] = output.mag_in_uT
         self._row += 1
         self.n += 1
