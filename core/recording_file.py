@@ -11,8 +11,9 @@ from __future__ import annotations
 import json
 import zipfile
 import zlib
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -89,11 +90,11 @@ def _write_file(path: Path, header: dict[str, Any], arrays) -> Path:
 
 def write_recording_arrays(path: str | Path, name: str, source: str, rate_hz: float, meta: dict,
                            arrays: list[tuple[str, tuple[int, ...], str, str, Any]], world_frame: str = "ENU") -> Path:
-    """A recording written one array at a time — (name, shape, unit, description, a function that makes it), the
-    standard fields by name, extras with their ``extra__`` name — each made just before it is written and dropped
-    after, so memory is one array, not the recording: how a long run's journal becomes its file. The caller
-    guarantees what ``Recording.validate`` would check (the runtime's journal reader does); the bytes are those
-    ``write_recording`` writes for the same arrays."""
+    """A recording written one array at a time — (name, shape, unit, description, a function that makes it or its
+    ``ArrayBlocks``), the standard fields by name, extras with their ``extra__`` name — each made just before it is
+    written and dropped after, so memory is one array (or one block), not the recording: how a long run's journal
+    becomes its file. The caller guarantees what ``Recording.validate`` would check (the runtime's journal reader
+    does); the bytes are those ``write_recording`` writes for the same arrays."""
     path = Path(path)
     if not path.name.endswith(SUFFIX):
         path = path.with_name(path.name + SUFFIX)
@@ -103,9 +104,17 @@ def write_recording_arrays(path: str | Path, name: str, source: str, rate_hz: fl
                        ((key, make) for key, _, _, _, make in arrays))
 
 
+class ArrayBlocks(NamedTuple):
+    """An array written block by block (rows in order), never whole in memory: what a long run's column becomes."""
+
+    dtype: np.dtype
+    shape: tuple[int, ...]
+    blocks: Iterable[np.ndarray]
+
+
 def _write_npz_deterministic(file, arrays) -> None:
     """Like ``np.savez_compressed`` but with fixed zip timestamps, so equal data gives equal bytes. ``arrays``:
-    (name, array or a function that makes it) pairs, written in that order."""
+    (name, array, ``ArrayBlocks`` or a function that makes either) pairs, written in that order."""
     with zipfile.ZipFile(file, "w", compression=zipfile.ZIP_DEFLATED) as archive:
         for name, value in arrays:
             if callable(value):
@@ -113,7 +122,26 @@ def _write_npz_deterministic(file, arrays) -> None:
             info = zipfile.ZipInfo(name + ".npy", date_time=_FIXED_ZIP_TIME)
             info.compress_type = zipfile.ZIP_DEFLATED
             with archive.open(info, "w", force_zip64=True) as fh:
-                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+                if isinstance(value, ArrayBlocks):
+                    _write_blocks(fh, value)
+                else:
+                    np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+
+
+def _write_blocks(fh, value: ArrayBlocks) -> None:
+    """The bytes ``np.lib.format.write_array`` writes for the whole array (a version 1.0 header, then the data in C
+    order), from its blocks; DataError where the blocks do not add up to the shape."""
+    np.lib.format.write_array_header_1_0(fh, {"descr": np.lib.format.dtype_to_descr(np.dtype(value.dtype)),
+                                              "fortran_order": False, "shape": tuple(value.shape)})
+    rows = 0
+    for block in value.blocks:
+        block = np.ascontiguousarray(block, dtype=value.dtype)
+        if block.shape[1:] != tuple(value.shape[1:]):
+            raise DataError(f"a block of shape {block.shape} in an array of shape {value.shape}")
+        fh.write(block.tobytes())
+        rows += len(block)
+    if rows != value.shape[0]:
+        raise DataError(f"blocks of {rows} rows for an array of {value.shape[0]}")
 
 
 def read_header(path: str | Path) -> dict[str, Any]:

@@ -28,8 +28,9 @@ import numpy as np
 
 from imuedge.core.errors import ConfigError, DataError
 from imuedge.core.recording import FIELD_UNITS, SENSOR_LIMITS, Recording
-from imuedge.core.recording_file import write_recording_arrays
+from imuedge.core.recording_file import ArrayBlocks, write_recording_arrays
 from imuedge.core.recording_journal import (
+    ROW_DTYPE,
     JournalChunks,
     JournalReadout,
     chunk_bytes,
@@ -273,19 +274,25 @@ def write_recording_from_journal(journal_path: str | Path, out_path: str | Path,
     n = int(keep.sum())
 
     def column(name: str, transform=None):
-        def make() -> np.ndarray:
-            values = chunks.column(name)
-            values = values if keep.all() else values[keep]
-            return transform(values) if transform else values
+        """The column as blocks: a journal region at a time, its kept rows, transformed."""
+        width = _FIELDS[name]
+
+        def blocks():
+            for row, rows in chunks.each_region():
+                values = chunks.columns_of(rows, name)
+                values = values[keep[row:row + len(rows)]]
+                yield transform(values) if transform else values
+
+        def make() -> ArrayBlocks:
+            empty = np.empty((0,) if width == 1 else (0, width), ROW_DTYPE)
+            dtype = (transform(empty) if transform else empty).dtype
+            return ArrayBlocks(dtype, (n,) if width == 1 else (n, width), blocks())
         return make
 
-    mag = None
-    if "mag_in_uT" in chunks.header["columns"]:
-        mag = _magnetometer_or_none(column("mag_in_uT")())
     standard = [("t_s", (n,), column("sample_index", lambda v: v * period_s)),
                 ("gyr_rad_s", (n, 3), column("gyr_in_rad_s")), ("acc_m_s2", (n, 3), column("acc_in_m_s2"))]
-    if mag is not None:
-        standard.append(("mag_uT", (n, 3), lambda: mag))
+    if "mag_in_uT" in chunks.header["columns"] and _any_magnetometer_reading(chunks, keep):
+        standard.append(("mag_uT", (n, 3), column("mag_in_uT")))
     standard += [("ref_valid", (n,), lambda: np.zeros(n, bool)), ("eval_mask", (n,), lambda: np.zeros(n, bool))]
     arrays = [(key, shape, *FIELD_UNITS[key], make) for key, shape, make in standard]
     extras = [k for k in chunks.header["columns"] if k not in ("gyr_in_rad_s", "acc_in_m_s2", "mag_in_uT")]
@@ -302,6 +309,15 @@ def write_recording_from_journal(journal_path: str | Path, out_path: str | Path,
 _EXTRA_TRANSFORMS = {"sent": lambda v: v.astype(bool), "filled_or_catch_up": lambda v: v.astype(bool),
                      "fallback": lambda v: v.astype(bool), "latency_s": lambda v: np.nan_to_num(v, nan=-1.0),
                      "position_out_m": lambda v: np.nan_to_num(v, nan=0.0)}
+
+
+def _any_magnetometer_reading(chunks: JournalChunks, keep: np.ndarray) -> bool:
+    """Whether a kept row has a whole magnetometer reading (else the recording has no mag_uT), a region at a time."""
+    for row, rows in chunks.each_region():
+        mag = chunks.columns_of(rows, "mag_in_uT")[keep[row:row + len(rows)]]
+        if np.isfinite(mag).all(axis=1).any():
+            return True
+    return False
 
 
 def _magnetometer_or_none(mag: np.ndarray | None) -> np.ndarray | None:

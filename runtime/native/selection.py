@@ -2,9 +2,8 @@
 
 ``auto`` takes the compiled path where it covers the source (CAN over slcan with the fast host class, the project's
 frames, no CAN log: python-can's log writer wants a message object per frame; MAVLink on a serial device, not a
-URL port) and the library loads; anything
-else runs the pure-Python path, and the run's summary says why. ``native`` where it cannot run is a config error
-at start, naming the reason; ``python`` is the reference path.
+URL port) and the library loads; anything else runs the pure-Python path, and the run's summary says why.
+``native`` where it cannot run is a config error at start, naming the reason; ``python`` is the reference path.
 """
 
 from __future__ import annotations

@@ -1,0 +1,47 @@
+"""``imuedge bench``'s runtime rows over MAVLink 2: the firmware node plays the flight controller on a pty, the
+runtime (compiled and pure-Python sample paths) and scripts/naive_loop.py read it in real time, side by side."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+pytest.importorskip("onnxruntime")
+pytest.importorskip("pymavlink")
+
+from runtime_harness import SHIPPED_AUV_MODEL  # noqa: E402
+
+MODELS = SHIPPED_AUV_MODEL.parents[1]
+
+
+def test_variant_names_say_their_transport():
+    from imuedge.cli import _bench_variants
+    from imuedge.live_bench import variant_transport
+
+    assert _bench_variants("uav=plain+mavlink_plain+mavlink_naive_loop") == {"uav": ("plain", "mavlink_plain", "mavlink_naive_loop")}
+    assert variant_transport("mavlink_recording_mcap") == ("recording_mcap", "mavlink")
+    assert variant_transport("python_path") == ("python_path", "can")
+    with pytest.raises(argparse.ArgumentTypeError, match="mavlink_plain"):
+        _bench_variants("uav=mavlink_nothing")
+
+
+@pytest.mark.slow
+def test_the_uav_over_mavlink_compiled_python_and_naive_side_by_side(native_library):
+    from imuedge.live_bench import format_bench, run_bench
+
+    minutes = 0.3  # the preset's 5-s rest, then 13 s of live outputs
+    result = run_bench(MODELS, runtime_minutes=minutes, steps=False, presets=("uav",), progress=lambda _: None,
+                       variants={"uav": ("mavlink_plain", "mavlink_python_path", "mavlink_naive_loop")})
+    rows = result["runtime"]
+    assert list(rows) == ["uav_mavlink", "uav_mavlink_python_path", "uav_mavlink_naive_loop"]
+    expected = minutes * 60 * 500
+    for label, path in (("uav_mavlink", "native"), ("uav_mavlink_python_path", "python")):
+        row = rows[label]
+        assert row["transport"] == "mavlink" and row["sample_path"] == path, row
+        assert row["samples"] >= 0.98 * expected and row["lost_samples"] == 0, row
+    naive = rows["uav_mavlink_naive_loop"]
+    assert naive["transport"] == "mavlink" and naive["samples"] >= 0.98 * expected, naive
+    assert naive["imuedge_over_naive_cpu"] > 0
+    text = format_bench(result)
+    assert "runtime uav_mavlink (native sample path)" in text and "uav_mavlink_naive_loop (scripts/naive_loop.py)" in text
