@@ -1,7 +1,8 @@
 """The process that writes the run's MCAP (``log.mcap``): ``python -m imuedge.runtime.mcap_writer_process FD``.
 
-mcap's writer is pure Python (≈ 15 µs a message here); on a thread of the runtime it shared the GIL with the
-500 Hz loop, and the loop missed deadlines while it formatted (45 → 358 misses in 2 minutes). In a process of
+mcap's writer is pure Python (≈ 15 µs a message here one at a time; ``core/mcap_batch.py`` adds a batch at once);
+on a thread of the runtime it shared the GIL with the 500 Hz loop, and the loop missed deadlines while it
+formatted (45 → 358 misses in 2 minutes). In a process of
 its own it takes nothing from the loop but the pipe: ``runtime/mcap_stream.py`` starts it, hands it the MCAP
 file already opened (fd ``FD``, so an unwritable path is an error at start-up), and writes frames to its stdin:
 

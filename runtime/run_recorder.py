@@ -265,9 +265,9 @@ def _kept_rows_by_chunk(chunks: JournalChunks, period_s: float) -> tuple[np.ndar
 
 def write_recording_from_journal(journal_path: str | Path, out_path: str | Path, meta: dict | None = None
                                  ) -> tuple[Path, int, JournalReadout, dict[str, int]]:
-    """The journal as ``.imurec.npz``, gathered and written one column at a time (memory: a few columns, not the
-    run), the same bytes as ``write_recording(recover_from_journal(…))``. Returns (path, rows kept, readout, rows
-    left out by reason)."""
+    """The journal as ``.imurec.npz``, each column streamed into the file a journal region at a time (memory: one
+    region's rows, not the run), the same bytes as ``write_recording(recover_from_journal(…))``. Returns (path, rows
+    kept, readout, rows left out by reason)."""
     chunks = JournalChunks(journal_path)
     period_s = check_journal_header(journal_path, chunks.header)
     keep, left_out = _kept_rows_by_chunk(chunks, period_s)

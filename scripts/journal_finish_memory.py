@@ -1,5 +1,6 @@
 """Peak memory of turning a long run's journal into its recording: the whole recording built first (as
-``imuedge recover`` builds it, for the MCAP too) against one column at a time (what a run's end does).
+``imuedge recover`` builds it, for the MCAP too) against each column streamed a chunk at a time (what a run's end
+does).
 
 Usage: python scripts/journal_finish_memory.py [MINUTES] [RATE_HZ]   (default: 10 min at 500 Hz, 300,000 rows)
 Each way runs in a fresh process; the figure is the process's peak resident set (VmHWM) and what it added.
