@@ -57,3 +57,19 @@ def test_batches_write_the_file_add_message_writes(chunk_size):
     assert len(summary.chunk_indexes) > (1 if chunk_size < 1 << 20 else 0)
     written = [body for k, (_, _, bodies) in enumerate(batches) for body in ([b'{"single": true}'] if k % 3 == 2 else []) + bodies]
     assert [m.data for _, _, m in reader.iter_messages(log_time_order=False)] == written
+
+
+def test_a_writer_without_the_private_chunk_builder_gets_add_message_per_message():
+    """An mcap release whose Writer lacks what the batch path uses: every message still goes in, one by one."""
+    class Writer:
+        def __init__(self):
+            self.added = []
+
+        def add_message(self, channel_id, log_time, data, publish_time):
+            self.added.append((channel_id, log_time, data, publish_time))
+
+    writer = Writer()
+    batch = BatchWriter(writer)
+    assert not batch.batched
+    batch.add_messages(3, [10, 20], [b"a", b"b"])
+    assert writer.added == [(3, 10, b"a", 10), (3, 20, b"b", 20)]
