@@ -105,14 +105,6 @@ class JournalChunks:
                 yield row, rows.reshape(count, self.width)
                 row += count
 
-    def column(self, name: str) -> np.ndarray:
-        """One column over every whole chunk, (rows,) or (rows, width), in a new array of its own."""
-        cut, w = self._slices[name]
-        out = np.empty((self.n_rows, w), ROW_DTYPE)
-        for row, rows in self.each_region():
-            out[row:row + len(rows)] = rows[:, cut]
-        return out[:, 0] if w == 1 else out
-
     def rows(self) -> np.ndarray:
         out = np.empty((self.n_rows, self.width), ROW_DTYPE)
         for row, rows in self.each_region():

@@ -23,6 +23,11 @@ STEP_CORE, NODE_CORE = 1, 0  # the runtime on one core, the node on the other
 REALTIME_ON = {"cpu": STEP_CORE, "fifo_priority": 50, "busy_poll_us": 150.0}  # lock_memory: see the README (RSS)
 
 
+def _transport_name(transport: str) -> str:
+    """The rows' ``transport``: the CAN source is slcan here."""
+    return "slcan" if transport == "can" else transport
+
+
 def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, realtime: dict | None = None,
                   log: dict | None = None, sample_path: str | None = None, transport: str = "can") -> dict[str, Any]:
     """Node → slcan (or MAVLink) pty → ``imuedge run`` in real time; latency, losses, CPU and RSS of the runtime
@@ -38,7 +43,7 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
 
         raise DataError(f"bench runtime {preset}: the runtime sent no output to time ({health['samples_ok']} samples "
                         f"in, mode {health['mode']}{'; ' + '; '.join(run_failures(summary)) if run_failures(summary) else ''})")
-    return {"preset": preset, "transport": "slcan" if transport == "can" else transport, "model": str(model_dir),
+    return {"preset": preset, "transport": _transport_name(transport), "model": str(model_dir),
             "minutes_of_frames": minutes, "samples": health["samples_ok"], "log": sorted(log or {}),
             "sample_path": summary.get("sample_path", {}).get("used"),
             "realtime": summary.get("realtime", {}), "cpu_us_per_sample": summary.get("cpu_us_per_sample"),
@@ -64,7 +69,7 @@ def bench_naive_loop(model_dir: Path, preset: str, minutes: float, work: Path, t
                               node_core=NODE_CORE, runtime_core=STEP_CORE, transport=transport,
                               loop_argv=[str(NAIVE_LOOP), "--transport", transport, "--channel", "{link}", "--model", str(model_dir)])
     summary = run["runtime"]
-    return {"preset": preset, "transport": "slcan" if transport == "can" else transport, "model": str(model_dir),
+    return {"preset": preset, "transport": _transport_name(transport), "model": str(model_dir),
             "minutes_of_frames": minutes, "samples": summary["samples"],
             "loop": "scripts/naive_loop.py", "cpu_percent_of_one_core": summary["loop_cpu_percent_of_one_core"],
             "cpu_percent_including_startup": run["cpu_percent_including_startup"]}
@@ -89,6 +94,11 @@ MAVLINK_PREFIX = "mavlink_"  # a variant over MAVLink 2 (HIGHRES_IMU in) instead
 VARIANTS = (*BASE_VARIANTS, *(MAVLINK_PREFIX + v for v in BASE_VARIANTS))
 
 
+def _transport_label(preset: str, transport: str) -> str:
+    """The rows' label stem: ``uav`` over slcan, ``uav_mavlink`` over MAVLink."""
+    return preset if transport == "can" else f"{preset}_{transport}"
+
+
 def variant_transport(name: str) -> tuple[str, str]:
     """(the base variant, the transport) a variant name says."""
     return (name[len(MAVLINK_PREFIX):], "mavlink") if name.startswith(MAVLINK_PREFIX) else (name, "can")
@@ -100,8 +110,7 @@ def _variants(tmp: Path, preset: str, names: tuple[str, ...], transport: str = "
     is the difference of two rows), with a CPU hog on the loop's core (options off and on), and on the pure-Python
     per-sample path (plain and with recording + MCAP) beside the compiled one the others take where it is built.
     Over MAVLink (``transport``) the labels say so: ``uav_mavlink``, ``uav_mavlink_recording_mcap`` …"""
-    if transport == "mavlink":
-        preset = f"{preset}_mavlink"
+    preset = _transport_label(preset, transport)
     recording = str(tmp / f"{preset}.imurec.npz")
     logs = {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}
     table = {"plain": (preset, None, None, False, None), "realtime": (f"{preset}_realtime", REALTIME_ON, None, False, None),
@@ -175,7 +184,7 @@ def _bench_transport(rows: dict, model_dir: Path, preset: str, names: tuple[str,
             rows[label] = bench_runtime(model_dir, preset, minutes, tmp, realtime, log, sample_path, transport)
         rows[label]["cpu_hog_on_loop_core"] = hog
     if "naive_loop" in names:
-        plain_label = preset if transport == "can" else f"{preset}_mavlink"
+        plain_label = _transport_label(preset, transport)
         progress(f"bench runtime: {plain_label}_naive_loop ({minutes:g} min of frames in real time)")
         naive = bench_naive_loop(model_dir, preset, minutes, tmp, transport)
         plain = rows.get(plain_label)

@@ -6,8 +6,6 @@ padded payloads, values beyond float32, and random bytes with start markers amon
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -15,7 +13,7 @@ pytest.importorskip("onnxruntime")
 pytest.importorskip("pymavlink")
 
 from runtime_harness import SHIPPED_AUV_MODEL  # noqa: E402
-from test_native_sample_path import TIMING_COUNTS  # noqa: E402
+from test_native_sample_path import assert_same_counts_and_recording, feed_chunks  # noqa: E402
 
 from imuedge.core.recording_file import read_recording  # noqa: E402
 
@@ -124,22 +122,11 @@ def _run(model, chunks, sample_path: str, tmp_path):
     assert loop.link.sample_path["used"] == sample_path, loop.link.sample_path
     loop.link.recv(0.0)
     assert loop.link.connected
-    wrote = bytearray()
-    for chunk in chunks:
-        link.write(chunk)
-        deadline = time.monotonic() + 1.0
-        while True:
-            item = loop._receive(0.002)
-            if item is None:
-                if not loop.link.has_buffered() or time.monotonic() > deadline:
-                    break
-                continue
-            loop._handle(item, time.perf_counter())
-        wrote += link.read_available()
+    wrote = feed_chunks(loop, link, chunks)
     summary = loop.finish()
-    wrote += link.read_available()
+    wrote += link.read_available()  # the closing heartbeat
     link.close()
-    return bytes(wrote), summary, read_recording(tmp_path / "r.imurec.npz")
+    return wrote, summary, read_recording(tmp_path / "r.imurec.npz")
 
 
 def _messages(wrote: bytes) -> dict[str, int]:
@@ -157,16 +144,7 @@ def _assert_same_run(python_run, native_run) -> dict:
     sent = _messages(wrote_python)
     assert sent.get("ATTITUDE_QUATERNION", 0) > 1000 and "BAD_DATA" not in sent, sent
     assert wrote_python == wrote_native  # every output message, its sequence number and the closing heartbeat
-    keep = lambda h: {k: v for k, v in h.items() if k not in (*TIMING_COUNTS, "total_faults", "mode")}  # noqa: E731
-    assert keep(summary_python["health"]) == keep(summary_native["health"])
-    assert rec_python.n_samples == rec_native.n_samples > 1000
-    np.testing.assert_array_equal(rec_python.gyr_rad_s, rec_native.gyr_rad_s)
-    np.testing.assert_array_equal(rec_python.acc_m_s2, rec_native.acc_m_s2)
-    np.testing.assert_array_equal(rec_python.t_s, rec_native.t_s)
-    for key in rec_python.extras:
-        if "latency" not in key:
-            np.testing.assert_array_equal(rec_python.extras[key], rec_native.extras[key], err_msg=key)
-    return summary_python["health"]
+    return assert_same_counts_and_recording(summary_python, rec_python, summary_native, rec_native)
 
 
 def test_the_compiled_mavlink_path_writes_the_same_bytes_counts_and_recording_as_pymavlink(native_library, tmp_path):

@@ -84,9 +84,18 @@ def _run(model, chunks, sample_path: str, tmp_path):
     loop.link.recv(0.0)
     assert adapter.wait_open(5.0)
     adapter.link.read_available()  # the host's open commands
+    wrote = feed_chunks(loop, adapter.link, chunks)
+    summary = loop.finish()
+    adapter.close()
+    return wrote, summary, read_recording(tmp_path / "r.imurec.npz")
+
+
+def feed_chunks(loop, port, chunks) -> bytes:
+    """``chunks`` written to the node's end of ``port`` one at a time, the loop run on each until it has read all of
+    it; what the loop wrote back meanwhile."""
     wrote = bytearray()
     for chunk in chunks:
-        adapter.link.write(chunk)
+        port.write(chunk)
         deadline = time.monotonic() + 1.0
         while True:
             item = loop._receive(0.002)
@@ -95,10 +104,8 @@ def _run(model, chunks, sample_path: str, tmp_path):
                     break
                 continue
             loop._handle(item, time.perf_counter())
-        wrote += adapter.link.read_available()
-    summary = loop.finish()
-    adapter.close()
-    return bytes(wrote), summary, read_recording(tmp_path / "r.imurec.npz")
+        wrote += port.read_available()
+    return bytes(wrote)
 
 
 def _assert_same_run(python_run, native_run):
@@ -108,6 +115,12 @@ def _assert_same_run(python_run, native_run):
     output_lines = [line for line in lines_python if line[:4] in (b"t201", b"t202", b"t203")]
     assert len(output_lines) > 1000
     assert [x for x in lines_python if x[:4] != b"t210"] == [x for x in lines_native if x[:4] != b"t210"]  # health frames: timed
+    return assert_same_counts_and_recording(summary_python, rec_python, summary_native, rec_native)
+
+
+def assert_same_counts_and_recording(summary_python, rec_python, summary_native, rec_native) -> dict:
+    """The two paths' health counts (but those that depend on the machine's timing) and recordings are equal; the
+    Python path's health."""
     counts_python = {k: v for k, v in summary_python["health"].items() if k not in (*TIMING_COUNTS, "total_faults", "mode")}
     counts_native = {k: v for k, v in summary_native["health"].items() if k not in (*TIMING_COUNTS, "total_faults", "mode")}
     assert counts_python == counts_native

@@ -9,6 +9,8 @@ protocol's ``imu_decoders`` class). ``recv`` and ``decode`` are here.
 
 from __future__ import annotations
 
+import os
+import select
 import time
 from contextlib import contextmanager
 
@@ -26,6 +28,22 @@ def as_transport_error(known_failures: tuple[type[BaseException], ...]):
         yield
     except known_failures as exc:
         raise TransportError(f"{type(exc).__name__}: {exc}") from exc
+
+
+def wait_and_read_into(path, fd: int, deadline: float) -> bool:
+    """For a compiled path's receive buffer (``path.read_fd``): bytes read into it (True), or none until ``deadline``
+    (False); a read error or a hang-up is a TransportError (the link reconnects), as pyserial's SerialException is
+    on the Python path."""
+    n = path.read_fd(fd)
+    if n == 0:
+        if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
+            return False
+        n = path.read_fd(fd)
+        if n == 0:
+            raise TransportError("device reports readiness to read but returned no data (disconnected?)")
+    if n < 0:
+        raise TransportError(f"read: {os.strerror(-n)}")
+    return True
 
 
 class Link:

@@ -9,10 +9,10 @@ same bytes out, counts and recordings (tests/test_native_mavlink_path.py)."""
 from __future__ import annotations
 
 import os
-import select
 import time
 
 from imuedge.core.errors import TransportError
+from imuedge.runtime.links.base import wait_and_read_into
 from imuedge.runtime.links.mavlink_link import MavlinkLink
 from imuedge.runtime.native import mavlink_sample_path as native
 from imuedge.runtime.runtime_config import MavlinkSourceConfig
@@ -61,23 +61,8 @@ class NativeMavlinkLink(MavlinkLink):
                 continue
             if deadline is None:
                 deadline = time.monotonic() + timeout_s
-            if not self._wait_and_read(deadline):
+            if not wait_and_read_into(self.path, self._fd, deadline):
                 return None
-
-    def _wait_and_read(self, deadline: float) -> bool:
-        """Bytes read into the C buffer (True), or none until ``deadline`` (False); a read error or a hang-up is a
-        TransportError (the link reconnects), as pyserial's SerialException is on the Python path."""
-        fd = self._fd
-        n = self.path.read_fd(fd)
-        if n == 0:
-            if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
-                return False
-            n = self.path.read_fd(fd)
-            if n == 0:
-                raise TransportError("device reports readiness to read but returned no data (disconnected?)")
-        if n < 0:
-            raise TransportError(f"read: {os.strerror(-n)}")
-        return True
 
     def decode(self, item, arrival_s: float):
         if type(item) is int:

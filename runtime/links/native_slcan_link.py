@@ -7,15 +7,13 @@ bytes out, counts and recordings (tests/test_native_sample_path.py)."""
 
 from __future__ import annotations
 
-import os
-import select
 import time
 
 from can.interfaces.slcan import slcanBus
 
 from imuedge.core.errors import TransportError
 from imuedge.core.protocol.can_frames import bad_dlc_message
-from imuedge.runtime.links.base import SEND_TIMEOUT_S
+from imuedge.runtime.links.base import SEND_TIMEOUT_S, wait_and_read_into
 from imuedge.runtime.links.can_link import KNOWN_FAILURES, CanLink
 from imuedge.runtime.native import can_sample_path as native
 from imuedge.runtime.runtime_config import CanSourceConfig
@@ -56,7 +54,7 @@ class NativeSlcanLink(CanLink):
             if event == _NEED_BYTES:
                 if deadline is None:
                     deadline = time.monotonic() + timeout_s
-                if not self._wait_and_read(deadline):
+                if not wait_and_read_into(self.path, self.bus._fd, deadline):
                     self._count_frames_in()
                     return None
                 continue
@@ -69,21 +67,6 @@ class NativeSlcanLink(CanLink):
                     continue
                 return msg
             return event
-
-    def _wait_and_read(self, deadline: float) -> bool:
-        """Bytes read into the C buffer (True), or none until ``deadline`` (False); a read error or a hang-up is
-        a TransportError (the link reconnects), as pyserial's SerialException is on the Python path."""
-        fd = self.bus._fd
-        n = self.path.read_fd(fd)
-        if n == 0:
-            if not select.select((fd,), (), (), max(0.0, deadline - time.monotonic()))[0]:
-                return False
-            n = self.path.read_fd(fd)
-            if n == 0:
-                raise TransportError("device reports readiness to read but returned no data (disconnected?)")
-        if n < 0:
-            raise TransportError(f"read: {os.strerror(-n)}")
-        return True
 
     def _parse_with_python_can(self, line: str):
         bus = self.bus

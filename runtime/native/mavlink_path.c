@@ -13,13 +13,12 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
-#include <errno.h>
-#include <unistd.h>
+
+#include "rx_buffer.h"
 
 #define IE_API __attribute__((visibility("default")))
 
 #define MAV_RX_BYTES 8192
-#define MAV_READ_BYTES 4096
 #define MARKER_V1 0xFE
 #define MARKER_V2 0xFD
 #define HEADER_V1 6
@@ -73,25 +72,11 @@ IE_API void ie_mav_init(ie_mav *m, int system_id, int component_id) {
 /* ---- receive -------------------------------------------------------------------------------------------------- */
 
 IE_API int ie_mav_rx_push(ie_mav *m, const uint8_t *data, size_t n) {
-    if (n > MAV_RX_BYTES - m->used) return -1;
-    memcpy(m->buffer + m->used, data, n);
-    m->used += n;
-    return (int)n;
+    return rx_push(m->buffer, &m->used, MAV_RX_BYTES, data, n);
 }
 
-/* One read of what waits: > 0 bytes taken; 0 nothing waiting; −errno for a failed read (as ie_rx_read_fd). */
-IE_API int ie_mav_rx_read_fd(ie_mav *m, int fd) {
-    size_t room = MAV_RX_BYTES - m->used;
-    if (room > MAV_READ_BYTES) room = MAV_READ_BYTES;
-    if (room == 0) return 0;  /* unreachable: a unit is at most 280 bytes and every complete one is taken */
-    ssize_t n = read(fd, m->buffer + m->used, room);
-    if (n > 0) {
-        m->used += (size_t)n;
-        return (int)n;
-    }
-    if (n == 0 || errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) return 0;
-    return -errno;
-}
+/* One read of what waits (rx_read_fd); a unit is at most 280 bytes and every whole one is taken, so there is room. */
+IE_API int ie_mav_rx_read_fd(ie_mav *m, int fd) { return rx_read_fd(m->buffer, &m->used, MAV_RX_BYTES, fd); }
 
 IE_API void ie_mav_rx_clear(ie_mav *m) { m->used = 0; }
 

@@ -10,18 +10,17 @@
  * What it does not decode (extended and remote frames, an adapter's responses) it hands back as a line, for
  * python-can's parser and the Python decoder, as before.
  */
-#include <errno.h>
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
-#include <unistd.h>
+
+#include "rx_buffer.h"
 
 #define IE_API __attribute__((visibility("default")))
 #define IE_ABI_VERSION 5
 
 #define RX_BYTES 8192
-#define READ_BYTES 4096     /* one read takes all a 500-Hz loop finds waiting (fast_slcan.READ_BYTES) */
 #define MAX_LINE_BYTES 256  /* fast_slcan.MAX_LINE_BYTES */
 #define MAX_FIELDS 8
 
@@ -114,27 +113,11 @@ IE_API void ie_reset_pairing(ie_path *p) { p->pending_counter = -1; }
 /* ---- the receive buffer ------------------------------------------------------------------------------------- */
 
 /* Bytes read elsewhere (what python-can read while opening the port) put in front of what comes next. */
-IE_API int ie_rx_push(ie_path *p, const uint8_t *data, size_t n) {
-    if (n > RX_BYTES - p->used) return -1;
-    memcpy(p->buffer + p->used, data, n);
-    p->used += n;
-    return (int)n;
-}
+IE_API int ie_rx_push(ie_path *p, const uint8_t *data, size_t n) { return rx_push(p->buffer, &p->used, RX_BYTES, data, n); }
 
-/* One read of what waits on the descriptor: > 0 bytes taken; 0 nothing waiting (EAGAIN, or the empty read of a tty
- * in raw mode with VMIN = 0, as fast_slcan._read_waiting); −errno for a failed read (EIO: the device is gone). */
-IE_API int ie_rx_read_fd(ie_path *p, int fd) {
-    size_t room = RX_BYTES - p->used;
-    if (room > READ_BYTES) room = READ_BYTES;
-    if (room == 0) return 0;  /* unreachable while lines are bounded: ie_rx_next cuts a run without a terminator */
-    ssize_t n = read(fd, p->buffer + p->used, room);
-    if (n > 0) {
-        p->used += (size_t)n;
-        return (int)n;
-    }
-    if (n == 0 || errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) return 0;
-    return -errno;
-}
+/* One read of what waits on the descriptor (rx_read_fd); a run without a terminator is cut by ie_rx_next, so lines
+ * are bounded and there is room. */
+IE_API int ie_rx_read_fd(ie_path *p, int fd) { return rx_read_fd(p->buffer, &p->used, RX_BYTES, fd); }
 
 /* A reopened port starts with an empty buffer (the pairing state stays: it is the decoder's, as in Python). */
 IE_API void ie_rx_clear(ie_path *p) { p->used = 0; }
