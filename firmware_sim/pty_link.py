@@ -4,7 +4,9 @@ master never sees a hang-up while the runtime reconnects."""
 
 from __future__ import annotations
 
+import fcntl
 import os
+import termios
 import time
 import tty
 from pathlib import Path
@@ -43,6 +45,11 @@ class PtyLink:
             view = view[written:]
             stalled_since = None
         return True
+
+    def waiting_at_reader(self) -> int:
+        """Bytes written and not yet read by the runtime: the pty hands a write over in pieces, so a reader that
+        must see a write whole waits until this reaches its length."""
+        return int.from_bytes(fcntl.ioctl(self._slave_fd, termios.FIONREAD, b"\0\0\0\0"), "little")
 
     def read_available(self) -> bytes:
         try:

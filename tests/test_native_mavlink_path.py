@@ -13,7 +13,7 @@ pytest.importorskip("onnxruntime")
 pytest.importorskip("pymavlink")
 
 from runtime_harness import SHIPPED_AUV_MODEL  # noqa: E402
-from test_native_sample_path import assert_same_counts_and_recording, feed_chunks  # noqa: E402
+from test_native_sample_path import TIMING_COUNTS, assert_same_counts_and_recording, feed_chunks  # noqa: E402
 
 from imuedge.core.recording_file import read_recording  # noqa: E402
 
@@ -151,7 +151,10 @@ def test_the_compiled_mavlink_path_writes_the_same_bytes_counts_and_recording_as
     chunks = _stream(_uav_recording(8.0, seed=41), hostile=False)
     health = _assert_same_run(_run(DPI_MODEL, chunks, "python", tmp_path / "python"),
                               _run(DPI_MODEL, chunks, "native", tmp_path / "native"))
-    assert health["mag_frames"] > 0 and health["total_faults"] - health["stale"] - health["deadline_miss"] == 0, health
+    from imuedge.runtime.health import FAULT_CODES
+
+    faults = {k: health[k] for k in FAULT_CODES if health[k] and k not in TIMING_COUNTS}
+    assert health["mag_frames"] > 0 and not faults, health
 
 
 def test_a_hostile_mavlink_stream_is_counted_as_pymavlink_counts_it(native_library, tmp_path):

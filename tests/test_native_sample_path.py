@@ -97,6 +97,8 @@ def feed_chunks(loop, port, chunks) -> bytes:
     for chunk in chunks:
         port.write(chunk)
         deadline = time.monotonic() + 1.0
+        while port.waiting_at_reader() < len(chunk) and time.monotonic() < deadline:
+            time.sleep(0.0001)  # the whole chunk readable at once, as it is on both paths' first read
         while True:
             item = loop._receive(0.002)
             if item is None:
