@@ -117,7 +117,7 @@ class Estimator:
         self.coefficients = c = EstimatorCoefficients.derive(directory, cfg)
         self._deadline_ns = int(c.deadline_s * 1e9)
         self.precision = directory.manifest.resolve_precision(cfg.precision)
-        self.stepper = ModelStepper(directory, self.precision)
+        self.stepper = ModelStepper(directory, self.precision, native_library)
         self.rest = RestCalibrator(c.rest_window_s, directory.sample_rate_hz, c.rest_calibration)
         self.gaps = GapPolicy(c.max_fill_frames)
         self._vqf_backend = vqf_backend_for(cfg.attitude, native_library)

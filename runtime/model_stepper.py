@@ -1,6 +1,10 @@
 """The vehicle's model step: the T = 1 step for live samples and the largest chunked step for samples
 that are not live (the rest window, held-filled gaps), sharing one state. Everything about the model —
 input, output and state names, shapes, initial values, which files — comes from the typed manifest.
+
+With the compiled per-sample path's library the T = 1 step runs through onnxruntime's C API
+(``runtime/native/ort_step.py``: the same buffers and state flip, one C call a step); the chunked step, which runs
+only while catching up, stays on Python's IOBinding. Both give the same bits (tests/test_native_model_step.py).
 """
 
 from __future__ import annotations
@@ -13,11 +17,13 @@ from imuedge.core.stateful_step import StatefulStep
 
 
 class ModelStepper:
-    def __init__(self, directory: ModelDirectory, precision: str = "float"):
+    def __init__(self, directory: ModelDirectory, precision: str = "float", native_library=None):
+        """``native_library``: the compiled per-sample path's, whose C step then takes the T = 1 step (where the
+        onnxruntime wheel ships its C library; else the Python step, and ``step_api`` says why)."""
         manifest = directory.manifest
         self.output_names = manifest.output_names
         single, self.chunk_frames = directory.step_file(1, precision), max(manifest.step_chunks(precision), default=1)
-        self._single = StatefulStep(open_session(single), manifest, 1, str(single))
+        self._single, self.step_api = _single_step(single, manifest, native_library)
         chunked = directory.step_file(self.chunk_frames, precision)
         self._chunk = (StatefulStep(open_session(chunked), manifest, self.chunk_frames, str(chunked))
                        if self.chunk_frames > 1 else None)
@@ -45,7 +51,27 @@ class ModelStepper:
         self._single.take_state_from(self._chunk)
         return outputs
 
+    def close(self) -> None:
+        close = getattr(self._single, "close", None)
+        if close is not None:
+            close()
+
     def warm_single(self) -> None:
         """After a run of chunked steps (the rest catch-up): one dropped T = 1 run, so the first live step
         after it is not the cold one (seen > 15 ms once on a loaded machine; 40-60 µs warm)."""
         self._single.warm()
+
+
+def _single_step(onnx_path, manifest, native_library) -> tuple[StatefulStep, str]:
+    """(the T = 1 step, which API runs it and why)."""
+    if native_library is not None:
+        from imuedge.runtime.native.ort_step import NativeStatefulStep, onnxruntime_c_library
+
+        runtime, where = onnxruntime_c_library()
+        if runtime is not None:
+            return (NativeStatefulStep(native_library, onnx_path, open_session(onnx_path), manifest, 1, str(onnx_path)),
+                    f"onnxruntime C API ({where})")
+        why = where
+    else:
+        why = "no compiled sample path"
+    return StatefulStep(open_session(onnx_path), manifest, 1, str(onnx_path)), f"onnxruntime Python IOBinding ({why})"

@@ -18,7 +18,8 @@ def format_run_summary(summary: dict[str, Any], recording: str | None = None) ->
     if summary.get("loop_cpu_percent_of_one_core") is not None:
         lines.append(f"CPU {summary['loop_cpu_percent_of_one_core']:.1f} % of a core over "
                      f"{summary['loop_wall_s']:.1f} s; peak RSS {summary['peak_rss_mb']:.0f} MB; per-sample path "
-                     f"{summary['sample_path']['used']}")
+                     f"{summary['sample_path']['used']}, model step through the "
+                     f"{summary.get('model_step', '?').split(' (')[0].removeprefix('onnxruntime ')}")
     if recording and summary.get("samples_recorded"):
         lines.append(f"recording: {recording} ({summary['samples_recorded']:,} rows) — its page: imuedge report "
                      f"{recording} [--reference LOG]")

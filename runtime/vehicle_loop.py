@@ -317,7 +317,8 @@ class VehicleLoop:
                    "torch_loaded": "torch" in sys.modules, **self._resource_use(),
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
                    "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied,
-                   "sample_path": self.link.sample_path, "source_rate": self.source_rate.summary()}
+                   "sample_path": self.link.sample_path, "model_step": self.estimator.stepper.step_api,
+                   "source_rate": self.source_rate.summary()}
         if latency is not None:
             summary["latency_us"] = latency
         if recorder is not None:  # the MCAP writer process's CPU is not in the loop's own clock: the run's cost is the sum

@@ -23,9 +23,9 @@ from pathlib import Path
 
 from imuedge.core.errors import ImuedgeError
 
-C_SOURCES = (Path(__file__).with_name("sample_path.c"), Path(__file__).with_name("mavlink_path.c"))
+C_SOURCES = tuple(Path(__file__).with_name(name) for name in ("sample_path.c", "mavlink_path.c", "ort_step.c"))
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
-ABI_VERSION = 5  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+ABI_VERSION = 6  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")
@@ -139,6 +139,10 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_mav_rx_push": ([c_void_p, ctypes.c_char_p, c_size_t], c_int), "ie_mav_rx_read_fd": ([c_void_p, c_int], c_int),
         "ie_mav_rx_clear": ([c_void_p], None), "ie_mav_rx_has_unit": ([c_void_p], c_int), "ie_mav_next": ([c_void_p], c_int),
         "ie_mav_encode_outputs": ([c_void_p, c_int, ctypes.c_int64, c_void_p, c_void_p, c_void_p, c_int, c_void_p], c_int),
+        "ie_step_open": ([c_void_p, ctypes.c_char_p, ctypes.c_char_p], c_void_p), "ie_step_free": ([c_void_p], None),
+        "ie_step_bind": ([c_void_p, c_int, c_int, c_int, ctypes.c_char_p, c_void_p, c_size_t,
+                          ctypes.POINTER(ctypes.c_int64), c_int, c_int], c_int),
+        "ie_step_run": ([c_void_p, c_int], c_int), "ie_step_error": ([c_void_p], ctypes.c_char_p),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)

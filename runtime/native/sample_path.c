@@ -18,7 +18,7 @@
 #include "rx_buffer.h"
 
 #define IE_API __attribute__((visibility("default")))
-#define IE_ABI_VERSION 5
+#define IE_ABI_VERSION 6
 
 #define RX_BYTES 8192
 #define MAX_LINE_BYTES 256  /* fast_slcan.MAX_LINE_BYTES */

@@ -1,0 +1,160 @@
+/* The model's streaming step through onnxruntime's C API: a session opened from the step's .onnx file, every input
+ * and output a tensor over a buffer the caller owns (the frame, the outputs, the state in two buffers A and B), and
+ * two prepared bindings — 0 reads state A and writes B, 1 the reverse — so a call allocates nothing, copies
+ * nothing and builds no feed; the caller flips which binding is current after a call that succeeds (the state
+ * moves on only then), as core/stateful_step.py does over Python's IOBinding, which stays the reference.
+ *
+ * onnxruntime is not linked: the caller hands over the address of OrtGetApiBase from the libonnxruntime.so that
+ * the installed onnxruntime wheel ships (capi/), so this library builds and cross-builds with no onnxruntime at
+ * hand and always runs the wheel's own version. Its C header is not vendored either: the OrtApi is a table of
+ * function pointers whose order is fixed (entries are only ever appended), so the few entries used are named
+ * here by their place in it. Version 1 of the table has every one of them; a table is asked for at that version.
+ */
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define IE_API __attribute__((visibility("default")))
+
+#define ORT_API_VERSION_ASKED 1
+#define MAX_TENSORS 16
+#define ERROR_BYTES 512
+
+typedef struct OrtStatus OrtStatus;
+typedef struct {
+    const void *(*GetApi)(uint32_t version);
+    const char *(*GetVersionString)(void);
+} OrtApiBase;
+typedef const OrtApiBase *(*OrtGetApiBaseFn)(void);
+
+/* The entries of the OrtApi table used here, by index. */
+enum {
+    ORT_GET_ERROR_MESSAGE = 2, ORT_CREATE_ENV = 3, ORT_CREATE_SESSION = 7, ORT_RUN = 9, ORT_CREATE_SESSION_OPTIONS = 10,
+    ORT_DISABLE_CPU_MEM_ARENA = 19, ORT_SET_INTRA_OP_NUM_THREADS = 24, ORT_SET_INTER_OP_NUM_THREADS = 25,
+    ORT_CREATE_TENSOR_WITH_DATA = 49, ORT_CREATE_CPU_MEMORY_INFO = 69, ORT_RELEASE_ENV = 92, ORT_RELEASE_STATUS = 93,
+    ORT_RELEASE_MEMORY_INFO = 94, ORT_RELEASE_SESSION = 95, ORT_RELEASE_VALUE = 96, ORT_RELEASE_SESSION_OPTIONS = 100,
+};
+
+typedef const char *(*GetErrorMessageFn)(const OrtStatus *);
+typedef OrtStatus *(*CreateEnvFn)(int level, const char *logid, void **out);
+typedef OrtStatus *(*CreateSessionFn)(const void *env, const char *path, const void *options, void **out);
+typedef OrtStatus *(*RunFn)(void *session, const void *run_options, const char *const *input_names,
+                            const void *const *inputs, size_t n_inputs, const char *const *output_names,
+                            size_t n_outputs, void **outputs);
+typedef OrtStatus *(*CreateSessionOptionsFn)(void **out);
+typedef OrtStatus *(*OptionsFn)(void *options);
+typedef OrtStatus *(*OptionsIntFn)(void *options, int value);
+typedef OrtStatus *(*CreateTensorFn)(const void *info, void *data, size_t bytes, const int64_t *shape, size_t rank,
+                                     int element_type, void **out);
+typedef OrtStatus *(*CreateCpuMemoryInfoFn)(int allocator_type, int mem_type, void **out);
+typedef void (*ReleaseFn)(void *);
+
+enum { ORT_LOGGING_LEVEL_WARNING = 2, ORT_DEVICE_ALLOCATOR = 0, ORT_MEM_TYPE_DEFAULT = 0 };
+
+typedef struct {
+    void *const *api;
+    void *env, *options, *session, *memory_info;
+    RunFn run;
+    size_t n_inputs, n_outputs;
+    char *input_names[MAX_TENSORS], *output_names[MAX_TENSORS];
+    void *inputs[2][MAX_TENSORS], *outputs[2][MAX_TENSORS];
+    char error[ERROR_BYTES];
+} ie_step;
+
+/* A failed call's message kept in the step (or the caller's buffer before there is one); true on failure. */
+static int failed(void *const *api, OrtStatus *status, char *error, const char *what) {
+    if (status == NULL) return 0;
+    snprintf(error, ERROR_BYTES, "%s: %s", what, ((GetErrorMessageFn)api[ORT_GET_ERROR_MESSAGE])(status));
+    ((ReleaseFn)api[ORT_RELEASE_STATUS])(status);
+    return 1;
+}
+
+IE_API void ie_step_free(ie_step *s) {
+    if (s == NULL) return;
+    for (int b = 0; b < 2; b++)
+        for (size_t i = 0; i < MAX_TENSORS; i++) {
+            if (s->inputs[b][i]) ((ReleaseFn)s->api[ORT_RELEASE_VALUE])(s->inputs[b][i]);
+            if (s->outputs[b][i]) ((ReleaseFn)s->api[ORT_RELEASE_VALUE])(s->outputs[b][i]);
+        }
+    for (size_t i = 0; i < MAX_TENSORS; i++) {
+        free(s->input_names[i]);
+        free(s->output_names[i]);
+    }
+    if (s->memory_info) ((ReleaseFn)s->api[ORT_RELEASE_MEMORY_INFO])(s->memory_info);
+    if (s->session) ((ReleaseFn)s->api[ORT_RELEASE_SESSION])(s->session);
+    if (s->options) ((ReleaseFn)s->api[ORT_RELEASE_SESSION_OPTIONS])(s->options);
+    if (s->env) ((ReleaseFn)s->api[ORT_RELEASE_ENV])(s->env);
+    free(s);
+}
+
+/* The session for ``model_path`` with the settings of core/onnx_session.py (one intra-op and one inter-op thread,
+ * no CPU memory arena), or NULL with the reason in ``error`` (ERROR_BYTES). */
+IE_API ie_step *ie_step_open(void *get_api_base, const char *model_path, char *error) {
+    const OrtApiBase *base = ((OrtGetApiBaseFn)get_api_base)();
+    void *const *api = base ? (void *const *)base->GetApi(ORT_API_VERSION_ASKED) : NULL;
+    if (api == NULL) {
+        snprintf(error, ERROR_BYTES, "onnxruntime %s gives no C API table of version %d",
+                 base ? base->GetVersionString() : "?", ORT_API_VERSION_ASKED);
+        return NULL;
+    }
+    ie_step *s = calloc(1, sizeof *s);
+    if (s == NULL) {
+        snprintf(error, ERROR_BYTES, "out of memory");
+        return NULL;
+    }
+    s->api = api;
+    s->run = (RunFn)api[ORT_RUN];
+    if (failed(api, ((CreateEnvFn)api[ORT_CREATE_ENV])(ORT_LOGGING_LEVEL_WARNING, "imuedge", &s->env), error, "CreateEnv") ||
+        failed(api, ((CreateSessionOptionsFn)api[ORT_CREATE_SESSION_OPTIONS])(&s->options), error, "CreateSessionOptions") ||
+        failed(api, ((OptionsIntFn)api[ORT_SET_INTRA_OP_NUM_THREADS])(s->options, 1), error, "SetIntraOpNumThreads") ||
+        failed(api, ((OptionsIntFn)api[ORT_SET_INTER_OP_NUM_THREADS])(s->options, 1), error, "SetInterOpNumThreads") ||
+        failed(api, ((OptionsFn)api[ORT_DISABLE_CPU_MEM_ARENA])(s->options), error, "DisableCpuMemArena") ||
+        failed(api, ((CreateSessionFn)api[ORT_CREATE_SESSION])(s->env, model_path, s->options, &s->session), error, model_path) ||
+        failed(api, ((CreateCpuMemoryInfoFn)api[ORT_CREATE_CPU_MEMORY_INFO])(ORT_DEVICE_ALLOCATOR, ORT_MEM_TYPE_DEFAULT,
+                                                                            &s->memory_info), error, "CreateCpuMemoryInfo")) {
+        ie_step_free(s);
+        return NULL;
+    }
+    return s;
+}
+
+/* Input or output ``index`` of ``binding`` (0 or 1): the tensor ``name`` over ``bytes`` at ``data`` (ONNX element
+ * type ``element_type``, ``rank`` dimensions). The caller binds every index of both bindings, in the graph's names;
+ * 0 on success, -1 with the reason in ie_step_error. */
+IE_API int ie_step_bind(ie_step *s, int binding, int is_output, int index, const char *name, void *data, size_t bytes,
+                        const int64_t *shape, int rank, int element_type) {
+    if (binding < 0 || binding > 1 || index < 0 || index >= MAX_TENSORS) {
+        snprintf(s->error, ERROR_BYTES, "binding %d, tensor %d: out of range (at most %d tensors a side)", binding, index,
+                 MAX_TENSORS);
+        return -1;
+    }
+    char **names = is_output ? s->output_names : s->input_names;
+    void **values = is_output ? s->outputs[binding] : s->inputs[binding];
+    if (names[index] == NULL) names[index] = strdup(name);
+    if (names[index] == NULL || strcmp(names[index], name) != 0) {
+        snprintf(s->error, ERROR_BYTES, "tensor %d is %s in one binding and %s in the other", index,
+                 names[index] ? names[index] : "(none)", name);
+        return -1;
+    }
+    if (values[index]) ((ReleaseFn)s->api[ORT_RELEASE_VALUE])(values[index]);
+    values[index] = NULL;
+    if (failed(s->api, ((CreateTensorFn)s->api[ORT_CREATE_TENSOR_WITH_DATA])(s->memory_info, data, bytes, shape,
+                                                                             (size_t)rank, element_type, &values[index]),
+               s->error, name))
+        return -1;
+    size_t *count = is_output ? &s->n_outputs : &s->n_inputs;
+    if ((size_t)index + 1 > *count) *count = (size_t)index + 1;
+    return 0;
+}
+
+/* One run of ``binding``: its outputs written into the bound buffers. 0 on success, -1 with the reason in
+ * ie_step_error (a failed run may have half-written the buffers it writes: the caller keeps its state current). */
+IE_API int ie_step_run(ie_step *s, int binding) {
+    return failed(s->api, s->run(s->session, NULL, (const char *const *)s->input_names, (const void *const *)s->inputs[binding],
+                                 s->n_inputs, (const char *const *)s->output_names, s->n_outputs, s->outputs[binding]),
+                  s->error, "Run") ? -1 : 0;
+}
+
+IE_API const char *ie_step_error(const ie_step *s) { return s->error; }
