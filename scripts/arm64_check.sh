@@ -120,6 +120,12 @@ done
 "$PYTHON" scripts/compare_arch_replays.py "$OUT" | tee "$OUT/compare_replays.txt" \
   || fail "aarch64 and x86_64 replays differ beyond tolerance"
 
+# --- the model step through onnxruntime's C API (the compiled path's) against Python's IOBinding, there ----------
+step "the model step through onnxruntime's C API and through Python's IOBinding in the arm64 root: the same bits"
+cp scripts/compare_step_apis.py "$ROOT/work/"
+in_root /bin/sh -c 'cd /work && /opt/imuedge/venv/bin/python compare_step_apis.py models/*/onnx --steps 200 --timing-rounds 1' \
+  | tee "$OUT/step_apis.aarch64.txt" || fail "the C API step differs from the IOBinding step in the arm64 root, or cannot run there"
+
 # --- a short run on the vehicle install, against a replayed recording over slcan on a pty -------------------
 step "imuedge run in the arm64 root against a replayed recording (int8, the compiled sample path, at 0.5x real time)"
 "$PYTHON" -m imuedge.cli sim generate --preset auv --sequences 2 --test-sequences 1 --minutes 0.6 --seed 7 --out "$ROOT/work/replay" >/dev/null
@@ -139,9 +145,10 @@ h = s["health"]
 print(f"arm64 run: {h['samples_ok']} samples, lost {h['lost_samples']}, outputs sent {h['outputs_sent']}, "
       f"fallback steps {h['fallback_steps']}, deadline misses {h['deadline_miss']}, torch loaded: {s['torch_loaded']}, "
       f"latency p50 {s.get('latency_us', {}).get('p50', float('nan')):.0f} µs (emulated: means nothing for the vehicle)")
-print(f"arm64 run's per-sample path: {s['sample_path']['used']} ({s['sample_path']['why']})")
+print(f"arm64 run's per-sample path: {s['sample_path']['used']} ({s['sample_path']['why']}); model step: {s['model_step']}")
 assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] > 0 and not s["torch_loaded"], h
 assert s["sample_path"]["used"] == "native", s["sample_path"]
+assert "C API" in s["model_step"], s["model_step"]
 EOF
 # the MCAP its writer process wrote (mcap and zstandard from the bundle's aarch64 wheels), read by mcap's reader there
 in_root /opt/imuedge/venv/bin/python - /work/run.mcap /work/run.json <<'EOF' | tee "$OUT/mcap.aarch64.txt" \

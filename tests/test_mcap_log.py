@@ -95,6 +95,16 @@ def test_the_runtime_mcap_holds_every_channel_with_the_recordings_values(tmp_pat
     gyro = _xyz([(t, {a: m[f"gyr_{a}"] for a in "xyz"}) for t, m in can_topics["/can/IMU_GYRO"]])
     np.testing.assert_allclose(gyro, recorded.gyr_rad_s, atol=1e-9)  # the runtime read what the node sent
     assert {"/can/IMU_ACCEL", "/can/DVL_VELOCITY", "/can/IMUEDGE_RATE"} <= set(can_topics)
+    # the log says which frames were ours (sent, stamped when they went) and which the bus brought
+    from imuedge.core.protocol.can_frames import CanCodec
+
+    codec = CanCodec()
+    logged = list(can.LogReader(cfg.log.can_log))
+    ours = {codec.rate.frame_id, codec.attitude.frame_id, codec.position.frame_id, codec.health.frame_id}
+    sent, received = [m for m in logged if m.arbitration_id in ours], [m for m in logged if m.arbitration_id not in ours]
+    assert sent and received and not any(m.is_rx for m in sent) and all(m.is_rx for m in received)
+    first, last = min(m.timestamp for m in received), max(m.timestamp for m in received)
+    assert all(first - 1.0 <= m.timestamp <= last + 10.0 for m in sent), (first, last, sent[0].timestamp)
 
 
 def _columns():

@@ -4,6 +4,7 @@ in and out through python-can's log writer when ``log.can_log`` is set."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import can
@@ -149,8 +150,10 @@ class CanLink(Link):
         without ever blocking the loop for long — frames the port cannot take within the timeout are counted
         (tx_overflow) and dropped (a failed link shows up in ``recv``, which reconnects)."""
         if self.logger is not None:
+            sent_s = time.time()  # a log shows them as what they are: our frames out, at the time they went
             for frame_id, data in payloads:
-                self._log(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+                self._log(can.Message(timestamp=sent_s, arbitration_id=frame_id, data=data, is_extended_id=False,
+                                      is_rx=False))
                 if self.logger is None:
                     break
         if not self.connected:
