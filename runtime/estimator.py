@@ -30,11 +30,13 @@ from time import perf_counter_ns
 import numpy as np
 
 from imuedge.core.attitude_filter import VQF_FILTERS, make_attitude_filter
+from imuedge.core.errors import ModelError
 from imuedge.core.model_directory import ModelDirectory
 from imuedge.core.rotations import level_from_accelerometer
 from imuedge.runtime.gap_policy import FILL, GapPolicy
 from imuedge.runtime.imu_decoders import DvlMeasurement, ImuSample
 from imuedge.runtime.model_stepper import ModelStepper
+from imuedge.runtime.native.estimator_lane import STEP_FAILED, STEP_OK
 from imuedge.runtime.navigators import DpiNavigator, DvlNavigator, Navigator
 from imuedge.runtime.rest_calibrator import RestCalibrator
 from imuedge.runtime.runtime_config import EstimatorConfig
@@ -137,15 +139,37 @@ class Estimator:
             from imuedge.runtime.native import strapdown
 
             preintegrator = strapdown.NativeWindowPreintegrator(native_library)
-            if cfg.attitude.filter == "integrate":  # Mahony and VQF keep their own code, on the plain list
+            if cfg.attitude.filter == "integrate":  # VQF keeps its own code (C++ behind its backend), on the plain list
                 self.attitude = strapdown.NativeIntegrateAttitude(native_library)
+                self._quat_floats = strapdown.Quaternion(1.0, 0.0, 0.0, 0.0)
+            elif cfg.attitude.filter == "mahony":
+                self.attitude = strapdown.NativeMahonyAttitude(native_library, cfg.attitude.mahony_kp_per_s,
+                                                               cfg.attitude.mahony_ki_per_s2)
                 self._quat_floats = strapdown.Quaternion(1.0, 0.0, 0.0, 0.0)
         manifest = directory.manifest
         self.navigator: Navigator = (DpiNavigator(cfg.initial_position_m, manifest.increment_window_frames, c.period_s,
                                                   manifest.is_residual, preintegrator)
                                      if manifest.is_dpi else DvlNavigator(cfg.initial_position_m))
         self.outputs = SampleOutputs()  # what the sample in hand produced (reused: no allocation per sample)
+        self._lane = self._compiled_lane(native_library)
         self.reset()
+
+    def _compiled_lane(self, native_library):
+        """The compiled steps for a live sample (runtime/native/estimator_lane.py), where the step runs through the
+        C API and the attitude stage is open-loop or Mahony; None elsewhere (the Python steps run every sample)."""
+        from imuedge.runtime.native.ort_step import NativeStatefulStep
+
+        single = self.stepper._single
+        if native_library is None or not isinstance(single, NativeStatefulStep) or self.cfg.attitude.filter not in (
+                "integrate", "mahony") or any(o.dtype != np.float32 for o in single.outputs):
+            return None
+        from imuedge.runtime.native import estimator_lane as lane
+
+        navigator = (lane.DPI if isinstance(self.navigator, DpiNavigator) else
+                     lane.DVL if isinstance(self.navigator, DvlNavigator) else lane.NO_NAVIGATOR)
+        mahony = self.attitude if self.cfg.attitude.filter == "mahony" else None
+        return lane.EstimatorLane(native_library, single, self.outputs.items[0].values, self.coefficients.corrects_gyro,
+                                  lane.MAHONY if mahony is not None else lane.INTEGRATE, mahony, navigator)
 
     def reset(self) -> None:
         """Back to the start: calibration (if any) again, fresh model state, no attitude or position."""
@@ -246,6 +270,9 @@ class Estimator:
         self._advance_attitude_and_position(lost * self.integration_period_s)  # best available over the gap
 
     def _process(self, gyr, acc, catching_up: bool = False) -> None:
+        if self._lane is not None and not catching_up and self._lane_covers():
+            self._process_in_lane(gyr, acc)
+            return
         self._begin(gyr, acc)
         outputs = self._step(self.state.model_in_rad_s, acc)
         self._finish(None if outputs is None else [o[0, 0] for o in outputs], catching_up)
@@ -277,6 +304,44 @@ class Estimator:
             self._process(rows[k, :3], rows[k, 3:], catching_up=True)
         if whole:
             self._warm_single_step()
+
+    def _lane_covers(self) -> bool:
+        """A live sample the compiled steps take: the attitude known and its stage started, the only output of its
+        sample, and (DPI-LSTM) not the last sample of a window (composed here)."""
+        s, nav = self.state, self.navigator
+        if s.quat is None or not s.attitude_started or self.outputs.count:
+            return False
+        return type(nav) is not DpiNavigator or (nav.pose is not None and (nav.samples_in_model + 1) % nav.window_frames != 0)
+
+    def _process_in_lane(self, gyr, acc) -> None:
+        """``_process`` for a live sample in two C calls: ``_begin`` and the step, then (after the checks, here)
+        ``_finish`` and ``_emit``'s rows; the same arrays, the same values."""
+        s, lane, nav = self.state, self._lane, self.navigator
+        bound = (gyr, acc, s, s.quat, s.gyro_bias_rad_s, getattr(nav, "position_m", None),
+                 getattr(nav, "velocity_body_m_s", None), getattr(nav, "acc_bias_m_s2", None), getattr(nav, "period_s", None))
+        if not lane.is_bound_to(bound):
+            lane.bind(bound, gyr, acc, s, nav)
+        s.sample_index += 1
+        step = self.stepper._single
+        result = lane.step(step._current)
+        if result == STEP_FAILED:
+            use_model = self._step_failed(ModelError(f"model step: {step.error()}"))
+        else:
+            step._current ^= 1  # the run went through: the state moved on
+            self.stages.add(MODEL_STEP, lane.lane.step_ns)
+            use_model = self._step_checked(result == STEP_OK, lane.lane.checked_ns)
+        if type(nav) is DpiNavigator:
+            nav.samples_in_model += 1
+        lane.finish(use_model, self.integration_period_s)
+        self.stages.add(ATTITUDE_POSITION, lane.lane.attitude_ns)
+        out = self.outputs.next_slot()  # its row is written; the rest of _emit
+        out.sample_index = s.sample_index
+        m = self._mag_uT
+        out.mag_in_uT[0], out.mag_in_uT[1], out.mag_in_uT[2] = m[0], m[1], m[2]
+        m[0] = m[1] = m[2] = NAN  # the lane takes no VQF 9D: the reading is the record's only
+        out.position_known = nav.position_m is not None
+        out.fallback = s.fallback
+        out.catching_up = False
 
     def _take_mag_row(self, mag_rows: np.ndarray, k: int) -> None:
         m = mag_rows[k]
@@ -333,36 +398,48 @@ class Estimator:
         out.catching_up = catching_up
 
     def _step(self, gyr, acc):
-        s = self.state
         started_ns = perf_counter_ns()
         try:
             outputs = self.stepper.step(gyr, acc)
             self.stages.add(MODEL_STEP, perf_counter_ns() - started_ns)
         except Exception as exc:  # noqa: BLE001 — any failure of the step falls back, counted and logged
-            s.consecutive_failures += 1
-            s.fallback = True
-            self.health.fault("step_failed", detail=repr(exc))
-            self.health.event("fallback_steps")
-            if s.consecutive_failures >= FAILURES_BEFORE_RESET:
-                self.stepper.reset()
-                self.health.fault("state_reset", detail="repeated step failures")
-                s.consecutive_failures = 0
+            self._step_failed(exc)
             return None
+        finite = _all_finite(outputs)
+        return outputs if self._step_checked(finite, perf_counter_ns() - started_ns) else None
+
+    def _step_failed(self, exc: BaseException) -> bool:
+        """A step that raised: this sample falls back (counted; False: its outputs are not used); repeated failures
+        reset the state."""
+        s = self.state
+        s.consecutive_failures += 1
+        s.fallback = True
+        self.health.fault("step_failed", detail=repr(exc))
+        self.health.event("fallback_steps")
+        if s.consecutive_failures >= FAILURES_BEFORE_RESET:
+            self.stepper.reset()
+            self.health.fault("state_reset", detail="repeated step failures")
+            s.consecutive_failures = 0
+        return False
+
+    def _step_checked(self, finite: bool, elapsed_ns: int) -> bool:
+        """A step that ran: whether its outputs are used (finite, and within the deadline); else it falls back."""
+        s = self.state
         s.consecutive_failures = 0
-        if not _all_finite(outputs):  # an input the model cannot take (or a poisoned state): never integrated
+        if not finite:  # an input the model cannot take (or a poisoned state): never integrated
             s.fallback = True
             self.health.fault("output_non_finite")
             self.health.event("fallback_steps")
             self.stepper.reset()  # a non-finite value in the carried state would stay there
             self.health.fault("state_reset", detail="non-finite model output")
-            return None
-        if perf_counter_ns() - started_ns > self._deadline_ns:
+            return False
+        if elapsed_ns > self._deadline_ns:
             s.fallback = True
             self.health.fault("deadline_miss")
             self.health.event("fallback_steps")
-            return None
+            return False
         s.fallback = False
-        return outputs
+        return True
 
     def _advance_attitude_and_position(self, dt_s: float) -> None:
         s = self.state

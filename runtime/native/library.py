@@ -23,7 +23,8 @@ from pathlib import Path
 
 from imuedge.core.errors import ImuedgeError
 
-C_SOURCES = tuple(Path(__file__).with_name(name) for name in ("sample_path.c", "mavlink_path.c", "ort_step.c"))
+C_SOURCES = tuple(Path(__file__).with_name(name)
+                  for name in ("sample_path.c", "mavlink_path.c", "strapdown.c", "ort_step.c", "estimator_lane.c"))
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
 ABI_VERSION = 6  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
@@ -143,6 +144,8 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_step_bind": ([c_void_p, c_int, c_int, c_int, ctypes.c_char_p, c_void_p, c_size_t,
                           ctypes.POINTER(ctypes.c_int64), c_int, c_int], c_int),
         "ie_step_run": ([c_void_p, c_int], c_int), "ie_step_error": ([c_void_p], ctypes.c_char_p),
+        "ie_mahony_update": ([double_p, double_p, *[c_double] * 9], None),
+        "ie_lane_step": ([c_void_p, c_int], c_int), "ie_lane_finish": ([c_void_p, c_int, c_double], None),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)

@@ -16,6 +16,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "ort_step.h"
+
 #define IE_API __attribute__((visibility("default")))
 
 #define ORT_API_VERSION_ASKED 1
@@ -53,7 +55,7 @@ typedef void (*ReleaseFn)(void *);
 
 enum { ORT_LOGGING_LEVEL_WARNING = 2, ORT_DEVICE_ALLOCATOR = 0, ORT_MEM_TYPE_DEFAULT = 0 };
 
-typedef struct {
+struct ie_step {
     void *const *api;
     void *env, *options, *session, *memory_info;
     RunFn run;
@@ -61,7 +63,7 @@ typedef struct {
     char *input_names[MAX_TENSORS], *output_names[MAX_TENSORS];
     void *inputs[2][MAX_TENSORS], *outputs[2][MAX_TENSORS];
     char error[ERROR_BYTES];
-} ie_step;
+};
 
 /* A failed call's message kept in the step (or the caller's buffer before there is one); true on failure. */
 static int failed(void *const *api, OrtStatus *status, char *error, const char *what) {

@@ -74,22 +74,23 @@ class NativeStatefulStep(StatefulStep):
         shape = (ctypes.c_int64 * max(1, array.ndim))(*array.shape)
         if self._lib.ie_step_bind(self._handle, binding, is_output, index, name.encode(), array.ctypes.data, array.nbytes,
                                   shape, array.ndim, ONNX_ELEMENT_TYPES[array.dtype]) != 0:
-            raise ModelError(f"binding {name} to the C step: {self._error()}")
+            raise ModelError(f"binding {name} to the C step: {self.error()}")
 
-    def _error(self) -> str:
+    def error(self) -> str:
+        """Why the last call failed (onnxruntime's message)."""
         return self._lib.ie_step_error(self._handle).decode(errors="replace")
 
     def run(self, frames: np.ndarray | None = None) -> list[np.ndarray]:
         if frames is not None:
             self.frames[...] = frames
         if self._run_binding(self._handle, self._current) != 0:
-            raise ModelError(f"model step: {self._error()}")
+            raise ModelError(f"model step: {self.error()}")
         self._current ^= 1
         return self.outputs
 
     def warm(self) -> None:
         if self._run_binding(self._handle, self._current) != 0:  # writes the other buffer: not current
-            raise ModelError(f"model step (warm-up): {self._error()}")
+            raise ModelError(f"model step (warm-up): {self.error()}")
 
     def close(self) -> None:
         if getattr(self, "_handle", None):

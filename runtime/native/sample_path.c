@@ -3,7 +3,7 @@
  *
  * Plain C with no Python API (loaded with ctypes): one file that a C compiler for the vehicle builds, for any
  * Python version. Every rule here is the pure-Python path's (runtime/fast_slcan.py, runtime/imu_decoders.py,
- * core/protocol/signal_packer.py, core/attitude_step.py), which stays the reference: the tests stream the same
+ * core/protocol/signal_packer.py), which stays the reference: the tests stream the same
  * bytes through both and require the same wire bytes, counts and recordings. Built with -ffp-contract=off, so
  * no multiply-add is fused and every double is the one Python computes.
  *
@@ -358,51 +358,4 @@ IE_API int ie_encode_outputs(ie_path *p, int counter, double r0, double r1, doub
         out = slcan_line(out, p->packers[P_POSITION].frame_id, data, p->packers[P_POSITION].n_bytes);
     }
     return (int)(out - p->out);
-}
-
-/* ---- strapdown (core/attitude_step.py) ----------------------------------------------------------------------- */
-
-/* q ← normalise(q ⊗ exp(ω·dt)) in place; q = [w, x, y, z] */
-IE_API void ie_integrate_attitude(double *q, double wx, double wy, double wz, double dt_s) {
-    double rx = wx * dt_s, ry = wy * dt_s, rz = wz * dt_s;
-    double angle = sqrt(rx * rx + ry * ry + rz * rz);
-    double half = 0.5 * angle;
-    double ew, ex, ey, ez;
-    if (angle > 1e-12) {
-        double s = sin(half) / angle;
-        ew = cos(half), ex = rx * s, ey = ry * s, ez = rz * s;
-    } else {
-        ew = 1.0 - half * half / 2.0, ex = 0.5 * rx, ey = 0.5 * ry, ez = 0.5 * rz;
-    }
-    double w = q[0], x = q[1], y = q[2], z = q[3];
-    double nw = w * ew - x * ex - y * ey - z * ez;
-    double nx = w * ex + x * ew + y * ez - z * ey;
-    double ny = w * ey - x * ez + y * ew + z * ex;
-    double nz = w * ez + x * ey - y * ex + z * ew;
-    double norm = sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
-    q[0] = nw / norm, q[1] = nx / norm, q[2] = ny / norm, q[3] = nz / norm;
-}
-
-/* R(q)·v for a unit quaternion q = [w, x, y, z]: v + w·t + u × t with t = 2·u × v */
-static void rotate(const double *q, double vx, double vy, double vz, double *out) {
-    double w = q[0], x = q[1], y = q[2], z = q[3];
-    double tx = 2.0 * (y * vz - z * vy), ty = 2.0 * (z * vx - x * vz), tz = 2.0 * (x * vy - y * vx);
-    out[0] = vx + w * tx + (y * tz - z * ty);
-    out[1] = vy + w * ty + (z * tx - x * tz);
-    out[2] = vz + w * tz + (x * ty - y * tx);
-}
-
-/* WindowPreintegrator.add (core/window_increments.py): one sample held over dt_s, body frame at the window's start */
-IE_API void ie_preintegrate(double *dq, double *dv, double *dp, double wx, double wy, double wz, double ax, double ay,
-                            double az, double dt_s) {
-    double f[3];
-    rotate(dq, ax, ay, az, f);
-    double half_dt2 = 0.5 * dt_s * dt_s;
-    dp[0] += dv[0] * dt_s + f[0] * half_dt2;
-    dp[1] += dv[1] * dt_s + f[1] * half_dt2;
-    dp[2] += dv[2] * dt_s + f[2] * half_dt2;
-    dv[0] += f[0] * dt_s;
-    dv[1] += f[1] * dt_s;
-    dv[2] += f[2] * dt_s;
-    ie_integrate_attitude(dq, wx, wy, wz, dt_s);
 }

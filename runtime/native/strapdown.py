@@ -1,6 +1,7 @@
-"""The strapdown steps of the estimator on the compiled path: the open-loop attitude stage and DPI-LSTM's window
-preintegration, the same maths as ``core/attitude_step.py`` and ``core/window_increments.py`` (which stay the
-reference) in one C call each, on ctypes arrays the estimator keeps its attitude and increments in."""
+"""The strapdown steps of the estimator on the compiled path: the open-loop and Mahony attitude stages and DPI-LSTM's
+window preintegration, the same maths as ``core/attitude_step.py``, ``core/mahony_filter.py`` and
+``core/window_increments.py`` (which stay the reference) in one C call each, on ctypes arrays the estimator keeps
+its attitude, increments and Mahony's integral term in."""
 
 from __future__ import annotations
 
@@ -23,6 +24,21 @@ class NativeIntegrateAttitude:
 
     def advance(self, q, gx, gy, gz, ax, ay, az, dt_s: float) -> None:
         self._integrate(q, gx, gy, gz, dt_s)
+
+
+class NativeMahonyAttitude:
+    """``MahonyAttitude`` (core/mahony_filter.py's update) on a ``Quaternion``, its integral term in a ``Vector``."""
+
+    def __init__(self, lib: ctypes.CDLL, kp_per_s: float, ki_per_s2: float):
+        self._update = lib.ie_mahony_update
+        self.kp_per_s, self.ki_per_s2 = kp_per_s, ki_per_s2
+        self.integral_rad_s = Vector()
+
+    def reset(self, q0) -> None:
+        self.integral_rad_s[:] = (0.0, 0.0, 0.0)
+
+    def advance(self, q, gx, gy, gz, ax, ay, az, dt_s: float, mx=None, my=None, mz=None) -> None:
+        self._update(q, self.integral_rad_s, self.kp_per_s, self.ki_per_s2, gx, gy, gz, ax, ay, az, dt_s)
 
 
 class NativeWindowPreintegrator(WindowPreintegrator):
