@@ -156,20 +156,22 @@ class Estimator:
 
     def _compiled_lane(self, native_library):
         """The compiled steps for a live sample (runtime/native/estimator_lane.py), where the step runs through the
-        C API and the attitude stage is open-loop or Mahony; None elsewhere (the Python steps run every sample)."""
-        from imuedge.runtime.native.ort_step import NativeStatefulStep
-
-        single = self.stepper._single
-        if native_library is None or not isinstance(single, NativeStatefulStep) or self.cfg.attitude.filter not in (
-                "integrate", "mahony") or any(o.dtype != np.float32 for o in single.outputs):
-            return None
+        C API and the attitude stage is open-loop, Mahony or VQF 6D in the library; None elsewhere (VQF 9D, the
+        ``vqf`` package's VQF: the Python steps run every sample)."""
         from imuedge.runtime.native import estimator_lane as lane
+        from imuedge.runtime.native.ort_step import NativeStatefulStep
+        from imuedge.runtime.native.vqf_attitude import NativeVqf
 
+        single, name = self.stepper._single, self.cfg.attitude.filter
+        kinds = {"integrate": lane.INTEGRATE, "mahony": lane.MAHONY, "vqf": lane.VQF}
+        if (native_library is None or not isinstance(single, NativeStatefulStep) or name not in kinds
+                or (name == "vqf" and not isinstance(self.attitude._backend, NativeVqf))
+                or any(o.dtype != np.float32 for o in single.outputs)):
+            return None
         navigator = (lane.DPI if isinstance(self.navigator, DpiNavigator) else
                      lane.DVL if isinstance(self.navigator, DvlNavigator) else lane.NO_NAVIGATOR)
-        mahony = self.attitude if self.cfg.attitude.filter == "mahony" else None
         return lane.EstimatorLane(native_library, single, self.outputs.items[0].values, self.coefficients.corrects_gyro,
-                                  lane.MAHONY if mahony is not None else lane.INTEGRATE, mahony, navigator)
+                                  kinds[name], self.attitude if name == "mahony" else None, navigator)
 
     def reset(self) -> None:
         """Back to the start: calibration (if any) again, fresh model state, no attitude or position."""
@@ -317,10 +319,10 @@ class Estimator:
         """``_process`` for a live sample in two C calls: ``_begin`` and the step, then (after the checks, here)
         ``_finish`` and ``_emit``'s rows; the same arrays, the same values."""
         s, lane, nav = self.state, self._lane, self.navigator
-        bound = (gyr, acc, s, s.quat, s.gyro_bias_rad_s, getattr(nav, "position_m", None),
+        bound = (gyr, acc, s, s.quat, s.gyro_bias_rad_s, self.attitude, getattr(nav, "position_m", None),
                  getattr(nav, "velocity_body_m_s", None), getattr(nav, "acc_bias_m_s2", None), getattr(nav, "period_s", None))
         if not lane.is_bound_to(bound):
-            lane.bind(bound, gyr, acc, s, nav)
+            lane.bind(bound, gyr, acc, s, nav, self.attitude)
         s.sample_index += 1
         step = self.stepper._single
         result = lane.step(step._current)

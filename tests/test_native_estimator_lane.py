@@ -43,7 +43,7 @@ def _estimator(model, library, lane: bool, attitude: str, deadline_s: float):
     cfg.attitude.filter = attitude
     est = Estimator(open_model_directory(model), cfg, Health(), native_library=library)
     est._deadline_ns = int(deadline_s * 1e9)  # below what a config may set: every step late
-    assert (est._lane is not None) == (library is not None), est._lane
+    assert (est._lane is not None) == (library is not None), est._lane  # every case here is one the lane covers
     if not lane:
         est._lane = None
     return est
@@ -94,14 +94,17 @@ def _assert_same(reference, other) -> None:
 
 
 CASES = [("ugdn_dvl", SHIPPED_AUV_MODEL, "integrate"), ("ugdn_dvl", SHIPPED_AUV_MODEL, "mahony"),
-         ("dpi_lstm", DPI_MODEL, "integrate"), ("dpi_lstm", DPI_MODEL, "mahony")]
+         ("ugdn_dvl", SHIPPED_AUV_MODEL, "vqf"), ("dpi_lstm", DPI_MODEL, "integrate"), ("dpi_lstm", DPI_MODEL, "mahony")]
 
 
 @pytest.mark.parametrize("name,model,attitude", CASES, ids=[f"{c[0]}-{c[2]}" for c in CASES])
 def test_the_lane_gives_the_python_steps_values(lib, name, model, attitude):
     recording = auv_recording(40.0, seed=5) if model == SHIPPED_AUV_MODEL else _uav_recording(10.0, seed=5)
-    runs = [_run(_estimator(model, library, lane, attitude, 5.0), recording)
-            for library, lane in ((None, False), (lib, False), (lib, True))]
+    # VQF's reference without the library is the vqf package (another build of the same C++): the library's VQF
+    # with the lane off is the reference of the lane there
+    references = ((lib, False),) if attitude == "vqf" else ((None, False), (lib, False))
+    runs = [_run(_estimator(model, library, lane, attitude, 5.0), recording) for library, lane in (*references, (lib, True))]
+    runs = runs if len(runs) == 3 else [runs[0], *runs]
     _assert_same(runs[0], runs[1])
     _assert_same(runs[0], runs[2])
     assert runs[2][1]["fallback_steps"] == 0 and any(r[2] for r in runs[2][0])  # a position, and the model's rates

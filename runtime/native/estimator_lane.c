@@ -5,11 +5,11 @@
  *   ie_lane_step:   the model input (the sample less the rest bias), the frame, the model step through
  *                   onnxruntime's C API (ort_step.c), the finite check of every output;
  *   ie_lane_finish: the rate out, DPI-LSTM's window preintegration, the output row, the DVL position and the
- *                   attitude stage (integrate or Mahony).
+ *                   attitude stage (integrate, Mahony or VQF 6D).
  *
  * Everything is read from and written into the estimator's own arrays (numpy and ctypes buffers whose addresses
  * Python binds in the ie_lane struct), so the Python state is the state: a sample the lane does not cover (a
- * catch-up, a DPI window's end, VQF, the first sample) runs the Python steps on the same arrays. Same operations
+ * catch-up, a DPI window's end, VQF 9D, the first sample) runs the Python steps on the same arrays. Same operations
  * in the same order as the Python steps (built with -ffp-contract=off): every value is the one Python computes,
  * which the identical-recording tests check.
  */
@@ -23,7 +23,11 @@
 #define IE_API __attribute__((visibility("default")))
 #define LANE_MAX_OUTPUTS 8
 
-enum { LANE_INTEGRATE = 0, LANE_MAHONY = 1 };
+/* vqf_bridge.cpp */
+int ie_vqf_update(void *handle, const double *gyr_rad_s, const double *acc_m_s2, const double *mag, int nine_d,
+                  double *q_out);
+
+enum { LANE_INTEGRATE = 0, LANE_MAHONY = 1, LANE_VQF = 2 };
 enum { LANE_NO_NAVIGATOR = 0, LANE_DVL = 1, LANE_DPI = 2 };
 enum { LANE_STEP_OK = 0, LANE_STEP_FAILED = -1, LANE_STEP_NON_FINITE = 1 };
 
@@ -39,10 +43,11 @@ typedef struct {
     int32_t output_sizes[LANE_MAX_OUTPUTS];
     int32_t n_outputs;
     int32_t corrects_gyro;                   /* the first output is the corrected rate */
-    int32_t attitude;                        /* LANE_INTEGRATE, LANE_MAHONY */
+    int32_t attitude;                        /* LANE_INTEGRATE, LANE_MAHONY, LANE_VQF (6D) */
     int32_t navigator;                       /* LANE_NO_NAVIGATOR, LANE_DVL, LANE_DPI */
     double *mahony_integral;                 /* [3] */
     double mahony_kp, mahony_ki;
+    void *vqf;                               /* VQF 6D: its object (vqf_bridge.cpp) */
     const double *dvl_velocity;              /* DVL: the body velocity */
     double *position;                        /* the navigator's position (world), NULL until one is known */
     double *dq, *dv, *dp;                    /* DPI: the window's preintegration */
@@ -110,6 +115,8 @@ IE_API void ie_lane_finish(ie_lane *L, int use_model, double dt_s) {
     const double *r = L->rate, *a = L->last_acc;
     if (L->attitude == LANE_MAHONY)
         ie_mahony_update(L->quat, L->mahony_integral, L->mahony_kp, L->mahony_ki, r[0], r[1], r[2], a[0], a[1], a[2], dt_s);
+    else if (L->attitude == LANE_VQF)  /* 6D: no magnetometer, VQF's own sample time */
+        ie_vqf_update(L->vqf, r, a, NULL, 0, L->quat);
     else
         ie_integrate_attitude(L->quat, r[0], r[1], r[2], dt_s);
     L->attitude_ns = (emitted - started) + (now_ns() - advancing);

@@ -10,7 +10,7 @@ import ctypes
 import numpy as np
 
 LANE_MAX_OUTPUTS = 8  # LANE_MAX_OUTPUTS in estimator_lane.c
-INTEGRATE, MAHONY = 0, 1
+INTEGRATE, MAHONY, VQF = 0, 1, 2
 NO_NAVIGATOR, DVL, DPI = 0, 1, 2
 STEP_OK, STEP_FAILED, STEP_NON_FINITE = 0, -1, 1
 
@@ -25,7 +25,7 @@ class LaneStruct(ctypes.Structure):
                 ("outputs", _p * LANE_MAX_OUTPUTS), ("output_sizes", ctypes.c_int32 * LANE_MAX_OUTPUTS),
                 ("n_outputs", ctypes.c_int32), ("corrects_gyro", ctypes.c_int32), ("attitude", ctypes.c_int32),
                 ("navigator", ctypes.c_int32), ("mahony_integral", _p), ("mahony_kp", ctypes.c_double),
-                ("mahony_ki", ctypes.c_double), ("dvl_velocity", _p), ("position", _p), ("dq", _p), ("dv", _p),
+                ("mahony_ki", ctypes.c_double), ("vqf", _p), ("dvl_velocity", _p), ("position", _p), ("dq", _p), ("dv", _p),
                 ("dp", _p), ("acc_bias", _p), ("preintegration_period_s", ctypes.c_double),
                 ("step_ns", ctypes.c_int64), ("checked_ns", ctypes.c_int64), ("attitude_ns", ctypes.c_int64)]
 
@@ -38,7 +38,8 @@ class EstimatorLane:
     def __init__(self, lib: ctypes.CDLL, step, outputs_row: np.ndarray, corrects_gyro: bool, attitude_kind: int,
                  mahony=None, navigator_kind: int = NO_NAVIGATOR):
         """``step``: the estimator's ``NativeStatefulStep`` (T = 1); ``outputs_row``: the live output's values;
-        ``mahony``: the ``NativeMahonyAttitude`` where the attitude stage is Mahony."""
+        ``mahony``: the ``NativeMahonyAttitude`` where the attitude stage is Mahony (VQF's object is bound with the
+        arrays: ``bind``)."""
         self.lane = LaneStruct()
         self._handle = ctypes.addressof(self.lane)  # the struct lives as long as this object
         self._step_call, self._finish_call = lib.ie_lane_step, lib.ie_lane_finish
@@ -57,10 +58,12 @@ class EstimatorLane:
             lane.mahony_kp, lane.mahony_ki = mahony.kp_per_s, mahony.ki_per_s2
         self._bound: tuple = ()
 
-    def bind(self, bound: tuple, gyr, acc, state, navigator) -> None:
+    def bind(self, bound: tuple, gyr, acc, state, navigator, attitude) -> None:
         """Take the addresses of the arrays the calls use; ``bound``: the objects they came from (the estimator
         compares them each sample and binds again when one is replaced)."""
         lane = self.lane
+        if lane.attitude == VQF:
+            lane.vqf = attitude._backend._handle  # VQF is remade where the source's period is measured
         lane.gyr, lane.acc = gyr.ctypes.data, acc.ctypes.data
         lane.bias, lane.quat = state.gyro_bias_rad_s.ctypes.data, state.quat.ctypes.data
         lane.model_in, lane.last_gyr = state.model_in_rad_s.ctypes.data, state.last_gyr_rad_s.ctypes.data

@@ -1,10 +1,10 @@
-/* The per-sample path around the model step, compiled: slcan lines in → the project's IMU frames decoded and
- * paired → one event per sample; one sample's outputs → the slcan lines that carry them; the strapdown step.
+/* The slcan side of the compiled per-sample path: slcan lines in → the project's IMU frames decoded and paired →
+ * one event per sample; one sample's outputs → the slcan lines that carry them. (The model step is ort_step.c,
+ * the estimator's steps estimator_lane.c and strapdown.c, MAVLink mavlink_path.c.)
  *
  * Plain C with no Python API (loaded with ctypes): one file that a C compiler for the vehicle builds, for any
  * Python version. Every rule here is the pure-Python path's (runtime/fast_slcan.py, runtime/imu_decoders.py,
- * core/protocol/signal_packer.py), which stays the reference: the tests stream the same
- * bytes through both and require the same wire bytes, counts and recordings. Built with -ffp-contract=off, so
+ * core/protocol/signal_packer.py), which stays the reference: the tests stream the same bytes through both and require the same wire bytes, counts and recordings. Built with -ffp-contract=off, so
  * no multiply-add is fused and every double is the one Python computes.
  *
  * What it does not decode (extended and remote frames, an adapter's responses) it hands back as a line, for
