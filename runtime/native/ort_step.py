@@ -57,6 +57,7 @@ class NativeStatefulStep(StatefulStep):
             raise ModelError(f"{onnx_path}: onnxruntime's C API cannot open it ({error.value.decode(errors='replace')})")
         self._run_binding = lib.ie_step_run
         super().__init__(session, manifest, chunk_frames, where)
+        self.session = None  # the Python session checked the graph and sized the outputs: the C session runs it
 
     def _bind(self, reads: int, writes: int) -> int:
         inputs = [(IMU_INPUT, self.frames), *((name, self._buffers[reads][name]) for name in self.state_names)]
