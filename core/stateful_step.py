@@ -27,8 +27,13 @@ def check_step_matches(session, manifest: Manifest, chunk_frames: int, where: st
     """The graph is the step the manifest lists: ``imu`` [1, T, 6] with this T, the state in and out by name and
     shape, every output by name. ModelError naming the file otherwise (a valid model of another shape, or the
     T = 1 step copied in as the T = 10 one, would fail at its first call or, worse, run)."""
-    inputs = {i.name: i.shape for i in session.get_inputs()}
-    outputs = {o.name: o.shape for o in session.get_outputs()}
+    check_signature_matches({i.name: i.shape for i in session.get_inputs()}, {o.name: o.shape for o in session.get_outputs()},
+                            manifest, chunk_frames, where)
+
+
+def check_signature_matches(inputs: dict, outputs: dict, manifest: Manifest, chunk_frames: int, where: str) -> None:
+    """``check_step_matches`` on the graph's inputs and outputs as name → shape (an int a fixed dimension, anything
+    else a symbolic one), whichever API read them."""
     expected_inputs = {IMU_INPUT: [1, chunk_frames, IMU_CHANNELS], **{s.input_name: list(s.shape) for s in manifest.state}}
     expected_outputs = set(manifest.output_names) | {s.output_name for s in manifest.state}
     if set(inputs) != set(expected_inputs) or not expected_outputs <= set(outputs):

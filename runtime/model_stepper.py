@@ -2,9 +2,10 @@
 that are not live (the rest window, held-filled gaps), sharing one state. Everything about the model —
 input, output and state names, shapes, initial values, which files — comes from the typed manifest.
 
-With the compiled per-sample path's library the T = 1 step runs through onnxruntime's C API
-(``runtime/native/ort_step.py``: the same buffers and state flip, one C call a step); the chunked step, which runs
-only while catching up, stays on Python's IOBinding. Both give the same bits (tests/test_native_model_step.py).
+With the compiled per-sample path's library both steps run through onnxruntime's C API
+(``runtime/native/ort_step.py``: the same buffers and state flip, one C call a step, and the process loads one copy
+of onnxruntime, not the Python module's too); else through Python's IOBinding. Both give the same bits
+(tests/test_native_model_step.py).
 """
 
 from __future__ import annotations
@@ -18,15 +19,15 @@ from imuedge.core.stateful_step import StatefulStep
 
 class ModelStepper:
     def __init__(self, directory: ModelDirectory, precision: str = "float", native_library=None):
-        """``native_library``: the compiled per-sample path's, whose C step then takes the T = 1 step (where the
-        onnxruntime wheel ships its C library; else the Python step, and ``step_api`` says why)."""
+        """``native_library``: the compiled per-sample path's, whose C step then runs the steps (where the
+        onnxruntime wheel ships its C library; else the Python steps, and ``step_api`` says why)."""
         manifest = directory.manifest
         self.output_names = manifest.output_names
         single, self.chunk_frames = directory.step_file(1, precision), max(manifest.step_chunks(precision), default=1)
-        self._single, self.step_api = _single_step(single, manifest, native_library)
         chunked = directory.step_file(self.chunk_frames, precision)
-        self._chunk = (StatefulStep(open_session(chunked), manifest, self.chunk_frames, str(chunked))
-                       if self.chunk_frames > 1 else None)
+        make_step, self.step_api = _step_maker(native_library)
+        self._single = make_step(single, manifest, 1)
+        self._chunk = make_step(chunked, manifest, self.chunk_frames) if self.chunk_frames > 1 else None
         # the first run allocates and plans: keep it off the first real frame
         self._single.run()
         if self._chunk is not None:
@@ -52,9 +53,10 @@ class ModelStepper:
         return outputs
 
     def close(self) -> None:
-        close = getattr(self._single, "close", None)
-        if close is not None:
-            close()
+        for step in (self._single, self._chunk):
+            close = getattr(step, "close", None)
+            if close is not None:
+                close()
 
     def warm_single(self) -> None:
         """After a run of chunked steps (the rest catch-up): one dropped T = 1 run, so the first live step
@@ -62,16 +64,24 @@ class ModelStepper:
         self._single.warm()
 
 
-def _single_step(onnx_path, manifest, native_library) -> tuple[StatefulStep, str]:
-    """(the T = 1 step, which API runs it and why)."""
+def _step_maker(native_library):
+    """(a function making a step of T frames from its file, which API runs the steps and why): onnxruntime's C API
+    where the compiled library is given and the wheel ships its C library — then this process never loads the
+    onnxruntime Python module — else Python's IOBinding."""
     if native_library is not None:
         from imuedge.runtime.native.ort_step import NativeStatefulStep, onnxruntime_c_library
 
         runtime, where = onnxruntime_c_library()
         if runtime is not None:
-            return (NativeStatefulStep(native_library, onnx_path, open_session(onnx_path), manifest, 1, str(onnx_path)),
-                    f"onnxruntime C API ({where})")
+            def native(path, manifest, chunk_frames: int) -> StatefulStep:
+                return NativeStatefulStep(native_library, path, None, manifest, chunk_frames, str(path))
+
+            return native, f"onnxruntime C API ({where})"
         why = where
     else:
         why = "no compiled sample path"
-    return StatefulStep(open_session(onnx_path), manifest, 1, str(onnx_path)), f"onnxruntime Python IOBinding ({why})"
+
+    def python(path, manifest, chunk_frames: int) -> StatefulStep:
+        return StatefulStep(open_session(path), manifest, chunk_frames, str(path))
+
+    return python, f"onnxruntime Python IOBinding ({why})"

@@ -113,3 +113,32 @@ def test_the_compiled_library_does_not_link_onnxruntime(lib, native_library):
     runtime, where = onnxruntime_c_library()
     assert Path(where).name.startswith("libonnxruntime.so") and ctypes.cast(runtime.OrtGetApiBase, ctypes.c_void_p).value
     assert b"libonnxruntime.so" not in Path(native_library).read_bytes()
+
+
+def test_the_c_step_checks_the_graph_against_the_manifest_itself(lib):
+    """With no Python session: the T = 10 graph given as the T = 1 step is refused, naming the file."""
+    from imuedge.runtime.native.ort_step import NativeStatefulStep
+
+    model = next(m for m, p in STEPS if open_model_directory(m).manifest.step_chunks("float") != [1])
+    directory = open_model_directory(model)
+    chunked = directory.step_file(max(directory.manifest.step_chunks("float")), "float")
+    with pytest.raises(ModelError, match=f"{chunked.name}: input imu has shape"):
+        NativeStatefulStep(lib, chunked, None, directory.manifest, 1, str(chunked))
+
+
+def test_a_stepper_on_the_c_api_never_loads_the_onnxruntime_python_module(native_library):
+    """One copy of onnxruntime in the process (the C library's), not the Python module's too."""
+    import subprocess
+    import sys
+
+    model = next(m for m, p in STEPS if open_model_directory(m).manifest.step_chunks("float") != [1])
+    code = ("import sys, numpy as np\n"
+            "from imuedge.core.model_directory import open_model_directory\n"
+            "from imuedge.runtime.model_stepper import ModelStepper\n"
+            "from imuedge.runtime.native.library import load_library\n"
+            f"stepper = ModelStepper(open_model_directory({str(model)!r}), 'float', load_library()[0])\n"
+            "stepper.step(np.zeros(3), np.zeros(3)); stepper.step_chunk(np.zeros((stepper.chunk_frames, 6), np.float32))\n"
+            "print(stepper.step_api.split(' (')[0], 'onnxruntime' in sys.modules)\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.strip() == "onnxruntime C API False", result.stdout

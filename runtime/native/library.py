@@ -144,6 +144,9 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_step_bind": ([c_void_p, c_int, c_int, c_int, ctypes.c_char_p, c_void_p, c_size_t,
                           ctypes.POINTER(ctypes.c_int64), c_int, c_int], c_int),
         "ie_step_run": ([c_void_p, c_int], c_int), "ie_step_error": ([c_void_p], ctypes.c_char_p),
+        "ie_step_count": ([c_void_p, c_int], c_int),
+        "ie_step_describe": ([c_void_p, c_int, c_int, ctypes.c_char_p, c_size_t, ctypes.POINTER(c_int),
+                              ctypes.POINTER(ctypes.c_int64), c_int], c_int),
         "ie_mahony_update": ([double_p, double_p, *[c_double] * 9], None),
         "ie_lane_step": ([c_void_p, c_int], c_int), "ie_lane_finish": ([c_void_p, c_int, c_double], None),
     }

@@ -35,8 +35,13 @@ typedef const OrtApiBase *(*OrtGetApiBaseFn)(void);
 enum {
     ORT_GET_ERROR_MESSAGE = 2, ORT_CREATE_ENV = 3, ORT_CREATE_SESSION = 7, ORT_RUN = 9, ORT_CREATE_SESSION_OPTIONS = 10,
     ORT_DISABLE_CPU_MEM_ARENA = 19, ORT_SET_INTRA_OP_NUM_THREADS = 24, ORT_SET_INTER_OP_NUM_THREADS = 25,
-    ORT_CREATE_TENSOR_WITH_DATA = 49, ORT_CREATE_CPU_MEMORY_INFO = 69, ORT_RELEASE_ENV = 92, ORT_RELEASE_STATUS = 93,
-    ORT_RELEASE_MEMORY_INFO = 94, ORT_RELEASE_SESSION = 95, ORT_RELEASE_VALUE = 96, ORT_RELEASE_SESSION_OPTIONS = 100,
+    ORT_SESSION_GET_INPUT_COUNT = 30, ORT_SESSION_GET_OUTPUT_COUNT = 31, ORT_SESSION_GET_INPUT_TYPE_INFO = 33,
+    ORT_SESSION_GET_OUTPUT_TYPE_INFO = 34, ORT_SESSION_GET_INPUT_NAME = 36, ORT_SESSION_GET_OUTPUT_NAME = 37,
+    ORT_CREATE_TENSOR_WITH_DATA = 49, ORT_CAST_TYPE_INFO_TO_TENSOR_INFO = 55, ORT_GET_TENSOR_ELEMENT_TYPE = 60,
+    ORT_GET_DIMENSIONS_COUNT = 61, ORT_GET_DIMENSIONS = 62, ORT_CREATE_CPU_MEMORY_INFO = 69, ORT_ALLOCATOR_FREE = 76,
+    ORT_GET_ALLOCATOR_WITH_DEFAULT_OPTIONS = 78, ORT_RELEASE_ENV = 92, ORT_RELEASE_STATUS = 93,
+    ORT_RELEASE_MEMORY_INFO = 94, ORT_RELEASE_SESSION = 95, ORT_RELEASE_VALUE = 96, ORT_RELEASE_TYPE_INFO = 98,
+    ORT_RELEASE_SESSION_OPTIONS = 100,
 };
 
 typedef const char *(*GetErrorMessageFn)(const OrtStatus *);
@@ -52,6 +57,15 @@ typedef OrtStatus *(*CreateTensorFn)(const void *info, void *data, size_t bytes,
                                      int element_type, void **out);
 typedef OrtStatus *(*CreateCpuMemoryInfoFn)(int allocator_type, int mem_type, void **out);
 typedef void (*ReleaseFn)(void *);
+typedef OrtStatus *(*SessionCountFn)(const void *session, size_t *out);
+typedef OrtStatus *(*SessionTypeInfoFn)(const void *session, size_t index, void **type_info);
+typedef OrtStatus *(*SessionNameFn)(const void *session, size_t index, void *allocator, char **value);
+typedef OrtStatus *(*CastTypeInfoFn)(const void *type_info, const void **tensor_info);
+typedef OrtStatus *(*ElementTypeFn)(const void *tensor_info, int *out);
+typedef OrtStatus *(*DimensionsCountFn)(const void *tensor_info, size_t *out);
+typedef OrtStatus *(*DimensionsFn)(const void *tensor_info, int64_t *dims, size_t n);
+typedef OrtStatus *(*GetAllocatorFn)(void **out);
+typedef OrtStatus *(*AllocatorFreeFn)(void *allocator, void *p);
 
 enum { ORT_LOGGING_LEVEL_WARNING = 2, ORT_DEVICE_ALLOCATOR = 0, ORT_MEM_TYPE_DEFAULT = 0 };
 
@@ -160,3 +174,52 @@ IE_API int ie_step_run(ie_step *s, int binding) {
 }
 
 IE_API const char *ie_step_error(const ie_step *s) { return s->error; }
+
+/* How many inputs (is_output 0) or outputs (1) the graph has; -1 with the reason in ie_step_error. */
+IE_API int ie_step_count(ie_step *s, int is_output) {
+    size_t n = 0;
+    SessionCountFn count = (SessionCountFn)s->api[is_output ? ORT_SESSION_GET_OUTPUT_COUNT : ORT_SESSION_GET_INPUT_COUNT];
+    return failed(s->api, count(s->session, &n), s->error, "SessionGetInputCount") ? -1 : (int)n;
+}
+
+/* The graph's input or output ``index``: its name (at most name_bytes, NUL-terminated), ONNX element type and
+ * dimensions (-1 where symbolic; at most max_dims); its rank, or -1 with the reason in ie_step_error (a tensor
+ * of higher rank than max_dims is an error too). What the caller checks against the manifest and sizes its
+ * buffers by, as the Python session's get_inputs / get_outputs. */
+IE_API int ie_step_describe(ie_step *s, int is_output, int index, char *name, size_t name_bytes, int *element_type,
+                            int64_t *dims, int max_dims) {
+    void *const *api = s->api;
+    void *allocator = NULL, *type_info = NULL;
+    const void *tensor_info = NULL;
+    char *value = NULL;
+    size_t rank = 0;
+    int result = -1;
+    SessionNameFn get_name = (SessionNameFn)api[is_output ? ORT_SESSION_GET_OUTPUT_NAME : ORT_SESSION_GET_INPUT_NAME];
+    SessionTypeInfoFn get_type = (SessionTypeInfoFn)api[is_output ? ORT_SESSION_GET_OUTPUT_TYPE_INFO
+                                                                  : ORT_SESSION_GET_INPUT_TYPE_INFO];
+    if (failed(api, ((GetAllocatorFn)api[ORT_GET_ALLOCATOR_WITH_DEFAULT_OPTIONS])(&allocator), s->error, "GetAllocator") ||
+        failed(api, get_name(s->session, (size_t)index, allocator, &value), s->error, "SessionGetName") ||
+        failed(api, get_type(s->session, (size_t)index, &type_info), s->error, "SessionGetTypeInfo") ||
+        failed(api, ((CastTypeInfoFn)api[ORT_CAST_TYPE_INFO_TO_TENSOR_INFO])(type_info, &tensor_info), s->error,
+               "CastTypeInfoToTensorInfo"))
+        goto done;
+    if (tensor_info == NULL) {
+        snprintf(s->error, ERROR_BYTES, "%s: not a tensor", value);
+        goto done;
+    }
+    if (failed(api, ((ElementTypeFn)api[ORT_GET_TENSOR_ELEMENT_TYPE])(tensor_info, element_type), s->error,
+               "GetTensorElementType") ||
+        failed(api, ((DimensionsCountFn)api[ORT_GET_DIMENSIONS_COUNT])(tensor_info, &rank), s->error, "GetDimensionsCount"))
+        goto done;
+    if (rank > (size_t)max_dims) {
+        snprintf(s->error, ERROR_BYTES, "%s: rank %zu, at most %d taken", value, rank, max_dims);
+        goto done;
+    }
+    if (failed(api, ((DimensionsFn)api[ORT_GET_DIMENSIONS])(tensor_info, dims, rank), s->error, "GetDimensions")) goto done;
+    snprintf(name, name_bytes, "%s", value);
+    result = (int)rank;
+done:
+    if (value != NULL) ((AllocatorFreeFn)api[ORT_ALLOCATOR_FREE])(allocator, value);
+    if (type_info != NULL) ((ReleaseFn)api[ORT_RELEASE_TYPE_INFO])(type_info);
+    return result;
+}
