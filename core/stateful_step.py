@@ -119,11 +119,13 @@ class StreamedOutputs(NamedTuple):
 
 
 def stream_through(session, manifest: Manifest, imu: np.ndarray, chunk_frames: int,
-                   keep_feeds_every_frames: int | None = None, timed: bool = False, where: str | None = None) -> StreamedOutputs:
+                   keep_feeds_every_frames: int | None = None, timed: bool = False, where: str | None = None,
+                   step: StatefulStep | None = None) -> StreamedOutputs:
     """(N, 6) frames through a step of T = ``chunk_frames``, state carried, every output collected (the tail that
-    does not fill a chunk is dropped): the offline loop of export, quantize, parity, golden vectors and verify."""
+    does not fill a chunk is dropped): the offline loop of export, quantize, parity, golden vectors and verify.
+    ``step``: one made already (the runtime's start check streams through the step the run will use)."""
     imu = np.ascontiguousarray(imu, dtype=np.float32)
-    step = StatefulStep(session, manifest, chunk_frames, where)
+    step = step if step is not None else StatefulStep(session, manifest, chunk_frames, where)
     frames = len(imu) - len(imu) % chunk_frames
     outputs = {n: np.empty((frames, spec.width), np.float32) for n, spec in manifest.outputs.items()}
     call_us = np.empty(frames // chunk_frames) if timed else None

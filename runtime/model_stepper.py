@@ -25,7 +25,7 @@ class ModelStepper:
         self.output_names = manifest.output_names
         single, self.chunk_frames = directory.step_file(1, precision), max(manifest.step_chunks(precision), default=1)
         chunked = directory.step_file(self.chunk_frames, precision)
-        make_step, self.step_api = _step_maker(native_library)
+        make_step, self.step_api = step_maker(native_library)
         self._single = make_step(single, manifest, 1)
         self._chunk = make_step(chunked, manifest, self.chunk_frames) if self.chunk_frames > 1 else None
         # the first run allocates and plans: keep it off the first real frame
@@ -64,7 +64,7 @@ class ModelStepper:
         self._single.warm()
 
 
-def _step_maker(native_library):
+def step_maker(native_library):
     """(a function making a step of T frames from its file, which API runs the steps and why): onnxruntime's C API
     where the compiled library is given and the wheel ships its C library — then this process never loads the
     onnxruntime Python module — else Python's IOBinding."""

@@ -35,6 +35,7 @@ from imuedge.runtime.health import Health
 from imuedge.runtime.imu_decoders import ImuSample
 from imuedge.runtime.latency_histogram import LatencyHistogram
 from imuedge.runtime.links import open_link
+from imuedge.runtime.model_stepper import step_maker
 from imuedge.runtime.native.selection import choose_sample_path
 from imuedge.runtime.realtime import FrameWaiter, apply_realtime_options
 from imuedge.runtime.run_logs import set_aside_earlier_run
@@ -67,7 +68,9 @@ class VehicleLoop:
     def __init__(self, cfg: RuntimeConfig):
         self.cfg = cfg
         self.directory = open_model_directory(cfg.model)
-        checked = check_step_files_at_start(self.directory, self.directory.manifest.resolve_precision(cfg.estimator.precision))
+        sample_path = choose_sample_path(cfg)  # (library or None, which, why): the link's, the estimator's, the check's
+        checked = check_step_files_at_start(self.directory, self.directory.manifest.resolve_precision(cfg.estimator.precision),
+                                            step_maker(sample_path[0])[0])
         log.info("golden vectors: %s compute what PyTorch computed (%d frames)", ", ".join(r["file"] for r in checked),
                  checked[0]["frames"] if checked else 0)
         _warn_if_not_the_shipped_pipeline(self.directory.manifest, cfg.estimator.attitude)
@@ -85,7 +88,6 @@ class VehicleLoop:
         self._failed_recorder: RunRecorder | None = None  # a recording dropped mid-run: its journal is what is left
         self._rows_unrecorded = 0  # outputs after the recording was dropped
         self.stages = StageClock()
-        sample_path = choose_sample_path(cfg)  # (library or None, which, why): the link's and the estimator's
         self.estimator = Estimator(self.directory, cfg.estimator, self.health, self.stages, native_library=sample_path[0])
         self.link = open_link(cfg, self.health, self.period_s, sample_path)
         self.source_rate = SourceRate(self.period_s, self.link.decoder.sequence.clock_modulo_s, cfg.source.rate_tolerance,

@@ -28,11 +28,16 @@ from imuedge.runtime.attitude_stage_support import attitude_stage_backend, pipel
 _PRECISION = {FileRole.STREAMING_STEP: "float", FileRole.STREAMING_STEP_INT8: "int8"}
 
 
-def _stream(directory: ModelDirectory, name: str, imu: np.ndarray, chunk: int, timed: bool
+def _stream(directory: ModelDirectory, name: str, imu: np.ndarray, chunk: int, timed: bool, make_step=None
             ) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
-    """({output: [frames, width]}, µs per call or None) for ``imu`` streamed through one step file, state carried."""
+    """({output: [frames, width]}, µs per call or None) for ``imu`` streamed through one step file, state carried;
+    ``make_step(path, manifest, chunk_frames)``: the step to stream through (default Python's IOBinding one)."""
     path = directory.path / name
-    streamed = stream_through(open_session(path), directory.manifest, imu, chunk, timed=timed, where=str(path))
+    if make_step is not None:
+        step = make_step(path, directory.manifest, chunk)
+        streamed = stream_through(None, directory.manifest, imu, chunk, timed=timed, step=step)
+    else:
+        streamed = stream_through(open_session(path), directory.manifest, imu, chunk, timed=timed, where=str(path))
     return streamed.outputs, streamed.call_us if timed else None
 
 
@@ -46,14 +51,14 @@ def _tolerances(name: str, role: FileRole, record: dict[str, Any], outputs: list
     return {o: float(recorded[o]) for o in outputs}
 
 
-def _check_file(directory: ModelDirectory, name: str, golden, timed: bool = True) -> dict[str, Any]:
+def _check_file(directory: ModelDirectory, name: str, golden, timed: bool = True, make_step=None) -> dict[str, Any]:
     """One step file streamed through the golden frames and compared with PyTorch's outputs (after warm-up);
     ``timed``: each call's time too (verify's figures; the runtime's start check has no use for them)."""
     imu, reference, record = golden
     entry = directory.manifest.files[name]
     warmup = directory.manifest.warmup_frames
     tolerance = _tolerances(name, entry.role, record, directory.manifest.output_names)
-    outputs, call_us = _stream(directory, name, imu, entry.chunk_frames, timed)
+    outputs, call_us = _stream(directory, name, imu, entry.chunk_frames, timed, make_step)
     errors = {o: float(np.max(np.abs(v[warmup:].astype(np.float64) - reference[o][warmup:len(v)])))
               for o, v in outputs.items()}
     failed = [o for o, e in errors.items() if not e <= tolerance[o]]  # NaN fails
@@ -111,17 +116,18 @@ def _pipeline_row(manifest) -> dict[str, Any] | None:
 START_CHECK_FRAMES = 400
 
 
-def check_step_files_at_start(directory: ModelDirectory, precision: str) -> list[dict[str, Any]]:
+def check_step_files_at_start(directory: ModelDirectory, precision: str, make_step=None) -> list[dict[str, Any]]:
     """The rows of the step files ``imuedge run`` will use (T = 1 and chunked, this precision) on the first golden
     frames; ModelError naming the file and output when one does not compute what PyTorch computed — a
-    directory whose hashes were renewed over other weights or graphs is refused here, not flown."""
+    directory whose hashes were renewed over other weights or graphs is refused here, not flown. ``make_step``:
+    the run's own step maker (``runtime/model_stepper.py``), so what is checked is what flies."""
     imu, reference, record = _read_golden_or_refuse(directory)
     prefix = (imu[:directory.manifest.warmup_frames + START_CHECK_FRAMES], reference, record)
     role = FileRole.step_for(precision)
     rows = []
     for name, entry in directory.manifest.files.items():
         if entry.role is role:
-            row = _check_file(directory, name, prefix, timed=False)
+            row = _check_file(directory, name, prefix, timed=False, make_step=make_step)
             row.pop("outputs")
             if not row["passed"]:
                 worst = max(row["failed_outputs"], key=lambda o: row["max_abs_error"][o] / row["tolerance"][o])

@@ -83,7 +83,7 @@ def test_a_file_onnxruntime_cannot_load_is_an_error_naming_it(lib, tmp_path):
     path = directory.step_file(1, precision)
     broken = tmp_path / "broken.onnx"
     broken.write_bytes(b"not a model")
-    with pytest.raises(ModelError, match="broken.onnx: onnxruntime's C API cannot open it"):
+    with pytest.raises(ModelError, match="broken.onnx: onnxruntime cannot load it \\(C API CreateSession: "):
         NativeStatefulStep(lib, broken, open_session(path), directory.manifest, 1, str(path))
 
 

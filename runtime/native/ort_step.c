@@ -127,7 +127,8 @@ IE_API ie_step *ie_step_open(void *get_api_base, const char *model_path, char *e
         failed(api, ((OptionsIntFn)api[ORT_SET_INTRA_OP_NUM_THREADS])(s->options, 1), error, "SetIntraOpNumThreads") ||
         failed(api, ((OptionsIntFn)api[ORT_SET_INTER_OP_NUM_THREADS])(s->options, 1), error, "SetInterOpNumThreads") ||
         failed(api, ((OptionsFn)api[ORT_DISABLE_CPU_MEM_ARENA])(s->options), error, "DisableCpuMemArena") ||
-        failed(api, ((CreateSessionFn)api[ORT_CREATE_SESSION])(s->env, model_path, s->options, &s->session), error, model_path) ||
+        failed(api, ((CreateSessionFn)api[ORT_CREATE_SESSION])(s->env, model_path, s->options, &s->session), error,
+               "CreateSession") ||
         failed(api, ((CreateCpuMemoryInfoFn)api[ORT_CREATE_CPU_MEMORY_INFO])(ORT_DEVICE_ALLOCATOR, ORT_MEM_TYPE_DEFAULT,
                                                                             &s->memory_info), error, "CreateCpuMemoryInfo")) {
         ie_step_free(s);

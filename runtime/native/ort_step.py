@@ -62,7 +62,8 @@ class NativeStatefulStep(StatefulStep):
         self._lib = lib
         self._handle = lib.ie_step_open(ctypes.cast(runtime.OrtGetApiBase, ctypes.c_void_p), str(onnx_path).encode(), error)
         if not self._handle:
-            raise ModelError(f"{onnx_path}: onnxruntime's C API cannot open it ({error.value.decode(errors='replace')})")
+            reason = error.value.decode(errors="replace").strip().splitlines()
+            raise ModelError(f"{onnx_path}: onnxruntime cannot load it (C API {reason[0][:300] if reason else '?'})")
         self._run_binding = lib.ie_step_run
         self._signature = self._describe()
         if session is None and where is not None:
