@@ -230,7 +230,8 @@ def test_a_users_module_goes_from_train_config_to_imuedge_run_over_slcan(name, t
     link = tmp_path / "slcan"
     node = start_node(["--replay", str(save(recording, tmp_path / "r.imurec.npz")), "--transport", "can", "--interface",
                        "slcan-pty", "--link", str(link), "--speed", "4", "--linger-s", "1.5"], link)
-    loop = LoopThread(runtime_config(out, tmp_path, interface="slcan", channel=link, deadline_s=0.05)).start()
+    # float: the reference is the float module (int8 is chosen where it measured faster, which a loaded machine decides)
+    loop = LoopThread(runtime_config(out, tmp_path, interface="slcan", channel=link, deadline_s=0.05, precision="float")).start()
     summary = loop.join()
     node.communicate(timeout=30)
     health = summary["health"]
