@@ -180,7 +180,8 @@ IE_API const char *ie_step_error(const ie_step *s) { return s->error; }
 IE_API int ie_step_count(ie_step *s, int is_output) {
     size_t n = 0;
     SessionCountFn count = (SessionCountFn)s->api[is_output ? ORT_SESSION_GET_OUTPUT_COUNT : ORT_SESSION_GET_INPUT_COUNT];
-    return failed(s->api, count(s->session, &n), s->error, "SessionGetInputCount") ? -1 : (int)n;
+    return failed(s->api, count(s->session, &n), s->error, is_output ? "SessionGetOutputCount" : "SessionGetInputCount")
+               ? -1 : (int)n;
 }
 
 /* The graph's input or output ``index``: its name (at most name_bytes, NUL-terminated), ONNX element type and

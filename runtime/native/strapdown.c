@@ -7,6 +7,17 @@
 
 #define IE_API __attribute__((visibility("default")))
 
+/* q ← normalise(q ⊗ d) in place: the product and normalisation both attitude stages end with */
+static void multiply_normalise(double *q, double dw, double dx, double dy, double dz) {
+    double w = q[0], x = q[1], y = q[2], z = q[3];
+    double nw = w * dw - x * dx - y * dy - z * dz;
+    double nx = w * dx + x * dw + y * dz - z * dy;
+    double ny = w * dy - x * dz + y * dw + z * dx;
+    double nz = w * dz + x * dy - y * dx + z * dw;
+    double norm = sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
+    q[0] = nw / norm, q[1] = nx / norm, q[2] = ny / norm, q[3] = nz / norm;
+}
+
 /* q ← normalise(q ⊗ exp(ω·dt)) in place; q = [w, x, y, z] */
 IE_API void ie_integrate_attitude(double *q, double wx, double wy, double wz, double dt_s) {
     double rx = wx * dt_s, ry = wy * dt_s, rz = wz * dt_s;
@@ -19,13 +30,7 @@ IE_API void ie_integrate_attitude(double *q, double wx, double wy, double wz, do
     } else {
         ew = 1.0 - half * half / 2.0, ex = 0.5 * rx, ey = 0.5 * ry, ez = 0.5 * rz;
     }
-    double w = q[0], x = q[1], y = q[2], z = q[3];
-    double nw = w * ew - x * ex - y * ey - z * ez;
-    double nx = w * ex + x * ew + y * ez - z * ey;
-    double ny = w * ey - x * ez + y * ew + z * ex;
-    double nz = w * ez + x * ey - y * ex + z * ew;
-    double norm = sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
-    q[0] = nw / norm, q[1] = nx / norm, q[2] = ny / norm, q[3] = nz / norm;
+    multiply_normalise(q, ew, ex, ey, ez);
 }
 
 /* R(q)·v for a unit quaternion q = [w, x, y, z]: v + w·t + u × t with t = 2·u × v */
@@ -76,11 +81,5 @@ IE_API void ie_mahony_update(double *q, double *integral, double kp, double ki, 
     double half = sqrt(hx * hx + hy * hy + hz * hz);
     double c = cos(half);
     double s = half > 1e-12 ? sin(half) / half : 1.0;
-    double dw = c, dx = s * hx, dy = s * hy, dz = s * hz;
-    double nw = w * dw - x * dx - y * dy - z * dz;
-    double nx = w * dx + x * dw + y * dz - z * dy;
-    double ny = w * dy - x * dz + y * dw + z * dx;
-    double nz = w * dz + x * dy - y * dx + z * dw;
-    double qn = sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
-    q[0] = nw / qn, q[1] = nx / qn, q[2] = ny / qn, q[3] = nz / qn;
+    multiply_normalise(q, c, s * hx, s * hy, s * hz);
 }
