@@ -315,17 +315,44 @@ class Estimator:
             return False
         return type(nav) is not DpiNavigator or (nav.pose is not None and (nav.samples_in_model + 1) % nav.window_frames != 0)
 
-    def _process_in_lane(self, gyr, acc) -> None:
-        """``_process`` for a live sample in two C calls: ``_begin`` and the step, then (after the checks, here)
-        ``_finish`` and ``_emit``'s rows; the same arrays, the same values."""
+    def compiled_loop_ready(self, gyr, acc) -> bool:
+        """Whether the compiled loop (runtime/native/sample_loop.py) may take the next live samples: the lane covers
+        them (it checks a DPI window's end per sample), none is falling back, and the lane is bound to the arrays
+        they will use."""
+        s, nav = self.state, self.navigator
+        if self._lane is None or not self.rest.done or s.fallback or s.quat is None or not s.attitude_started:
+            return False
+        if type(nav) is DpiNavigator and nav.pose is None:
+            return False
+        self._bind_lane(gyr, acc)
+        return True
+
+    def finish_compiled_step(self, result: int, mag_uT) -> SampleOutputs:
+        """A live sample the compiled loop stepped and handed back (its step failed, was not finite or was late):
+        the rest of ``_process_in_lane`` from the step's result, as for any lane sample."""
+        self.outputs.clear()
+        m = self._mag_uT
+        m[0], m[1], m[2] = mag_uT[0], mag_uT[1], mag_uT[2]
+        self._after_lane_step(result)
+        return self.outputs
+
+    def _bind_lane(self, gyr, acc) -> None:
         s, lane, nav = self.state, self._lane, self.navigator
         bound = (gyr, acc, s, s.quat, s.gyro_bias_rad_s, self.attitude, getattr(nav, "position_m", None),
                  getattr(nav, "velocity_body_m_s", None), getattr(nav, "acc_bias_m_s2", None), getattr(nav, "period_s", None))
         if not lane.is_bound_to(bound):
             lane.bind(bound, gyr, acc, s, nav, self.attitude)
-        s.sample_index += 1
+
+    def _process_in_lane(self, gyr, acc) -> None:
+        """``_process`` for a live sample in two C calls: ``_begin`` and the step, then (after the checks, here)
+        ``_finish`` and ``_emit``'s rows; the same arrays, the same values."""
+        self._bind_lane(gyr, acc)
+        self.state.sample_index += 1
+        self._after_lane_step(self._lane.step(self.stepper._single._current))
+
+    def _after_lane_step(self, result: int) -> None:
+        s, lane, nav = self.state, self._lane, self.navigator
         step = self.stepper._single
-        result = lane.step(step._current)
         if result == STEP_FAILED:
             use_model = self._step_failed(ModelError(f"model step: {step.error()}"))
         else:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import math
 import signal
 import sys
 import time
@@ -26,7 +27,7 @@ from typing import Any
 
 from imuedge.core.attitude_filter import VQF_FILTERS
 from imuedge.core.config import to_plain_data
-from imuedge.core.errors import ConfigError
+from imuedge.core.errors import ConfigError, TransportError
 from imuedge.core.model_directory import open_model_directory
 from imuedge.core.proc_status import proc_status_mb
 from imuedge.runtime.attitude_stage_support import source_magnetometer_problem
@@ -36,6 +37,7 @@ from imuedge.runtime.imu_decoders import ImuSample
 from imuedge.runtime.latency_histogram import LatencyHistogram
 from imuedge.runtime.links import open_link
 from imuedge.runtime.model_stepper import step_maker
+from imuedge.runtime.native import sample_loop
 from imuedge.runtime.native.selection import choose_sample_path
 from imuedge.runtime.realtime import FrameWaiter, apply_realtime_options
 from imuedge.runtime.run_logs import set_aside_earlier_run
@@ -48,6 +50,11 @@ from imuedge.runtime.status_file import StatusFile
 from imuedge.runtime.verify_model import check_step_files_at_start
 
 log = logging.getLogger("imuedge.runtime")
+
+# what _receive returns when the compiled loop stopped at the time it was given (a timer, the run's end, a signal):
+# no frame to handle, and the port was not seen quiet
+TIMER_DUE = object()
+_AGAIN = object()  # the compiled loop handed back something the loop had nothing to do with: call it again
 
 
 def attitude_filter_name(cfg) -> str:
@@ -101,6 +108,11 @@ class VehicleLoop:
         self.latency = LatencyHistogram()  # fixed memory, however long the run
         self.status = (StatusFile(cfg.log.status, cfg.log.status_every_s, self._status_snapshot,
                                   lambda exc: self.health.contained("log_error", exc)) if cfg.log.status else None)
+        # the compiled loop takes the steady state where the link and the estimator's steps are compiled
+        self._compiled = (sample_loop.CompiledLoop(sample_path[0], self)
+                          if sample_path[0] is not None and self.estimator._lane is not None
+                          and hasattr(self.link, "item_from_event") else None)
+        self._return_at_s = math.inf  # when the compiled loop hands back for the loop's timers (run sets it)
 
     def stop(self, *_: Any) -> None:
         self._stop = True
@@ -125,11 +137,30 @@ class VehicleLoop:
             self._record_all(est.outputs)  # what it completed before the failure is recorded, not sent
             return
         self._update_mode()
+        self._send_and_record(sample, outputs, arrival_s)
+
+    def _send_and_record(self, sample: ImuSample, outputs, arrival_s: float) -> None:
         for output in outputs:
             latency_s = None
             if not output.catching_up:
                 latency_s = self._send(sample, output, arrival_s)
             self._record(output, latency_s)
+
+    def _finish_compiled_sample(self, result: int) -> None:
+        """A sample the compiled loop stepped and handed back (its step failed, was not finite or was late): the
+        estimator finishes it as any lane sample, then it is sent and recorded as any other."""
+        c = self._compiled.s
+        sample = self.link.decoder.sample
+        sample.counter, sample.clock_s, sample.arrival_s, sample.periods_since_last = c.counter, c.clock_s, c.sequence_arrival_s, 1
+        try:
+            outputs = self.estimator.finish_compiled_step(result, c.mag_uT)
+        except Exception as exc:  # noqa: BLE001 — contained as in _on_sample
+            self.health.contained("estimate_error", exc)
+            self._update_mode()
+            self._record_all(self.estimator.outputs)
+            return
+        self._update_mode()
+        self._send_and_record(sample, outputs, c.arrival_s)
 
     def _source_rate_refused(self) -> bool:
         """The start-up measurement is done: a source off the model's rate stops the run (its outputs would be
@@ -222,10 +253,16 @@ class VehicleLoop:
         last_frame = started
         next_health = started
         timeout_s = min(cfg.stale_after_s / 2, 1.0 / cfg.outputs.health_rate_hz)
+        stop = cfg.stop
         while not self._stop:
+            self._return_at_s = next_health if stop.duration_s is None else min(next_health, started + stop.duration_s)
             item = self._receive(timeout_s)
             now = time.monotonic()
-            if item is not None:
+            if self._compiled is not None and self._compiled.last_frame_s > last_frame:
+                last_frame = self._compiled.last_frame_s  # the frames it took
+            if item is TIMER_DUE:
+                pass
+            elif item is not None:
                 arrival_s = time.perf_counter()
                 last_frame = now
                 if self._stale:
@@ -248,14 +285,40 @@ class VehicleLoop:
         return self.finish()
 
     def _receive(self, timeout_s: float):
-        """The next item; with ``realtime.busy_poll_us`` the wait for it is the busy-poll waiter's."""
+        """The next item; with ``realtime.busy_poll_us`` the wait for it is the busy-poll waiter's. Where the compiled
+        loop is ready it takes every usual sample first and returns what it hands back."""
         link = self.link
+        if self._busy_poll_s and link.connected and link.opens != self._waiter_opens:
+            self._bind_waiter()
+        compiled = self._compiled
+        while compiled is not None and compiled.ready():
+            item = self._through_compiled_loop(compiled, timeout_s)
+            if item is not _AGAIN:
+                return item
         if self._busy_poll_s and link.connected:
-            if link.opens != self._waiter_opens:
-                self._bind_waiter()
             if self._waiter is not None and not link.has_buffered() and not self._waiter.wait(timeout_s):
                 return None
         return link.recv(timeout_s)
+
+    def _through_compiled_loop(self, compiled, timeout_s: float):
+        limit = self.cfg.stop.max_samples
+        code = compiled.run(timeout_s, self._return_at_s, -1 if limit is None else max(0, limit - self.health.counts["samples_ok"]))
+        if code == sample_loop.EVENT:
+            try:
+                item = self.link.item_from_event(compiled.s.event)
+            except TransportError as exc:
+                self.link._failed(f"read: {exc}")
+                return None
+            return _AGAIN if item is None else item
+        if code == sample_loop.STEP:
+            self._finish_compiled_sample(compiled.s.step_result)
+            return _AGAIN
+        if code == sample_loop.TIMEOUT:
+            return None
+        if code == sample_loop.READ_ERROR:
+            self.link._failed(compiled.read_error())
+            return None
+        return TIMER_DUE
 
     def _bind_waiter(self) -> None:
         if self._waiter is not None:
@@ -268,6 +331,8 @@ class VehicleLoop:
             self.realtime_applied["busy_poll_us"] = "not applied: the link has no file descriptor to poll"
 
     def _handle(self, item, arrival_s: float) -> None:
+        if item is TIMER_DUE:
+            return
         started = perf_counter_ns()
         try:
             result = self.link.decode(item, arrival_s)
@@ -320,6 +385,7 @@ class VehicleLoop:
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
                    "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied,
                    "sample_path": self.link.sample_path, "model_step": self.estimator.stepper.step_api,
+                   "compiled_loop_samples": self._compiled.samples if self._compiled is not None else 0,
                    "source_rate": self.source_rate.summary()}
         if latency is not None:
             summary["latency_us"] = latency

@@ -126,6 +126,9 @@ def assert_same_counts_and_recording(summary_python, rec_python, summary_native,
     counts_python = {k: v for k, v in summary_python["health"].items() if k not in (*TIMING_COUNTS, "total_faults", "mode")}
     counts_native = {k: v for k, v in summary_native["health"].items() if k not in (*TIMING_COUNTS, "total_faults", "mode")}
     assert counts_python == counts_native
+    # the compiled loop took the usual samples on the native side (the Python path has none)
+    assert summary_python["compiled_loop_samples"] == 0
+    assert summary_native["compiled_loop_samples"] >= 0.2 * summary_native["health"]["outputs_sent"], summary_native
     assert rec_python.n_samples == rec_native.n_samples > 1000
     np.testing.assert_array_equal(rec_python.gyr_rad_s, rec_native.gyr_rad_s)
     np.testing.assert_array_equal(rec_python.acc_m_s2, rec_native.acc_m_s2)

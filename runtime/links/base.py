@@ -91,6 +91,10 @@ class Link:
         """Whether items are already read off the port and waiting (then the descriptor may not be readable)."""
         return False
 
+    def has_queued(self) -> bool:
+        """Whether items are parsed and waiting in the link (they go to the loop before any newer frame)."""
+        return False
+
     # --- common ---------------------------------------------------------------------------
     def recv(self, timeout_s: float):
         """The next item, or None (timeout, or the link is down and waiting to reopen)."""

@@ -49,6 +49,9 @@ class MavlinkLink(Link):
     def has_buffered(self) -> bool:
         return bool(self._queue)
 
+    def has_queued(self) -> bool:
+        return bool(self._queue)
+
     def _read(self, timeout_s: float):
         if self._queue:
             return self._queue.popleft()

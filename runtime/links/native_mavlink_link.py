@@ -51,18 +51,26 @@ class NativeMavlinkLink(MavlinkLink):
         deadline = None
         while True:
             event = self._next_event()
-            if event == _HIGHRES_IMU:
-                return event
-            if event == _UNIT:
-                messages = self.mav.parse_buffer(self.path.unit())
-                if messages:
-                    self._queue.extend(messages)
-                    return self._queue.popleft()
+            if event != _NEED_BYTES:
+                item = self.item_from_event(event)
+                if item is not None:
+                    return item
                 continue
             if deadline is None:
                 deadline = time.monotonic() + timeout_s
             if not wait_and_read_into(self.path, self._fd, deadline):
                 return None
+
+    def item_from_event(self, event: int):
+        """What the loop decodes for an event of the C path (``_HIGHRES_IMU``, or the first message pymavlink makes
+        of a unit), or None (a unit that makes none)."""
+        if event == _UNIT:
+            messages = self.mav.parse_buffer(self.path.unit())
+            if not messages:
+                return None
+            self._queue.extend(messages)
+            return self._queue.popleft()
+        return event
 
     def decode(self, item, arrival_s: float):
         if type(item) is int:

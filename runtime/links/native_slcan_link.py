@@ -58,15 +58,19 @@ class NativeSlcanLink(CanLink):
                     self._count_frames_in()
                     return None
                 continue
-            if event == _MALFORMED:
-                self.health.fault("malformed_line", detail=repr(self.path.line()[:40]))
-                continue
-            if event == _LINE:
-                msg = self._parse_with_python_can(self.path.line())
-                if msg is None:
-                    continue
-                return msg
-            return event
+            item = self.item_from_event(event)
+            if item is not None:
+                return item
+
+    def item_from_event(self, event: int):
+        """What the loop decodes for an event of the C path (the event, or the frame python-can parses of a line it
+        hands back), or None: a malformed line (counted) or a line that is no frame."""
+        if event == _MALFORMED:
+            self.health.fault("malformed_line", detail=repr(self.path.line()[:40]))
+            return None
+        if event == _LINE:
+            return self._parse_with_python_can(self.path.line())
+        return event
 
     def _parse_with_python_can(self, line: str):
         bus = self.bus

@@ -24,9 +24,10 @@ from pathlib import Path
 from imuedge.core.errors import ImuedgeError
 
 C_SOURCES = tuple(Path(__file__).with_name(name)
-                  for name in ("sample_path.c", "mavlink_path.c", "strapdown.c", "ort_step.c", "estimator_lane.c"))
+                  for name in ("sample_path.c", "mavlink_path.c", "strapdown.c", "ort_step.c", "estimator_lane.c",
+                               "sample_loop.c"))
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
-ABI_VERSION = 6  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+ABI_VERSION = 7  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")
@@ -149,6 +150,7 @@ def _declare(lib: ctypes.CDLL) -> None:
                               ctypes.POINTER(ctypes.c_int64), c_int], c_int),
         "ie_mahony_update": ([double_p, double_p, *[c_double] * 9], None),
         "ie_lane_step": ([c_void_p, c_int], c_int), "ie_lane_finish": ([c_void_p, c_int, c_double], None),
+        "ie_loop_run": ([c_void_p], c_int), "ie_loop_size": ([], c_size_t),
     }
     for name, (argtypes, restype) in signatures.items():
         function = getattr(lib, name)

@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "rx_buffer.h"
+#include "mavlink_path.h"
 
 #define IE_API __attribute__((visibility("default")))
 
@@ -38,25 +39,14 @@
 #define ACC_GYRO_FIELDS 0x3F
 #define CORRECTED_IMU_ID 1
 
-enum { MAV_NEED_BYTES = 0, MAV_HIGHRES_IMU = 1, MAV_UNIT = 2 };
-
-/* the event's fields: read by Python after each ie_mav_next */
-typedef struct {
-    uint64_t time_usec;
-    int32_t fields_updated, imu_id;
-    int32_t unit_length;  /* MAV_UNIT: the unit is in ie_mav.unit */
-    int32_t messages_out; /* ie_mav_encode_outputs: messages packed (the sequence number advances by it) */
-    double values[9];     /* xgyro ygyro zgyro xacc yacc zacc xmag ymag zmag as sent (FRD; rad/s, m/s², gauss) */
-} ie_mav_event;
-
-typedef struct {
+struct ie_mav {
     int32_t system_id, component_id;
     size_t used;
     uint8_t buffer[MAV_RX_BYTES];
     uint8_t unit[MAV_RX_BYTES];
     ie_mav_event event;
     uint8_t out[3 * (HEADER_V2 + 64 + 2)];
-} ie_mav;
+};
 
 IE_API size_t ie_mav_size(void) { return sizeof(ie_mav); }
 IE_API size_t ie_mav_event_offset(void) { return offsetof(ie_mav, event); }

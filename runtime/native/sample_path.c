@@ -16,17 +16,15 @@
 #include <string.h>
 
 #include "rx_buffer.h"
+#include "sample_path.h"
 
 #define IE_API __attribute__((visibility("default")))
-#define IE_ABI_VERSION 6
+#define IE_ABI_VERSION 7
 
 #define RX_BYTES 8192
 #define MAX_LINE_BYTES 256  /* fast_slcan.MAX_LINE_BYTES */
 #define MAX_FIELDS 8
 
-/* events: what ie_rx_next returns */
-enum { IE_NEED_BYTES = 0, IE_SAMPLE = 1, IE_DVL = 2, IE_FAULT = 3, IE_LINE = 4, IE_MALFORMED = 5, IE_IGNORED_OUTPUT = 6,
-       IE_MAG = 7 };
 /* faults an IE_FAULT event carries (the Python side names them as runtime/health.py does) */
 enum { IE_UNKNOWN_ID = 1, IE_BAD_DLC = 2, IE_MISSING_ACCEL = 3, IE_MISSING_GYRO = 4 };
 /* frame kinds by standard id */
@@ -44,18 +42,7 @@ typedef struct {
     ie_field fields[MAX_FIELDS];
 } ie_packer;
 
-/* the event's fields: read by Python after each ie_rx_next */
-typedef struct {
-    int32_t frames_in;      /* frames that reached the decoder since Python last took the count (it zeroes it) */
-    int32_t fault, frame_id, dlc, counter;
-    int32_t saturated;      /* IE_SAMPLE: a value within one bit of the DBC's limit */
-    int32_t valid;          /* IE_DVL */
-    int32_t line_length;    /* IE_LINE, IE_MALFORMED: the line is in ie_rx.line */
-    double clock_s;         /* IE_SAMPLE: the sensor clock */
-    double gyr_rad_s[3], acc_m_s2[3];  /* IE_SAMPLE; IE_DVL: velocity in gyr_rad_s; IE_MAG: the reading (µT) */
-} ie_event;
-
-typedef struct {
+struct ie_path {
     ie_packer packers[N_PACKERS];
     int32_t output_ids[4];
     double gyro_saturation_rad_s, accel_saturation_m_s2;
@@ -70,7 +57,7 @@ typedef struct {
     uint8_t line[RX_BYTES];  /* a line handed back to Python (ie_line_offset) */
     ie_event event;
     char out[256];  /* one sample's output lines: 3 × "t2018<16 hex>\r" */
-} ie_path;
+};
 
 IE_API int ie_abi_version(void) { return IE_ABI_VERSION; }
 IE_API size_t ie_path_size(void) { return sizeof(ie_path); }
