@@ -46,6 +46,9 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
     return {"preset": preset, "transport": _transport_name(transport), "model": str(model_dir),
             "minutes_of_frames": minutes, "samples": health["samples_ok"], "log": sorted(log or {}),
             "sample_path": summary.get("sample_path", {}).get("used"),
+            # the share of the live samples the compiled loop took (the rest: the Python path, after each hand-back)
+            "compiled_loop_share": ((summary.get("compiled_loop") or {}).get("samples", 0) / health["outputs_sent"]
+                                    if health["outputs_sent"] else 0.0),
             "realtime": summary.get("realtime", {}), "cpu_us_per_sample": summary.get("cpu_us_per_sample"),
             "latency_us": summary["latency_us"],
             "deadline_miss": health["deadline_miss"], "lost_samples": health["lost_samples"],
@@ -271,6 +274,8 @@ def format_bench_markdown(result: dict[str, Any]) -> str:
             if r.get("cpu_hog_on_loop_core"):
                 options += "; CPU hog on the loop's core"
             path = f", {r['sample_path']} sample path" if r.get("sample_path") else ""
+            if r.get("compiled_loop_share"):
+                path += f", {100 * r['compiled_loop_share']:.0f} % of samples in the compiled loop"
             lines.append(f"| {label} ({Path(r['model']).parent.name}, {r['minutes_of_frames']:g} min{path}) | {r['samples']:,} | "
                          f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} | {r['deadline_miss']} | {r['lost_samples']} | "
                          f"{_cpu(r)} | {r['peak_rss_mb']:.0f} MB | {options} | "

@@ -385,7 +385,7 @@ class VehicleLoop:
                    "rest_bias_rad_s": self.estimator.state.gyro_bias_rad_s.tolist(),
                    "rest_applied": self.estimator.state.rest_applied, "realtime": self.realtime_applied,
                    "sample_path": self.link.sample_path, "model_step": self.estimator.stepper.step_api,
-                   "compiled_loop_samples": self._compiled.samples if self._compiled is not None else 0,
+                   "compiled_loop": self._compiled.summary() if self._compiled is not None else None,
                    "source_rate": self.source_rate.summary()}
         if latency is not None:
             summary["latency_us"] = latency

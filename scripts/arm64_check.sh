@@ -145,10 +145,12 @@ h = s["health"]
 print(f"arm64 run: {h['samples_ok']} samples, lost {h['lost_samples']}, outputs sent {h['outputs_sent']}, "
       f"fallback steps {h['fallback_steps']}, deadline misses {h['deadline_miss']}, torch loaded: {s['torch_loaded']}, "
       f"latency p50 {s.get('latency_us', {}).get('p50', float('nan')):.0f} µs (emulated: means nothing for the vehicle)")
-print(f"arm64 run's per-sample path: {s['sample_path']['used']} ({s['sample_path']['why']}); model step: {s['model_step']}")
+print(f"arm64 run's per-sample path: {s['sample_path']['used']} ({s['sample_path']['why']}); model step: {s['model_step']}; "
+      f"compiled loop: {s['compiled_loop']}")
 assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] > 0 and not s["torch_loaded"], h
 assert s["sample_path"]["used"] == "native", s["sample_path"]
 assert "C API" in s["model_step"], s["model_step"]
+assert s["compiled_loop"]["samples"] > 0, s["compiled_loop"]
 EOF
 # the MCAP its writer process wrote (mcap and zstandard from the bundle's aarch64 wheels), read by mcap's reader there
 in_root /opt/imuedge/venv/bin/python - /work/run.mcap /work/run.json <<'EOF' | tee "$OUT/mcap.aarch64.txt" \
@@ -181,9 +183,11 @@ import json, sys
 s = json.load(open(sys.argv[1]))
 h = s["health"]
 print(f"arm64 MAVLink run: {h['samples_ok']} samples, lost {h['lost_samples']}, outputs sent {h['outputs_sent']}, "
-      f"bad frames {h['bad_dlc']}, per-sample path {s['sample_path']['used']} ({s['sample_path']['why']})")
+      f"bad frames {h['bad_dlc']}, per-sample path {s['sample_path']['used']} ({s['sample_path']['why']}), "
+      f"compiled loop: {s['compiled_loop']}")
 assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] > 0 and h["bad_dlc"] == 0, h
 assert s["sample_path"]["used"] == "native", s["sample_path"]
+assert s["compiled_loop"]["samples"] > 0, s["compiled_loop"]
 EOF
 step "done in $(( $(date +%s) - started )) s"
 echo "{\"seconds\": $(( $(date +%s) - started )), \"root_python\": \"$ROOT_PY\"}" > "$OUT/stage.json"

@@ -108,8 +108,9 @@ def _stream(recording, hostile: bool, seed: int = 3) -> list[bytes]:
     return chunks
 
 
-def _run(model, chunks, sample_path: str, tmp_path):
-    """(bytes the loop wrote, its summary, its recording) for ``chunks`` written one at a time, each read to the end."""
+def _run(model, chunks, sample_path: str, tmp_path, prepare=None):
+    """(bytes the loop wrote, its summary, its recording) for ``chunks`` written one at a time, each read to the end;
+    ``prepare(loop)`` before the first."""
     from imuedge.firmware_sim.pty_link import PtyLink
     from imuedge.runtime.runtime_config import EstimatorConfig, LogConfig, MavlinkSourceConfig, RuntimeConfig, SourceConfig
     from imuedge.runtime.vehicle_loop import VehicleLoop
@@ -122,6 +123,8 @@ def _run(model, chunks, sample_path: str, tmp_path):
     assert loop.link.sample_path["used"] == sample_path, loop.link.sample_path
     loop.link.recv(0.0)
     assert loop.link.connected
+    if prepare is not None:
+        prepare(loop)
     wrote = feed_chunks(loop, link, chunks)
     summary = loop.finish()
     wrote += link.read_available()  # the closing heartbeat

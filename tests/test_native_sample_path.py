@@ -17,7 +17,9 @@ from runtime_harness import SHIPPED_AUV_MODEL, auv_recording  # noqa: E402
 from imuedge.core.recording_file import read_recording  # noqa: E402
 
 DPI_MODEL = SHIPPED_AUV_MODEL.parents[1] / "dpi_lstm_stateful_sim_uav" / "onnx"
-TIMING_COUNTS = ("deadline_miss", "fallback_steps", "stale")  # depend on the machine, not on the bytes
+# depend on the machine, not on the bytes: a late step; a silence; a write pyserial finished after its 2-ms timeout
+# while the process was descheduled (it counts tx_overflow though every byte went out: the bytes are compared)
+TIMING_COUNTS = ("deadline_miss", "fallback_steps", "stale", "tx_overflow")
 
 
 def _recording(model, seconds: float, seed: int):
@@ -127,8 +129,8 @@ def assert_same_counts_and_recording(summary_python, rec_python, summary_native,
     counts_native = {k: v for k, v in summary_native["health"].items() if k not in (*TIMING_COUNTS, "total_faults", "mode")}
     assert counts_python == counts_native
     # the compiled loop took the usual samples on the native side (the Python path has none)
-    assert summary_python["compiled_loop_samples"] == 0
-    assert summary_native["compiled_loop_samples"] >= 0.2 * summary_native["health"]["outputs_sent"], summary_native
+    assert summary_python["compiled_loop"] is None
+    assert summary_native["compiled_loop"]["samples"] >= 0.2 * summary_native["health"]["outputs_sent"], summary_native
     assert rec_python.n_samples == rec_native.n_samples > 1000
     np.testing.assert_array_equal(rec_python.gyr_rad_s, rec_native.gyr_rad_s)
     np.testing.assert_array_equal(rec_python.acc_m_s2, rec_native.acc_m_s2)

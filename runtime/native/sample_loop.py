@@ -99,8 +99,8 @@ class CompiledLoop:
         s.col_fallback, s.col_mag, s.record_width = _column("fallback"), _column("mag_in_uT"), run_recorder.ROW_WIDTH
         s.latency_top_us = latency_histogram.TOP_US
         s.latency_counts = loop.latency.counts.ctypes.data
-        s.deadline_ns = self.estimator._deadline_ns
         self.samples = 0  # samples the C loop took to their journal row, over the run
+        self.handed_back = {"events": 0, "steps": 0}  # what it handed back: an event before it changed anything, a step after
         self.last_frame_s = -math.inf  # the monotonic time of its last frame
 
     # --- whether the next sample may go to C --------------------------------------------------------------
@@ -131,7 +131,15 @@ class CompiledLoop:
         self._copy_in(timeout_s, return_at_s, samples_left)
         code = self._run_call(self._handle)
         self._copy_out()
+        if code == EVENT:
+            self.handed_back["events"] += 1
+        elif code == STEP:
+            self.handed_back["steps"] += 1
         return code
+
+    def summary(self) -> dict:
+        return {"samples": self.samples, "events_handed_back": self.handed_back["events"],
+                "steps_handed_back": self.handed_back["steps"]}
 
     def _copy_in(self, timeout_s: float, return_at_s: float, samples_left: int) -> None:
         s, loop, link, est = self.s, self.loop, self.link, self.estimator
@@ -146,7 +154,7 @@ class CompiledLoop:
         s.rate_last_raw_s, s.rate_unwrapped_s = rate._last_raw_s, rate._unwrapped_s
         s.rate_drift_start_s, s.rate_drift_periods = rate._drift_start_s, rate._drift_periods
         s.rate_modulo_s = rate.clock_modulo_s or 0.0
-        s.sample_index, s.binding = state.sample_index, est.stepper._single._current
+        s.sample_index, s.binding, s.deadline_ns = state.sample_index, est.stepper._single._current, est._deadline_ns
         nav = est.navigator
         if s.dpi_window_frames:
             s.dpi_samples_in_model = nav.samples_in_model
