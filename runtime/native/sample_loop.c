@@ -89,6 +89,8 @@ typedef struct {
     double latency_max_s, last_latency_us;
     double read_timeout_s, return_at_s, busy_poll_s, next_due_s;  /* next_due_s: NaN when none */
     int64_t samples_left;         /* samples_ok still allowed (stop.max_samples); negative: no limit */
+    int32_t pending_mag_counter;  /* CAN: the sample an IMU_MAG reading waits for (-1: none) */
+    double pending_mag_uT[3];
     /* ---- what one call did (zeroed at its start) ---- */
     int64_t samples, frames_in, samples_ok, outputs_sent, mag_frames, position_clipped, tx_overflow, send_error;
     int64_t recorded, unrecorded;
@@ -289,7 +291,6 @@ static int decode_sample(ie_loop *L, double arrival_s, double *clock_s, double *
         *sequence_arrival_s = wall_s();  /* NativeSlcanLink.decode: time.time() */
         if (!next_by_clock(L, *clock_s, *sequence_arrival_s)) return HANDED_BACK;
         if (L->counter_modulo && !counter_agrees(L, *counter)) return HANDED_BACK;
-        for (int i = 0; i < 3; i++) L->mag_uT[i] = NAN;
         return TAKEN;
     }
     const ie_mav_event *e = L->mav_event;
@@ -315,9 +316,13 @@ static int decode_sample(ie_loop *L, double arrival_s, double *clock_s, double *
     return TAKEN;
 }
 
-static void take_values(ie_loop *L) {
+static void take_values(ie_loop *L, int counter) {
     if (L->transport == TRANSPORT_SLCAN) {
         const ie_event *e = L->can_event;
+        /* CanImuDecoder.take_paired: the reading that came for this sample is its; one for another is dropped */
+        int mine = L->pending_mag_counter >= 0 && L->pending_mag_counter == counter;
+        for (int i = 0; i < 3; i++) L->mag_uT[i] = mine ? L->pending_mag_uT[i] : NAN;
+        L->pending_mag_counter = -1;
         for (int i = 0; i < 3; i++) L->sample_gyr[i] = e->gyr_rad_s[i], L->sample_acc[i] = e->acc_m_s2[i];
     } else {
         const double *v = L->mav_event->values;  /* FRD → FLU */
@@ -338,7 +343,7 @@ static int take_sample(ie_loop *L, double arrival_s) {
     if (L->dpi_window_frames && (L->dpi_samples_in_model + 1) % L->dpi_window_frames == 0) return HANDED_BACK;
     if (L->recording && L->record_row >= L->record_rows) return HANDED_BACK;  /* RunRecorder hands the chunk over */
     /* from here the sample is taken: the decoder's and the sequence's state, the counts */
-    take_values(L);
+    take_values(L, counter);
     L->last_counter = L->last_counter_received = counter;
     L->last_clock_s = clock_s;
     L->last_arrival_s = sequence_arrival_s;
@@ -346,7 +351,7 @@ static int take_sample(ie_loop *L, double arrival_s) {
     L->samples_ok++;
     if (L->transport == TRANSPORT_MAVLINK) L->frames_in++;  /* slcan: the path counts them in its event */
     if (L->samples_left > 0) L->samples_left--;
-    if (L->transport == TRANSPORT_MAVLINK && L->mag_uT[0] == L->mag_uT[0]) L->mag_frames++;
+    if (L->transport == TRANSPORT_MAVLINK && L->mag_uT[0] == L->mag_uT[0]) L->mag_frames++;  /* slcan: its IMU_MAG */
     L->rate_last_raw_s = clock_s;
     L->rate_unwrapped_s = t_s;
     L->rate_drift_periods++;
@@ -476,6 +481,13 @@ IE_API int ie_loop_run(ie_loop *L) {
         wait_deadline = NAN;
         double arrival_s = monotonic_s();
         L->last_frame_s = arrival_s;
+        if (L->transport == TRANSPORT_SLCAN && event == IE_MAG) {  /* CanImuDecoder.take_mag */
+            const ie_event *e = L->can_event;
+            L->mag_frames++;
+            for (int i = 0; i < 3; i++) L->pending_mag_uT[i] = e->gyr_rad_s[i];
+            L->pending_mag_counter = e->counter;
+            continue;
+        }
         if (!is_sample_event(L, event)) {
             L->event = event;
             return LOOP_EVENT;

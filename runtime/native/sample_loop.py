@@ -50,7 +50,7 @@ class LoopStruct(ctypes.Structure):
         ("record_buffer", _p), ("record_rows", _i32), ("record_row", _i32), ("record_width", _i32),
         ("latency_counts", _p), ("latency_n", _i64), ("latency_max_s", _f64), ("last_latency_us", _f64),
         ("read_timeout_s", _f64), ("return_at_s", _f64), ("busy_poll_s", _f64), ("next_due_s", _f64),
-        ("samples_left", _i64),
+        ("samples_left", _i64), ("pending_mag_counter", _i32), ("pending_mag_uT", _f64 * 3),
         # what one call did
         ("samples", _i64), ("frames_in", _i64), ("samples_ok", _i64), ("outputs_sent", _i64), ("mag_frames", _i64),
         ("position_clipped", _i64), ("tx_overflow", _i64), ("send_error", _i64), ("recorded", _i64),
@@ -117,7 +117,7 @@ class CompiledLoop:
         if self.mavlink:
             if sequence._suspect_clock_s is not None:
                 return False
-        elif sequence.last_counter is None or link.decoder._pending_mag_counter >= 0:
+        elif sequence.last_counter is None:
             return False
         recorder = loop.recorder
         if recorder is not None and recorder.error is not None:
@@ -147,6 +147,10 @@ class CompiledLoop:
         s.fd = link._fd if self.mavlink else link.bus._fd
         s.period_s, s.last_clock_s, s.last_arrival_s = sequence.period_s, sequence.last_clock_s, sequence.last_arrival_s
         if not self.mavlink:
+            decoder = link.decoder
+            s.pending_mag_counter = decoder._pending_mag_counter
+            m = decoder._pending_mag_uT
+            s.pending_mag_uT[0], s.pending_mag_uT[1], s.pending_mag_uT[2] = m[0], m[1], m[2]
             s.last_counter = sequence.last_counter
             received = sequence._last_counter_received
             s.last_counter_received = received if received is not None else sequence.last_counter
@@ -177,6 +181,12 @@ class CompiledLoop:
     def _copy_out(self) -> None:
         s, loop, link, est = self.s, self.loop, self.link, self.estimator
         health = loop.health
+        if not self.mavlink:
+            decoder = link.decoder
+            decoder._pending_mag_counter = s.pending_mag_counter
+            decoder._pending_mag_uT[:] = s.pending_mag_uT
+        if s.mag_frames:
+            health.counts["mag_frames"] += s.mag_frames
         if s.samples_ok:
             sequence = link.decoder.sequence
             sequence.last_clock_s, sequence.last_arrival_s, sequence.quiet_since_last = s.last_clock_s, s.last_arrival_s, False
@@ -193,7 +203,6 @@ class CompiledLoop:
             counts = health.counts
             counts["samples_ok"] += s.samples_ok
             counts["frames_in"] += s.frames_in
-            counts["mag_frames"] += s.mag_frames
         if s.outputs_sent:
             health.counts["outputs_sent"] += s.outputs_sent
             health.last_latency_us = s.last_latency_us
