@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -115,7 +116,10 @@ def main() -> None:
     parser.add_argument("--transport", choices=("can", "mavlink"), default="can")
     parser.add_argument("--idle-exit-s", type=float, default=3.0)
     args = parser.parse_args()
-    samples, started = mavlink_loop(args) if args.transport == "mavlink" else can_loop(args)
+    # stdout is the JSON line the bench reads: pymavlink's own prints ("Device … is dead" once the node has closed
+    # the port) go to stderr
+    with contextlib.redirect_stdout(sys.stderr):
+        samples, started = mavlink_loop(args) if args.transport == "mavlink" else can_loop(args)
     wall_s, cpu_s = (time.monotonic() - started[0], time.process_time() - started[1]) if started else (0.0, 0.0)
     print(json.dumps({"samples": samples, "loop_wall_s": wall_s, "loop_cpu_s": cpu_s,
                       "loop_cpu_percent_of_one_core": 100.0 * cpu_s / wall_s if wall_s else None}))
