@@ -353,8 +353,11 @@ def test_a_node_killed_and_restarted_is_an_outage_the_index_moves_on_by(tmp_path
     steps = np.diff(index)
     jump = int(np.argmax(steps))
     outage_s = steps[jump] * 0.01
-    silent_s = restarted_at_s - killed_at_s  # at least this long without a frame; the new node starts within ~1 s
-    assert silent_s <= outage_s <= silent_s + 2.0, (outage_s, silent_s, health)
+    silent_s = restarted_at_s - killed_at_s  # at least this long without a frame
+    # at most that, plus the reconnect back-off still to run when the new port appears (≤ reconnect_max_s) and the
+    # new node's start-up to its first frame (~1 s)
+    most_s = silent_s + loop.cfg.reconnect_max_s + 1.0
+    assert silent_s <= outage_s <= most_s, (outage_s, silent_s, health)
     assert np.sum(steps > 1) == 1 or np.sort(steps)[-2] <= 20, np.sort(steps)[-5:]  # one outage, not a drift of gaps
     assert health["state_reset"] >= 1 and 1 <= health["time_jump"] <= 3 and health["reconnects"] >= 1, health
     assert np.all(np.diff(index[jump + 1:]) >= 1)
