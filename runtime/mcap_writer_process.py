@@ -22,30 +22,14 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import struct
 import sys
 from typing import BinaryIO
 
 import numpy as np
 
-FRAME_HEAD = struct.Struct("<cI")
-HEADER, ROWS, HEALTH, END = b"H", b"R", b"S", b"E"
-NICE = 10  # below the loop: on a shared core the loop's step comes first
+from imuedge.runtime.writer_child import END, frame, read_frame, step_aside  # noqa: F401 — frame: the format's, for callers
 
-
-def frame(kind: bytes, payload: bytes) -> bytes:
-    return FRAME_HEAD.pack(kind, len(payload)) + payload
-
-
-def read_frame(stream: BinaryIO) -> tuple[bytes, bytes] | None:
-    """The next frame, or None at the end of input (a frame cut short is the end too)."""
-    head = stream.read(FRAME_HEAD.size)
-    if len(head) < FRAME_HEAD.size:
-        return None
-    kind, length = FRAME_HEAD.unpack(head)
-    payload = stream.read(length)
-    return (kind, payload) if len(payload) == length else None
+HEADER, ROWS, HEALTH = b"H", b"R", b"S"
 
 
 class RowsToMcap:
@@ -70,19 +54,6 @@ class RowsToMcap:
         self.log.health(int(h["stamp_ns"]), str(h["mode"]), h["counts"])
 
 
-def _step_aside() -> None:
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
-    try:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # never the loop's SCHED_FIFO, if it had it
-    except (AttributeError, OSError):
-        pass
-    try:
-        os.nice(NICE)
-    except OSError:
-        pass
-
-
 def write_mcap(fd: int, stream: BinaryIO) -> None:
     from imuedge.core.mcap_log import McapLog
 
@@ -100,7 +71,7 @@ def write_mcap(fd: int, stream: BinaryIO) -> None:
 
 
 def main(argv: list[str]) -> int:
-    _step_aside()
+    step_aside()
     try:
         write_mcap(int(argv[0]), sys.stdin.buffer)
     except (OSError, ValueError, KeyError) as exc:

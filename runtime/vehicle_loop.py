@@ -244,6 +244,7 @@ class VehicleLoop:
         self.realtime_applied = apply_realtime_options(cfg.realtime)
         if self.recorder is not None:
             self.recorder.keep_mcap_off_loop_cores()
+        self.link.keep_logs_off_loop_cores()
         gc.collect()
         gc.freeze()
         self._loop_started = (time.monotonic(), time.process_time())
@@ -389,6 +390,7 @@ class VehicleLoop:
                    "source_rate": self.source_rate.summary()}
         if latency is not None:
             summary["latency_us"] = latency
+        summary.update(self.link.log_summary)
         if recorder is not None:  # the MCAP writer process's CPU is not in the loop's own clock: the run's cost is the sum
             summary.update(recorder.mcap_summary())
             if "mcap_writer_cpu_s" in summary and summary.get("loop_wall_s"):

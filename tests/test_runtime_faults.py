@@ -382,10 +382,9 @@ def _fail_once_at(call: int, real, exc: BaseException, counter: dict):
 ])
 def test_an_exception_in_one_stage_is_contained_counted_and_the_loop_goes_on(recording, clean_run, tmp_path, monkeypatch,
                                                                             stage, fault):
-    """One frame whose decoding, estimation, sending or CAN logging raises (a bug, a full disk): counted as that
-    stage's fault, the run ends with its summary and recording, and the outputs after it equal a clean run's."""
-    import can
-
+    """One frame whose decoding, estimation or sending raises (a bug), or a CAN log on a disk that is full:
+    counted as that stage's fault, the run ends with its summary and recording, and the outputs after it equal a
+    clean run's."""
     from imuedge.runtime.estimator import Estimator
     from imuedge.runtime.imu_decoders import CanImuDecoder
     from imuedge.runtime.links.can_link import CanLink
@@ -399,15 +398,14 @@ def test_an_exception_in_one_stage_is_contained_counted_and_the_loop_goes_on(rec
                             _fail_once_at(2700, Estimator._advance_attitude_and_position, ValueError("math domain error"), counter))
     elif stage == "send":
         monkeypatch.setattr(CanLink, "send_output", _fail_once_at(1200, CanLink.send_output, OverflowError("encode"), counter))
-    else:  # the BLF writer: the disk filled up
-        monkeypatch.setattr(can.BLFWriter, "on_message_received",
-                            _fail_once_at(at, can.BLFWriter.on_message_received, OSError(28, "No space left on device"), counter))
+    else:  # the BLF writer's process writes to a disk that is full: it ends, the log only
+        (tmp_path / "runtime.blf").symlink_to("/dev/full")
     summary, out, _ = _run_can(recording, tmp_path, "", f"contained-{stage}")
     health = summary["health"]
     assert health[fault] == 1, health
     assert health["samples_ok"] >= recording.n_samples - 1
     if stage == "can_log":
-        assert (tmp_path / "runtime.blf").is_file()  # closed when it failed, what it had written kept
+        assert summary["can_log_dropped_frames"] == 0 and "can_log_writer_cpu_s" in summary
     _assert_recovered(out, clean_run)
 
 

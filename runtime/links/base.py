@@ -57,6 +57,7 @@ class Link:
         self._retry_at = 0.0
         self.connected = False
         self.opens = 0  # how many times the port was opened: a waiter bound to its descriptor rebinds when it changes
+        self.log_summary: dict = {}  # what the link's own log (the CAN log) adds to the run's summary, after close
 
     # --- primitives of each link -----------------------------------------------------------
     def _open(self) -> None:
@@ -94,6 +95,12 @@ class Link:
     def has_queued(self) -> bool:
         """Whether items are parsed and waiting in the link (they go to the loop before any newer frame)."""
         return False
+
+    def hand_over_log(self) -> None:
+        """What the link's own log holds goes to its writer (links with none have nothing to do)."""
+
+    def keep_logs_off_loop_cores(self) -> None:
+        """The link's log writer process, if any, off the loop's pinned cores."""
 
     # --- common ---------------------------------------------------------------------------
     def recv(self, timeout_s: float):

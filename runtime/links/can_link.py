@@ -1,17 +1,18 @@
 """CAN: any python-can interface to a bus on this computer by configuration (``can.Bus(interface=…, channel=…)``), the project's
 frames or J1939 through ``CanImuDecoder``, outputs and health as ``imuedge.dbc`` frames, and every frame
-in and out through python-can's log writer when ``log.can_log`` is set."""
+in and out through python-can's log writer (in a process of its own: ``runtime/can_log_stream.py``) when
+``log.can_log`` is set."""
 
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import can
 from can.interfaces.slcan import slcanBus
 
-from imuedge.core.errors import ConfigError, TransportError
+from imuedge.core.errors import TransportError
 from imuedge.core.protocol.can_frames import CanCodec
+from imuedge.runtime.can_log_stream import CanLogStream
 from imuedge.runtime.imu_decoders import CanImuDecoder
 from imuedge.runtime.links.base import SEND_TIMEOUT_S, Link, as_transport_error
 from imuedge.runtime.runtime_config import CanSourceConfig
@@ -38,13 +39,8 @@ class CanLink(Link):
         self.codec = CanCodec()
         self.decoder = CanImuDecoder(self.codec, period_s, health, cfg.protocol, cfg.j1939_gyro_axes, cfg.j1939_gyro_signs,
                                      cfg.j1939_accel_axes, cfg.j1939_accel_signs)
-        self.logger = None
-        if can_log:
-            try:
-                Path(can_log).parent.mkdir(parents=True, exist_ok=True)
-                self.logger = can.Logger(can_log)
-            except (OSError, ValueError) as exc:  # read-only, no space, a format python-can cannot write
-                raise ConfigError(f"log.can_log: cannot write {can_log} ({getattr(exc, 'strerror', None) or exc})") from None
+        # python-can names the channel on the frames it receives, except slcan's
+        self.can_log = CanLogStream(can_log, None if cfg.interface == "slcan" else cfg.channel) if can_log else None
 
     # --- primitives -----------------------------------------------------------------------
     def _open(self) -> None:
@@ -97,25 +93,34 @@ class CanLink(Link):
         return msg
 
     def decode(self, msg, arrival_s: float):
-        if self.logger is not None:
-            self._log(msg)
+        if self.can_log is not None:
+            self._log_received(msg)
         return self.decoder.on_frame(msg, arrival_s)
 
-    def _log(self, msg) -> None:
-        try:
-            self.logger(msg)
-        except Exception as exc:  # noqa: BLE001 — a full disk or a frame the writer cannot take: the log is closed
-            self._drop_logger(exc)
+    def _log_received(self, msg) -> None:
+        self.can_log.add_message(msg)
 
-    def _drop_logger(self, exc: BaseException) -> None:
-        """The CAN log failed (counted as log_error, logged once): close what it holds and stop logging; the
-        loop's inputs and outputs go on."""
-        self.health.contained("log_error", exc)
-        logger, self.logger = self.logger, None
+    def _log_sent(self, sent_s: float, payloads: list[tuple[int, bytes]]) -> None:
+        self.can_log.add_sent(sent_s, payloads)
+
+    def hand_over_log(self) -> None:
+        """What the CAN log holds goes to its writer (at the health rate and at the end); a writer that failed is
+        counted once as log_error and the log dropped: the loop's inputs and outputs go on."""
+        stream = self.can_log
+        if stream is None:
+            return
+        stream.flush()
+        if stream.error is not None:
+            self.health.contained("log_error", stream.error)
+            self.can_log = None
+            self._close_can_log(stream)
+
+    def _close_can_log(self, stream) -> None:
         try:
-            logger.stop()
-        except Exception:  # noqa: BLE001, S110 — closing a writer that just failed may fail again; it is dropped anyway
-            pass
+            stream.close()
+        except Exception as exc:  # noqa: BLE001 — the tail of the log is lost; the run still ends with its summary
+            self.health.contained("log_error", exc)
+        self.log_summary = stream.summary()
 
     def send_output(self, counter: int, sample_time_s: float, output) -> None:
         position_m = self._position_to_send(output)
@@ -135,27 +140,27 @@ class CanLink(Link):
     def send_health(self, health) -> None:
         self._send([self.codec.health_payload(health.mode, health.last_fault, health.counts["samples_ok"],
                                               health.total_faults, health.last_latency_us, health.counts["state_reset"])])
+        self.hand_over_log()
+
+    def keep_logs_off_loop_cores(self) -> None:
+        if self.can_log is not None:
+            self.can_log.keep_off_loop_cores()
 
     def close(self) -> None:
         super().close()
-        if self.logger is not None:
-            try:
-                self.logger.stop()
-            except Exception as exc:  # noqa: BLE001 — the tail of the log is lost; the run still ends with its summary
-                self.health.contained("log_error", exc)
-            self.logger = None
+        self.hand_over_log()
+        stream, self.can_log = self.can_log, None
+        if stream is not None:
+            self._close_can_log(stream)
+            if stream.error is not None:  # found only at the end (the last batch, the writer's close)
+                self.health.contained("log_error", stream.error)
 
     def _send(self, payloads: list[tuple[int, bytes]]) -> None:
         """Every frame out goes here, as (standard id, data) pairs: logged (where ``log.can_log`` is set), then sent
         without ever blocking the loop for long — frames the port cannot take within the timeout are counted
         (tx_overflow) and dropped (a failed link shows up in ``recv``, which reconnects)."""
-        if self.logger is not None:
-            sent_s = time.time()  # a log shows them as what they are: our frames out, at the time they went
-            for frame_id, data in payloads:
-                self._log(can.Message(timestamp=sent_s, arbitration_id=frame_id, data=data, is_extended_id=False,
-                                      is_rx=False))
-                if self.logger is None:
-                    break
+        if self.can_log is not None:  # a log shows them as what they are: our frames out, at the time they went
+            self._log_sent(time.time(), payloads)
         if not self.connected:
             return
         try:
