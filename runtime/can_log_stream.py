@@ -75,9 +75,11 @@ class CanLogStream:
             self._pending += RECORD.pack(sent_s, frame_id, len(data), 0, data)
         self._count_pending(len(payloads))
 
-    def add_records(self, records: bytes) -> None:
-        """Records already packed (the compiled path's), after what is pending."""
+    def add_records(self, records: bytes, dropped: int = 0) -> None:
+        """Records already packed (the compiled path's), after what is pending; ``dropped``: frames that found the
+        compiled path's log full."""
         self.flush()
+        self._writer.dropped += dropped
         if records:
             self._writer.put(frame(RECORDS, records), len(records) // RECORD.size)
 

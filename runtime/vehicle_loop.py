@@ -304,6 +304,7 @@ class VehicleLoop:
     def _through_compiled_loop(self, compiled, timeout_s: float):
         limit = self.cfg.stop.max_samples
         code = compiled.run(timeout_s, self._return_at_s, -1 if limit is None else max(0, limit - self.health.counts["samples_ok"]))
+        self.link.hand_over_log()  # the CAN log's records the loop wrote go to its writer
         if code == sample_loop.EVENT:
             try:
                 item = self.link.item_from_event(compiled.s.event)

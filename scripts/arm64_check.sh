@@ -134,7 +134,7 @@ in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-slcan &&
      --link /tmp/imuedge-slcan --speed 0.5 --linger-s 2 > /work/node.json 2>/work/node.log &) &&
   for i in $(seq 200); do [ -e /tmp/imuedge-slcan ] && break; sleep 0.1; done &&
   /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set estimator.precision=int8 --set stop.idle_exit_s=3 \
-     --set sample_path=native --set log.can_log=null --set log.recording=/work/run.imurec.npz --set log.mcap=/work/run.mcap \
+     --set sample_path=native --set log.can_log=/work/run.blf --set log.recording=/work/run.imurec.npz --set log.mcap=/work/run.mcap \
      --json > /work/run.json 2>/work/run.log' \
   || { tail -20 "$ROOT/work/run.log" >&2; fail "imuedge run failed in the arm64 root"; }
 cp "$ROOT/work/run.json" "$OUT/run.aarch64.json"
@@ -151,6 +151,18 @@ assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] 
 assert s["sample_path"]["used"] == "native", s["sample_path"]
 assert "C API" in s["model_step"], s["model_step"]
 assert s["compiled_loop"]["samples"] > 0, s["compiled_loop"]
+assert s["can_log_dropped_frames"] == 0, s["can_log_dropped_frames"]
+EOF
+# the CAN log the compiled loop's records made (python-can's BLF writer in its own process), read back there
+in_root /opt/imuedge/venv/bin/python - /work/run.blf /work/run.json <<'EOF' | tee "$OUT/can_log.aarch64.txt" \
+  || fail "the arm64 run's CAN log is missing or does not hold its frames"
+import json, sys
+import can
+h = json.load(open(sys.argv[2]))["health"]
+frames = list(can.LogReader(sys.argv[1]))
+rx, tx = sum(m.is_rx for m in frames), sum(not m.is_rx for m in frames)
+print(f"arm64 CAN log: {rx} frames in, {tx} out, for {h['samples_ok']} samples and {h['outputs_sent']} outputs")
+assert rx >= 2 * h["samples_ok"] and tx >= 2 * h["outputs_sent"], (rx, tx, h)
 EOF
 # the MCAP its writer process wrote (mcap and zstandard from the bundle's aarch64 wheels), read by mcap's reader there
 in_root /opt/imuedge/venv/bin/python - /work/run.mcap /work/run.json <<'EOF' | tee "$OUT/mcap.aarch64.txt" \

@@ -81,7 +81,8 @@ def _run(model, chunks, sample_path: str, tmp_path):
     adapter = SlcanAdapter(tmp_path / "slcan")
     can = CanSourceConfig(interface="slcan", channel=str(tmp_path / "slcan"), options={"sleep_after_open": 0, "tty_baudrate": 3_000_000})
     loop = VehicleLoop(RuntimeConfig(model=str(model), source=SourceConfig(transport="can", can=can), sample_path=sample_path,
-                                     estimator=EstimatorConfig(deadline_s=5.0), log=LogConfig(recording=str(tmp_path / "r.imurec.npz"))))
+                                     estimator=EstimatorConfig(deadline_s=5.0),
+                                     log=LogConfig(recording=str(tmp_path / "r.imurec.npz"), can_log=str(tmp_path / "frames.blf"))))
     assert loop.link.sample_path["used"] == sample_path, loop.link.sample_path
     loop.link.recv(0.0)
     assert adapter.wait_open(5.0)
@@ -89,7 +90,7 @@ def _run(model, chunks, sample_path: str, tmp_path):
     wrote = feed_chunks(loop, adapter.link, chunks)
     summary = loop.finish()
     adapter.close()
-    return wrote, summary, read_recording(tmp_path / "r.imurec.npz")
+    return wrote, summary, read_recording(tmp_path / "r.imurec.npz"), tmp_path / "frames.blf"
 
 
 def feed_chunks(loop, port, chunks) -> bytes:
@@ -113,13 +114,35 @@ def feed_chunks(loop, port, chunks) -> bytes:
 
 
 def _assert_same_run(python_run, native_run):
-    wrote_python, summary_python, rec_python = python_run
-    wrote_native, summary_native, rec_native = native_run
+    wrote_python, summary_python, rec_python, can_log_python = python_run
+    wrote_native, summary_native, rec_native, can_log_native = native_run
     lines_python, lines_native = wrote_python.split(b"\r"), wrote_native.split(b"\r")
     output_lines = [line for line in lines_python if line[:4] in (b"t201", b"t202", b"t203")]
     assert len(output_lines) > 1000
     assert [x for x in lines_python if x[:4] != b"t210"] == [x for x in lines_native if x[:4] != b"t210"]  # health frames: timed
+    assert_same_can_log(can_log_python, can_log_native, len(output_lines))
     return assert_same_counts_and_recording(summary_python, rec_python, summary_native, rec_native)
+
+
+def assert_same_can_log(path_python, path_native, outputs_sent: int) -> None:
+    """The two paths' CAN logs hold the same frames in the same order (but the health frames, which go out on a
+    timer), each as python-can's bus gave it, stamped by the wall clock in order."""
+    import can
+
+    from imuedge.core.protocol.can_frames import CanCodec
+
+    health_id = CanCodec().health.frame_id
+
+    def frames(path):
+        logged = list(can.LogReader(path))
+        stamps = np.array([m.timestamp for m in logged])
+        assert np.all(np.diff(stamps) >= -1e-3), path  # in the order they came and went (BLF keeps 10 µs)
+        return [(m.arbitration_id, m.is_extended_id, m.is_remote_frame, m.is_fd, m.bitrate_switch, m.dlc, bytes(m.data),
+                 m.is_rx) for m in logged if m.arbitration_id != health_id]
+
+    python, native = frames(path_python), frames(path_native)
+    assert sum(1 for f in python if not f[-1]) == outputs_sent
+    assert python == native
 
 
 def assert_same_counts_and_recording(summary_python, rec_python, summary_native, rec_native) -> dict:
@@ -172,7 +195,3 @@ def test_sample_path_native_without_the_library_is_a_config_error_naming_it(tmp_
     cfg.sample_path = "auto"
     link = open_link(cfg, Health(), 0.01)
     assert link.sample_path["used"] == "python" and "imuedge build-native" in link.sample_path["why"]
-    cfg.log.can_log = str(tmp_path / "x.blf")
-    cfg.sample_path = "native"
-    with pytest.raises(ConfigError, match="log.can_log"):
-        open_link(cfg, Health(), 0.01)

@@ -19,7 +19,8 @@ def open_link(cfg, health, period_s: float, sample_path: tuple | None = None) ->
         if library is not None:
             from imuedge.runtime.links.native_slcan_link import NativeSlcanLink
 
-            link = NativeSlcanLink(cfg.source.can, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s, library)
+            link = NativeSlcanLink(cfg.source.can, health, period_s, cfg.reconnect_min_s, cfg.reconnect_max_s, library,
+                                   cfg.log.can_log)
         else:
             from imuedge.runtime.links.can_link import CanLink
 

@@ -2,7 +2,9 @@
 split into lines, checked, decoded and paired in C, one call per sample; the outputs are packed and formatted as
 slcan lines in C and go out in one write. python-can still opens, configures and closes the adapter, and parses
 every line the C path does not decode (extended and remote frames, an adapter's responses), which the Python
-decoder then takes as before. The pure-Python ``CanLink`` is the reference: the same bytes in give the same
+decoder then takes as before. With ``log.can_log`` each frame in and out is a record the C path writes as it
+decodes or encodes it (Python adds the frames it parses or sends, in their place), handed to the log's writer in
+batches (``runtime/can_log_stream.py``). The pure-Python ``CanLink`` is the reference: the same bytes in give the same
 bytes out, counts and recordings (tests/test_native_sample_path.py)."""
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from can.interfaces.slcan import slcanBus
 
 from imuedge.core.errors import TransportError
 from imuedge.core.protocol.can_frames import bad_dlc_message
+from imuedge.runtime.can_log_stream import flags_of
 from imuedge.runtime.links.base import SEND_TIMEOUT_S, wait_and_read_into
 from imuedge.runtime.links.can_link import KNOWN_FAILURES, CanLink
 from imuedge.runtime.native import can_sample_path as native
@@ -21,13 +24,16 @@ from imuedge.runtime.runtime_config import CanSourceConfig
 _NEED_BYTES, _SAMPLE, _DVL, _FAULT, _LINE, _MALFORMED, _IGNORED_OUTPUT, _MAG = (
     native.NEED_BYTES, native.SAMPLE, native.DVL, native.FAULT, native.LINE, native.MALFORMED, native.IGNORED_OUTPUT,
     native.MAG)
+_LOG_HAND_OVER_AT = native.LOG_RECORDS // 2  # records waiting before the per-event path hands them over
 
 
 class NativeSlcanLink(CanLink):
-    def __init__(self, cfg: CanSourceConfig, health, period_s: float, min_s: float, max_s: float, library):
-        super().__init__(cfg, health, period_s, min_s, max_s, can_log=None)
+    def __init__(self, cfg: CanSourceConfig, health, period_s: float, min_s: float, max_s: float, library,
+                 can_log: str | None = None):
+        super().__init__(cfg, health, period_s, min_s, max_s, can_log)
         decoder = self.decoder
         self.path = native.CanSamplePath(library, self.codec, decoder._gyro_saturation, decoder._accel_saturation)
+        self.path.log_frames(self.can_log is not None)
         self._event = self.path.event
         self._next_event = self.path.next_event
         codec = self.codec
@@ -89,7 +95,11 @@ class NativeSlcanLink(CanLink):
             event.frames_in = 0
 
     def decode(self, item, arrival_s: float):
+        if self.can_log is not None and self._event.log_used >= _LOG_HAND_OVER_AT:
+            self.hand_over_log()
         if type(item) is not int:  # a frame python-can parsed: the Python decoder's
+            if self.can_log is not None:
+                self._log_received(item)
             return self.decoder.on_frame(item, arrival_s)
         event = self._event
         self._count_frames_in()
@@ -119,6 +129,20 @@ class NativeSlcanLink(CanLink):
             self.health.fault("missing_half", detail=f"no IMU_ACCEL for counter {event.counter}")
         else:
             self.health.fault("missing_half", detail=f"no IMU_GYRO for counter {event.counter}")
+
+    # --- the CAN log ---------------------------------------------------------------------------------------
+    def _log_received(self, msg) -> None:
+        self.path.log_frame(msg.timestamp, msg.arbitration_id, flags_of(msg), msg.data, msg.dlc)
+
+    def _log_sent(self, sent_s: float, payloads) -> None:
+        for frame_id, data in payloads:
+            self.path.log_frame(sent_s, frame_id, 0, data)
+
+    def hand_over_log(self) -> None:
+        if self.can_log is not None:
+            records, dropped = self.path.take_log()
+            self.can_log.add_records(records, dropped)
+        super().hand_over_log()
 
     # --- send ---------------------------------------------------------------------------------------------
     def send_output(self, counter: int, sample_time_s: float, output) -> None:

@@ -9,10 +9,12 @@ import numpy as np
 
 from imuedge.core.protocol.can_frames import CanCodec
 from imuedge.core.protocol.signal_packer import SignalPacker
+from imuedge.runtime.can_log_stream import RECORD
 
 # sample_path.c's events and faults
 NEED_BYTES, SAMPLE, DVL, FAULT, LINE, MALFORMED, IGNORED_OUTPUT, MAG = range(8)
 UNKNOWN_ID, BAD_DLC, MISSING_ACCEL, MISSING_GYRO = 1, 2, 3, 4
+LOG_RECORDS = 1024  # IE_LOG_RECORDS in sample_path.h
 MAG_PACKER_SLOT = 6  # P_MAG in sample_path.c: after the three decoded and the three encoded
 # sample_path.c's packer slots, in its order
 _DECODED = ("gyro", "accel", "dvl")
@@ -24,7 +26,8 @@ class Event(ctypes.Structure):
     _fields_ = [("frames_in", ctypes.c_int32), ("fault", ctypes.c_int32), ("frame_id", ctypes.c_int32),
                 ("dlc", ctypes.c_int32), ("counter", ctypes.c_int32), ("saturated", ctypes.c_int32),
                 ("valid", ctypes.c_int32), ("line_length", ctypes.c_int32), ("clock_s", ctypes.c_double),
-                ("gyr_rad_s", ctypes.c_double * 3), ("acc_m_s2", ctypes.c_double * 3)]
+                ("gyr_rad_s", ctypes.c_double * 3), ("acc_m_s2", ctypes.c_double * 3), ("log_used", ctypes.c_int32),
+                ("log_dropped", ctypes.c_int32)]
 
 
 def _int32s(values) -> ctypes.Array:
@@ -56,6 +59,10 @@ class CanSamplePath:
         # views the decoder copies from (numpy over the event's arrays: no Python floats made per sample)
         self.gyr_rad_s = np.frombuffer(self.event.gyr_rad_s, dtype=np.float64)
         self.acc_m_s2 = np.frombuffer(self.event.acc_m_s2, dtype=np.float64)
+        if lib.ie_log_record_size() != RECORD.size:
+            raise ValueError(f"the library's CAN log record is {lib.ie_log_record_size()} bytes, {RECORD.size} expected")
+        self._log = memoryview((ctypes.c_char * (LOG_RECORDS * RECORD.size)).from_buffer(self._memory,
+                                                                                       lib.ie_log_offset())).cast("B")
         self.next_event = lambda: lib.ie_rx_next(self.handle)  # bound once: the per-frame call
         self._read_fd, self._encode = lib.ie_rx_read_fd, lib.ie_encode_outputs
 
@@ -84,6 +91,23 @@ class CanSamplePath:
     def line(self) -> str:
         """The line of a LINE or MALFORMED event, as ``FastSlcanBus`` decodes it."""
         return self._line[:self.event.line_length].decode("ascii", "replace")
+
+    def log_frames(self, on: bool) -> None:
+        """Every frame in and out into the CAN log's records (``log.can_log``)."""
+        self.lib.ie_set_logging(self.handle, int(on))
+
+    def log_frame(self, timestamp_s: float, frame_id: int, flags: int, data: bytes, length: int | None = None) -> None:
+        """A frame Python made or parsed, in its place among the records the C path writes."""
+        self.lib.ie_log_frame(self.handle, timestamp_s, frame_id, len(data) if length is None else length, flags,
+                              bytes(data))
+
+    def take_log(self) -> tuple[bytes, int]:
+        """(the records written since the last take, how many found the log full), and the log empty again."""
+        event = self.event
+        records = bytes(self._log[:event.log_used * RECORD.size])
+        dropped = event.log_dropped
+        event.log_used = event.log_dropped = 0
+        return records, dropped
 
     def reset_pairing(self) -> None:
         self.lib.ie_reset_pairing(self.handle)

@@ -27,7 +27,7 @@ C_SOURCES = tuple(Path(__file__).with_name(name)
                   for name in ("sample_path.c", "mavlink_path.c", "strapdown.c", "ort_step.c", "estimator_lane.c",
                                "sample_loop.c"))
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
-ABI_VERSION = 7  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+ABI_VERSION = 8  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")
@@ -131,6 +131,8 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_rx_push": ([c_void_p, ctypes.c_char_p, c_size_t], c_int), "ie_rx_read_fd": ([c_void_p, c_int], c_int),
         "ie_rx_has_line": ([c_void_p], c_int), "ie_rx_clear": ([c_void_p], None), "ie_rx_next": ([c_void_p], c_int),
         "ie_encode_outputs": ([c_void_p, c_int, *[c_double] * 7, c_int, *[c_double] * 3], c_int),
+        "ie_log_offset": ([], c_size_t), "ie_log_record_size": ([], c_size_t), "ie_set_logging": ([c_void_p, c_int], None),
+        "ie_log_frame": ([c_void_p, c_double, c_int, c_int, c_int, ctypes.c_char_p], None),
         "ie_integrate_attitude": ([double_p, c_double, c_double, c_double, c_double], None),
         "ie_preintegrate": ([double_p, double_p, double_p, *[c_double] * 7], None),
         "ie_vqf_new": ([c_double, c_double, c_int, c_int], c_void_p), "ie_vqf_free": ([c_void_p], None),

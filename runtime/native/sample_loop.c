@@ -12,7 +12,8 @@
  *                 window's last sample, the source-rate window's end — Python's path handles it as before;
  *   LOOP_STEP     after a model step that failed, gave a non-finite output or missed its deadline: Python finishes
  *                 that sample (the fallback, the counts, the state reset);
- *   LOOP_DUE      at the time Python set (its health frame, the run's end) or after the samples it allowed;
+ *   LOOP_DUE      at the time Python set (its health frame, the run's end), after the samples it allowed, or with the
+ *                 CAN log's records near its capacity (Python hands them to the log's writer);
  *   LOOP_TIMEOUT  when no frame came within the read timeout (the port seen quiet);
  *   LOOP_READ_ERROR, LOOP_INTERRUPTED (a signal: Python's handler runs).
  *
@@ -34,6 +35,8 @@
 #include "sample_path.h"
 
 #define IE_API __attribute__((visibility("default")))
+
+#define LOG_ROOM_RECORDS 8
 
 enum { LOOP_TIMEOUT = 0, LOOP_DUE = 1, LOOP_EVENT = 2, LOOP_STEP = 3, LOOP_READ_ERROR = 4, LOOP_INTERRUPTED = 5 };
 enum { TRANSPORT_SLCAN = 0, TRANSPORT_MAVLINK = 1 };
@@ -465,6 +468,8 @@ IE_API int ie_loop_run(ie_loop *L) {
     double wait_deadline = NAN;  /* each wait for an event has the read timeout, as each of Python's reads */
     for (;;) {
         if (L->samples_left == 0) return LOOP_DUE;
+        /* the CAN log's records go to Python before they could fill it (one event and its outputs log ≤ 5) */
+        if (L->transport == TRANSPORT_SLCAN && L->can_event->log_used > IE_LOG_RECORDS - LOG_ROOM_RECORDS) return LOOP_DUE;
         int event = next_event(L);
         if (event == IE_NEED_BYTES) {  /* MAV_NEED_BYTES too: both 0 */
             int n = read_port(L);

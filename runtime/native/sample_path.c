@@ -12,6 +12,7 @@
  */
 #include <math.h>
 #include <stddef.h>
+#include <time.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -19,7 +20,7 @@
 #include "sample_path.h"
 
 #define IE_API __attribute__((visibility("default")))
-#define IE_ABI_VERSION 7
+#define IE_ABI_VERSION 8
 
 #define RX_BYTES 8192
 #define MAX_LINE_BYTES 256  /* fast_slcan.MAX_LINE_BYTES */
@@ -57,6 +58,8 @@ struct ie_path {
     uint8_t line[RX_BYTES];  /* a line handed back to Python (ie_line_offset) */
     ie_event event;
     char out[256];  /* one sample's output lines: 3 × "t2018<16 hex>\r" */
+    int32_t logging;  /* log.can_log set: every frame in and out goes into log[] */
+    ie_log_record log[IE_LOG_RECORDS];
 };
 
 IE_API int ie_abi_version(void) { return IE_ABI_VERSION; }
@@ -64,6 +67,9 @@ IE_API size_t ie_path_size(void) { return sizeof(ie_path); }
 IE_API size_t ie_event_offset(void) { return offsetof(ie_path, event); }
 IE_API size_t ie_line_offset(void) { return offsetof(ie_path, line); }
 IE_API size_t ie_out_offset(void) { return offsetof(ie_path, out); }
+IE_API size_t ie_log_offset(void) { return offsetof(ie_path, log); }
+IE_API size_t ie_log_record_size(void) { return sizeof(ie_log_record); }
+IE_API void ie_set_logging(ie_path *p, int on) { p->logging = on; }
 
 IE_API void ie_path_init(ie_path *p) {
     memset(p, 0, sizeof *p);
@@ -96,6 +102,31 @@ IE_API void ie_set_limits(ie_path *p, const int32_t *output_ids, int counter_mod
 }
 
 IE_API void ie_reset_pairing(ie_path *p) { p->pending_counter = -1; }
+
+/* ---- the CAN log ------------------------------------------------------------------------------------------------ */
+
+static double wall_clock_s(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_REALTIME, &t);  /* time.time's */
+    return (double)t.tv_sec + (double)t.tv_nsec * 1e-9;
+}
+
+/* One frame into the log (a full log counts it as dropped: Python hands the log over long before that). */
+IE_API void ie_log_frame(ie_path *p, double timestamp_s, int frame_id, int length, int flags, const uint8_t *data) {
+    ie_event *e = &p->event;
+    if (e->log_used >= IE_LOG_RECORDS) {
+        e->log_dropped++;
+        return;
+    }
+    ie_log_record *r = &p->log[e->log_used++];
+    r->timestamp_s = timestamp_s;
+    r->frame_id = (uint32_t)frame_id;
+    r->length = (uint8_t)length;
+    r->flags = (uint8_t)flags;
+    r->pad[0] = r->pad[1] = 0;
+    memset(r->data, 0, sizeof r->data);
+    if (!(flags & IE_LOG_REMOTE)) memcpy(r->data, data, (size_t)length);
+}
 
 /* ---- the receive buffer ------------------------------------------------------------------------------------- */
 
@@ -255,6 +286,9 @@ static int decode_line(ie_path *p, const uint8_t *s) {
     int n_bytes = c == 't' ? s[4] - '0' : FD_BYTES[hex_value(s[4])];
     uint8_t data[64];
     for (int i = 0; i < n_bytes; i++) data[i] = (uint8_t)((hex_value(s[5 + 2 * i]) << 4) | hex_value(s[6 + 2 * i]));
+    if (p->logging)  /* as python-can's message of the line: 'd' FD, 'b' FD with the bit-rate switch */
+        ie_log_frame(p, wall_clock_s(), frame_id, n_bytes,
+                     IE_LOG_RX | (c == 't' ? 0 : IE_LOG_FD) | (c == 'b' ? IE_LOG_BITRATE_SWITCH : 0), data);
     return on_frame(p, frame_id, data, n_bytes);
 }
 
@@ -332,17 +366,24 @@ IE_API int ie_encode_outputs(ie_path *p, int counter, double r0, double r1, doub
     double rate[4] = {c, clip(r0, -lim, lim), clip(r1, -lim, lim), clip(r2, -lim, lim)};
     double quat[4] = {clip(qw, p->quat_low, p->quat_high), clip(qx, p->quat_low, p->quat_high),
                       clip(qy, p->quat_low, p->quat_high), clip(qz, p->quat_low, p->quat_high)};
-    uint8_t data[8];
+    const ie_packer *k_rate = &p->packers[P_RATE], *k_att = &p->packers[P_ATTITUDE], *k_pos = &p->packers[P_POSITION];
+    uint8_t d_rate[8], d_att[8], d_pos[8];
     char *out = p->out;
-    if (pack(&p->packers[P_RATE], rate, data)) return -1;
-    out = slcan_line(out, p->packers[P_RATE].frame_id, data, p->packers[P_RATE].n_bytes);
-    if (pack(&p->packers[P_ATTITUDE], quat, data)) return -1;
-    out = slcan_line(out, p->packers[P_ATTITUDE].frame_id, data, p->packers[P_ATTITUDE].n_bytes);
+    if (pack(k_rate, rate, d_rate)) return -1;
+    out = slcan_line(out, k_rate->frame_id, d_rate, k_rate->n_bytes);
+    if (pack(k_att, quat, d_att)) return -1;
+    out = slcan_line(out, k_att->frame_id, d_att, k_att->n_bytes);
     if (has_position) {
         double lo = p->position_low_m, hi = p->position_high_m;
         double position[4] = {c, clip(p0, lo, hi), clip(p1, lo, hi), clip(p2, lo, hi)};
-        if (pack(&p->packers[P_POSITION], position, data)) return -1;
-        out = slcan_line(out, p->packers[P_POSITION].frame_id, data, p->packers[P_POSITION].n_bytes);
+        if (pack(k_pos, position, d_pos)) return -1;
+        out = slcan_line(out, k_pos->frame_id, d_pos, k_pos->n_bytes);
+    }
+    if (p->logging) {  /* our frames out, stamped when they go (CanLink._send), once all three are packed */
+        double sent_s = wall_clock_s();
+        ie_log_frame(p, sent_s, k_rate->frame_id, k_rate->n_bytes, 0, d_rate);
+        ie_log_frame(p, sent_s, k_att->frame_id, k_att->n_bytes, 0, d_att);
+        if (has_position) ie_log_frame(p, sent_s, k_pos->frame_id, k_pos->n_bytes, 0, d_pos);
     }
     return (int)(out - p->out);
 }

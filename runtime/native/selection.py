@@ -1,8 +1,8 @@
 """Which per-sample path a run takes: ``sample_path: auto | native | python`` in the runtime config.
 
 ``auto`` takes the compiled path where it covers the source (CAN over slcan with the fast host class, the project's
-frames, no CAN log: python-can's log writer wants a message object per frame; MAVLink on a serial device, not a
-URL port) and the library loads; anything else runs the pure-Python path, and the run's summary says why.
+frames, with or without a CAN log; MAVLink on a serial device, not a URL port) and the library loads; anything else
+runs the pure-Python path, and the run's summary says why.
 ``native`` where it cannot run is a config error at start, naming the reason; ``python`` is the reference path.
 """
 
@@ -26,8 +26,6 @@ def native_not_covering(cfg) -> str | None:
         return f"interface {can.interface}{' with fast: false' if can.interface == 'slcan' else ''}: the compiled path reads slcan"
     if can.protocol != "imuedge":
         return f"protocol {can.protocol}: the compiled path decodes the imuedge frames"
-    if cfg.log.can_log:
-        return "log.can_log: python-can's log writer takes a message object per frame"
     return None
 
 
