@@ -775,7 +775,8 @@ def _declare_bench(subcommands) -> None:
     p.add_argument("--variants", type=_bench_variants, default=None, metavar="PRESET=V1+V2,...",
                    help="the runtime runs per preset, e.g. uav=plain+recording_mcap+cpu_hog+cpu_hog_realtime+naive_loop,"
                         "auv=plain+recording+naive_loop (variants: plain, realtime, recording, recording_mcap, cpu_hog, "
-                        "cpu_hog_realtime, python_path, recording_mcap_python_path, naive_loop; the python_path ones "
+                        "cpu_hog_realtime, python_path, recording_mcap_python_path, all_logs (recording + MCAP + CAN log), "
+                        "all_logs_python_path, naive_loop; the python_path ones "
                         "run the pure-Python per-sample path; each with mavlink_ in front, e.g. mavlink_plain, runs over "
                         "MAVLink 2 instead of slcan); overrides the three flags above")
     p.add_argument("--from-json", default=None, metavar="FILE",

@@ -56,6 +56,7 @@ def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, real
             "cpu_percent_of_one_core": summary["loop_cpu_percent_of_one_core"],
             "cpu_percent_including_startup": run["cpu_percent_including_startup"],
             "mcap_writer_cpu_percent_of_one_core": summary.get("mcap_writer_cpu_percent_of_one_core"),
+            "can_log_writer_cpu_percent_of_one_core": summary.get("can_log_writer_cpu_percent_of_one_core"),
             "peak_rss_mb": summary["peak_rss_mb"], "torch_loaded": summary.get("torch_loaded"),
             "note": "CPU % over the loop (from the first read to the last, the rest-calibration catch-up included); "
                     "peak RSS is the runtime process's VmHWM"}
@@ -92,7 +93,7 @@ def cpu_hog(core: int):
 
 
 BASE_VARIANTS = ("plain", "realtime", "recording", "recording_mcap", "cpu_hog", "cpu_hog_realtime", "python_path",
-                 "recording_mcap_python_path", "naive_loop")
+                 "recording_mcap_python_path", "all_logs", "all_logs_python_path", "naive_loop")
 MAVLINK_PREFIX = "mavlink_"  # a variant over MAVLink 2 (HIGHRES_IMU in) instead of slcan: mavlink_plain, mavlink_naive_loop …
 VARIANTS = (*BASE_VARIANTS, *(MAVLINK_PREFIX + v for v in BASE_VARIANTS))
 
@@ -116,13 +117,16 @@ def _variants(tmp: Path, preset: str, names: tuple[str, ...], transport: str = "
     preset = _transport_label(preset, transport)
     recording = str(tmp / f"{preset}.imurec.npz")
     logs = {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}
+    all_logs = {**logs, "can_log": str(tmp / f"{preset}.blf")}  # the CAN log: slcan's (a MAVLink link has none)
     table = {"plain": (preset, None, None, False, None), "realtime": (f"{preset}_realtime", REALTIME_ON, None, False, None),
              "recording": (f"{preset}_recording", None, {"recording": recording}, False, None),
              "recording_mcap": (f"{preset}_recording_mcap", None, logs, False, None),
              "cpu_hog": (f"{preset}_cpu_hog", None, None, True, None),
              "cpu_hog_realtime": (f"{preset}_cpu_hog_realtime", REALTIME_ON, None, True, None),
              "python_path": (f"{preset}_python_path", None, None, False, "python"),
-             "recording_mcap_python_path": (f"{preset}_recording_mcap_python_path", None, logs, False, "python")}
+             "recording_mcap_python_path": (f"{preset}_recording_mcap_python_path", None, logs, False, "python"),
+             "all_logs": (f"{preset}_all_logs", None, all_logs, False, None),
+             "all_logs_python_path": (f"{preset}_all_logs_python_path", None, all_logs, False, "python")}
     for name in names:
         if name in table:
             yield table[name]
@@ -219,6 +223,8 @@ def format_bench(result: dict[str, Any]) -> str:
                      f"peak RSS {r['peak_rss_mb']:.0f} MB, torch loaded: {r['torch_loaded']}")
         if r.get("mcap_writer_cpu_percent_of_one_core") is not None:
             lines.append(f"  MCAP writer process: {r['mcap_writer_cpu_percent_of_one_core']:.1f} % of a core (beside the loop's)")
+        if r.get("can_log_writer_cpu_percent_of_one_core") is not None:
+            lines.append(f"  CAN log writer process: {r['can_log_writer_cpu_percent_of_one_core']:.1f} % of a core (beside the loop's)")
         if r.get("realtime"):
             lines.append("  realtime: " + ", ".join(f"{k} {v}" for k, v in r["realtime"].items()))
         if r.get("cpu_us_per_sample"):
@@ -227,9 +233,10 @@ def format_bench(result: dict[str, Any]) -> str:
 
 
 def _cpu(r: dict) -> str:
-    """The loop's CPU, and the MCAP writer process's beside it where the run had one."""
-    writer = r.get("mcap_writer_cpu_percent_of_one_core")
-    return f"{r['cpu_percent_of_one_core']:.1f}" + ("" if writer is None else f" + {writer:.1f} writer")
+    """The loop's CPU, and its log writer processes' (MCAP, CAN log) beside it where the run had them."""
+    writers = [r[k] for k in ("mcap_writer_cpu_percent_of_one_core", "can_log_writer_cpu_percent_of_one_core")
+               if r.get(k) is not None]
+    return f"{r['cpu_percent_of_one_core']:.1f}" + (f" + {sum(writers):.1f} writer" if writers else "")
 
 
 def _pair(v: dict | None) -> str:

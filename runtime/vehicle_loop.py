@@ -392,6 +392,8 @@ class VehicleLoop:
         if latency is not None:
             summary["latency_us"] = latency
         summary.update(self.link.log_summary)
+        if "can_log_writer_cpu_s" in summary and summary.get("loop_wall_s"):  # beside the loop's own clock, as the MCAP's
+            summary["can_log_writer_cpu_percent_of_one_core"] = 100.0 * summary["can_log_writer_cpu_s"] / summary["loop_wall_s"]
         if recorder is not None:  # the MCAP writer process's CPU is not in the loop's own clock: the run's cost is the sum
             summary.update(recorder.mcap_summary())
             if "mcap_writer_cpu_s" in summary and summary.get("loop_wall_s"):
