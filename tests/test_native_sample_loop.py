@@ -72,7 +72,13 @@ def test_the_compiled_loop_keeps_the_loops_stop_timers_and_outputs(native_librar
         assert not faults, (name, faults)
     for name in ("compiled", "compiled_busy_poll"):
         summary = runs[name][0]
-        assert summary["compiled_loop"]["samples"] >= 0.9 * summary["health"]["outputs_sent"], summary["compiled_loop"]
+        compiled = summary["compiled_loop"]
+        assert compiled["samples"] >= 0.9 * summary["health"]["outputs_sent"], compiled
+        # each hand-back says why: on a clean stream only a DPI-LSTM window's end (every 40th frame, composed in
+        # Python), a full journal chunk and frames that are no sample
+        by_reason = compiled["events_handed_back_by_reason"]
+        assert sum(by_reason.values()) == compiled["events_handed_back"] and by_reason["dpi_window"] > 0, compiled
+        assert set(by_reason) <= {"dpi_window", "chunk_full", "not_a_sample"}, compiled
         assert summary["latency_us"]["n"] == summary["health"]["outputs_sent"]
         for key in ("rate_out_rad_s", "quat_out", "position_out_m"):
             np.testing.assert_array_equal(runs[name][1].extras[key], runs["python"][1].extras[key], err_msg=f"{name} {key}")

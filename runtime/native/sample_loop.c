@@ -37,6 +37,7 @@
 #define IE_API __attribute__((visibility("default")))
 
 #define LOG_ROOM_RECORDS 8
+#define N_HAND_BACK_REASONS_MAX 9  /* = N_HAND_BACK_REASONS, checked below */
 
 enum { LOOP_TIMEOUT = 0, LOOP_DUE = 1, LOOP_EVENT = 2, LOOP_STEP = 3, LOOP_READ_ERROR = 4, LOOP_INTERRUPTED = 5 };
 enum { TRANSPORT_SLCAN = 0, TRANSPORT_MAVLINK = 1 };
@@ -99,6 +100,7 @@ typedef struct {
     int64_t recorded, unrecorded;
     int32_t last_fault, event, error, step_result;
     int64_t stage_ns[N_STAGES];
+    int64_t handed_back[N_HAND_BACK_REASONS_MAX];  /* events handed back, by why (the HB_ enum) */
     double last_frame_s;          /* the monotonic time of the last event taken or handed back; NaN: none */
     /* LOOP_STEP: the sample's fields, for Python to finish it */
     int32_t counter;
@@ -283,32 +285,43 @@ static void record_row(ie_loop *L, const double *v, int sent, double latency_s) 
 
 enum { HANDED_BACK = 0, TAKEN = 1, STEP_UNUSUAL = 2 };
 
+/* Why a sample event was handed back (sample_loop.py's HAND_BACK_REASONS, in this order): counted per call */
+enum { HB_NOT_OURS = 0, HB_NON_FINITE, HB_SATURATED, HB_SEQUENCE, HB_COUNTER, HB_DRIFT_WINDOW, HB_DPI_WINDOW,
+       HB_CHUNK_FULL, HB_OTHER_EVENT, N_HAND_BACK_REASONS };
+
+_Static_assert(N_HAND_BACK_REASONS == N_HAND_BACK_REASONS_MAX, "the struct's handed_back[] holds every reason");
+
+static int hand_back(ie_loop *L, int reason) {
+    L->handed_back[reason]++;
+    return HANDED_BACK;
+}
+
 /* The decoder's part of a sample: its values into the decoder's sample, its clock and counter; HANDED_BACK where
  * Python's decoder would count anything (frames_in aside) or place it otherwise than as the next sample. */
 static int decode_sample(ie_loop *L, double arrival_s, double *clock_s, double *sequence_arrival_s, int *counter) {
     if (L->transport == TRANSPORT_SLCAN) {
         const ie_event *e = L->can_event;
-        if (e->saturated) return HANDED_BACK;
+        if (e->saturated) return hand_back(L, HB_SATURATED);
         *clock_s = e->clock_s;
         *counter = e->counter;
         *sequence_arrival_s = wall_s();  /* NativeSlcanLink.decode: time.time() */
-        if (!next_by_clock(L, *clock_s, *sequence_arrival_s)) return HANDED_BACK;
-        if (L->counter_modulo && !counter_agrees(L, *counter)) return HANDED_BACK;
+        if (!next_by_clock(L, *clock_s, *sequence_arrival_s)) return hand_back(L, HB_SEQUENCE);
+        if (L->counter_modulo && !counter_agrees(L, *counter)) return hand_back(L, HB_COUNTER);
         return TAKEN;
     }
     const ie_mav_event *e = L->mav_event;
     const double *v = e->values;
-    if (e->imu_id != L->imu_id || (e->fields_updated & ACC_GYRO_FIELDS) != ACC_GYRO_FIELDS) return HANDED_BACK;
+    if (e->imu_id != L->imu_id || (e->fields_updated & ACC_GYRO_FIELDS) != ACC_GYRO_FIELDS) return hand_back(L, HB_NOT_OURS);
     for (int i = 0; i < 6; i++)
-        if (!isfinite(v[i])) return HANDED_BACK;
+        if (!isfinite(v[i])) return hand_back(L, HB_NON_FINITE);
     *clock_s = (double)e->time_usec * 1e-6;
     *counter = 0;
     *sequence_arrival_s = arrival_s;
-    if (!next_by_absolute_clock(L, *clock_s, arrival_s)) return HANDED_BACK;
+    if (!next_by_absolute_clock(L, *clock_s, arrival_s)) return hand_back(L, HB_SEQUENCE);
     double g = fmax(fabs(v[0]), fmax(fabs(v[1]), fabs(v[2]))), a = fmax(fabs(v[3]), fmax(fabs(v[4]), fabs(v[5])));
-    if (g >= L->gyro_range_rad_s || a >= L->accel_range_m_s2) return HANDED_BACK;
+    if (g >= L->gyro_range_rad_s || a >= L->accel_range_m_s2) return hand_back(L, HB_SATURATED);
     int has_mag = (e->fields_updated & MAG_FIELDS) == MAG_FIELDS;
-    if (has_mag && !(isfinite(v[6]) && isfinite(v[7]) && isfinite(v[8]))) return HANDED_BACK;
+    if (has_mag && !(isfinite(v[6]) && isfinite(v[7]) && isfinite(v[8]))) return hand_back(L, HB_NON_FINITE);
     if (has_mag) {  /* frd_to_flu(m) * UT_PER_GAUSS */
         L->mag_uT[0] = v[6] * UT_PER_GAUSS;
         L->mag_uT[1] = -v[7] * UT_PER_GAUSS;
@@ -340,11 +353,11 @@ static int take_sample(ie_loop *L, double arrival_s) {
     int64_t started = monotonic_ns();
     double clock_s, sequence_arrival_s;
     int counter;
-    if (decode_sample(L, arrival_s, &clock_s, &sequence_arrival_s, &counter) != TAKEN) return HANDED_BACK;
+    if (decode_sample(L, arrival_s, &clock_s, &sequence_arrival_s, &counter) != TAKEN) return HANDED_BACK;  /* counted there */
     double t_s = unwrapped_time_s(L, clock_s);
-    if (t_s - L->rate_drift_start_s >= DRIFT_WINDOW_S) return HANDED_BACK;  /* SourceRate's drift check: Python's */
-    if (L->dpi_window_frames && (L->dpi_samples_in_model + 1) % L->dpi_window_frames == 0) return HANDED_BACK;
-    if (L->recording && L->record_row >= L->record_rows) return HANDED_BACK;  /* RunRecorder hands the chunk over */
+    if (t_s - L->rate_drift_start_s >= DRIFT_WINDOW_S) return hand_back(L, HB_DRIFT_WINDOW);  /* SourceRate's drift check */
+    if (L->dpi_window_frames && (L->dpi_samples_in_model + 1) % L->dpi_window_frames == 0) return hand_back(L, HB_DPI_WINDOW);
+    if (L->recording && L->record_row >= L->record_rows) return hand_back(L, HB_CHUNK_FULL);  /* RunRecorder hands it over */
     /* from here the sample is taken: the decoder's and the sequence's state, the counts */
     take_values(L, counter);
     L->last_counter = L->last_counter_received = counter;
@@ -464,6 +477,7 @@ IE_API int ie_loop_run(ie_loop *L) {
     L->position_clipped = L->tx_overflow = L->send_error = L->recorded = L->unrecorded = 0;
     L->last_fault = L->event = L->error = L->step_result = 0;
     for (int i = 0; i < N_STAGES; i++) L->stage_ns[i] = 0;
+    for (int i = 0; i < N_HAND_BACK_REASONS; i++) L->handed_back[i] = 0;
     L->last_frame_s = NAN;
     double wait_deadline = NAN;  /* each wait for an event has the read timeout, as each of Python's reads */
     for (;;) {
@@ -495,6 +509,7 @@ IE_API int ie_loop_run(ie_loop *L) {
         }
         if (!is_sample_event(L, event)) {
             L->event = event;
+            hand_back(L, HB_OTHER_EVENT);
             return LOOP_EVENT;
         }
         int taken = take_sample(L, arrival_s);

@@ -22,6 +22,12 @@ from imuedge.runtime.stage_clock import STAGES
 
 TIMEOUT, DUE, EVENT, STEP, READ_ERROR, INTERRUPTED = range(6)
 SLCAN, MAVLINK = 0, 1
+# why the C loop handed an event back (sample_loop.c's HB_ enum, in its order): the event is not our IMU's sample or
+# lacks a field, a value is not finite, a value at the sensor's range, the sample is not the next one by the clock
+# (lost, duplicated, late, a jump), the frame counter disagrees, the source rate's drift window ends, a DPI-LSTM
+# window ends, the journal chunk is full, the frame is no sample (DVL, a heartbeat, a line python-can parses)
+HAND_BACK_REASONS = ("not_ours", "non_finite", "saturated", "sequence", "counter", "drift_window", "dpi_window",
+                     "chunk_full", "not_a_sample")
 FAULT_COUNTS = ("tx_overflow", "position_clipped", "send_error")  # the faults the C loop counts (the rest it hands back)
 _DETAIL = {"tx_overflow": "the port took no more within the send timeout (compiled loop)",
            "position_clipped": "a position beyond the frame's range was sent at the limit (compiled loop)",
@@ -55,7 +61,7 @@ class LoopStruct(ctypes.Structure):
         ("samples", _i64), ("frames_in", _i64), ("samples_ok", _i64), ("outputs_sent", _i64), ("mag_frames", _i64),
         ("position_clipped", _i64), ("tx_overflow", _i64), ("send_error", _i64), ("recorded", _i64),
         ("unrecorded", _i64), ("last_fault", _i32), ("event", _i32), ("error", _i32), ("step_result", _i32),
-        ("stage_ns", _i64 * len(STAGES)), ("last_frame_s", _f64),
+        ("stage_ns", _i64 * len(STAGES)), ("handed_back", _i64 * len(HAND_BACK_REASONS)), ("last_frame_s", _f64),
         ("counter", _i32), ("clock_s", _f64), ("arrival_s", _f64), ("sequence_arrival_s", _f64), ("mag_uT", _f64 * 3),
     ]
 
@@ -101,6 +107,7 @@ class CompiledLoop:
         s.latency_counts = loop.latency.counts.ctypes.data
         self.samples = 0  # samples the C loop took to their journal row, over the run
         self.handed_back = {"events": 0, "steps": 0}  # what it handed back: an event before it changed anything, a step after
+        self.events_handed_back_by_reason = dict.fromkeys(HAND_BACK_REASONS, 0)
         self.last_frame_s = -math.inf  # the monotonic time of its last frame
 
     # --- whether the next sample may go to C --------------------------------------------------------------
@@ -133,12 +140,17 @@ class CompiledLoop:
         self._copy_out()
         if code == EVENT:
             self.handed_back["events"] += 1
+            by_reason = self.events_handed_back_by_reason
+            for reason, n in zip(HAND_BACK_REASONS, self.s.handed_back):
+                if n:
+                    by_reason[reason] += n
         elif code == STEP:
             self.handed_back["steps"] += 1
         return code
 
     def summary(self) -> dict:
         return {"samples": self.samples, "events_handed_back": self.handed_back["events"],
+                "events_handed_back_by_reason": {k: v for k, v in self.events_handed_back_by_reason.items() if v},
                 "steps_handed_back": self.handed_back["steps"]}
 
     def _copy_in(self, timeout_s: float, return_at_s: float, samples_left: int) -> None:
