@@ -245,9 +245,11 @@ def _pair(v: dict | None) -> str:
 
 def format_bench_markdown(result: dict[str, Any]) -> str:
     """The README's benchmark tables from one ``imuedge bench --json`` result."""
-    lines = ["| model | PyTorch eager T1 | ONNX float T1 | float T1 `session.run` | after 1 period asleep | after 1 period "
-             "busy-waiting | float T10 (per frame) | int8 T1 | floor T1 | eager / float | float / floor | asleep / back-to-back "
-             "| busy / back-to-back |", "|---|" + "---:|" * 13]
+    lines = []
+    if result.get("models"):  # none where the run skipped the steps (--skip-steps)
+        lines += ["| model | PyTorch eager T1 | ONNX float T1 | float T1 `session.run` | after 1 period asleep | after 1 "
+                  "period busy-waiting | float T10 (per frame) | int8 T1 | floor T1 | eager / float | float / floor | "
+                  "asleep / back-to-back | busy / back-to-back |", "|---|" + "---:|" * 13]
     for name, m in result.get("models", {}).items():
         v, r = m["variants"], m["ratios_p50"]
         lines.append(f"| {name} | {_pair(v.get('pytorch_eager_T1'))} | {_pair(v.get('onnx_float_T1'))} | "
@@ -267,7 +269,7 @@ def format_bench_markdown(result: dict[str, Any]) -> str:
     runs = result.get("runtime", {})
     if runs:
         stages = ("decode", "model_step", "attitude_position", "record", "encode_send", "read_parse_and_loop", "total")
-        lines += ["", "| runtime run | samples | latency p50 / p99 / max (µs) | deadline misses | lost | CPU (% of one core) "
+        lines += [*([""] if lines else []), "| runtime run | samples | latency p50 / p99 / max (µs) | deadline misses | lost | CPU (% of one core) "
                       "| peak RSS | real-time options | " + " | ".join(stages) + " |", "|---|" + "---:|" * (7 + len(stages))]
         for label, r in runs.items():
             if "loop" in r:
