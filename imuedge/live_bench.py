@@ -269,8 +269,10 @@ def format_bench_markdown(result: dict[str, Any]) -> str:
     runs = result.get("runtime", {})
     if runs:
         stages = ("decode", "model_step", "attitude_position", "record", "encode_send", "read_parse_and_loop", "total")
-        lines += [*([""] if lines else []), "| runtime run | samples | latency p50 / p99 / max (µs) | deadline misses | lost | CPU (% of one core) "
-                      "| peak RSS | real-time options | " + " | ".join(stages) + " |", "|---|" + "---:|" * (7 + len(stages))]
+        if lines:
+            lines.append("")
+        lines += ["| runtime run | samples | latency p50 / p99 / max (µs) | deadline misses | lost | CPU (% of one core) "
+                  "| peak RSS | real-time options | " + " | ".join(stages) + " |", "|---|" + "---:|" * (7 + len(stages))]
         for label, r in runs.items():
             if "loop" in r:
                 ratio = r["imuedge_over_naive_cpu"] or float("nan")

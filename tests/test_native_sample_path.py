@@ -180,6 +180,18 @@ def test_every_input_fault_and_random_lines_are_counted_as_python_counts_them(na
         assert health[kind] > 0, (kind, health)
 
 
+def test_a_run_whose_start_up_rest_is_rejected_takes_the_compiled_loop_with_the_same_bytes(native_library, tmp_path):
+    """The vehicle rocks while it powers up (a boat at the quay): the rest calibration is refused, the run goes on
+    in mode uncalibrated — on the compiled loop, with the pure-Python path's bytes, counts, CAN log and recording."""
+    recording = auv_recording(40.0, seed=44)
+    rocking = recording.t_s < recording.t_s[0] + 10.0
+    recording.gyr_rad_s[rocking, 0] += 0.3 * np.sin(2 * np.pi * 0.5 * recording.t_s[rocking])
+    chunks = _chunks(recording, with_faults=False)
+    health = _assert_same_run(_run(SHIPPED_AUV_MODEL, chunks, "python", tmp_path / "python"),
+                              _run(SHIPPED_AUV_MODEL, chunks, "native", tmp_path / "native"))
+    assert health["rest_rejected"] == 1, health
+
+
 def test_sample_path_native_without_the_library_is_a_config_error_naming_it(tmp_path, monkeypatch):
     from imuedge.core.errors import ConfigError
     from imuedge.runtime.health import Health

@@ -1,7 +1,7 @@
 """The compiled sample loop (``sample_loop.c``): the run's steady state without entering Python per sample.
 
 While every sample is the usual one — the next in the sequence, no fault, the model step in time, the mode
-``running`` — ``ie_loop_run`` reads the port and takes each sample to its wire bytes and journal row on the Python
+``running`` (or ``uncalibrated``) — ``ie_loop_run`` reads the port and takes each sample to its wire bytes and journal row on the Python
 objects' own state: this module copies that state into the C struct before the call and back after it (a few dozen
 fields, at the health rate and at each hand-back, not per sample). Whatever is not the usual sample comes back to
 ``runtime/vehicle_loop.py`` before anything changed for it, and takes the Python path as before; a model step that
@@ -113,7 +113,8 @@ class CompiledLoop:
     # --- whether the next sample may go to C --------------------------------------------------------------
     def ready(self) -> bool:
         loop, link = self.loop, self.link
-        if loop._stale or loop.health.mode != "running" or not link.connected or link.has_queued():
+        # uncalibrated (the start-up rest was not still) runs every sample as running does; only the health says so
+        if loop._stale or loop.health.mode not in ("running", "uncalibrated") or not link.connected or link.has_queued():
             return False
         rate = loop.source_rate
         if rate.period_s is None or rate.refused or rate.by != "sensor clock":
