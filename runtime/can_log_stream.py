@@ -65,8 +65,10 @@ class CanLogStream:
 
     # --- the loop's side ----------------------------------------------------------------------
     def add_message(self, msg) -> None:
-        """A frame python-can made (one received)."""
-        self._pending += RECORD.pack(msg.timestamp, msg.arbitration_id, msg.dlc, flags_of(msg), bytes(msg.data))
+        """A frame python-can made (one received): a remote frame's length is its DLC, a data frame's its data's."""
+        data = bytes(msg.data)
+        self._pending += RECORD.pack(msg.timestamp, msg.arbitration_id, msg.dlc if msg.is_remote_frame else len(data),
+                                     flags_of(msg), data)
         self._count_pending(1)
 
     def add_sent(self, sent_s: float, payloads: list[tuple[int, bytes]]) -> None:

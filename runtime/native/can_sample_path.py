@@ -9,7 +9,7 @@ import numpy as np
 
 from imuedge.core.protocol.can_frames import CanCodec
 from imuedge.core.protocol.signal_packer import SignalPacker
-from imuedge.runtime.can_log_stream import RECORD
+from imuedge.runtime.can_log_stream import RECORD, REMOTE
 
 # sample_path.c's events and faults
 NEED_BYTES, SAMPLE, DVL, FAULT, LINE, MALFORMED, IGNORED_OUTPUT, MAG = range(8)
@@ -97,9 +97,11 @@ class CanSamplePath:
         self.lib.ie_set_logging(self.handle, int(on))
 
     def log_frame(self, timestamp_s: float, frame_id: int, flags: int, data: bytes, length: int | None = None) -> None:
-        """A frame Python made or parsed, in its place among the records the C path writes."""
-        self.lib.ie_log_frame(self.handle, timestamp_s, frame_id, len(data) if length is None else length, flags,
-                              bytes(data))
+        """A frame Python made or parsed, in its place among the records the C path writes (``length``: a remote
+        frame's DLC; a data frame's is its data's, never more)."""
+        data = bytes(data)
+        length = len(data) if length is None or not flags & REMOTE else length
+        self.lib.ie_log_frame(self.handle, timestamp_s, frame_id, length, flags, data)
 
     def take_log(self) -> tuple[bytes, int]:
         """(the records written since the last take, how many found the log full), and the log empty again."""

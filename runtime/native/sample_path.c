@@ -118,6 +118,8 @@ IE_API void ie_log_frame(ie_path *p, double timestamp_s, int frame_id, int lengt
         e->log_dropped++;
         return;
     }
+    if (length < 0) length = 0;
+    if (length > (int)sizeof p->log[0].data) length = (int)sizeof p->log[0].data;  /* CAN FD's 64 at most */
     ie_log_record *r = &p->log[e->log_used++];
     r->timestamp_s = timestamp_s;
     r->frame_id = (uint32_t)frame_id;
