@@ -186,11 +186,21 @@ class CanImuDecoder:
             self._pending_gyro = None
             return NOTHING
         self._pending_gyro = None
+        return self.take_arrival_paired(arrival_s, self._pending, values * accel_signs)
+
+    def take_arrival_paired(self, arrival_s: float, gyr_rad_s, acc_m_s2) -> ImuSample | None:
+        """A whole J1939 sample, ARI and ACCS paired (here, or by the compiled path): no counter, no clock, so placed
+        by its arrival alone."""
         result = _accept(self.sample, self.sequence, self.health, None, None, arrival_s)
         if result is not None:
-            self.sample.gyr_rad_s[:] = self._pending
-            self.sample.acc_m_s2[:] = values * accel_signs
+            self.sample.gyr_rad_s[:] = gyr_rad_s
+            self.sample.acc_m_s2[:] = acc_m_s2
         return result
+
+    @property
+    def j1939_axes(self):
+        """(gyro axes, gyro signs, accel axes, accel signs): the ARI / ACCS signal of each body axis and its sign."""
+        return self._j1939
 
 
 class MavlinkImuDecoder:

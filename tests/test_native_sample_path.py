@@ -71,19 +71,23 @@ def _chunks(recording, with_faults: bool, seed: int = 5) -> list[bytes]:
     return chunks
 
 
-def _run(model, chunks, sample_path: str, tmp_path):
-    """(bytes the loop wrote, its summary, its recording) for ``chunks`` written one at a time, each read to the end."""
+def _run(model, chunks, sample_path: str, tmp_path, prepare=None, **can_fields):
+    """(bytes the loop wrote, its summary, its recording, its CAN log) for ``chunks`` written one at a time, each read
+    to the end; ``prepare(loop)`` before the first; ``can_fields``: more of the source's ``CanSourceConfig``."""
     from imuedge.firmware_sim.slcan_adapter import SlcanAdapter
     from imuedge.runtime.runtime_config import CanSourceConfig, EstimatorConfig, LogConfig, RuntimeConfig, SourceConfig
     from imuedge.runtime.vehicle_loop import VehicleLoop
 
     tmp_path.mkdir(parents=True, exist_ok=True)
     adapter = SlcanAdapter(tmp_path / "slcan")
-    can = CanSourceConfig(interface="slcan", channel=str(tmp_path / "slcan"), options={"sleep_after_open": 0, "tty_baudrate": 3_000_000})
+    can = CanSourceConfig(interface="slcan", channel=str(tmp_path / "slcan"),
+                          options={"sleep_after_open": 0, "tty_baudrate": 3_000_000}, **can_fields)
     loop = VehicleLoop(RuntimeConfig(model=str(model), source=SourceConfig(transport="can", can=can), sample_path=sample_path,
                                      estimator=EstimatorConfig(deadline_s=5.0),
                                      log=LogConfig(recording=str(tmp_path / "r.imurec.npz"), can_log=str(tmp_path / "frames.blf"))))
     assert loop.link.sample_path["used"] == sample_path, loop.link.sample_path
+    if prepare is not None:
+        prepare(loop)
     loop.link.recv(0.0)
     assert adapter.wait_open(5.0)
     adapter.link.read_available()  # the host's open commands

@@ -1,5 +1,6 @@
 """CAN over slcan with the per-sample work compiled (``runtime/native/sample_path.c``): the port's bytes are read,
-split into lines, checked, decoded and paired in C, one call per sample; the outputs are packed and formatted as
+split into lines, checked, decoded and paired in C (the project's frames, or J1939 ARI + ACCS), one call per sample;
+the outputs are packed and formatted as
 slcan lines in C and go out in one write. python-can still opens, configures and closes the adapter, and parses
 every line the C path does not decode (extended and remote frames, an adapter's responses), which the Python
 decoder then takes as before. With ``log.can_log`` each frame in and out is a record the C path writes as it
@@ -14,16 +15,20 @@ import time
 from can.interfaces.slcan import slcanBus
 
 from imuedge.core.errors import TransportError
-from imuedge.core.protocol.can_frames import bad_dlc_message
+from imuedge.core.protocol.can_frames import bad_dlc_message, j1939_pgn
 from imuedge.runtime.can_log_stream import flags_of
 from imuedge.runtime.links.base import SEND_TIMEOUT_S, wait_and_read_into
 from imuedge.runtime.links.can_link import KNOWN_FAILURES, CanLink
 from imuedge.runtime.native import can_sample_path as native
 from imuedge.runtime.runtime_config import CanSourceConfig
 
-_NEED_BYTES, _SAMPLE, _DVL, _FAULT, _LINE, _MALFORMED, _IGNORED_OUTPUT, _MAG = (
+_NEED_BYTES, _SAMPLE, _DVL, _FAULT, _LINE, _MALFORMED, _IGNORED_OUTPUT, _MAG, _J1939_SAMPLE = (
     native.NEED_BYTES, native.SAMPLE, native.DVL, native.FAULT, native.LINE, native.MALFORMED, native.IGNORED_OUTPUT,
-    native.MAG)
+    native.MAG, native.J1939_SAMPLE)
+# the faults the C decoder finds in J1939 frames, named and described as CanImuDecoder._on_j1939 does
+_J1939_FAULTS = {native.ARI_NOT_AVAILABLE: ("non_finite", "J1939 ARI reports not available"),
+                 native.ARI_WITHOUT_ACCS: ("missing_half", "ARI without ACCS"),
+                 native.ACCS_WITHOUT_ARI: ("missing_half", "ACCS"), native.ACCS_NOT_AVAILABLE: ("non_finite", "ACCS")}
 _LOG_HAND_OVER_AT = native.LOG_RECORDS // 2  # records waiting before the per-event path hands them over
 
 
@@ -32,12 +37,14 @@ class NativeSlcanLink(CanLink):
                  can_log: str | None = None):
         super().__init__(cfg, health, period_s, min_s, max_s, can_log)
         decoder = self.decoder
-        self.path = native.CanSamplePath(library, self.codec, decoder._gyro_saturation, decoder._accel_saturation)
+        self.path = native.CanSamplePath(library, self.codec, decoder._gyro_saturation, decoder._accel_saturation,
+                                         decoder.j1939_axes if decoder.protocol == "j1939" else None)
         self.path.log_frames(self.can_log is not None)
         self._event = self.path.event
         self._next_event = self.path.next_event
         codec = self.codec
         self._decoded = {m.frame_id: (m.name, m.length) for m in (codec.gyro, codec.accel, codec.dvl, codec.mag)}
+        self._decoded_by_pgn = {codec.pgn_ari: (codec.ari.name, codec.ari.length), codec.pgn_accs: (codec.accs.name, codec.accs.length)}
 
     # --- receive ------------------------------------------------------------------------------------------
     def _open(self) -> None:
@@ -107,6 +114,8 @@ class NativeSlcanLink(CanLink):
             # sequenced by the wall clock at decode, as FastSlcanBus stamps each message (time.time())
             return self.decoder.take_paired(event.counter, event.clock_s, time.time(), event.saturated,
                                             self.path.gyr_rad_s, self.path.acc_m_s2)
+        if item == _J1939_SAMPLE:  # sequenced by its arrival: the wall clock at decode, as above
+            return self.decoder.take_arrival_paired(time.time(), self.path.gyr_rad_s, self.path.acc_m_s2)
         if item == _DVL:
             return self.decoder.take_dvl(bool(event.valid), self.path.gyr_rad_s)
         if item == _MAG:
@@ -123,8 +132,12 @@ class NativeSlcanLink(CanLink):
         if code == native.UNKNOWN_ID:
             self.health.fault("unknown_id", detail=f"0x{event.frame_id:X}")
         elif code == native.BAD_DLC:
-            name, length = self._decoded[event.frame_id]
-            self.health.fault("bad_dlc", detail=bad_dlc_message(name, event.frame_id, event.dlc, length))
+            frame_id = event.frame_id & 0xFFFFFFFF
+            name, length = self._decoded.get(frame_id) or self._decoded_by_pgn[j1939_pgn(frame_id)]
+            self.health.fault("bad_dlc", detail=bad_dlc_message(name, frame_id, event.dlc, length))
+        elif code in _J1939_FAULTS:
+            kind, detail = _J1939_FAULTS[code]
+            self.health.fault(kind, detail=detail)
         elif code == native.MISSING_ACCEL:
             self.health.fault("missing_half", detail=f"no IMU_ACCEL for counter {event.counter}")
         else:

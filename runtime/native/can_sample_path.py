@@ -12,10 +12,11 @@ from imuedge.core.protocol.signal_packer import SignalPacker
 from imuedge.runtime.can_log_stream import RECORD, REMOTE
 
 # sample_path.c's events and faults
-NEED_BYTES, SAMPLE, DVL, FAULT, LINE, MALFORMED, IGNORED_OUTPUT, MAG = range(8)
-UNKNOWN_ID, BAD_DLC, MISSING_ACCEL, MISSING_GYRO = 1, 2, 3, 4
+NEED_BYTES, SAMPLE, DVL, FAULT, LINE, MALFORMED, IGNORED_OUTPUT, MAG, J1939_SAMPLE = range(9)
+UNKNOWN_ID, BAD_DLC, MISSING_ACCEL, MISSING_GYRO, ARI_NOT_AVAILABLE, ARI_WITHOUT_ACCS, ACCS_WITHOUT_ARI, ACCS_NOT_AVAILABLE = (
+    range(1, 9))
 LOG_RECORDS = 1024  # IE_LOG_RECORDS in sample_path.h
-MAG_PACKER_SLOT = 6  # P_MAG in sample_path.c: after the three decoded and the three encoded
+MAG_PACKER_SLOT, ARI_PACKER_SLOT, ACCS_PACKER_SLOT = 6, 7, 8  # P_MAG, P_ARI, P_ACCS: after the decoded and encoded
 # sample_path.c's packer slots, in its order
 _DECODED = ("gyro", "accel", "dvl")
 
@@ -39,7 +40,10 @@ def _doubles(values) -> ctypes.Array:
 
 
 class CanSamplePath:
-    def __init__(self, lib: ctypes.CDLL, codec: CanCodec, gyro_saturation_rad_s: float, accel_saturation_m_s2: float):
+    def __init__(self, lib: ctypes.CDLL, codec: CanCodec, gyro_saturation_rad_s: float, accel_saturation_m_s2: float,
+                 j1939_axes=None):
+        """``j1939_axes``: with protocol j1939, (gyro axes, gyro signs, accel axes, accel signs) as the decoder has them
+        (the ARI / ACCS signal of each body axis and its sign)."""
         self.lib = lib
         self._memory = ctypes.create_string_buffer(lib.ie_path_size())
         self.handle = ctypes.addressof(self._memory)
@@ -50,6 +54,8 @@ class CanSamplePath:
         for slot, (packer, frame_id) in enumerate(zip(packers, frame_ids)):
             self._set_packer(slot, frame_id, packer)
         self._set_packer(MAG_PACKER_SLOT, codec.mag.frame_id, SignalPacker(codec.mag))
+        if j1939_axes is not None:
+            self._set_j1939(codec, *j1939_axes)
         output_ids = [codec.rate.frame_id, codec.attitude.frame_id, codec.position.frame_id, codec.health.frame_id]
         lib.ie_set_limits(self.handle, _int32s(output_ids), codec.counter_modulo, gyro_saturation_rad_s,
                           accel_saturation_m_s2, codec.gyro_limit_rad_s, *codec.quat_range, *codec.position_range_m)
@@ -72,6 +78,15 @@ class CanSamplePath:
                                _int32s([f[0] for f in fields]), _int32s([f[1] for f in fields]),
                                _int32s([int(f[5]) for f in fields]), _doubles([f[3] for f in fields]),
                                _doubles([f[4] for f in fields]))
+
+    def _set_j1939(self, codec: CanCodec, gyro_axes, gyro_signs, accel_axes, accel_signs) -> None:
+        ari, accs = SignalPacker(codec.ari), SignalPacker(codec.accs)
+        self._set_packer(ARI_PACKER_SLOT, codec.ari.frame_id, ari)
+        self._set_packer(ACCS_PACKER_SLOT, codec.accs.frame_id, accs)
+        self.lib.ie_set_j1939(self.handle, codec.pgn_ari, codec.pgn_accs, _int32s([ari.names.index(a) for a in gyro_axes]),
+                              _doubles([float(x) for x in gyro_signs]), _int32s([accs.names.index(a) for a in accel_axes]),
+                              _doubles([float(x) for x in accel_signs]), codec.j1939_rate_invalid_from_deg_s,
+                              codec.j1939_accel_invalid_from_m_s2)
 
     def clear(self) -> None:
         """A reopened port starts with an empty buffer (the pairing state stays, as the Python decoder's does)."""

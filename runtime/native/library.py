@@ -27,7 +27,7 @@ C_SOURCES = tuple(Path(__file__).with_name(name)
                   for name in ("sample_path.c", "mavlink_path.c", "strapdown.c", "ort_step.c", "estimator_lane.c",
                                "sample_loop.c"))
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
-ABI_VERSION = 8  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+ABI_VERSION = 9  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")
@@ -128,6 +128,8 @@ def _declare(lib: ctypes.CDLL) -> None:
         "ie_set_packer": ([c_void_p, c_int, c_int, c_int, c_int, int_p, int_p, int_p, double_p, double_p], None),
         "ie_set_limits": ([c_void_p, int_p, c_int, *[c_double] * 7], None),
         "ie_reset_pairing": ([c_void_p], None),
+        "ie_set_j1939": ([c_void_p, c_int, c_int, int_p, double_p, int_p, double_p, c_double, c_double], None),
+        "ie_arrival_next": ([c_void_p, c_double, c_double], c_int),
         "ie_rx_push": ([c_void_p, ctypes.c_char_p, c_size_t], c_int), "ie_rx_read_fd": ([c_void_p, c_int], c_int),
         "ie_rx_has_line": ([c_void_p], c_int), "ie_rx_clear": ([c_void_p], None), "ie_rx_next": ([c_void_p], c_int),
         "ie_encode_outputs": ([c_void_p, c_int, *[c_double] * 7, c_int, *[c_double] * 3], c_int),

@@ -1,8 +1,9 @@
 /* The compiled sample loop: the steady state of `imuedge run` without entering Python per sample.
  *
- * ie_loop_run reads the port, takes each event of the link's compiled path (sample_path.c for slcan, mavlink_path.c
- * for MAVLink) and, for a sample whose every step is the usual one, does what runtime/vehicle_loop.py does for it:
- * the decoder's checks, its place in the sequence (SampleSequence), the source-rate bookkeeping (SourceRate), the
+ * ie_loop_run reads the port, takes each event of the link's compiled path (sample_path.c for slcan — the project's
+ * frames or J1939's —, mavlink_path.c for MAVLink) and, for a sample whose every step is the usual one, does what
+ * runtime/vehicle_loop.py does for it: the decoder's checks, its place in the sequence (SampleSequence; by arrival
+ * time, ArrivalSchedule, for J1939, which sends neither counter nor clock), the source-rate bookkeeping (SourceRate), the
  * estimator's compiled steps (estimator_lane.c), encoding and writing the outputs, the latency, the journal row and
  * the counts — on the Python objects' own state, copied in before the call and back after it
  * (runtime/native/sample_loop.py). It returns to Python:
@@ -57,6 +58,13 @@ enum { FAULT_TX_OVERFLOW = 15, FAULT_SEND_ERROR = 18, FAULT_POSITION_CLIPPED = 2
 #define MAG_FIELDS 0x1C0
 #define UT_PER_GAUSS 100.0
 
+/* ArrivalSchedule's state (runtime/arrival_schedule.py), field for field */
+typedef struct {
+    double origin_s;         /* NaN: no sample placed yet */
+    int64_t k;
+    double window_start_s, window_lowest_s, window_s;
+} ie_arrivals;
+
 typedef struct {
     /* ---- set once (sample_loop.py) ---- */
     int32_t transport, fd;
@@ -70,6 +78,7 @@ typedef struct {
     double gyro_range_rad_s, accel_range_m_s2;
     double clock_modulo_s;        /* CAN: the sensor clock's rollover; 0: an absolute clock */
     int32_t counter_modulo;       /* CAN: the rolling counter's; 0: none */
+    int32_t arrival_sequenced;    /* J1939: samples placed by their arrival alone (ArrivalSchedule) */
     double position_low_m, position_high_m;  /* CAN: the position frame's range */
     double model_period_s;        /* the loop's period (sample times, the waiter's next due time) */
     double send_timeout_s;
@@ -95,6 +104,8 @@ typedef struct {
     int64_t samples_left;         /* samples_ok still allowed (stop.max_samples); negative: no limit */
     int32_t pending_mag_counter;  /* CAN: the sample an IMU_MAG reading waits for (-1: none) */
     double pending_mag_uT[3];
+    ie_arrivals arrivals;         /* J1939: the arrival schedule */
+    ie_arrivals arrivals_next;    /* (scratch) the schedule once the sample being decoded is taken */
     /* ---- what one call did (zeroed at its start) ---- */
     int64_t samples, frames_in, samples_ok, outputs_sent, mag_frames, position_clipped, tx_overflow, send_error;
     int64_t recorded, unrecorded;
@@ -170,6 +181,35 @@ static int next_by_absolute_clock(const ie_loop *L, double clock_s, double arriv
 static int counter_agrees(const ie_loop *L, int counter) {
     int modulo = L->counter_modulo;
     return py_imod(counter - L->last_counter, modulo) == 1 % modulo;
+}
+
+/* ArrivalSchedule.place where it finds the next sample with nothing lost: 1, the schedule after it in *next; 0 (no
+ * sample placed yet, or a window whose lowest lateness shows samples lost): Python places it. */
+static int arrival_next(const ie_arrivals *a, double arrival_s, double period_s, ie_arrivals *next) {
+    if (isnan(a->origin_s)) return 0;
+    *next = *a;
+    next->k = a->k + 1;
+    double lateness_s = arrival_s - (a->origin_s + (double)next->k * period_s);
+    if (lateness_s < 0.0) {  /* before its grid time: the grid was late */
+        next->origin_s += lateness_s;
+        lateness_s = 0.0;
+    }
+    if (lateness_s < next->window_lowest_s) next->window_lowest_s = lateness_s;
+    if (arrival_s - a->window_start_s < a->window_s) return 1;
+    double lost = nearbyint(next->window_lowest_s / period_s);  /* round(): half to even */
+    if (lost != 0.0) return 0;
+    next->origin_s += next->window_lowest_s - lost * period_s;  /* what is left is drift */
+    next->window_start_s = arrival_s;
+    next->window_lowest_s = INFINITY;
+    return 1;
+}
+
+/* arrival_next, taken (for the tests, against ArrivalSchedule.place) */
+IE_API int ie_arrival_next(ie_arrivals *a, double arrival_s, double period_s) {
+    ie_arrivals next;
+    if (!arrival_next(a, arrival_s, period_s, &next)) return 0;
+    *a = next;
+    return 1;
 }
 
 /* ---- the source rate after its verdict: SourceRate._unwrap and _check_drift ---------------------------------------- */
@@ -298,9 +338,20 @@ static int hand_back(ie_loop *L, int reason) {
 
 /* The decoder's part of a sample: its values into the decoder's sample, its clock and counter; HANDED_BACK where
  * Python's decoder would count anything (frames_in aside) or place it otherwise than as the next sample. */
-static int decode_sample(ie_loop *L, double arrival_s, double *clock_s, double *sequence_arrival_s, int *counter) {
+static int decode_sample(ie_loop *L, int event, double arrival_s, double *clock_s, double *sequence_arrival_s,
+                         int *counter) {
     if (L->transport == TRANSPORT_SLCAN) {
         const ie_event *e = L->can_event;
+        /* the other protocol's sample (both on one bus): the sequence places it otherwise, Python does */
+        if (L->arrival_sequenced != (event == IE_J1939_SAMPLE)) return hand_back(L, HB_NOT_OURS);
+        if (L->arrival_sequenced) {  /* J1939: no counter, no clock, no saturation check (as _on_j1939) */
+            *clock_s = NAN;
+            *counter = 0;
+            *sequence_arrival_s = wall_s();  /* NativeSlcanLink.decode: time.time() */
+            if (!arrival_next(&L->arrivals, *sequence_arrival_s, L->period_s, &L->arrivals_next))
+                return hand_back(L, HB_SEQUENCE);
+            return TAKEN;
+        }
         if (e->saturated) return hand_back(L, HB_SATURATED);
         *clock_s = e->clock_s;
         *counter = e->counter;
@@ -333,7 +384,11 @@ static int decode_sample(ie_loop *L, double arrival_s, double *clock_s, double *
 }
 
 static void take_values(ie_loop *L, int counter) {
-    if (L->transport == TRANSPORT_SLCAN) {
+    if (L->transport == TRANSPORT_SLCAN && L->arrival_sequenced) {  /* J1939: no magnetometer; one held stays held */
+        const ie_event *e = L->can_event;
+        for (int i = 0; i < 3; i++) L->mag_uT[i] = NAN;
+        for (int i = 0; i < 3; i++) L->sample_gyr[i] = e->gyr_rad_s[i], L->sample_acc[i] = e->acc_m_s2[i];
+    } else if (L->transport == TRANSPORT_SLCAN) {
         const ie_event *e = L->can_event;
         /* CanImuDecoder.take_paired: the reading that came for this sample is its; one for another is dropped */
         int mine = L->pending_mag_counter >= 0 && L->pending_mag_counter == counter;
@@ -349,26 +404,31 @@ static void take_values(ie_loop *L, int counter) {
 
 /* One sample event: HANDED_BACK before anything changed, TAKEN (processed to its journal row), or STEP_UNUSUAL
  * (processed up to a model step Python must judge). */
-static int take_sample(ie_loop *L, double arrival_s) {
+static int take_sample(ie_loop *L, int event, double arrival_s) {
     int64_t started = monotonic_ns();
     double clock_s, sequence_arrival_s;
     int counter;
-    if (decode_sample(L, arrival_s, &clock_s, &sequence_arrival_s, &counter) != TAKEN) return HANDED_BACK;  /* counted there */
-    double t_s = unwrapped_time_s(L, clock_s);
+    if (decode_sample(L, event, arrival_s, &clock_s, &sequence_arrival_s, &counter) != TAKEN) return HANDED_BACK;  /* counted there */
+    double rate_raw_s = L->arrival_sequenced ? sequence_arrival_s : clock_s;  /* SourceRate.add: its arrival, no clock */
+    double t_s = unwrapped_time_s(L, rate_raw_s);
     if (t_s - L->rate_drift_start_s >= DRIFT_WINDOW_S) return hand_back(L, HB_DRIFT_WINDOW);  /* SourceRate's drift check */
     if (L->dpi_window_frames && (L->dpi_samples_in_model + 1) % L->dpi_window_frames == 0) return hand_back(L, HB_DPI_WINDOW);
     if (L->recording && L->record_row >= L->record_rows) return hand_back(L, HB_CHUNK_FULL);  /* RunRecorder hands it over */
     /* from here the sample is taken: the decoder's and the sequence's state, the counts */
     take_values(L, counter);
-    L->last_counter = L->last_counter_received = counter;
-    L->last_clock_s = clock_s;
-    L->last_arrival_s = sequence_arrival_s;
-    L->quiet_since_last = 0;
+    if (L->arrival_sequenced) {
+        L->arrivals = L->arrivals_next;  /* SampleSequence.place moves nothing else on for an arrival-placed sample */
+    } else {
+        L->last_counter = L->last_counter_received = counter;
+        L->last_clock_s = clock_s;
+        L->last_arrival_s = sequence_arrival_s;
+        L->quiet_since_last = 0;
+    }
     L->samples_ok++;
     if (L->transport == TRANSPORT_MAVLINK) L->frames_in++;  /* slcan: the path counts them in its event */
     if (L->samples_left > 0) L->samples_left--;
     if (L->transport == TRANSPORT_MAVLINK && L->mag_uT[0] == L->mag_uT[0]) L->mag_frames++;  /* slcan: its IMU_MAG */
-    L->rate_last_raw_s = clock_s;
+    L->rate_last_raw_s = rate_raw_s;
     L->rate_unwrapped_s = t_s;
     L->rate_drift_periods++;
     L->stage_ns[STAGE_DECODE] += monotonic_ns() - started;
@@ -410,7 +470,7 @@ static int read_port(ie_loop *L) {
 }
 
 static int is_sample_event(const ie_loop *L, int event) {
-    return L->transport == TRANSPORT_SLCAN ? event == IE_SAMPLE : event == MAV_HIGHRES_IMU;
+    return L->transport == TRANSPORT_SLCAN ? event == IE_SAMPLE || event == IE_J1939_SAMPLE : event == MAV_HIGHRES_IMU;
 }
 
 /* poll() for the port until `until` (monotonic s): 1 readable, 0 not, -1 a signal */
@@ -512,7 +572,7 @@ IE_API int ie_loop_run(ie_loop *L) {
             hand_back(L, HB_OTHER_EVENT);
             return LOOP_EVENT;
         }
-        int taken = take_sample(L, arrival_s);
+        int taken = take_sample(L, event, arrival_s);
         if (taken == HANDED_BACK) {
             L->event = event;
             return LOOP_EVENT;

@@ -36,6 +36,21 @@ _DETAIL = {"tx_overflow": "the port took no more within the send timeout (compil
 _p, _i32, _i64, _f64 = ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64, ctypes.c_double
 
 
+class Arrivals(ctypes.Structure):
+    """``ie_arrivals``: ``ArrivalSchedule``'s state."""
+
+    _fields_ = [("origin_s", _f64), ("k", _i64), ("window_start_s", _f64), ("window_lowest_s", _f64), ("window_s", _f64)]
+
+    def take_from(self, schedule) -> None:
+        self.origin_s = math.nan if schedule._origin_s is None else schedule._origin_s
+        self.k, self.window_start_s, self.window_lowest_s = schedule._k, schedule._window_start_s, schedule._window_lowest_s
+        self.window_s = schedule.window_s
+
+    def give_to(self, schedule) -> None:
+        schedule._origin_s, schedule._k = self.origin_s, self.k
+        schedule._window_start_s, schedule._window_lowest_s = self.window_start_s, self.window_lowest_s
+
+
 class LoopStruct(ctypes.Structure):
     """``ie_loop``, field for field."""
 
@@ -43,7 +58,8 @@ class LoopStruct(ctypes.Structure):
         # set once
         ("transport", _i32), ("fd", _i32), ("path", _p), ("can_event", _p), ("mav_event", _p), ("out_bytes", _p),
         ("lane", _p), ("sample_gyr", _p), ("sample_acc", _p), ("imu_id", _i32), ("gyro_range_rad_s", _f64),
-        ("accel_range_m_s2", _f64), ("clock_modulo_s", _f64), ("counter_modulo", _i32), ("position_low_m", _f64),
+        ("accel_range_m_s2", _f64), ("clock_modulo_s", _f64), ("counter_modulo", _i32), ("arrival_sequenced", _i32),
+        ("position_low_m", _f64),
         ("position_high_m", _f64), ("model_period_s", _f64), ("send_timeout_s", _f64), ("dpi_window_frames", _i32),
         ("col_sample_index", _i32), ("col_values", _i32), ("col_position", _i32), ("col_latency", _i32),
         ("col_sent", _i32), ("col_catch_up", _i32), ("col_fallback", _i32), ("col_mag", _i32), ("latency_top_us", _i32),
@@ -56,7 +72,8 @@ class LoopStruct(ctypes.Structure):
         ("record_buffer", _p), ("record_rows", _i32), ("record_row", _i32), ("record_width", _i32),
         ("latency_counts", _p), ("latency_n", _i64), ("latency_max_s", _f64), ("last_latency_us", _f64),
         ("read_timeout_s", _f64), ("return_at_s", _f64), ("busy_poll_s", _f64), ("next_due_s", _f64),
-        ("samples_left", _i64), ("pending_mag_counter", _i32), ("pending_mag_uT", _f64 * 3),
+        ("samples_left", _i64), ("pending_mag_counter", _i32), ("pending_mag_uT", _f64 * 3), ("arrivals", Arrivals),
+        ("arrivals_next", Arrivals),
         # what one call did
         ("samples", _i64), ("frames_in", _i64), ("samples_ok", _i64), ("outputs_sent", _i64), ("mag_frames", _i64),
         ("position_clipped", _i64), ("tx_overflow", _i64), ("send_error", _i64), ("recorded", _i64),
@@ -93,7 +110,8 @@ class CompiledLoop:
         else:
             s.can_event = ctypes.addressof(path.event)
             codec = link.codec
-            s.counter_modulo, s.clock_modulo_s = codec.counter_modulo, decoder.sequence.clock_modulo_s
+            s.counter_modulo, s.clock_modulo_s = codec.counter_modulo, decoder.sequence.clock_modulo_s or 0.0
+            s.arrival_sequenced = decoder.protocol == "j1939"  # no counter, no clock: placed by arrival
             s.position_low_m, s.position_high_m = codec.position_range_m
         s.sample_gyr, s.sample_acc = decoder.sample.gyr_rad_s.ctypes.data, decoder.sample.acc_m_s2.ctypes.data
         s.lane = self.estimator._lane._handle
@@ -117,12 +135,15 @@ class CompiledLoop:
         if loop._stale or loop.health.mode not in ("running", "uncalibrated") or not link.connected or link.has_queued():
             return False
         rate = loop.source_rate
-        if rate.period_s is None or rate.refused or rate.by != "sensor clock":
+        if rate.period_s is None or rate.refused or rate.by != ("arrival time" if self.s.arrival_sequenced else "sensor clock"):
             return False
         sequence = link.decoder.sequence
-        if sequence.last_arrival_s is None or sequence.last_clock_s is None:
+        if self.s.arrival_sequenced:
+            if sequence.arrivals._origin_s is None:
+                return False
+        elif sequence.last_arrival_s is None or sequence.last_clock_s is None:
             return False
-        if self.mavlink:
+        elif self.mavlink:
             if sequence._suspect_clock_s is not None:
                 return False
         elif sequence.last_counter is None:
@@ -158,19 +179,24 @@ class CompiledLoop:
         s, loop, link, est = self.s, self.loop, self.link, self.estimator
         sequence, rate, state = link.decoder.sequence, loop.source_rate, est.state
         s.fd = link._fd if self.mavlink else link.bus._fd
-        s.period_s, s.last_clock_s, s.last_arrival_s = sequence.period_s, sequence.last_clock_s, sequence.last_arrival_s
+        if s.arrival_sequenced:
+            s.period_s = sequence.period_s
+            s.arrivals.take_from(sequence.arrivals)
+        else:
+            s.period_s, s.last_clock_s, s.last_arrival_s = sequence.period_s, sequence.last_clock_s, sequence.last_arrival_s
         if not self.mavlink:
             decoder = link.decoder
             s.pending_mag_counter = decoder._pending_mag_counter
             m = decoder._pending_mag_uT
             s.pending_mag_uT[0], s.pending_mag_uT[1], s.pending_mag_uT[2] = m[0], m[1], m[2]
-            s.last_counter = sequence.last_counter
-            received = sequence._last_counter_received
-            s.last_counter_received = received if received is not None else sequence.last_counter
+            if not s.arrival_sequenced:
+                s.last_counter = sequence.last_counter
+                received = sequence._last_counter_received
+                s.last_counter_received = received if received is not None else sequence.last_counter
         s.quiet_since_last, s.send = sequence.quiet_since_last, loop.cfg.outputs.send
         s.rate_last_raw_s, s.rate_unwrapped_s = rate._last_raw_s, rate._unwrapped_s
         s.rate_drift_start_s, s.rate_drift_periods = rate._drift_start_s, rate._drift_periods
-        s.rate_modulo_s = rate.clock_modulo_s or 0.0
+        s.rate_modulo_s = (rate.clock_modulo_s or 0.0) if rate.by == "sensor clock" else 0.0  # SourceRate._unwrap's rule
         s.sample_index, s.binding, s.deadline_ns = state.sample_index, est.stepper._single._current, est._deadline_ns
         nav = est.navigator
         if s.dpi_window_frames:
@@ -201,12 +227,7 @@ class CompiledLoop:
         if s.mag_frames:
             health.counts["mag_frames"] += s.mag_frames
         if s.samples_ok:
-            sequence = link.decoder.sequence
-            sequence.last_clock_s, sequence.last_arrival_s, sequence.quiet_since_last = s.last_clock_s, s.last_arrival_s, False
-            if self.mavlink:
-                sequence._clock_reference, sequence._suspect_run = s.last_clock_s, 0
-            else:
-                sequence.last_counter = sequence._counter_reference = sequence._last_counter_received = s.last_counter
+            self._sequence_out(link.decoder.sequence)
             rate = loop.source_rate
             rate._last_raw_s, rate._unwrapped_s, rate._drift_periods = s.rate_last_raw_s, s.rate_unwrapped_s, s.rate_drift_periods
             est.state.sample_index = s.sample_index
@@ -245,6 +266,18 @@ class CompiledLoop:
         if not math.isnan(s.last_frame_s):
             self.last_frame_s = s.last_frame_s
         self.samples += s.samples
+
+    def _sequence_out(self, sequence) -> None:
+        """The sequence's state after the samples the call took (only what SampleSequence.place moves for them)."""
+        s = self.s
+        if s.arrival_sequenced:
+            s.arrivals.give_to(sequence.arrivals)
+            return
+        sequence.last_clock_s, sequence.last_arrival_s, sequence.quiet_since_last = s.last_clock_s, s.last_arrival_s, False
+        if self.mavlink:
+            sequence._clock_reference, sequence._suspect_run = s.last_clock_s, 0
+        else:
+            sequence.last_counter = sequence._counter_reference = sequence._last_counter_received = s.last_counter
 
     def read_error(self) -> str:
         error = self.s.error

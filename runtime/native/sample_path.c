@@ -7,7 +7,10 @@
  * core/protocol/signal_packer.py), which stays the reference: the tests stream the same bytes through both and require the same wire bytes, counts and recordings. Built with -ffp-contract=off, so
  * no multiply-add is fused and every double is the one Python computes.
  *
- * What it does not decode (extended and remote frames, an adapter's responses) it hands back as a line, for
+ * With protocol j1939 it also decodes SAE J1939 ARI and ACCS (extended frames, any source address) and pairs them as
+ * the Python decoder does, one pending half for both protocols.
+ *
+ * What it does not decode (other extended frames, remote frames, an adapter's responses) it hands back as a line, for
  * python-can's parser and the Python decoder, as before.
  */
 #include <math.h>
@@ -20,18 +23,23 @@
 #include "sample_path.h"
 
 #define IE_API __attribute__((visibility("default")))
-#define IE_ABI_VERSION 8
+#define IE_ABI_VERSION 9
 
 #define RX_BYTES 8192
 #define MAX_LINE_BYTES 256  /* fast_slcan.MAX_LINE_BYTES */
 #define MAX_FIELDS 8
 
 /* faults an IE_FAULT event carries (the Python side names them as runtime/health.py does) */
-enum { IE_UNKNOWN_ID = 1, IE_BAD_DLC = 2, IE_MISSING_ACCEL = 3, IE_MISSING_GYRO = 4 };
+enum { IE_UNKNOWN_ID = 1, IE_BAD_DLC = 2, IE_MISSING_ACCEL = 3, IE_MISSING_GYRO = 4, IE_ARI_NOT_AVAILABLE = 5,
+       IE_ARI_WITHOUT_ACCS = 6, IE_ACCS_WITHOUT_ARI = 7, IE_ACCS_NOT_AVAILABLE = 8 };
 /* frame kinds by standard id */
 enum { KIND_NONE = 0, KIND_GYRO, KIND_ACCEL, KIND_DVL, KIND_OUTPUT, KIND_MAG };
 /* signal packers: the decoded ones and the encoded three */
-enum { P_GYRO = 0, P_ACCEL, P_DVL, P_RATE, P_ATTITUDE, P_POSITION, P_MAG, N_PACKERS };
+enum { P_GYRO = 0, P_ACCEL, P_DVL, P_RATE, P_ATTITUDE, P_POSITION, P_MAG, P_ARI, P_ACCS, N_PACKERS };
+/* the pending half: none, a gyro half's counter (>= 0), or an ARI (CanImuDecoder._pending_gyro True) */
+enum { PENDING_NONE = -1, PENDING_ARI = -2 };
+#define DEG_TO_RAD (3.141592653589793 / 180.0)  /* numpy's deg2rad: x · (π / 180) */
+#define J1939_ID_MASK 0x1FFFFFFFu
 
 typedef struct {
     int32_t start, length, is_signed;
@@ -49,8 +57,13 @@ struct ie_path {
     double gyro_saturation_rad_s, accel_saturation_m_s2;
     double gyro_limit_rad_s, quat_low, quat_high, position_low_m, position_high_m;
     int32_t counter_modulo;
+    /* protocol j1939 (ie_set_j1939): ARI and ACCS by PGN, their signals to the body axes */
+    int32_t j1939, pgn_ari, pgn_accs;
+    int32_t gyro_axis[3], accel_axis[3];  /* the ARI / ACCS signal of each body axis */
+    double gyro_sign[3], accel_sign[3];
+    double rate_invalid_deg_s, accel_invalid_m_s2;  /* J1939-71's reserved / error / not-available values start here */
     /* pairing state (CanImuDecoder._pending_gyro) */
-    int32_t pending_counter;  /* -1: no gyro half waiting */
+    int32_t pending_counter;  /* PENDING_NONE, PENDING_ARI or the gyro half's counter */
     double pending_gyr[3];
     /* the receive buffer (FastSlcanBus._buffer) */
     size_t used;
@@ -73,7 +86,25 @@ IE_API void ie_set_logging(ie_path *p, int on) { p->logging = on; }
 
 IE_API void ie_path_init(ie_path *p) {
     memset(p, 0, sizeof *p);
-    p->pending_counter = -1;
+    p->pending_counter = PENDING_NONE;
+}
+
+/* protocol j1939: ARI (PGN pgn_ari) and ACCS (pgn_accs), whose packers are P_ARI and P_ACCS, decoded here; each body
+ * axis takes the signal *_axis names (its index in the packer) times its sign. */
+IE_API void ie_set_j1939(ie_path *p, int pgn_ari, int pgn_accs, const int32_t *gyro_axis, const double *gyro_sign,
+                         const int32_t *accel_axis, const double *accel_sign, double rate_invalid_deg_s,
+                         double accel_invalid_m_s2) {
+    p->j1939 = 1;
+    p->pgn_ari = pgn_ari;
+    p->pgn_accs = pgn_accs;
+    for (int i = 0; i < 3; i++) {
+        p->gyro_axis[i] = gyro_axis[i];
+        p->accel_axis[i] = accel_axis[i];
+        p->gyro_sign[i] = gyro_sign[i];
+        p->accel_sign[i] = accel_sign[i];
+    }
+    p->rate_invalid_deg_s = rate_invalid_deg_s;
+    p->accel_invalid_m_s2 = accel_invalid_m_s2;
 }
 
 IE_API void ie_set_packer(ie_path *p, int which, int frame_id, int n_bytes, int n_fields, const int32_t *starts,
@@ -101,7 +132,7 @@ IE_API void ie_set_limits(ie_path *p, const int32_t *output_ids, int counter_mod
     p->position_high_m = position_high_m;
 }
 
-IE_API void ie_reset_pairing(ie_path *p) { p->pending_counter = -1; }
+IE_API void ie_reset_pairing(ie_path *p) { p->pending_counter = PENDING_NONE; }
 
 /* ---- the CAN log ------------------------------------------------------------------------------------------------ */
 
@@ -247,7 +278,7 @@ static int on_frame(ie_path *p, int32_t frame_id, const uint8_t *data, int n_byt
     double s[MAX_FIELDS];
     unpack(k, data, s);
     if (kind == KIND_GYRO) {  /* counter, gyr_x, gyr_y, gyr_z */
-        int missing = p->pending_counter >= 0;
+        int missing = p->pending_counter != PENDING_NONE;
         e->counter = p->pending_counter;
         p->pending_counter = (int32_t)s[0];
         memcpy(p->pending_gyr, s + 1, sizeof p->pending_gyr);
@@ -267,10 +298,10 @@ static int on_frame(ie_path *p, int32_t frame_id, const uint8_t *data, int n_byt
     int32_t counter = (int32_t)s[0];
     e->counter = counter;
     if (p->pending_counter != counter) {
-        p->pending_counter = -1;
+        p->pending_counter = PENDING_NONE;
         return fault(e, IE_MISSING_GYRO);
     }
-    p->pending_counter = -1;
+    p->pending_counter = PENDING_NONE;
     memcpy(e->gyr_rad_s, p->pending_gyr, sizeof p->pending_gyr);
     memcpy(e->acc_m_s2, s + 1, 3 * sizeof(double));
     e->clock_s = s[4] / 1000.0;
@@ -281,9 +312,82 @@ static int on_frame(ie_path *p, int32_t frame_id, const uint8_t *data, int n_byt
     return IE_SAMPLE;
 }
 
+/* ---- decode (CanImuDecoder, protocol j1939) ------------------------------------------------------------------ */
+
+/* cantools.j1939.pgn_from_frame_id: PDU1 (PF < 240) drops the destination, PDU2 keeps its group extension */
+static uint32_t j1939_pgn(uint32_t frame_id) {
+    uint32_t id = frame_id & J1939_ID_MASK, pgn = (id >> 8) & 0x3FFFF;
+    return ((id >> 16) & 0xFF) < 240 ? pgn & ~0xFFu : pgn;
+}
+
+static int is_j1939_imu(const ie_path *p, uint32_t frame_id) {
+    uint32_t pgn = j1939_pgn(frame_id);
+    return pgn == (uint32_t)p->pgn_ari || pgn == (uint32_t)p->pgn_accs;
+}
+
+static int any_at_least(const double *v, double limit) { return v[0] >= limit || v[1] >= limit || v[2] >= limit; }
+
+/* One ARI or ACCS (CanImuDecoder._on_j1939): the event it makes, or IE_NEED_BYTES for an ARI. */
+static int on_j1939_frame(ie_path *p, uint32_t frame_id, const uint8_t *data, int n_bytes) {
+    ie_event *e = &p->event;
+    e->frames_in++;
+    e->frame_id = (int32_t)frame_id;
+    e->dlc = n_bytes;
+    int ari = j1939_pgn(frame_id) == (uint32_t)p->pgn_ari;
+    const ie_packer *k = &p->packers[ari ? P_ARI : P_ACCS];
+    if (n_bytes != k->n_bytes) return fault(e, IE_BAD_DLC);
+    double s[MAX_FIELDS], v[3];
+    unpack(k, data, s);
+    const int32_t *axis = ari ? p->gyro_axis : p->accel_axis;
+    for (int i = 0; i < 3; i++) v[i] = s[axis[i]];
+    if (ari) {
+        if (any_at_least(v, p->rate_invalid_deg_s)) {
+            p->pending_counter = PENDING_NONE;
+            return fault(e, IE_ARI_NOT_AVAILABLE);
+        }
+        int missing = p->pending_counter != PENDING_NONE;
+        for (int i = 0; i < 3; i++) p->pending_gyr[i] = v[i] * DEG_TO_RAD * p->gyro_sign[i];
+        p->pending_counter = PENDING_ARI;
+        return missing ? fault(e, IE_ARI_WITHOUT_ACCS) : IE_NEED_BYTES;
+    }
+    int pending = p->pending_counter != PENDING_NONE;
+    if (!pending || any_at_least(v, p->accel_invalid_m_s2)) {
+        p->pending_counter = PENDING_NONE;
+        return fault(e, pending ? IE_ACCS_NOT_AVAILABLE : IE_ACCS_WITHOUT_ARI);
+    }
+    /* whatever half waits (an ARI, or an IMU_GYRO on a bus with both) is this sample's, as in Python */
+    p->pending_counter = PENDING_NONE;
+    memcpy(e->gyr_rad_s, p->pending_gyr, sizeof p->pending_gyr);
+    for (int i = 0; i < 3; i++) e->acc_m_s2[i] = v[i] * p->accel_sign[i];
+    return IE_J1939_SAMPLE;
+}
+
+static uint32_t hex_word(const uint8_t *s, int digits) {
+    uint32_t word = 0;
+    for (int i = 0; i < digits; i++) word = (word << 4) | (uint32_t)hex_value(s[i]);
+    return word;
+}
+
+/* An extended data line ('T', CANDapter's 'x', FD 'D' and 'B'): an ARI or ACCS with protocol j1939, or -1 (for
+ * Python: any other extended frame, and every one with protocol imuedge). */
+static int decode_extended_line(ie_path *p, const uint8_t *s) {
+    uint8_t c = s[0];
+    if (!p->j1939 || (c != 'T' && c != 'x' && c != 'D' && c != 'B')) return -1;
+    uint32_t frame_id = hex_word(s + 1, 8);
+    if (!is_j1939_imu(p, frame_id)) return -1;
+    int fd = c == 'D' || c == 'B';
+    int n_bytes = fd ? FD_BYTES[hex_value(s[9])] : s[9] - '0';
+    uint8_t data[64];
+    for (int i = 0; i < n_bytes; i++) data[i] = (uint8_t)((hex_value(s[10 + 2 * i]) << 4) | hex_value(s[11 + 2 * i]));
+    if (p->logging)
+        ie_log_frame(p, wall_clock_s(), (int)frame_id, n_bytes,
+                     IE_LOG_RX | IE_LOG_EXTENDED | (fd ? IE_LOG_FD : 0) | (c == 'B' ? IE_LOG_BITRATE_SWITCH : 0), data);
+    return on_j1939_frame(p, frame_id, data, n_bytes);
+}
+
 static int decode_line(ie_path *p, const uint8_t *s) {
     uint8_t c = s[0];
-    if (c != 't' && c != 'd' && c != 'b') return -1;  /* not a standard data frame: for Python */
+    if (c != 't' && c != 'd' && c != 'b') return decode_extended_line(p, s);  /* not a standard data frame */
     int32_t frame_id = (hex_value(s[1]) << 8) | (hex_value(s[2]) << 4) | hex_value(s[3]);
     int n_bytes = c == 't' ? s[4] - '0' : FD_BYTES[hex_value(s[4])];
     uint8_t data[64];

@@ -6,7 +6,7 @@
 
 /* events: what ie_rx_next returns */
 enum { IE_NEED_BYTES = 0, IE_SAMPLE = 1, IE_DVL = 2, IE_FAULT = 3, IE_LINE = 4, IE_MALFORMED = 5, IE_IGNORED_OUTPUT = 6,
-       IE_MAG = 7 };
+       IE_MAG = 7, IE_J1939_SAMPLE = 8 };
 
 /* The CAN log's frame record (runtime/can_log_stream.py's RECORD, field for field): every frame in and out, stamped
  * with the wall clock, as python-can's bus stamps what it receives; Python hands them to the log's writer. */
@@ -26,8 +26,9 @@ typedef struct {
     int32_t saturated;      /* IE_SAMPLE: a value within one bit of the DBC's limit */
     int32_t valid;          /* IE_DVL */
     int32_t line_length;    /* IE_LINE, IE_MALFORMED: the line is in ie_rx.line */
-    double clock_s;         /* IE_SAMPLE: the sensor clock */
-    double gyr_rad_s[3], acc_m_s2[3];  /* IE_SAMPLE; IE_DVL: velocity in gyr_rad_s; IE_MAG: the reading (µT) */
+    double clock_s;         /* IE_SAMPLE: the sensor clock (J1939 sends none: IE_J1939_SAMPLE has no counter or clock) */
+    double gyr_rad_s[3], acc_m_s2[3];  /* IE_SAMPLE, IE_J1939_SAMPLE (body axes, signs applied); IE_DVL: velocity in
+                                        * gyr_rad_s; IE_MAG: the reading (µT) */
     int32_t log_used;       /* CAN log records waiting (Python takes them and zeroes it) */
     int32_t log_dropped;    /* records that found the log full since Python last took the count (it zeroes it) */
 } ie_event;

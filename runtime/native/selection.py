@@ -1,7 +1,7 @@
 """Which per-sample path a run takes: ``sample_path: auto | native | python`` in the runtime config.
 
 ``auto`` takes the compiled path where it covers the source (CAN over slcan with the fast host class, the project's
-frames, with or without a CAN log; MAVLink on a serial device, not a URL port) and the library loads; anything else
+frames or J1939's, with or without a CAN log; MAVLink on a serial device, not a URL port) and the library loads; anything else
 runs the pure-Python path, and the run's summary says why.
 ``native`` where it cannot run is a config error at start, naming the reason; ``python`` is the reference path.
 """
@@ -24,8 +24,6 @@ def native_not_covering(cfg) -> str | None:
     can = cfg.source.can
     if can.interface != "slcan" or not can.options.get("fast", True):
         return f"interface {can.interface}{' with fast: false' if can.interface == 'slcan' else ''}: the compiled path reads slcan"
-    if can.protocol != "imuedge":
-        return f"protocol {can.protocol}: the compiled path decodes the imuedge frames"
     return None
 
 
