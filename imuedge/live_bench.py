@@ -24,8 +24,8 @@ REALTIME_ON = {"cpu": STEP_CORE, "fifo_priority": 50, "busy_poll_us": 150.0}  # 
 
 
 def _transport_name(transport: str) -> str:
-    """The rows' ``transport``: the CAN source is slcan here."""
-    return "slcan" if transport == "can" else transport
+    """The rows' ``transport``: the CAN source is slcan here (the project's frames, or J1939's)."""
+    return {"can": "slcan", "j1939": "slcan_j1939"}.get(transport, transport)
 
 
 def bench_runtime(model_dir: Path, preset: str, minutes: float, work: Path, realtime: dict | None = None,
@@ -94,18 +94,24 @@ def cpu_hog(core: int):
 
 BASE_VARIANTS = ("plain", "realtime", "recording", "recording_mcap", "cpu_hog", "cpu_hog_realtime", "python_path",
                  "recording_mcap_python_path", "all_logs", "all_logs_python_path", "naive_loop")
-MAVLINK_PREFIX = "mavlink_"  # a variant over MAVLink 2 (HIGHRES_IMU in) instead of slcan: mavlink_plain, mavlink_naive_loop …
-VARIANTS = (*BASE_VARIANTS, *(MAVLINK_PREFIX + v for v in BASE_VARIANTS))
+# a variant over another transport than slcan with the project's frames: MAVLink 2 (HIGHRES_IMU in: mavlink_plain,
+# mavlink_naive_loop …), or J1939 ARI + ACCS over slcan (j1939_plain …)
+TRANSPORT_PREFIXES = {"mavlink_": "mavlink", "j1939_": "j1939"}
+TRANSPORTS = ("can", *TRANSPORT_PREFIXES.values())
+VARIANTS = (*BASE_VARIANTS, *(prefix + v for prefix in TRANSPORT_PREFIXES for v in BASE_VARIANTS))
 
 
 def _transport_label(preset: str, transport: str) -> str:
-    """The rows' label stem: ``uav`` over slcan, ``uav_mavlink`` over MAVLink."""
+    """The rows' label stem: ``uav`` over slcan, ``uav_mavlink`` over MAVLink, ``auv_j1939`` over J1939."""
     return preset if transport == "can" else f"{preset}_{transport}"
 
 
 def variant_transport(name: str) -> tuple[str, str]:
     """(the base variant, the transport) a variant name says."""
-    return (name[len(MAVLINK_PREFIX):], "mavlink") if name.startswith(MAVLINK_PREFIX) else (name, "can")
+    for prefix, transport in TRANSPORT_PREFIXES.items():
+        if name.startswith(prefix):
+            return name[len(prefix):], transport
+    return name, "can"
 
 
 def _variants(tmp: Path, preset: str, names: tuple[str, ...], transport: str = "can"):
@@ -117,7 +123,7 @@ def _variants(tmp: Path, preset: str, names: tuple[str, ...], transport: str = "
     preset = _transport_label(preset, transport)
     recording = str(tmp / f"{preset}.imurec.npz")
     logs = {"recording": recording, "mcap": str(tmp / f"{preset}.mcap")}
-    all_logs = {**logs, "can_log": str(tmp / f"{preset}.blf")}  # the CAN log: slcan's (a MAVLink link has none)
+    all_logs = {**logs, "can_log": str(tmp / f"{preset}.blf")} if transport != "mavlink" else logs  # no CAN on MAVLink
     table = {"plain": (preset, None, None, False, None), "realtime": (f"{preset}_realtime", REALTIME_ON, None, False, None),
              "recording": (f"{preset}_recording", None, {"recording": recording}, False, None),
              "recording_mcap": (f"{preset}_recording_mcap", None, logs, False, None),
@@ -176,7 +182,7 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
                 names = (variants or {}).get(preset, ("plain", "realtime"))
                 minutes = auv_runtime_minutes if preset == "auv" and auv_runtime_minutes else runtime_minutes
                 model_dir = models_dir / model / "onnx"
-                for transport in ("can", "mavlink"):
+                for transport in TRANSPORTS:
                     chosen = tuple(base for base, t in map(variant_transport, names) if t == transport)
                     _bench_transport(result["runtime"], model_dir, preset, chosen, transport, minutes, Path(tmp), progress)
     return result

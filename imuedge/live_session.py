@@ -58,12 +58,16 @@ def stream_into_runtime(model_dir: Path, node_source: list[str], work: Path, nam
     ``runtime`` is None; what it left on disk is the test). ``loop_argv``: another loop than ``imuedge run`` reads
     the node (its arguments after the interpreter, ``{link}`` replaced by the pty's path; it prints a JSON summary).
     ``sample_path``: the runtime config's (default its own, auto). ``expected_s``: how long the stream should take,
-    for a progress line on stderr every few seconds. ``transport``: ``can`` (slcan) or ``mavlink``."""
-    link = work / f"{'slcan' if transport == 'can' else 'mavlink'}_{name}"
+    for a progress line on stderr every few seconds. ``transport``: ``can`` (slcan, the project's frames), ``j1939``
+    (slcan, J1939 ARI + ACCS) or ``mavlink``."""
+    over_slcan = transport in ("can", "j1939")
+    link = work / f"{'slcan' if over_slcan else 'mavlink'}_{name}"
     config = work / f"runtime_{name}.yaml"
-    source = ({"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS}}
-              if transport == "can" else {"transport": "mavlink", "mavlink": {"device": str(link), "baud": MAVLINK_BAUD}})
-    node_port = (["--interface", "slcan-pty"] if transport == "can"
+    protocol = "j1939" if transport == "j1939" else "imuedge"
+    source = ({"transport": "can", "can": {"interface": "slcan", "channel": str(link), "options": SLCAN_OPTIONS,
+                                           "protocol": protocol}}
+              if over_slcan else {"transport": "mavlink", "mavlink": {"device": str(link), "baud": MAVLINK_BAUD}})
+    node_port = (["--interface", "slcan-pty", "--protocol", protocol] if over_slcan
                  else ["--transport", "serial", "--baud", str(MAVLINK_BAUD)])
     config.write_text(json.dumps({
         "model": str(model_dir), "source": source,

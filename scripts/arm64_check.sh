@@ -2,8 +2,8 @@
 # The vehicle is 64-bit ARM: install the aarch64 bundle with no network in an arm64 Debian root under qemu-user,
 # run `imuedge verify` on every shipped model there, `imuedge replay` of a recording through every shipped model with
 # its own pipeline (its precision, its attitude stage: VQF's C++ in the native library where it ships VQF), compare
-# both with this machine's, and run a short `imuedge run` against a replayed recording over slcan on a pty — all
-# inside the arm64 root.
+# both with this machine's, and run a short `imuedge run` against a replayed recording over slcan (the project's
+# frames, then J1939's) and over MAVLink on a pty — all inside the arm64 root.
 #
 # Needs root (apt, binfmt_misc, chroot). Not skippable: anything that cannot be set up fails with its reason.
 # The root is kept in $ARM64_ROOT and reused (debootstrap ~3 min the first time); wheels need the package index.
@@ -198,6 +198,31 @@ print(f"arm64 MAVLink run: {h['samples_ok']} samples, lost {h['lost_samples']}, 
       f"bad frames {h['bad_dlc']}, per-sample path {s['sample_path']['used']} ({s['sample_path']['why']}), "
       f"compiled loop: {s['compiled_loop']}")
 assert h["samples_ok"] >= 3000 and h["lost_samples"] == 0 and h["outputs_sent"] > 0 and h["bad_dlc"] == 0, h
+assert s["sample_path"]["used"] == "native", s["sample_path"]
+assert s["compiled_loop"]["samples"] > 0, s["compiled_loop"]
+EOF
+# --- the same recording as J1939 ARI + ACCS over slcan: placed by arrival time, so streamed at real time ------------
+step "imuedge run in the arm64 root over slcan with J1939 ARI + ACCS (the compiled sample path, at real time)"
+in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-j1939 &&
+  (/opt/imuedge/venv/bin/imuedge sim stream --replay /work/replay/auv_000.imurec.npz --interface slcan-pty --protocol j1939 \
+     --link /tmp/imuedge-j1939 --speed 1.0 --linger-s 2 > /work/node_j1939.json 2>/work/node_j1939.log &) &&
+  for i in $(seq 200); do [ -e /tmp/imuedge-j1939 ] && break; sleep 0.1; done &&
+  /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set source.can.protocol=j1939 \
+     --set source.can.channel=/tmp/imuedge-j1939 --set estimator.precision=int8 --set stop.idle_exit_s=3 \
+     --set sample_path=native --set log.can_log=null --set log.recording=/work/run_j1939.imurec.npz --set log.mcap=null \
+     --json > /work/run_j1939.json 2>/work/run_j1939.log' \
+  || { tail -20 "$ROOT/work/run_j1939.log" >&2; fail "imuedge run over J1939 failed in the arm64 root"; }
+cp "$ROOT/work/run_j1939.json" "$OUT/run_j1939.aarch64.json"
+"$PYTHON" - "$OUT/run_j1939.aarch64.json" <<'EOF' || fail "the arm64 J1939 run lost samples, or did not take the compiled path"
+import json, sys
+s = json.load(open(sys.argv[1]))
+h, rate = s["health"], s["source_rate"]
+print(f"arm64 J1939 run: {h['samples_ok']} samples, lost {h['lost_samples']}, outputs sent {h['outputs_sent']}, "
+      f"source {rate.get('measured_hz', float('nan')):.2f} Hz by its {rate['measured_by']}, "
+      f"per-sample path {s['sample_path']['used']}, compiled loop: {s['compiled_loop']}")
+assert h["samples_ok"] >= 3000 and h["outputs_sent"] > 0 and h["missing_half"] == 0, h
+assert h["lost_samples"] <= 0.01 * h["samples_ok"], h  # placed by arrival under emulation: a stall may cost a few
+assert rate["measured_by"] == "arrival time" and "refused" not in rate, rate
 assert s["sample_path"]["used"] == "native", s["sample_path"]
 assert s["compiled_loop"]["samples"] > 0, s["compiled_loop"]
 EOF

@@ -1,5 +1,6 @@
-"""``imuedge bench``'s runtime rows over MAVLink 2: the firmware node plays the flight controller on a pty, the
-runtime (compiled and pure-Python sample paths) and scripts/naive_loop.py read it in real time, side by side."""
+"""``imuedge bench``'s runtime rows over MAVLink 2 and J1939: the firmware node plays the flight controller (or a J1939
+IMU behind an slcan adapter) on a pty, the runtime (compiled and pure-Python sample paths) and scripts/naive_loop.py
+read it in real time, side by side."""
 
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ def test_variant_names_say_their_transport():
     assert _bench_variants("uav=plain+mavlink_plain+mavlink_naive_loop") == {"uav": ("plain", "mavlink_plain", "mavlink_naive_loop")}
     assert variant_transport("mavlink_recording_mcap") == ("recording_mcap", "mavlink")
     assert variant_transport("python_path") == ("python_path", "can")
+    assert variant_transport("j1939_naive_loop") == ("naive_loop", "j1939")
     with pytest.raises(argparse.ArgumentTypeError, match="mavlink_plain"):
         _bench_variants("uav=mavlink_nothing")
 
@@ -45,3 +47,23 @@ def test_the_uav_over_mavlink_compiled_python_and_naive_side_by_side(native_libr
     assert naive["imuedge_over_naive_cpu"] > 0
     text = format_bench(result)
     assert "runtime uav_mavlink (native sample path)" in text and "uav_mavlink_naive_loop (scripts/naive_loop.py)" in text
+
+
+@pytest.mark.slow
+def test_the_auv_over_j1939_compiled_and_naive_side_by_side(native_library):
+    """J1939 sends neither counter nor clock: the runtime places the samples and measures the source's rate by their
+    arrival, on the compiled loop."""
+    from imuedge.live_bench import run_bench
+
+    minutes = 0.5  # the preset's 20-s rest, then 10 s of live outputs
+    result = run_bench(MODELS, runtime_minutes=minutes, steps=False, presets=("auv",), progress=lambda _: None,
+                       variants={"auv": ("j1939_plain", "j1939_naive_loop")})
+    rows = result["runtime"]
+    assert list(rows) == ["auv_j1939", "auv_j1939_naive_loop"]
+    expected = minutes * 60 * 100
+    row = rows["auv_j1939"]
+    assert row["transport"] == "slcan_j1939" and row["sample_path"] == "native", row
+    assert row["samples"] >= 0.98 * expected and row["lost_samples"] == 0 and row["compiled_loop_share"] > 0.9, row
+    naive = rows["auv_j1939_naive_loop"]
+    assert naive["transport"] == "slcan_j1939" and naive["samples"] >= 0.98 * expected, naive
+    assert naive["imuedge_over_naive_cpu"] > 0
