@@ -190,8 +190,11 @@ def run_bench(models_dir: str | Path = "models", calls: int = 5000, runtime_minu
 
 def _bench_transport(rows: dict, model_dir: Path, preset: str, names: tuple[str, ...], transport: str, minutes: float,
                      tmp: Path, progress) -> None:
-    """The runs of one transport's variants into ``rows`` (the naive loop last, with its ratio to the plain run)."""
+    """The runs of one transport's variants into ``rows`` (the naive loop last, with its ratio to the plain run, or to
+    the first run of this transport where the plain one was not asked for)."""
+    ran = []
     for label, realtime, log, hog, sample_path in _variants(tmp, preset, names, transport):
+        ran.append(label)
         progress(f"bench runtime: {label} ({minutes:g} min of frames in real time)")
         with cpu_hog(STEP_CORE) if hog else contextlib.nullcontext():
             rows[label] = bench_runtime(model_dir, preset, minutes, tmp, realtime, log, sample_path, transport)
@@ -200,9 +203,17 @@ def _bench_transport(rows: dict, model_dir: Path, preset: str, names: tuple[str,
         plain_label = _transport_label(preset, transport)
         progress(f"bench runtime: {plain_label}_naive_loop ({minutes:g} min of frames in real time)")
         naive = bench_naive_loop(model_dir, preset, minutes, tmp, transport)
-        plain = rows.get(plain_label)
-        naive["imuedge_over_naive_cpu"] = plain["cpu_percent_of_one_core"] / naive["cpu_percent_of_one_core"] if plain else None
+        compared = plain_label if plain_label in ran else (ran[0] if ran else None)
+        naive["imuedge_row"] = compared
+        naive["imuedge_over_naive_cpu"] = (rows[compared]["cpu_percent_of_one_core"] / naive["cpu_percent_of_one_core"]
+                                           if compared else None)
         rows[f"{plain_label}_naive_loop"] = naive
+
+
+def _compared_row(naive_label: str, r: dict) -> str:
+    """`` (its row)`` where the naive loop was compared with another row than the plain run of its transport."""
+    row = r.get("imuedge_row")
+    return f" {row}" if row and f"{row}_naive_loop" != naive_label else ""
 
 
 def format_bench(result: dict[str, Any]) -> str:
@@ -220,7 +231,7 @@ def format_bench(result: dict[str, Any]) -> str:
     for preset, r in result.get("runtime", {}).items():
         if "loop" in r:  # the hand-written loop: its CPU only
             lines.append(f"{preset} ({r['loop']}): {r['samples']:,} samples, CPU {r['cpu_percent_of_one_core']:.1f} % of a core; "
-                         f"imuedge run / this: {r['imuedge_over_naive_cpu'] or float('nan'):.2f}x")
+                         f"imuedge run{_compared_row(preset, r)} / this: {r['imuedge_over_naive_cpu'] or float('nan'):.2f}x")
             continue
         lat = r["latency_us"]
         lines.append(f"runtime {preset} ({r.get('sample_path') or 'unsaid'} sample path): {r['samples']:,} samples, "
@@ -283,7 +294,7 @@ def format_bench_markdown(result: dict[str, Any]) -> str:
             if "loop" in r:
                 ratio = r["imuedge_over_naive_cpu"] or float("nan")
                 lines.append(f"| {label} (`{r['loop']}`, {r['minutes_of_frames']:g} min) | {r['samples']:,} | – | – | – | "
-                             f"{r['cpu_percent_of_one_core']:.1f} (imuedge run: {ratio:.2f}× this) | – | off | "
+                             f"{r['cpu_percent_of_one_core']:.1f} (imuedge run{_compared_row(label, r)}: {ratio:.2f}× this) | – | off | "
                              + " | ".join("–" for _ in stages) + " |")
                 continue
             lat, cpu = r["latency_us"], r.get("cpu_us_per_sample") or {}

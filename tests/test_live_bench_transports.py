@@ -67,3 +67,14 @@ def test_the_auv_over_j1939_compiled_and_naive_side_by_side(native_library):
     naive = rows["auv_j1939_naive_loop"]
     assert naive["transport"] == "slcan_j1939" and naive["samples"] >= 0.98 * expected, naive
     assert naive["imuedge_over_naive_cpu"] > 0
+
+
+def test_the_naive_loop_row_names_the_run_it_was_compared_with():
+    """Without a plain run of its transport the naive loop is set beside the first run asked for, and says which."""
+    from imuedge.live_bench import format_bench_markdown
+
+    naive = {"loop": "scripts/naive_loop.py", "minutes_of_frames": 10, "samples": 300_000, "cpu_percent_of_one_core": 31.8}
+    for row, ratio, said in ((None, None, "(imuedge run: nan× this)"), ("uav", 0.3, "(imuedge run: 0.30× this)"),
+                             ("uav_recording_mcap", 0.21, "(imuedge run uav_recording_mcap: 0.21× this)")):
+        text = format_bench_markdown({"runtime": {"uav_naive_loop": {**naive, "imuedge_row": row, "imuedge_over_naive_cpu": ratio}}})
+        assert said in text, text

@@ -46,6 +46,22 @@ def test_j1939_identifiers_carry_the_inertial_pgns_from_any_source_address(codec
     assert j1939_pgn(accs.arbitration_id) == 61485
 
 
+def test_a_frame_of_a_known_id_with_the_wrong_length_is_refused_saying_what_came(codec):
+    import can
+
+    from imuedge.core.errors import ProtocolError
+    from imuedge.core.protocol.can_frames import J1939_RATE
+
+    ari, _ = codec.encode_j1939({"roll_rate": 0, "pitch_rate": 0, "yaw_rate": 0},
+                                {"lateral_acc": 0, "longitudinal_acc": 0, "vertical_acc": 0})
+    short = can.Message(arbitration_id=ari.arbitration_id, data=bytes(ari.data)[:7], is_extended_id=True)
+    with pytest.raises(ProtocolError, match=r"J1939_ARI \(0x.*\): DLC 7, expected 8 data bytes"):
+        codec.decode(J1939_RATE, short)
+    remote = can.Message(arbitration_id=ari.arbitration_id, dlc=8, is_remote_frame=True, is_extended_id=True)
+    with pytest.raises(ProtocolError, match="a remote frame \\(DLC 8, no data\\), expected 8 data bytes"):
+        codec.decode(J1939_RATE, remote)
+
+
 def test_output_frames_are_recognised_and_decode(codec):
     frames = codec.encode_outputs(5, [0.1, -0.2, 0.3], [1.0, 0.0, 0.0, 0.0], [12.34, -5.0, 1.0])
     assert [codec.kind(f) for f in frames] == [OUTPUT] * 3

@@ -65,9 +65,11 @@ def j1939_axis_names() -> tuple[list[str], list[str]]:
             [s.name for s in db.get_message_by_name("J1939_ACCS").signals])
 
 
-def bad_dlc_message(name: str, frame_id: int, dlc: int, expected: int) -> str:
-    """A frame of a known id with the wrong length, in words (the decoders' bad_dlc detail)."""
-    return f"{name} (0x{frame_id:X}): DLC {dlc}, expected {expected}"
+def bad_dlc_message(name: str, frame_id: int, dlc: int, expected: int, remote: bool = False) -> str:
+    """A frame of a known id with the wrong length, in words (the decoders' bad_dlc detail); a remote frame carries
+    no data whatever its DLC says."""
+    got = f"a remote frame (DLC {dlc}, no data)" if remote else f"DLC {dlc}"
+    return f"{name} (0x{frame_id:X}): {got}, expected {expected} data bytes"
 
 
 def _floats(values) -> list[float]:
@@ -214,7 +216,7 @@ class CanCodec:
         """Signals of a frame of known kind; ProtocolError on a wrong length."""
         packer = self._unpack[kind]
         if msg.dlc != packer.length or len(msg.data) != packer.length:
-            raise ProtocolError(bad_dlc_message(packer.name, msg.arbitration_id, msg.dlc, packer.length))
+            raise ProtocolError(bad_dlc_message(packer.name, msg.arbitration_id, msg.dlc, packer.length, msg.is_remote_frame))
         return packer.decode(msg.data)
 
     def decode_output(self, msg: can.Message) -> tuple[str, dict[str, float]]:
