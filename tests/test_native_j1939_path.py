@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("onnxruntime")
 
 from runtime_harness import SHIPPED_AUV_MODEL, auv_recording  # noqa: E402
-from test_native_sample_path import _assert_same_run, _run  # noqa: E402
+from test_native_sample_path import _assert_same_run, _run, with_random_lines  # noqa: E402
 
 
 def _pin_source_period(loop) -> None:
@@ -37,7 +37,6 @@ def _j1939_chunks(recording, with_faults: bool, seed: int = 7) -> list[bytes]:
 
     sink, imuedge_sink = CanSink(None, protocol="j1939"), CanSink(None)
     rng = np.random.default_rng(seed)
-    alphabet = np.frombuffer(b"0123456789ABCDEFabcdef-+ tTrRxXdDbBzZ\x07\r", dtype=np.uint8)
     chunks = []
     for k in range(recording.n_samples):
         ari_msg, accs_msg = sink.sample_frames(k, recording.t_s[k], recording.gyr_rad_s[k], recording.acc_m_s2[k])
@@ -68,9 +67,7 @@ def _j1939_chunks(recording, with_faults: bool, seed: int = 7) -> list[bytes]:
             if k % 223 == 0:
                 chunk = ari + b"B" + accs[1:]  # the ACCS as CAN FD with the bit-rate switch
             if k % 5 == 0:
-                for _ in range(int(rng.integers(1, 6))):
-                    body = bytes(alphabet[rng.integers(0, len(alphabet), size=int(rng.integers(1, 40)))])
-                    chunk = (body if rng.random() < 0.1 else body.replace(b"\r", b"") + b"\r") + chunk
+                chunk = with_random_lines(chunk, rng)
         chunks.append(chunk)
     return chunks
 

@@ -35,6 +35,17 @@ def _recording(model, seconds: float, seed: int):
     return simulate_sequence(sc, seconds / 60.0, c, draw_unit(sc.imu(), np.random.default_rng(a)), None, f"uav_{seed}")
 
 
+_RANDOM_LINE_BYTES = np.frombuffer(b"0123456789ABCDEFabcdef-+ tTrRxXdDbBzZ\x07\r", dtype=np.uint8)
+
+
+def with_random_lines(chunk: bytes, rng) -> bytes:
+    """``chunk`` after one to five random runs of slcan-ish bytes, most of them ended as lines."""
+    for _ in range(int(rng.integers(1, 6))):
+        body = bytes(_RANDOM_LINE_BYTES[rng.integers(0, len(_RANDOM_LINE_BYTES), size=int(rng.integers(1, 40)))])
+        chunk = (body if rng.random() < 0.1 else body.replace(b"\r", b"") + b"\r") + chunk
+    return chunk
+
+
 def _chunks(recording, with_faults: bool, seed: int = 5) -> list[bytes]:
     """The node's bytes, one chunk per sample: its two frames as the simulated adapter writes them, and (with_faults)
     every fault kind the decoder counts, and random lines, in front of some."""
@@ -43,7 +54,6 @@ def _chunks(recording, with_faults: bool, seed: int = 5) -> list[bytes]:
 
     sink = CanSink(None)
     rng = np.random.default_rng(seed)
-    alphabet = np.frombuffer(b"0123456789ABCDEFabcdef-+ tTrRxXdDbBzZ\x07\r", dtype=np.uint8)
     faults = [b"hello\r", b"t10181234\r", b"t1G18" + b"0" * 16 + b"\r", b"Z" * 300, b"\x07", b"\r", b"z\r",
               b"t7FF2ABCD\r", b"t2018" + b"1" * 16 + b"\r", b"r1018\r", b"T0CF02A808" + b"7D" * 8 + b"\r",
               b"t1014ABCDEF01\r", b"t1108" + b"00" * 8 + b"\r", b"t1" + bytes([0xC3, 0xA9]) + b"8\r",
@@ -64,9 +74,7 @@ def _chunks(recording, with_faults: bool, seed: int = 5) -> list[bytes]:
             if k % 307 == 0:
                 chunk = chunk + chunk  # the sample twice: a duplicate
             if k % 5 == 0:
-                for _ in range(int(rng.integers(1, 6))):
-                    body = bytes(alphabet[rng.integers(0, len(alphabet), size=int(rng.integers(1, 40)))])
-                    chunk = (body if rng.random() < 0.1 else body.replace(b"\r", b"") + b"\r") + chunk
+                chunk = with_random_lines(chunk, rng)
         chunks.append(chunk)
     return chunks
 
