@@ -8,9 +8,12 @@ its lateness against the grid is tracked:
 - a sample arriving before its grid time shows the grid was late: the origin snaps back to it;
 - once per window (of arrival time) the lowest lateness seen is the verdict: a burst drains back to zero
   lateness within the window, lost samples do not — they leave every later sample a whole number of
-  periods late. So ≥ half a period of lowest lateness is round(lateness / T) lost samples, placed at the
-  sample that closes the window (at most a window or two after the loss; counted like any other loss);
-  below half a period it is host/sensor clock drift, and the origin follows it.
+  periods late. So ≥ half a period of lowest lateness is round(lateness / T) lost samples — once the next
+  window shows the same lateness (within half a period): a backlog longer than a window that the reader drains
+  slowly (a first model step, a slow disk; the loop takes its samples a few ms apart, not all at once) leaves a
+  whole window late too, but less late in the next. Lost samples are placed at the sample that closes the
+  confirming window (at most three windows after the loss; counted like any other loss). Below half a period
+  it is host/sensor clock drift, and the origin follows it.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from __future__ import annotations
 import math
 
 # Longer than the backlog a stalled host drains in one go (a rest catch-up, a slow disk), short enough that
-# a loss is placed within half a second of where it happened.
+# a loss is placed within 1.5 s (three windows) of where it happened.
 WINDOW_S = 0.5
 
 
@@ -33,6 +36,7 @@ class ArrivalSchedule:
         self._k = 0
         self._window_start_s = 0.0
         self._window_lowest_s = math.inf
+        self._unconfirmed_lateness_s = math.nan  # a window's lowest lateness that showed samples lost, until the next
 
     def place(self, arrival_s: float) -> int:
         """Periods since the last sample: 1, or 1 + n where a window has shown n samples lost."""
@@ -48,9 +52,15 @@ class ArrivalSchedule:
         self._window_lowest_s = min(self._window_lowest_s, lateness_s)
         if arrival_s - self._window_start_s < self.window_s:
             return 1
-        lost = round(self._window_lowest_s / self.period_s)
+        lowest_s = self._window_lowest_s
+        lost = round(lowest_s / self.period_s)
+        if lost and not abs(lowest_s - self._unconfirmed_lateness_s) < self.period_s / 2:
+            self._unconfirmed_lateness_s = lowest_s  # lost samples, or a backlog still draining: the next window says
+            self._open_window(arrival_s)
+            return 1
+        self._unconfirmed_lateness_s = math.nan
         self._k += lost
-        self._origin_s += self._window_lowest_s - lost * self.period_s  # what is left is drift
+        self._origin_s += lowest_s - lost * self.period_s  # what is left is drift
         self._open_window(arrival_s)
         return 1 + lost
 

@@ -11,6 +11,11 @@ MAVLink's time_usec), of arrival time where it sends none (J1939):
   them at (lost samples counted), fitted again without the stamps a third of a period off it, is the period (a
   fit: the stamps' quantisation averages out, ~1e-5 of the period over 2 s of CAN's 1/4-ms clock, ~1e-8 with
   MAVLink's microseconds);
+- by arrival time, a frame comes after it was sampled, never before: a slow start or a stalled reader delays
+  samples (then hands them over in a burst), so the span from the first to the last arrival takes the first's
+  delay for the source's time (27 ms late on a 3-s window: 0.9 % fast). The least-delayed arrival of the window's
+  first third and that of its last third are each within the link's least delay of their sampling time: the
+  slope between the two is the period;
 - off the model's rate by more than ``tolerance``: refused — the loop stops, naming both rates; a model
   trained at one rate says nothing true about samples taken at another;
 - within it: that period is what the attitude and position steps integrate with and what the sequence places
@@ -93,8 +98,8 @@ class SourceRate:
         coarse_s = float(np.median(steps_s))
         whole_periods = np.maximum(1, np.round(steps_s / coarse_s))
         self.period_s = float(steps_s.sum() / whole_periods.sum())  # the mean step, losses counted as whole steps
-        if self.by == "arrival time":  # bursts say nothing of a step: the span over the samples is the measure
-            self.period_s = float((times_s[-1] - times_s[0]) / max(1, index[-1]))
+        if self.by == "arrival time":  # bursts say nothing of a step, and the first sample may have come late
+            self.period_s = _lower_envelope_period(index, times_s)
         elif abs(self.period_s / self.model_period_s - 1.0) <= self.tolerance:
             self.period_s = _robust_slope(index, times_s - times_s[0], coarse_s)
         off = self.period_s / self.model_period_s - 1.0
@@ -137,3 +142,20 @@ def _robust_slope(periods: np.ndarray, times_s: np.ndarray, coarse_s: float) -> 
             break
         slope, offset = np.polyfit(periods[inliers], times_s[inliers], 1)
     return float(slope)
+
+
+def _lower_envelope_period(periods: np.ndarray, times_s: np.ndarray) -> float:
+    """The period from arrival times: the slope between the least-delayed arrival of the window's first third and
+    that of its last third (delay against a line of the current slope; twice, as the line picks its points)."""
+    period_s = float((times_s[-1] - times_s[0]) / max(1.0, periods[-1]))  # the span: the first guess
+    third = len(times_s) // 3
+    if third < 1:
+        return period_s
+    for _ in range(2):
+        delay_s = times_s - periods * period_s
+        first = int(np.argmin(delay_s[:third]))
+        last = len(times_s) - third + int(np.argmin(delay_s[-third:]))
+        if periods[last] <= periods[first]:
+            break
+        period_s = float((times_s[last] - times_s[first]) / (periods[last] - periods[first]))
+    return period_s

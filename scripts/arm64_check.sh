@@ -202,16 +202,21 @@ assert s["sample_path"]["used"] == "native", s["sample_path"]
 assert s["compiled_loop"]["samples"] > 0, s["compiled_loop"]
 EOF
 # --- the same recording as J1939 ARI + ACCS over slcan: placed by arrival time, so streamed at real time ------------
+# The sensor's side runs on this machine, as a real IMU's firmware is not emulated either: a node that qemu starves
+# falls behind and catches up, which no sampling clock does, and which arrival placement can only count as losses.
 step "imuedge run in the arm64 root over slcan with J1939 ARI + ACCS (the compiled sample path, at real time)"
-in_root /bin/sh -c 'cd /opt/imuedge && rm -f /tmp/imuedge-j1939 &&
-  (/opt/imuedge/venv/bin/imuedge sim stream --replay /work/replay/auv_000.imurec.npz --interface slcan-pty --protocol j1939 \
-     --link /tmp/imuedge-j1939 --speed 1.0 --linger-s 2 > /work/node_j1939.json 2>/work/node_j1939.log &) &&
+rm -f "$ROOT/tmp/imuedge-j1939"
+"$PYTHON" -m imuedge.cli sim stream --replay "$ROOT/work/replay/auv_000.imurec.npz" --interface slcan-pty --protocol j1939 \
+  --link "$ROOT/tmp/imuedge-j1939" --speed 1.0 --linger-s 2 > "$ROOT/work/node_j1939.json" 2>"$ROOT/work/node_j1939.log" &
+j1939_node=$!
+in_root /bin/sh -c 'cd /opt/imuedge &&
   for i in $(seq 200); do [ -e /tmp/imuedge-j1939 ] && break; sleep 0.1; done &&
   /opt/imuedge/venv/bin/imuedge run --config runtime.yaml --set source.can.protocol=j1939 \
      --set source.can.channel=/tmp/imuedge-j1939 --set estimator.precision=int8 --set stop.idle_exit_s=3 \
      --set sample_path=native --set log.can_log=null --set log.recording=/work/run_j1939.imurec.npz --set log.mcap=null \
      --json > /work/run_j1939.json 2>/work/run_j1939.log' \
-  || { tail -20 "$ROOT/work/run_j1939.log" >&2; fail "imuedge run over J1939 failed in the arm64 root"; }
+  || { kill "$j1939_node" 2>/dev/null; tail -20 "$ROOT/work/run_j1939.log" >&2; fail "imuedge run over J1939 failed in the arm64 root"; }
+wait "$j1939_node" || { cat "$ROOT/work/node_j1939.log" >&2; fail "the J1939 node (imuedge sim stream on this machine) failed"; }
 cp "$ROOT/work/run_j1939.json" "$OUT/run_j1939.aarch64.json"
 "$PYTHON" - "$OUT/run_j1939.aarch64.json" <<'EOF' || fail "the arm64 J1939 run lost samples, or did not take the compiled path"
 import json, sys
@@ -223,6 +228,7 @@ print(f"arm64 J1939 run: {h['samples_ok']} samples, lost {h['lost_samples']}, ou
 assert h["samples_ok"] >= 3000 and h["outputs_sent"] > 0 and h["missing_half"] == 0, h
 assert h["lost_samples"] <= 0.01 * h["samples_ok"], h  # placed by arrival under emulation: a stall may cost a few
 assert rate["measured_by"] == "arrival time" and "refused" not in rate, rate
+assert abs(rate["measured_hz"] / rate["model_hz"] - 1) < 0.002, rate  # the node paces at the model's rate
 assert s["sample_path"]["used"] == "native", s["sample_path"]
 assert s["compiled_loop"]["samples"] > 0, s["compiled_loop"]
 EOF

@@ -87,9 +87,33 @@ def test_j1939_lost_samples_are_counted_within_a_window_despite_bursts():
     steps = _j1939_steps(sent)
     losses = [(i, s - 1) for i, s in enumerate(steps) if s != 1]
     assert [lost for _, lost in losses] == [7, 30]
-    for (i, _), lost_at in zip(losses, (5000, 12_000 - 7)):  # placed within two windows (2 × 0.5 s) of the loss
-        assert 0 <= i - lost_at <= 2 * 0.5 / PERIOD_S
+    for (i, _), lost_at in zip(losses, (5000, 12_000 - 7)):  # placed within three windows (3 × 0.5 s) of the loss
+        assert 0 <= i - lost_at <= 3 * 0.5 / PERIOD_S
     assert sum(steps) == 20_000  # the timeline ends where the sensor's does
+
+
+def _slowly_drained_arrivals(n, stall_at, stall_s, take_s):
+    """The host stalls ``stall_s`` at sample ``stall_at`` (a first model step under load) and then takes the
+    backlog one sample every ``take_s`` (its per-sample work), not all at once, until it has caught up."""
+    arrivals, free_at = [], 0.0
+    for k in range(n):
+        taken = k * PERIOD_S
+        free_at = max(taken, free_at + take_s)
+        if k == stall_at:
+            free_at = taken + stall_s
+        arrivals.append(free_at)
+    return arrivals
+
+
+def test_j1939_a_backlog_drained_slowly_over_several_windows_is_not_lost_samples():
+    # a 1.2-s stall drained at 1.5 ms a sample (at 2 ms a period): the backlog lasts ~4.8 s, each 0.5-s window
+    # wholly late, each less late than the last
+    arrivals = _slowly_drained_arrivals(20_000, 3000, 1.2, 0.0015)
+    assert arrivals[3000 + int(3.0 / PERIOD_S)] - (3000 * PERIOD_S + 3.0) > 0.1  # still backlogged 3 s on
+    assert _j1939_steps(arrivals) == [1] * 20_000
+    sent = [a for k, a in enumerate(arrivals) if not 4000 <= k < 4012]  # and 12 lost while it drains: counted
+    steps = _j1939_steps(sent)
+    assert [s - 1 for s in steps if s != 1] == [12] and sum(steps) == 20_000
 
 
 def test_a_backlog_read_after_the_loop_stalled_is_not_a_silence_of_whole_clock_rollovers():

@@ -3,6 +3,7 @@ tolerance its measured period is what the attitude integrates — the runtime's 
 integration with the sensor's true stamps."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -53,6 +54,38 @@ def test_one_bad_stamp_and_lost_samples_in_the_window_do_not_move_the_measure():
             verdict = rate
             break
     assert verdict is not None and verdict.refused is None and abs(verdict.period_s * 199.4 - 1) < 1e-9
+
+
+
+def _arrivals_with_a_late_start_and_stalls(true_hz: float, seconds: float, seed: int) -> np.ndarray:
+    """A sensor sampling at ``true_hz`` read by a host that started late (its first 4 samples handed over 40 ms
+    after the first was sampled) and stalls now and then (everything sampled meanwhile comes in one burst)."""
+    rng = np.random.default_rng(seed)
+    sampled_s = np.arange(int(seconds * true_hz)) / true_hz
+    read_s = sampled_s + rng.uniform(20e-6, 80e-6, len(sampled_s))  # the link's own delay and jitter
+    read_s[:4] = sampled_s[3] + 0.037
+    for stall_at in rng.choice(len(sampled_s) - 30, 8, replace=False):
+        stall_s = rng.uniform(0.02, 0.2)
+        stalled = (sampled_s >= sampled_s[stall_at]) & (sampled_s < sampled_s[stall_at] + stall_s)
+        read_s[stalled] = np.maximum(read_s[stalled], sampled_s[stall_at] + stall_s)
+    read_s[-3:] += 0.03  # and the window's last samples come late too
+    return np.maximum.accumulate(read_s)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_by_arrival_time_a_late_start_and_stalls_do_not_move_the_measure(seed):
+    """J1939 sends no clock: the rate is measured by arrival. The span from first to last arrival would take the
+    first's 40-ms delay, or a stall's, for the source's time (0.5-2.2 % off over 3 s: past the 1 % the arrival
+    schedule can follow);
+    the least-delayed arrivals are within the link's delay of their sampling times."""
+    arrivals_s = _arrivals_with_a_late_start_and_stalls(100.4, 4.0, seed)
+    rate = SourceRate(0.01, None, 0.02, 3.0, Health())
+    verdict = next((rate for k, arrival_s in enumerate(arrivals_s) if rate.add(math.nan, float(arrival_s), 1 if k else 0)),
+                   None)
+    assert verdict is not None and verdict.by == "arrival time" and verdict.refused is None
+    span_hz = (rate._n - 1) / (arrivals_s[rate._n - 1] - arrivals_s[0])
+    assert abs(span_hz / 100.4 - 1) > 0.005  # what the span would have measured
+    assert abs(verdict.period_s * 100.4 - 1) < 1e-4, verdict.period_s * 100.4 - 1
 
 
 def uav_recording(seconds: float, seed: int):

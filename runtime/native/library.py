@@ -27,7 +27,7 @@ C_SOURCES = tuple(Path(__file__).with_name(name)
                   for name in ("sample_path.c", "mavlink_path.c", "strapdown.c", "ort_step.c", "estimator_lane.c",
                                "sample_loop.c"))
 CXX_SOURCES = (Path(__file__).with_name("vqf_bridge.cpp"), Path(__file__).parent / "vqf" / "vqf.cpp")
-ABI_VERSION = 9  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
+ABI_VERSION = 10  # IE_ABI_VERSION in sample_path.c: a library of another version is not loaded
 # no fused multiply-add (GCC contracts by default on aarch64): every double equals the pure-Python path's
 COMMON_FLAGS = ("-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 CFLAGS = (*COMMON_FLAGS, "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror")

@@ -63,6 +63,7 @@ typedef struct {
     double origin_s;         /* NaN: no sample placed yet */
     int64_t k;
     double window_start_s, window_lowest_s, window_s;
+    double unconfirmed_lateness_s;  /* NaN: none */
 } ie_arrivals;
 
 typedef struct {
@@ -184,7 +185,7 @@ static int counter_agrees(const ie_loop *L, int counter) {
 }
 
 /* ArrivalSchedule.place where it finds the next sample with nothing lost: 1, the schedule after it in *next; 0 (no
- * sample placed yet, or a window whose lowest lateness shows samples lost): Python places it. */
+ * sample placed yet, or a window whose lowest lateness shows samples lost or ends one that did): Python places it. */
 static int arrival_next(const ie_arrivals *a, double arrival_s, double period_s, ie_arrivals *next) {
     if (isnan(a->origin_s)) return 0;
     *next = *a;
@@ -197,7 +198,7 @@ static int arrival_next(const ie_arrivals *a, double arrival_s, double period_s,
     if (lateness_s < next->window_lowest_s) next->window_lowest_s = lateness_s;
     if (arrival_s - a->window_start_s < a->window_s) return 1;
     double lost = nearbyint(next->window_lowest_s / period_s);  /* round(): half to even */
-    if (lost != 0.0) return 0;
+    if (lost != 0.0 || !isnan(a->unconfirmed_lateness_s)) return 0;
     next->origin_s += next->window_lowest_s - lost * period_s;  /* what is left is drift */
     next->window_start_s = arrival_s;
     next->window_lowest_s = INFINITY;

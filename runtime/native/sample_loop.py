@@ -39,16 +39,18 @@ _p, _i32, _i64, _f64 = ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64, ctypes.c
 class Arrivals(ctypes.Structure):
     """``ie_arrivals``: ``ArrivalSchedule``'s state."""
 
-    _fields_ = [("origin_s", _f64), ("k", _i64), ("window_start_s", _f64), ("window_lowest_s", _f64), ("window_s", _f64)]
+    _fields_ = [("origin_s", _f64), ("k", _i64), ("window_start_s", _f64), ("window_lowest_s", _f64), ("window_s", _f64),
+                ("unconfirmed_lateness_s", _f64)]
 
     def take_from(self, schedule) -> None:
         self.origin_s = math.nan if schedule._origin_s is None else schedule._origin_s
         self.k, self.window_start_s, self.window_lowest_s = schedule._k, schedule._window_start_s, schedule._window_lowest_s
-        self.window_s = schedule.window_s
+        self.window_s, self.unconfirmed_lateness_s = schedule.window_s, schedule._unconfirmed_lateness_s
 
     def give_to(self, schedule) -> None:
         schedule._origin_s, schedule._k = self.origin_s, self.k
         schedule._window_start_s, schedule._window_lowest_s = self.window_start_s, self.window_lowest_s
+        schedule._unconfirmed_lateness_s = self.unconfirmed_lateness_s
 
 
 class LoopStruct(ctypes.Structure):

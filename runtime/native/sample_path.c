@@ -23,7 +23,7 @@
 #include "sample_path.h"
 
 #define IE_API __attribute__((visibility("default")))
-#define IE_ABI_VERSION 9
+#define IE_ABI_VERSION 10
 
 #define RX_BYTES 8192
 #define MAX_LINE_BYTES 256  /* fast_slcan.MAX_LINE_BYTES */
